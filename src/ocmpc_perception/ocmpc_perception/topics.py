@@ -1,0 +1,30 @@
+"""Topic names, frames and QoS of the ocmpc graph: the one place nodes and tests read them from.
+
+Positions on topics are metres in the robot `base` frame (REP 103); PoseArray index = object id.
+"""
+from __future__ import annotations
+
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
+                       qos_profile_sensor_data)
+
+BASE_FRAME = "base"
+CAMERA_FRAME = "camera_color_optical_frame"
+
+COLOR_IMAGE = "/camera/color/image_raw"  # sensor_msgs/Image rgb8
+COLOR_INFO = "/camera/color/camera_info"  # sensor_msgs/CameraInfo
+DEPTH_IMAGE = "/camera/depth/image_raw"  # sensor_msgs/Image 32FC1 metres (registered to colour)
+DEPTH_INFO = "/camera/depth/camera_info"
+CAMERA_POSE = "/camera/extrinsics"  # geometry_msgs/PoseStamped: optical frame pose in `base`, latched
+
+PUSH = "/ocmpc/push"  # geometry_msgs/PoseArray [start, end] in `base`
+PUSH_STATUS = "/ocmpc/push/status"  # diagnostic_msgs/DiagnosticStatus: OK done / ERROR rejected
+GOAL_IMAGE = "/ocmpc/goal_image"  # sensor_msgs/Image: what the user wants the table to look like
+
+SIM_OBJECT_POSES = "/sim/object_poses"  # geometry_msgs/PoseArray ground truth, evaluation only
+SIM_RESET = "/sim/reset"  # std_srvs/Trigger
+
+SENSOR_QOS = qos_profile_sensor_data  # best effort, keep last 5: images never back up
+RELIABLE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                          history=HistoryPolicy.KEEP_LAST)
+LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL, history=HistoryPolicy.KEEP_LAST)

@@ -1,0 +1,21 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>ocmpc_planner</name>
+  <version>0.1.0</version>
+  <description>Predicting and deciding for ocmpc: push envelope, forward model, CEM planner, MPC.</description>
+  <maintainer email="maintainers@ocmpc.invalid">ocmpc maintainers</maintainer>
+  <license>Apache-2.0</license>
+  <exec_depend>ocmpc_perception</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>visualization_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <!-- Python wheels not in rosdep (torch, mujoco, safetensors, h5py): see requirements.txt. -->
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

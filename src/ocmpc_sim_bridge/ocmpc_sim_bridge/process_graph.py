@@ -1,0 +1,121 @@
+"""Run ROS 2 nodes as separate processes without ros2cli or launch, and always reap them.
+
+`resolve_executable` finds `<prefix>/lib/<pkg>/<exe>` through the ament index, as `ros2 run` does.
+`ProcessGraph` starts each node in its own process group with a log file, in one isolated ROS domain
+(`ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`), and on exit sends SIGINT, then SIGTERM, then SIGKILL.
+No rclpy here: the demo, the graph tests and users' scripts share it.
+"""
+from __future__ import annotations
+
+import os
+import random
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+
+class ExecutableNotFound(LookupError):
+    pass
+
+
+def resolve_executable(package: str, executable: str) -> Path:
+    from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+
+    try:
+        prefix = Path(get_package_prefix(package))
+    except PackageNotFoundError as exc:
+        raise ExecutableNotFound(f"package '{package}' is not in the ament index "
+                                 f"(AMENT_PREFIX_PATH={os.environ.get('AMENT_PREFIX_PATH', '')!r}); "
+                                 "build ros_ws and source install/setup.bash") from exc
+    path = prefix / "lib" / package / executable
+    if not (path.is_file() and os.access(path, os.X_OK)):
+        available = sorted(p.name for p in (prefix / "lib" / package).glob("*")) if (prefix / "lib" / package).is_dir() else []
+        raise ExecutableNotFound(f"no executable '{executable}' in package '{package}' "
+                                 f"(has: {', '.join(available) or 'none'})")
+    return path
+
+
+def isolated_ros_env(domain_id: int | None = None) -> dict[str, str]:
+    """This environment with a ROS domain of its own (random in [1, 101] unless given), localhost only."""
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(domain_id if domain_id is not None else random.randint(1, 101))
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env.setdefault("MUJOCO_GL", "egl")
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+class ProcessGraph:
+    """A set of node processes sharing one environment; a context manager that reaps them all."""
+
+    def __init__(self, log_dir: Path | str, env: dict[str, str] | None = None) -> None:
+        self.log_dir = Path(log_dir)
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.env = env if env is not None else isolated_ros_env()
+        self.procs: dict[str, subprocess.Popen] = {}
+        self._logs: dict[str, object] = {}
+
+    @property
+    def domain_id(self) -> int:
+        return int(self.env["ROS_DOMAIN_ID"])
+
+    def start(self, name: str, package: str, executable: str, args: list[str] | None = None,
+              ros_args: list[str] | None = None) -> subprocess.Popen:
+        cmd = [str(resolve_executable(package, executable)), *(args or [])]
+        if ros_args:
+            cmd += ["--ros-args", *ros_args]
+        log = open(self.log_dir / f"{name}.log", "wb")
+        self._logs[name] = log
+        proc = subprocess.Popen(cmd, env=self.env, stdout=log, stderr=subprocess.STDOUT,
+                                stdin=subprocess.DEVNULL, start_new_session=True)
+        self.procs[name] = proc
+        return proc
+
+    def log(self, name: str) -> str:
+        path = self.log_dir / f"{name}.log"
+        return path.read_text(errors="replace") if path.exists() else ""
+
+    def wait(self, name: str, timeout_s: float) -> int:
+        """Exit code of `name`; raises TimeoutError (with its log tail) if it is still running."""
+        try:
+            return self.procs[name].wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired as exc:
+            raise TimeoutError(f"{name} still running after {timeout_s:.0f} s; log tail:\n"
+                               f"{self.log(name)[-2000:]}") from exc
+
+    def stop(self, name: str, grace_s: float = 5.0) -> int:
+        """SIGINT (the node's clean shutdown path), then SIGTERM, then SIGKILL; returns the exit code."""
+        proc = self.procs[name]
+        for sig, wait_s in ((signal.SIGINT, grace_s), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
+            if proc.poll() is not None:
+                break
+            try:
+                os.killpg(proc.pid, sig)
+            except ProcessLookupError:
+                break
+            try:
+                proc.wait(timeout=wait_s)
+            except subprocess.TimeoutExpired:
+                continue
+        code = proc.wait()
+        self._logs[name].close()
+        return code
+
+    def stop_all(self) -> dict[str, int]:
+        return {name: self.stop(name) for name in list(self.procs)}
+
+    def __enter__(self) -> "ProcessGraph":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop_all()
+
+
+def wait_until(predicate, timeout_s: float, poll_s: float = 0.05) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(poll_s)
+    return bool(predicate())

@@ -1,0 +1,184 @@
+"""`ros2 run ocmpc_sim_bridge sim_bridge`: the MuJoCo cell behind the same topics as Kinect + Sawyer.
+
+Publishes colour, depth and camera info (sensor-data QoS) after every reset and push and at
+`publish_rate_hz` in between; executes pushes from /ocmpc/push through the shared push envelope and
+answers each one on /ocmpc/push/status (a rejected push is logged and answered, nothing moves);
+/sim/object_poses carries the ground truth for evaluation only; /sim/reset draws a new scene.
+"""
+from __future__ import annotations
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, Quaternion
+from ocmpc_perception import image_codec, topics
+from ocmpc_perception.camera_model import quaternion_from_rotation
+from ocmpc_perception.pose_messages import PushMessageError, poses_to_msg, push_from_msg
+from ocmpc_planner.push_envelope import PushEnvelope, PushRejected
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from sensor_msgs.msg import CameraInfo, Image
+from std_msgs.msg import Header
+from std_srvs.srv import Trigger
+
+from .cell_scene import SHAPES
+from .push_cell import CellConfig, PushCell
+
+
+def _int_param(description: str, lo: int, hi: int) -> ParameterDescriptor:
+    return ParameterDescriptor(description=description,
+                               integer_range=[IntegerRange(from_value=lo, to_value=hi, step=1)])
+
+
+def _float_param(description: str, lo: float, hi: float) -> ParameterDescriptor:
+    return ParameterDescriptor(description=description,
+                               floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi)])
+
+
+class SimBridgeNode(Node):
+    def __init__(self) -> None:
+        super().__init__("sim_bridge")
+        env = PushEnvelope()
+        self.declare_parameter("seed", 0, _int_param("scene seed; reset k uses seed + k", 0, 2**31 - 1))
+        self.declare_parameter("n_objects", 2, _int_param("objects on the table", 1, 4))
+        self.declare_parameter("shapes", "l", ParameterDescriptor(
+            description=f"comma-separated shapes drawn per object, from {', '.join(SHAPES)}"))
+        self.declare_parameter("image_width", 128, _int_param("camera image width (px)", 16, 1920))
+        self.declare_parameter("image_height", 128, _int_param("camera image height (px)", 16, 1080))
+        self.declare_parameter("publish_rate_hz", 2.0,
+                               _float_param("re-publish the latest frame this often (0: only on change)", 0.0, 30.0))
+        for name, value in (("workspace_x_min", env.x_min), ("workspace_x_max", env.x_max),
+                            ("workspace_y_min", env.y_min), ("workspace_y_max", env.y_max)):
+            self.declare_parameter(name, value, _float_param(f"push envelope {name[10:]} (m, base)", -2.0, 2.0))
+        self.declare_parameter("max_push_length_m", env.max_length_m,
+                               _float_param("longest allowed push (m)", 0.005, 0.5))
+
+        p = lambda name: self.get_parameter(name).value  # noqa: E731 - local accessor
+        shapes = tuple(s.strip() for s in str(p("shapes")).split(",") if s.strip())
+        unknown = [s for s in shapes if s not in SHAPES]
+        if unknown or not shapes:
+            raise ValueError(f"parameter 'shapes' has unknown shapes {unknown} (known: {', '.join(SHAPES)})")
+        self._shapes = shapes
+        envelope = PushEnvelope(p("workspace_x_min"), p("workspace_x_max"), p("workspace_y_min"),
+                                p("workspace_y_max"), p("max_push_length_m"))
+        self._cell = PushCell(CellConfig(image_width=p("image_width"), image_height=p("image_height"),
+                                         envelope=envelope))
+        self._resets = 0
+
+        self._pub_rgb = self.create_publisher(Image, topics.COLOR_IMAGE, topics.SENSOR_QOS)
+        self._pub_depth = self.create_publisher(Image, topics.DEPTH_IMAGE, topics.SENSOR_QOS)
+        self._pub_info = self.create_publisher(CameraInfo, topics.COLOR_INFO, topics.SENSOR_QOS)
+        self._pub_depth_info = self.create_publisher(CameraInfo, topics.DEPTH_INFO, topics.SENSOR_QOS)
+        self._pub_pose = self.create_publisher(PoseStamped, topics.CAMERA_POSE, topics.LATCHED_QOS)
+        self._pub_truth = self.create_publisher(PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS)
+        self._pub_status = self.create_publisher(DiagnosticStatus, topics.PUSH_STATUS, topics.RELIABLE_QOS)
+        self.create_subscription(PoseArray, topics.PUSH, self._on_push, topics.RELIABLE_QOS)
+        self.create_service(Trigger, topics.SIM_RESET, self._on_reset)
+        self._frame_msgs: tuple = ()
+        self._reset_scene()
+        self._publish_camera_pose()
+        rate = float(p("publish_rate_hz"))
+        if rate > 0:
+            self.create_timer(1.0 / rate, self._republish)
+        self.get_logger().info(f"sim cell ready: {len(self._cell.objects)} object(s) {self._shapes}, "
+                               f"{self._cell.camera.width}x{self._cell.camera.height} px, seed {self._cell.seed}")
+
+    # ---- world events -------------------------------------------------------------------------
+    def _reset_scene(self) -> None:
+        seed = int(self.get_parameter("seed").value) + self._resets
+        self._resets += 1
+        self._cell.reset(seed, int(self.get_parameter("n_objects").value), self._shapes)
+        self._render_and_publish()
+
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        try:
+            self._reset_scene()
+        except (ValueError, RuntimeError) as exc:
+            self.get_logger().error(f"reset failed: {exc}")
+            response.success, response.message = False, str(exc)
+            return response
+        response.success = True
+        response.message = f"seed {self._cell.seed}, {len(self._cell.objects)} object(s)"
+        return response
+
+    def _on_push(self, msg: PoseArray) -> None:
+        try:
+            start, end = push_from_msg(msg, topics.BASE_FRAME)
+            outcome = self._cell.push(start, end)
+        except (PushMessageError, PushRejected) as exc:
+            self.get_logger().warning(f"push rejected: {exc}")
+            self._answer(msg, DiagnosticStatus.ERROR, f"rejected: {exc}", None)
+            return
+        stamp = self._render_and_publish()
+        if outcome.executed:
+            self._answer(msg, DiagnosticStatus.OK, "done", stamp)
+        else:
+            self.get_logger().warning(f"push not executed: {outcome.reason}")
+            self._answer(msg, DiagnosticStatus.WARN, f"not executed: {outcome.reason}", stamp)
+
+    def _answer(self, push: PoseArray, level: bytes, message: str, frame_stamp) -> None:
+        values = [KeyValue(key="push_stamp", value=f"{push.header.stamp.sec}.{push.header.stamp.nanosec:09d}")]
+        if frame_stamp is not None:
+            values.append(KeyValue(key="frame_stamp", value=f"{frame_stamp.sec}.{frame_stamp.nanosec:09d}"))
+        self._pub_status.publish(DiagnosticStatus(level=level, name="sim_bridge/push", message=message,
+                                                  hardware_id="mujoco_push_cell", values=values))
+
+    # ---- publishing ---------------------------------------------------------------------------
+    def _render_and_publish(self):
+        frame = self._cell.render(depth=True, segmentation=False)
+        header = Header(stamp=self.get_clock().now().to_msg(), frame_id=topics.CAMERA_FRAME)
+        info = CameraInfo(header=header, **self._cell.camera.camera_info_fields())
+        states = self._cell.object_states()
+        xyz = np.array([[*s.xy, s.z] for s in states])
+        truth = poses_to_msg(xyz, np.array([s.yaw for s in states]),
+                             Header(stamp=header.stamp, frame_id=topics.BASE_FRAME))
+        self._frame_msgs = (image_codec.encode(frame.rgb, "rgb8", header),
+                            image_codec.encode(frame.depth, "32FC1", header), info, truth)
+        self._publish_frame()
+        return header.stamp
+
+    def _publish_frame(self) -> None:
+        rgb, depth, info, truth = self._frame_msgs
+        self._pub_rgb.publish(rgb)
+        self._pub_depth.publish(depth)
+        self._pub_info.publish(info)
+        self._pub_depth_info.publish(info)
+        self._pub_truth.publish(truth)
+
+    def _republish(self) -> None:
+        """The world is at rest between pushes: a camera stream re-sends it with fresh stamps."""
+        stamp = self.get_clock().now().to_msg()
+        for msg in self._frame_msgs:
+            msg.header.stamp = stamp
+        self._publish_frame()
+
+    def _publish_camera_pose(self) -> None:
+        T = self._cell.camera.T_base_camera
+        q = quaternion_from_rotation(T[:3, :3])
+        self._pub_pose.publish(PoseStamped(
+            header=Header(stamp=self.get_clock().now().to_msg(), frame_id=topics.BASE_FRAME),
+            pose=Pose(position=Point(x=T[0, 3], y=T[1, 3], z=T[2, 3]),
+                      orientation=Quaternion(x=q[0], y=q[1], z=q[2], w=q[3]))))
+
+    def destroy_node(self) -> None:
+        self._cell.close()
+        super().destroy_node()
+
+
+def main(args=None) -> None:
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = SimBridgeNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()
