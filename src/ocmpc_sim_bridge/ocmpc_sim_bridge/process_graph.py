@@ -24,7 +24,7 @@ def resolve_executable(package: str, executable: str) -> Path:
 
     try:
         prefix = Path(get_package_prefix(package))
-    except PackageNotFoundError as exc:
+    except (PackageNotFoundError, OSError) as exc:  # OSError: AMENT_PREFIX_PATH unset
         raise ExecutableNotFound(f"package '{package}' is not in the ament index "
                                  f"(AMENT_PREFIX_PATH={os.environ.get('AMENT_PREFIX_PATH', '')!r}); "
                                  "build ros_ws and source install/setup.bash") from exc

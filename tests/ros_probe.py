@@ -1,0 +1,40 @@
+"""A test-side rclpy node that records the latest message on each topic it is asked to watch."""
+from __future__ import annotations
+
+import time
+
+import rclpy
+from rclpy.node import Node
+
+
+class Probe:
+    """Owns an rclpy context on the given domain; `spin_until` drives it until a condition holds."""
+
+    def __init__(self, domain_id: int, name: str = "test_probe") -> None:
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = Node(name, context=self.context)
+        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.latest: dict[str, object] = {}
+        self.history: dict[str, list] = {}
+
+    def watch(self, msg_type, topic: str, qos) -> None:
+        def store(msg, topic=topic):
+            self.latest[topic] = msg
+            self.history.setdefault(topic, []).append(msg)
+        self.node.create_subscription(msg_type, topic, store, qos)
+
+    def spin_until(self, predicate, timeout_s: float, what: str = "condition"):
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            value = predicate()
+            if value:
+                return value
+            self.executor.spin_once(timeout_sec=0.05)
+        raise AssertionError(f"timed out after {timeout_s:.0f} s waiting for {what}")
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)

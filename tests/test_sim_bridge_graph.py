@@ -1,0 +1,129 @@
+"""The sim bridge as a real process over real DDS, in an isolated ROS domain.
+
+Publishes pushes like a planner would and checks the camera stream answers them.
+"""
+import os
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticStatus
+from geometry_msgs.msg import Pose, PoseArray, PoseStamped
+from ocmpc_perception import image_codec, topics
+from ocmpc_perception.camera_model import CameraModel, pose_matrix
+from ocmpc_perception.pose_messages import msg_to_poses, push_to_msg
+from ocmpc_sim_bridge.process_graph import ProcessGraph, isolated_ros_env
+from sensor_msgs.msg import CameraInfo, Image
+from std_msgs.msg import Header
+from std_srvs.srv import Trigger
+
+from ros_probe import Probe
+
+pytestmark = pytest.mark.graph
+
+
+def _t(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+@pytest.fixture(scope="module")
+def graph(tmp_path_factory):
+    env = isolated_ros_env()
+    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
+    g = ProcessGraph(tmp_path_factory.mktemp("sim_bridge_logs"), env)
+    g.start("sim_bridge", "ocmpc_sim_bridge", "sim_bridge",
+            ros_args=["-p", "seed:=4", "-p", "publish_rate_hz:=5.0"])
+    probe = Probe(g.domain_id)
+    for msg_type, topic, qos in [(Image, topics.COLOR_IMAGE, topics.SENSOR_QOS),
+                                 (Image, topics.DEPTH_IMAGE, topics.SENSOR_QOS),
+                                 (CameraInfo, topics.COLOR_INFO, topics.SENSOR_QOS),
+                                 (PoseStamped, topics.CAMERA_POSE, topics.LATCHED_QOS),
+                                 (PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS),
+                                 (DiagnosticStatus, topics.PUSH_STATUS, topics.RELIABLE_QOS)]:
+        probe.watch(msg_type, topic, qos)
+    probe.push_pub = probe.node.create_publisher(PoseArray, topics.PUSH, topics.RELIABLE_QOS)
+    try:
+        probe.spin_until(lambda: all(t in probe.latest for t in (topics.COLOR_IMAGE, topics.DEPTH_IMAGE,
+                                                                  topics.COLOR_INFO, topics.CAMERA_POSE,
+                                                                  topics.SIM_OBJECT_POSES)),
+                         60, "the first frame from sim_bridge:\n" + g.log("sim_bridge"))
+        probe.spin_until(lambda: probe.push_pub.get_subscription_count() > 0, 20, "sim_bridge to subscribe /ocmpc/push")
+        yield g, probe
+    finally:
+        probe.close()
+        codes = g.stop_all()
+        assert codes["sim_bridge"] == 0, f"sim_bridge did not exit cleanly ({codes}):\n{g.log('sim_bridge')}"
+
+
+def _send_push(probe, start, end) -> DiagnosticStatus:
+    n = len(probe.history.get(topics.PUSH_STATUS, []))
+    probe.push_pub.publish(push_to_msg(start, end, 0.0, Header(frame_id=topics.BASE_FRAME,
+                                                                stamp=probe.node.get_clock().now().to_msg())))
+    probe.spin_until(lambda: len(probe.history.get(topics.PUSH_STATUS, [])) > n, 20, "a push status")
+    return probe.history[topics.PUSH_STATUS][n]
+
+
+def _frame_after(probe, stamp_s: float) -> Image:
+    return probe.spin_until(lambda: (m := probe.latest[topics.COLOR_IMAGE]) and _t(m.header.stamp) >= stamp_s - 1e-6 and m,
+                            20, "a frame after the push")
+
+
+def test_camera_topics_are_consistent(graph):
+    _, probe = graph
+    rgb, depth, info = (probe.latest[t] for t in (topics.COLOR_IMAGE, topics.DEPTH_IMAGE, topics.COLOR_INFO))
+    assert (rgb.encoding, depth.encoding) == ("rgb8", "32FC1")
+    assert rgb.header.frame_id == depth.header.frame_id == info.header.frame_id == topics.CAMERA_FRAME
+    assert (info.width, info.height) == (rgb.width, rgb.height) == (depth.width, depth.height)
+    assert probe.latest[topics.CAMERA_POSE].header.frame_id == topics.BASE_FRAME
+    d = image_codec.decode_depth_m(depth)
+    assert 0.4 < np.nanmin(d) < np.nanmax(d) < 0.7  # metres: objects above a table 0.6 m below
+
+
+def test_a_push_changes_the_image_where_the_object_was(graph):
+    _, probe = graph
+    p = probe.latest[topics.CAMERA_POSE].pose
+    cam = CameraModel.from_camera_info(probe.latest[topics.COLOR_INFO], pose_matrix(
+        [p.position.x, p.position.y, p.position.z], [p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w]))
+    before = image_codec.decode_rgb(probe.latest[topics.COLOR_IMAGE]).astype(int)
+    xyz, _ = msg_to_poses(probe.latest[topics.SIM_OBJECT_POSES])
+    target = xyz[0]
+    direction = np.array([0.65, 0.0]) - target[:2]
+    direction /= np.linalg.norm(direction)
+    start = target[:2] - 0.065 * direction
+    status = _send_push(probe, start, start + 0.05 * direction)
+    assert status.level == DiagnosticStatus.OK and status.message == "done", status.message
+    frame_stamp = float({kv.key: kv.value for kv in status.values}["frame_stamp"])
+    after = image_codec.decode_rgb(_frame_after(probe, frame_stamp)).astype(int)
+    u, v = np.rint(cam.project(target)[0]).astype(int)
+    r = 6
+    changed = np.abs(after - before)[v - r:v + r, u - r:u + r].mean()
+    assert changed > 10, f"object region barely changed (mean abs diff {changed:.1f})"
+    others = [np.rint(cam.project(x)[0]).astype(int) for x in xyz[1:]]
+    far = [(uu, vv) for uu in range(8, 120, 16) for vv in range(8, 120, 16)
+           if all(np.hypot(uu - ou, vv - ov) > 30 for ou, ov in [(u, v), *others])]
+    assert far and all(np.abs(after - before)[vv - 3:vv + 3, uu - 3:uu + 3].max() == 0 for uu, vv in far)
+
+
+def test_bad_pushes_are_answered_and_the_node_keeps_serving(graph):
+    _, probe = graph
+    status = _send_push(probe, [0.1, 0.0], [0.12, 0.0])
+    assert status.level == DiagnosticStatus.ERROR and "outside the workspace" in status.message
+    status = _send_push(probe, [0.6, 0.0], [0.7, 0.0])
+    assert status.level == DiagnosticStatus.ERROR and "exceeds the maximum" in status.message
+    n = len(probe.history[topics.PUSH_STATUS])
+    probe.push_pub.publish(PoseArray(header=Header(frame_id="base"), poses=[Pose()] * 3))
+    probe.spin_until(lambda: len(probe.history[topics.PUSH_STATUS]) > n, 20, "an answer to a 3-pose push")
+    assert "exactly 2 poses" in probe.history[topics.PUSH_STATUS][n].message
+    status = _send_push(probe, [0.45, -0.2], [0.47, -0.2])  # empty corner: a valid, harmless push
+    assert status.level == DiagnosticStatus.OK
+
+
+def test_reset_service_draws_a_new_scene(graph):
+    _, probe = graph
+    client = probe.node.create_client(Trigger, topics.SIM_RESET)
+    probe.spin_until(lambda: client.service_is_ready(), 20, "/sim/reset")
+    before, _ = msg_to_poses(probe.latest[topics.SIM_OBJECT_POSES])
+    future = client.call_async(Trigger.Request())
+    probe.spin_until(lambda: future.done(), 20, "the reset answer")
+    assert future.result().success, future.result().message
+    probe.spin_until(lambda: not np.allclose(msg_to_poses(probe.latest[topics.SIM_OBJECT_POSES])[0], before),
+                     20, "new object poses after reset")
