@@ -127,3 +127,12 @@ def test_reset_service_draws_a_new_scene(graph):
     assert future.result().success, future.result().message
     probe.spin_until(lambda: not np.allclose(msg_to_poses(probe.latest[topics.SIM_OBJECT_POSES])[0], before),
                      20, "new object poses after reset")
+
+
+@pytest.mark.parametrize("override, reason", [("n_objects:=9", "n_objects out of range"),
+                                              ("shapes:=sphere", "unknown shapes ['sphere']")])
+def test_bad_parameters_fail_at_start_with_a_clear_message(tmp_path, override, reason):
+    with ProcessGraph(tmp_path, isolated_ros_env()) as g:
+        g.start("sim_bridge", "ocmpc_sim_bridge", "sim_bridge", ros_args=["-p", override])
+        assert g.wait("sim_bridge", 30) == 2
+        assert reason in g.log("sim_bridge") and "Traceback" not in g.log("sim_bridge")

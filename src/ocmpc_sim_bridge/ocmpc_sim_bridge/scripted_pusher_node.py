@@ -13,15 +13,14 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseArray, PoseStamped
 from ocmpc_perception import image_codec, topics
 from ocmpc_perception.camera_model import CameraModel, pose_matrix
+from ocmpc_perception.node_runtime import int_range, run_node
 from ocmpc_perception.pose_messages import msg_to_poses, push_to_msg
 from ocmpc_planner.push_envelope import PushEnvelope
-from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
@@ -36,8 +35,7 @@ def _stamp_s(stamp) -> float:
 class ScriptedPusherNode(Node):
     def __init__(self) -> None:
         super().__init__("scripted_pusher")
-        self.declare_parameter("n_pushes", 6, ParameterDescriptor(
-            description="pushes to execute", integer_range=[IntegerRange(from_value=1, to_value=1000, step=1)]))
+        self.declare_parameter("n_pushes", 6, int_range("pushes to execute", 1, 1000))
         self.declare_parameter("out_dir", "out/demo", ParameterDescriptor(description="where outputs go"))
         self.n_pushes = int(self.get_parameter("n_pushes").value)
         self.out_dir = Path(str(self.get_parameter("out_dir").value))
@@ -137,20 +135,9 @@ class ScriptedPusherNode(Node):
         self.done = True
 
 
-def main(args=None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = ScriptedPusherNode()
-        while rclpy.ok() and not node.done:
-            rclpy.spin_once(node, timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+def main(args=None) -> int:
+    return run_node(ScriptedPusherNode, "scripted_pusher", args, until=lambda node: node.done)
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

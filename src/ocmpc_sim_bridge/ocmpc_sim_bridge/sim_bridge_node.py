@@ -8,15 +8,14 @@ answers each one on /ocmpc/push/status (a rejected push is logged and answered, 
 from __future__ import annotations
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, Quaternion
 from ocmpc_perception import image_codec, topics
 from ocmpc_perception.camera_model import quaternion_from_rotation
+from ocmpc_perception.node_runtime import float_range, int_range, run_node
 from ocmpc_perception.pose_messages import PushMessageError, poses_to_msg, push_from_msg
 from ocmpc_planner.push_envelope import PushEnvelope, PushRejected
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
@@ -26,33 +25,23 @@ from .cell_scene import SHAPES
 from .push_cell import CellConfig, PushCell
 
 
-def _int_param(description: str, lo: int, hi: int) -> ParameterDescriptor:
-    return ParameterDescriptor(description=description,
-                               integer_range=[IntegerRange(from_value=lo, to_value=hi, step=1)])
-
-
-def _float_param(description: str, lo: float, hi: float) -> ParameterDescriptor:
-    return ParameterDescriptor(description=description,
-                               floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi)])
-
-
 class SimBridgeNode(Node):
     def __init__(self) -> None:
         super().__init__("sim_bridge")
         env = PushEnvelope()
-        self.declare_parameter("seed", 0, _int_param("scene seed; reset k uses seed + k", 0, 2**31 - 1))
-        self.declare_parameter("n_objects", 2, _int_param("objects on the table", 1, 4))
+        self.declare_parameter("seed", 0, int_range("scene seed; reset k uses seed + k", 0, 2**31 - 1))
+        self.declare_parameter("n_objects", 2, int_range("objects on the table", 1, 4))
         self.declare_parameter("shapes", "l", ParameterDescriptor(
             description=f"comma-separated shapes drawn per object, from {', '.join(SHAPES)}"))
-        self.declare_parameter("image_width", 128, _int_param("camera image width (px)", 16, 1920))
-        self.declare_parameter("image_height", 128, _int_param("camera image height (px)", 16, 1080))
+        self.declare_parameter("image_width", 128, int_range("camera image width (px)", 16, 1920))
+        self.declare_parameter("image_height", 128, int_range("camera image height (px)", 16, 1080))
         self.declare_parameter("publish_rate_hz", 2.0,
-                               _float_param("re-publish the latest frame this often (0: only on change)", 0.0, 30.0))
+                               float_range("re-publish the latest frame this often (0: only on change)", 0.0, 30.0))
         for name, value in (("workspace_x_min", env.x_min), ("workspace_x_max", env.x_max),
                             ("workspace_y_min", env.y_min), ("workspace_y_max", env.y_max)):
-            self.declare_parameter(name, value, _float_param(f"push envelope {name[10:]} (m, base)", -2.0, 2.0))
+            self.declare_parameter(name, value, float_range(f"push envelope {name[10:]} (m, base)", -2.0, 2.0))
         self.declare_parameter("max_push_length_m", env.max_length_m,
-                               _float_param("longest allowed push (m)", 0.005, 0.5))
+                               float_range("longest allowed push (m)", 0.005, 0.5))
 
         p = lambda name: self.get_parameter(name).value  # noqa: E731 - local accessor
         shapes = tuple(s.strip() for s in str(p("shapes")).split(",") if s.strip())
@@ -166,19 +155,9 @@ class SimBridgeNode(Node):
         super().destroy_node()
 
 
-def main(args=None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = SimBridgeNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+def main(args=None) -> int:
+    return run_node(SimBridgeNode, "sim_bridge", args)
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -1,0 +1,53 @@
+"""How every ocmpc node starts, declares ranged parameters, and stops (the Jazzy `main()` idiom).
+
+`run_node` turns a bad parameter at start-up into one clear logged line and exit code 2 instead of a
+traceback, and always destroys the node and shuts the context down on Ctrl-C / SIGINT.
+"""
+from __future__ import annotations
+
+import sys
+from typing import Callable
+
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+
+def int_range(description: str, lo: int, hi: int) -> ParameterDescriptor:
+    """Descriptor of an integer parameter in [lo, hi]; out-of-range values are refused by rclpy."""
+    return ParameterDescriptor(description=description,
+                               integer_range=[IntegerRange(from_value=lo, to_value=hi, step=1)])
+
+
+def float_range(description: str, lo: float, hi: float) -> ParameterDescriptor:
+    """Descriptor of a float parameter in [lo, hi]; out-of-range values are refused by rclpy."""
+    return ParameterDescriptor(description=description,
+                               floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi)])
+
+
+def run_node(make_node: Callable[[], Node], name: str, args: list[str] | None = None,
+             until: Callable[[Node], bool] | None = None) -> int:
+    """Create the node and spin it (until `until(node)` is true, if given); return the exit code."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = make_node()
+        if until is None:
+            rclpy.spin(node)
+        else:
+            while rclpy.ok() and not until(node):
+                rclpy.spin_once(node, timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ParameterException, ValueError) as exc:
+        if node is not None:  # a running node keeps serving on bad input; this is start-up only
+            raise
+        print(f"[{name}] invalid configuration: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
