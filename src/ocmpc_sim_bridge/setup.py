@@ -22,6 +22,7 @@ setup(
             'scripted_pusher = ocmpc_sim_bridge.scripted_pusher_node:main',
             'demo = ocmpc_sim_bridge.demo:main',
             'bench_cell = ocmpc_sim_bridge.bench_cell:main',
+            'collect = ocmpc_sim_bridge.collect:main',
         ],
     },
 )

@@ -15,18 +15,7 @@ import time
 import numpy as np
 
 from .push_cell import CellConfig, PushCell
-
-
-def random_push(cell: PushCell, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """A stroke that starts 4-8 cm from a random object's centre and heads roughly through it."""
-    env = cell.config.envelope
-    states = cell.object_states()
-    target = states[int(rng.integers(len(states)))].xy
-    angle = rng.uniform(-np.pi, np.pi)
-    start = target - rng.uniform(0.04, 0.08) * np.array([np.cos(angle), np.sin(angle)])
-    heading = angle + rng.normal(0.0, 0.3)
-    end = start + rng.uniform(0.3, 1.0) * env.max_length_m * np.array([np.cos(heading), np.sin(heading)])
-    return env.clip(start, end)
+from .push_sampling import random_push
 
 
 def _run_pushes(size: tuple[int, int], n_pushes: int, render: bool, seed: int, pushes_per_reset: int = 60) -> float:
@@ -38,7 +27,7 @@ def _run_pushes(size: tuple[int, int], n_pushes: int, render: bool, seed: int, p
     for i in range(n_pushes):
         if i and i % pushes_per_reset == 0:
             cell.reset(seed + i, n_objects=2)
-        cell.push(*random_push(cell, rng))
+        cell.push(*random_push([o.xy for o in cell.object_states()], cell.config.envelope, rng))
         if render:
             cell.render(depth=False, segmentation=False)
     rate = n_pushes / (time.perf_counter() - t0)

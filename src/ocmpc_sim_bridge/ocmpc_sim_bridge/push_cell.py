@@ -234,6 +234,17 @@ class PushCell:
             states.append(ObjectState(np.array([x, y]), float(z), yaw, self.camera.project(top)[0]))
         return states
 
+    def occupied(self, xy: np.ndarray | list, clearance: float | None = None) -> bool:
+        """Whether the finger placed at `xy` would touch an object (footprints grown by `clearance`,
+        default the finger radius): what data collection avoids when choosing push starts."""
+        r = self.config.finger_radius_m if clearance is None else clearance
+        for spec, (x, y, yaw) in zip(self.objects, self.poses()):
+            c, s = np.cos(yaw), np.sin(yaw)
+            dx, dy = np.asarray(xy, dtype=np.float64) - (x, y)
+            if spec.contains(np.array([c * dx + s * dy, -s * dx + c * dy]), margin=-r):
+                return True
+        return False
+
     def poses(self) -> np.ndarray:
         """(N, 3) of (x, y, yaw): what `set_poses` and `render_configuration` take."""
         return np.array([[*s.xy, s.yaw] for s in self.object_states()])
@@ -248,6 +259,11 @@ class PushCell:
         finally:
             self.data.qpos[:], self.data.qvel[:], self.data.time = saved
             mujoco.mj_forward(self.model, self.data)
+
+    def background_image(self) -> np.ndarray:
+        """The empty table as the camera sees it (the reference for background subtraction)."""
+        away = np.array([[-10.0 - 2 * k, 0.0, 0.0] for k in range(len(self.objects))])
+        return self.render_configuration(away).rgb
 
     def goal_image(self, poses: np.ndarray) -> np.ndarray:
         """The RGB goal image a user would publish for a goal configuration (x, y, yaw) per object."""
