@@ -9,7 +9,7 @@ WS := source ros_ws/install/setup.bash
 export MUJOCO_GL := egl
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: all bootstrap build test demo bench-cell clean
+.PHONY: all bootstrap build test demo bench-cell train clean
 all: test
 
 bootstrap: $(VENV)/.installed
@@ -29,6 +29,20 @@ test: build
 
 demo: build
 	$(WS) && scripts/ros2run ocmpc_sim_bridge demo --out out/demo
+
+# The shipped forward models, end to end: collect -> train (IN and w/o IN) -> evaluate -> model cards.
+# ~70 min on the 2-core CPU machine (collection ~2.5 min; each model ~35 min with the two in parallel).
+DATA := data/sim_l12
+TEST_DATA := data/sim_l12_test
+RUN := $(WS) && scripts/ros2run
+train: build
+	$(RUN) ocmpc_sim_bridge collect --out $(DATA) --videos 1000 --steps 30 --objects 1,2 --seed 0
+	$(RUN) ocmpc_sim_bridge collect --out $(TEST_DATA) --videos 100 --steps 30 --objects 1,2 --seed 1
+	$(RUN) ocmpc_planner train_forward --data $(DATA) --out models/forward_in --steps 6000 --threads 1 & pid=$$!; \
+	$(RUN) ocmpc_planner train_forward --data $(DATA) --out models/forward_no_in --rounds 0 --steps 6000 --threads 1; \
+	wait $$pid
+	$(RUN) ocmpc_planner eval_forward --data $(TEST_DATA) --model models/forward_in --no-in models/forward_no_in \
+	  --json docs/eval_forward.json --figure docs/eval_forward.png --card models/forward_in.md --card models/forward_no_in.md
 
 bench-cell: build
 	$(WS) && scripts/ros2run ocmpc_sim_bridge bench_cell

@@ -18,7 +18,8 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-
+            'train_forward = ocmpc_planner.train_forward:main',
+            'eval_forward = ocmpc_planner.eval_forward:main',
         ],
     },
 )

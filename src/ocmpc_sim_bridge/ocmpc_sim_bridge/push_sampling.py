@@ -12,6 +12,7 @@ from ocmpc_perception.camera_model import CameraModel
 from ocmpc_planner.push_envelope import PushEnvelope
 
 EDGE_M = 0.06  # an object closer than this to the workspace edge is pushed back inwards
+TOWARD_OTHER_P = 0.5  # with several objects, this share of pushes heads at another object
 
 
 def random_push(centres_xy: np.ndarray, envelope: PushEnvelope, rng: np.random.Generator,
@@ -19,15 +20,23 @@ def random_push(centres_xy: np.ndarray, envelope: PushEnvelope, rng: np.random.G
     """Synthetic protocol: pick an object, start 2-8 cm from its centre, stroke roughly through it.
 
     Objects near the workspace edge are pushed inwards, so random videos keep objects in view. With
-    `occupied` (xy -> bool), starts on an object are redrawn (up to 20 times).
+    several objects, a share `TOWARD_OTHER_P` of pushes heads (noisily) at another object: with
+    uniform headings only ~2 % of moving pushes made two objects move, too few to learn interaction.
+    With `occupied` (xy -> bool), starts on an object are redrawn (up to 20 times).
     """
-    target = np.asarray(centres_xy)[int(rng.integers(len(centres_xy)))]
+    centres_xy = np.asarray(centres_xy)
+    k = int(rng.integers(len(centres_xy)))
+    target = centres_xy[k]
     lo = np.array([envelope.x_min, envelope.y_min]) + EDGE_M
     hi = np.array([envelope.x_max, envelope.y_max]) - EDGE_M
     inward = np.clip(target, lo, hi) - target
+    others = np.delete(centres_xy, k, axis=0)
     if np.linalg.norm(inward) > 1e-6:
         base = np.arctan2(inward[1], inward[0])
         heading = base + rng.uniform(-np.pi / 3, np.pi / 3)
+    elif len(others) and rng.random() < TOWARD_OTHER_P:
+        to_other = others[int(rng.integers(len(others)))] - target
+        heading = np.arctan2(to_other[1], to_other[0]) + rng.normal(0.0, 0.35)
     else:
         heading = rng.uniform(-np.pi, np.pi)
     direction = np.array([np.cos(heading), np.sin(heading)])

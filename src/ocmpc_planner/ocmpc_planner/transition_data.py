@@ -1,0 +1,97 @@
+"""Random-push videos (push_dataset shards) held in memory, sampled as batches of (I^t, a, I^t+1) windows.
+
+Shared by forward-model training and evaluation (and by the correction model's training): one loader,
+one notion of "video", objects padded to the largest count with mask False.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from ocmpc_perception.push_dataset import DatasetError, camera_of, complete_shards, open_shard
+
+
+@dataclass
+class TransitionData:
+    images: np.ndarray  # (V, T+1, H, W, 3) uint8
+    centres_px: np.ndarray  # (V, T+1, N, 2) float32, NaN where absent
+    centres_m: np.ndarray  # (V, T+1, N, 2)
+    actions_px: np.ndarray  # (V, T, 2, 2)
+    mask: np.ndarray  # (V, N) bool
+    video_index: np.ndarray  # (V,)
+    K: np.ndarray
+    T_base_camera: np.ndarray
+
+    @property
+    def videos(self) -> int:
+        return len(self.images)
+
+    @property
+    def steps(self) -> int:
+        return self.actions_px.shape[1]
+
+    @property
+    def image_size(self) -> int:
+        return self.images.shape[2]
+
+    @classmethod
+    def load(cls, folder: Path | str, keep=lambda video_index: True, max_videos: int | None = None,
+             progress: bool = False) -> "TransitionData":
+        """Load every complete shard of `folder` (videos whose global index passes `keep`)."""
+        shards = complete_shards(folder)
+        if not shards:
+            raise DatasetError(f"{folder}: no complete shards (run `collect --out {folder}` first)")
+        parts: dict[str, list] = {k: [] for k in ("images", "centres_px", "centres_m", "actions_px", "ids", "video_index")}
+        K = T = None
+        items = shards.values()
+        if progress:
+            from tqdm import tqdm
+            items = tqdm(items, desc=f"load {Path(folder).name}", unit="shard")
+        total = 0
+        for path in items:
+            with open_shard(path) as f:
+                idx = f["video_index"][:]
+                sel = np.flatnonzero([keep(int(v)) for v in idx])
+                if max_videos is not None:
+                    sel = sel[:max(0, max_videos - total)]
+                if len(sel) == 0:
+                    continue
+                for key in parts:  # whole-dataset reads: h5py fancy indexing is ~10x slower
+                    parts[key].append(f[key][:][sel] if key != "video_index" else idx[sel])
+                k, t, _, _ = camera_of(f)
+                if K is not None and not (np.allclose(K, k) and np.allclose(T, t)):
+                    raise DatasetError(f"{path}: camera differs from the other shards of {folder}")
+                K, T = k, t
+                total += len(sel)
+            if max_videos is not None and total >= max_videos:
+                break
+        if not total:
+            raise DatasetError(f"{folder}: no videos selected")
+        n_max = max(a.shape[2] for a in parts["centres_px"])
+        pad = lambda a: np.pad(a, [(0, 0), (0, 0), (0, n_max - a.shape[2]), (0, 0)], constant_values=np.nan)  # noqa: E731
+        ids = np.concatenate([np.pad(a, [(0, 0), (0, n_max - a.shape[1])], constant_values=-1) for a in parts["ids"]])
+        return cls(images=np.concatenate(parts["images"]),
+                   centres_px=np.concatenate([pad(a) for a in parts["centres_px"]]),
+                   centres_m=np.concatenate([pad(a) for a in parts["centres_m"]]),
+                   actions_px=np.concatenate(parts["actions_px"]), mask=ids >= 0,
+                   video_index=np.concatenate(parts["video_index"]), K=K, T_base_camera=T)
+
+    def windows(self, videos: np.ndarray, starts: np.ndarray, horizon: int, device: str = "cpu") -> dict:
+        """Batch of windows: images (B, horizon+1, 3, H, W) float, b (B, horizon+1, N, 2) px,
+        actions (B, horizon, 2, 2) px, mask (B, N)."""
+        t = starts[:, None] + np.arange(horizon + 1)[None]
+        v = videos[:, None]
+        images = torch.from_numpy(self.images[v, t]).to(device)
+        return {
+            "images": images.permute(0, 1, 4, 2, 3).float() / 255.0,
+            "b": torch.from_numpy(np.nan_to_num(self.centres_px[v, t])).float().to(device),
+            "actions": torch.from_numpy(self.actions_px[v, t[:, :-1]]).float().to(device),
+            "mask": torch.from_numpy(self.mask[videos]).to(device),
+        }
+
+    def sample(self, rng: np.random.Generator, batch: int, horizon: int = 1, device: str = "cpu") -> dict:
+        videos = rng.integers(0, self.videos, batch)
+        starts = rng.integers(0, self.steps - horizon + 1, batch)
+        return self.windows(videos, starts, horizon, device)

@@ -1,0 +1,196 @@
+"""The forward model: crops, unroll shapes and batching, interaction structure, files, baselines, training."""
+import numpy as np
+import pytest
+import torch
+from ocmpc_perception.crop_encoder import crop_at
+from ocmpc_perception.weights_file import WeightsError
+from ocmpc_planner.analytic_model import AnalyticModel
+from ocmpc_planner.forward_model import ForwardModel, ForwardModelConfig, ObjectStates
+
+TINY = ForwardModelConfig(image_size=64, crop_size=16, encoder_width=4, feature_dim=8, hidden=32, action_dim=8,
+                          decoder_size=32, decoder_patch=8, decoder_width=8)
+
+
+def _scene(B=3, N=2, D=8, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    return ObjectStates(torch.rand(B, N, 2, generator=g) * 40 + 12, torch.randn(B, N, D, generator=g),
+                        torch.ones(B, N, dtype=torch.bool))
+
+
+def test_crop_is_centred_on_fractional_locations():
+    img = torch.zeros(1, 1, 20, 20)
+    img[0, 0, 7, 11] = 1.0  # v = 7, u = 11
+    crop = crop_at(img, torch.tensor([[[11.0, 7.0], [10.5, 7.0]]]), 5)
+    assert crop.shape == (1, 2, 1, 5, 5)
+    assert crop[0, 0, 0, 2, 2] == 1.0 and crop[0, 0].sum() == 1.0
+    assert crop[0, 1, 0, 2, 2] == pytest.approx(0.5) and crop[0, 1, 0, 2, 3] == pytest.approx(0.5)
+
+
+def test_unroll_shapes_and_batching():
+    torch.manual_seed(0)
+    model = ForwardModel(TINY).eval()
+    images = torch.rand(2, 3, 64, 64)
+    b = torch.tensor([[[20.0, 30.0], [40.0, 35.0]], [[15.0, 15.0], [50.0, 45.0]]])
+    mask = torch.ones(2, 2, dtype=torch.bool)
+    with torch.no_grad():
+        state = model.encode(images, b, mask)
+        assert state.f.shape == (2, 2, 8)
+        actions = torch.rand(2, 5, 2, 2) * 64
+        both = model.predict(state, actions)
+        assert len(both) == 5 and both[-1].b.shape == (2, 2, 2) and both[-1].f.shape == (2, 2, 8)
+        one = model.predict(ObjectStates(state.b[1:], state.f[1:], mask[1:]), actions[1:])
+        torch.testing.assert_close(both[-1].b[1:], one[-1].b, rtol=1e-5, atol=1e-4)
+        many = model.predict(ObjectStates(state.b[:1], state.f[:1], mask[:1]).expand(200), torch.rand(200, 5, 2, 2) * 64)
+        assert many[-1].b.shape == (200, 2, 2)
+        assert model.decode(state).shape == (2, 3, 32, 32)
+
+
+def test_absent_objects_stay_put_and_send_nothing():
+    torch.manual_seed(0)
+    model = ForwardModel(TINY).eval()
+    s = _scene(B=1, N=3)
+    action = torch.tensor([[[20.0, 20.0], [26.0, 24.0]]])
+    ghost = ObjectStates(s.b.clone(), s.f.clone(), torch.tensor([[True, True, False]]))
+    moved_ghost = ObjectStates(ghost.b.clone(), ghost.f.clone(), ghost.mask)
+    moved_ghost.b[0, 2] += 10.0
+    with torch.no_grad():
+        a, b = model.step(ghost, action), model.step(moved_ghost, action)
+    torch.testing.assert_close(a.b[0, :2], b.b[0, :2])
+    torch.testing.assert_close(b.b[0, 2], moved_ghost.b[0, 2])
+
+
+@pytest.mark.parametrize("rounds, coupled", [(0, False), (1, True)])
+def test_without_in_objects_do_not_influence_each_other(rounds, coupled):
+    torch.manual_seed(0)
+    model = ForwardModel(ForwardModelConfig(**{**TINY.__dict__, "rounds": rounds})).eval()
+    s = _scene(B=1, N=2)
+    other = ObjectStates(s.b.clone(), s.f.clone(), s.mask)
+    other.b[0, 1] += torch.tensor([5.0, -3.0])
+    action = torch.tensor([[[20.0, 20.0], [26.0, 24.0]]])
+    with torch.no_grad():
+        diff = (model.step(s, action).b[0, 0] - model.step(other, action).b[0, 0]).abs().max()
+    assert (diff > 1e-6) == coupled
+
+
+def test_weights_round_trip_and_refusals(tmp_path):
+    torch.manual_seed(0)
+    model = ForwardModel(TINY).eval()
+    model.save(tmp_path / "m")
+    again = ForwardModel.load(tmp_path / "m")
+    s = _scene(B=1)
+    action = torch.tensor([[[20.0, 20.0], [26.0, 24.0]]])
+    with torch.no_grad():
+        torch.testing.assert_close(model.step(s, action).b, again.step(s, action).b)
+    # a config whose shapes differ from the tensors
+    ForwardModel(ForwardModelConfig(**{**TINY.__dict__, "feature_dim": 16})).save(tmp_path / "other")
+    (tmp_path / "m.json").write_text((tmp_path / "other.json").read_text())
+    with pytest.raises(WeightsError, match="m.safetensors: tensor shapes do not match"):
+        ForwardModel.load(tmp_path / "m")
+    (tmp_path / "other.safetensors").write_bytes((tmp_path / "other.safetensors").read_bytes()[:500])
+    with pytest.raises(WeightsError, match="other.safetensors: not a valid safetensors file"):
+        ForwardModel.load(tmp_path / "other")
+    torch.save(model.state_dict(), tmp_path / "pickled.safetensors")
+    (tmp_path / "pickled.json").write_text((tmp_path / "other.json").read_text())
+    with pytest.raises(WeightsError, match="refusing to load it"):
+        ForwardModel.load(tmp_path / "pickled")
+    (tmp_path / "x.json").write_text('{"kind": "ocmpc_correction_model"}')
+    with pytest.raises(WeightsError, match="holds a 'ocmpc_correction_model' model"):
+        ForwardModel.load(tmp_path / "x")
+    with pytest.raises(WeightsError, match="not found"):
+        ForwardModel.load(tmp_path / "missing")
+
+
+def test_analytic_model_moves_only_the_object_on_the_stroke():
+    model = AnalyticModel(contact_radius_px=5.0)
+    b = torch.tensor([[[30.0, 20.0], [30.0, 50.0]]])
+    mask = torch.ones(1, 2, dtype=torch.bool)
+    action = torch.tensor([[[20.0, 20.0], [35.0, 20.0]]])  # contact at u = 25: moves 10 px
+    out = model.step_b(b, mask, action)
+    torch.testing.assert_close(out, torch.tensor([[[40.0, 20.0], [30.0, 50.0]]]))
+    away = torch.tensor([[[40.0, 20.0], [50.0, 20.0]]])  # stroke moving away from both
+    torch.testing.assert_close(model.step_b(b, mask, away), b)
+
+
+@pytest.fixture(scope="module")
+def tiny_folder(tmp_path_factory):
+    """Two tiny collections, `train` and `val`, from the real cell at 64 px."""
+    import os
+    import subprocess
+    import sys
+
+    folder = tmp_path_factory.mktemp("tiny")
+    for name, seed, videos in (("train", 0, 12), ("val", 1, 4)):
+        subprocess.run([sys.executable, "-m", "ocmpc_sim_bridge.collect", "--out", str(folder / name), "--videos",
+                        str(videos), "--steps", "12", "--size", "64", "64", "--seed", str(seed), "--workers", "1",
+                        "--objects", "2"], check=True, capture_output=True, env=dict(os.environ, MUJOCO_GL="egl"))
+    return folder
+
+
+@pytest.fixture(scope="module")
+def tiny_data(tiny_folder):
+    from ocmpc_planner.transition_data import TransitionData
+
+    return TransitionData.load(tiny_folder / "train"), TransitionData.load(tiny_folder / "val")
+
+
+def test_training_loss_falls_and_resume_continues(tiny_data, tmp_path):
+    from ocmpc_planner.train_forward import train
+
+    train_data, val_data = tiny_data
+    assert train_data.images.shape[2:4] == (64, 64) and train_data.mask.all()
+    kwargs = dict(batch=16, lr=3e-3, device="cpu", seed=0, val_every=30, progress=False)
+    model, history = train(TINY, train_data, val_data, steps=60, work=tmp_path / "a", resume=False, **kwargs)
+    rows = [h for h in history if h["split"] == "train"]
+    first, last = rows[0]["total"], rows[-1]["total"]
+    assert last < 0.6 * first, f"training loss went {first:.3f} -> {last:.3f}"
+    assert (tmp_path / "a" / "loss.png").stat().st_size > 1000
+    # stopping at 30 and resuming to 60 gives the same weights as one run of 60
+    train(TINY, train_data, val_data, steps=30, work=tmp_path / "b", resume=False, **kwargs)
+    resumed, _ = train(TINY, train_data, val_data, steps=60, work=tmp_path / "b", resume=True, **kwargs)
+    for (k, v), w in zip(model.state_dict().items(), resumed.state_dict().values()):
+        torch.testing.assert_close(v, w, rtol=1e-4, atol=1e-5, msg=k)
+
+
+def test_implicit_baseline_shapes_files_and_training(tiny_data, tmp_path):
+    from ocmpc_planner.implicit_model import ImplicitForwardModel, ImplicitModelConfig
+    from ocmpc_planner.train_forward import train
+
+    config = ImplicitModelConfig(image_size=64, input_size=32, encoder_width=4, feature_dim=16, hidden=32,
+                                 decoder_width=8)
+    train_data, val_data = tiny_data
+    model, history = train(config, train_data, val_data, steps=60, batch=16, lr=3e-3, device="cpu", seed=0,
+                           val_every=30, progress=False, work=tmp_path / "w", resume=False)
+    rows = [h for h in history if h["split"] == "train"]
+    assert rows[-1]["total"] < 0.8 * rows[0]["total"]
+    with torch.no_grad():
+        g = model.encode(torch.rand(2, 3, 64, 64))
+        assert g.shape == (2, 16) and len(model.predict(g, torch.rand(2, 5, 2, 2) * 64)) == 5
+        assert model.decode(g).shape == (2, 3, 32, 32)
+    model.save(tmp_path / "imp")
+    assert isinstance(ImplicitForwardModel.load(tmp_path / "imp"), ImplicitForwardModel)
+    with pytest.raises(WeightsError, match="expected 'ocmpc_forward_model'"):
+        ForwardModel.load(tmp_path / "imp")
+
+
+def test_train_cli_under_torchrun_ddp(tiny_folder, tmp_path):
+    """Two gloo processes on CPU: the DDP path trains, rank 0 writes weights, card and curve."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    data = tiny_folder
+    env = dict(os.environ, PYTHONPATH=":".join([str(root / "src" / p) for p in
+                                                ("ocmpc_perception", "ocmpc_planner", "ocmpc_sim_bridge")]
+                                               + [os.environ.get("PYTHONPATH", "")]), OMP_NUM_THREADS="1")
+    out = tmp_path / "ddp_model"
+    r = subprocess.run([sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--module",
+                        "ocmpc_planner.train_forward", "--data", str(data / "train"), "--val-data", str(data / "val"),
+                        "--out", str(out), "--work", str(tmp_path / "work"), "--steps", "6", "--batch", "4",
+                        "--val-every", "3", "--encoder-width", "4", "--feature-dim", "8"],
+                       env=env, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert '"world_size": 2' in out.with_suffix(".json").read_text()
+    assert "x2" in out.with_suffix(".md").read_text()
+    assert ForwardModel.load(out).config.feature_dim == 8
