@@ -22,7 +22,7 @@ def random_push(centres_xy: np.ndarray, envelope: PushEnvelope, rng: np.random.G
     Objects near the workspace edge are pushed inwards, so random videos keep objects in view. With
     several objects, a share `TOWARD_OTHER_P` of pushes heads (noisily) at another object: with
     uniform headings only ~2 % of moving pushes made two objects move, too few to learn interaction.
-    With `occupied` (xy -> bool), starts on an object are redrawn (up to 20 times).
+    With `occupied` (xy -> bool), starts on an object are redrawn (up to 40 times).
     """
     centres_xy = np.asarray(centres_xy)
     k = int(rng.integers(len(centres_xy)))
@@ -39,8 +39,10 @@ def random_push(centres_xy: np.ndarray, envelope: PushEnvelope, rng: np.random.G
         heading = np.arctan2(to_other[1], to_other[0]) + rng.normal(0.0, 0.35)
     else:
         heading = rng.uniform(-np.pi, np.pi)
-    direction = np.array([np.cos(heading), np.sin(heading)])
-    for _ in range(20):
+    for attempt in range(40):
+        if attempt >= 20:  # the chosen side is crowded: try any side
+            heading = rng.uniform(-np.pi, np.pi)
+        direction = np.array([np.cos(heading), np.sin(heading)])
         start = target - rng.uniform(0.02, 0.08) * direction
         if occupied is None or not occupied(start):
             break
