@@ -104,20 +104,25 @@ def plot_unrolls(data: TransitionData, result: dict, path: Path, horizon: int, e
     fig, axes = plt.subplots(len(picks), len(steps), figsize=(2.2 * len(steps), 2.3 * len(picks)), squeeze=False)
     for row, w in enumerate(picks):
         v, t0 = result["videos"][w], result["starts"][w]
+        # zoom on the objects of this window: a square around every true centre, 18 px margin
+        pts = data.centres_px[v, t0:t0 + horizon + 1][:, data.mask[v]].reshape(-1, 2)
+        lo = np.floor(pts.min(0) - 18).clip(0, data.image_size - 1).astype(int)
+        side = int(min(data.image_size - lo.max(), max(np.ceil(pts.max(0) + 18 - lo).max(), 32)))
+        zoom = 240 / side
+        to_px = lambda p: tuple(int(x) for x in ((np.asarray(p) - lo + 0.5) * zoom))  # noqa: E731
         for col, k in enumerate(steps):
-            img = cv2.resize(data.images[v, t0 + k], None, fx=3, fy=3, interpolation=cv2.INTER_NEAREST)
+            crop = data.images[v, t0 + k][lo[1]:lo[1] + side, lo[0]:lo[0] + side]
+            img = np.ascontiguousarray(cv2.resize(crop, (240, 240), interpolation=cv2.INTER_NEAREST))
             for n in np.flatnonzero(data.mask[v]):
-                true = data.centres_px[v, t0 + k, n]
-                cv2.circle(img, tuple(int(x) for x in (true + 0.5) * 3), 5, (0, 200, 0), 2)
+                cv2.circle(img, to_px(data.centres_px[v, t0 + k, n]), 7, (0, 200, 0), 2)
                 if k:
                     for name, col_rgb in colours.items():
                         if name in result["predictions"]:
-                            p = result["predictions"][name][w, k - 1, n]
-                            cv2.drawMarker(img, tuple(int(x) for x in (p + 0.5) * 3), col_rgb, cv2.MARKER_CROSS, 9, 2)
+                            cv2.drawMarker(img, to_px(result["predictions"][name][w, k - 1, n]), col_rgb,
+                                           cv2.MARKER_CROSS, 12, 2)
                 if k < horizon:
                     s, e = data.actions_px[v, t0 + k]
-                    cv2.arrowedLine(img, tuple(int(x) for x in (s + 0.5) * 3), tuple(int(x) for x in (e + 0.5) * 3),
-                                    (30, 30, 30), 1, tipLength=0.3)
+                    cv2.arrowedLine(img, to_px(s), to_px(e), (30, 30, 30), 2, tipLength=0.3)
             axes[row, col].imshow(img)
             axes[row, col].set_axis_off()
             if row == 0:

@@ -1,0 +1,171 @@
+"""Classical segmentation of table-top objects into centres, and goal <-> scene matching by appearance.
+
+Three ways to tell object pixels from table pixels, chosen by `SegmentationConfig.method`:
+- "saturation": objects are coloured, the table is grey (needs nothing; works on goal images too);
+- "reference": what differs from an image of the empty table (appendix A's background subtraction);
+- "depth": what stands more than `height_min_m` above the table plane (needs depth + extrinsics).
+The mask is cleaned (opening), split into connected components, and components that hold two
+clearly different hues (touching objects of distinct colours) are split again. Each object's centre
+is its mask centroid (the paper's labels); with depth it is also lifted to 3D in `base`.
+"""
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .camera_model import CameraModel
+
+METHODS = ("saturation", "reference", "depth")
+
+
+@dataclass(frozen=True)
+class SegmentationConfig:
+    method: str = "saturation"
+    saturation_min: int = 80  # HSV saturation (0-255) above which a pixel is "coloured"
+    reference_threshold: int = 40  # largest channel difference to the empty-table image
+    height_min_m: float = 0.01
+    min_area_px: int = 15  # smaller components are noise (an object at 128 px covers ~100-400 px)
+    open_px: int = 1
+    split_hues: bool = True
+    assumed_height_m: float = 0.035  # for centres without depth: the plane the centre lies on
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ValueError(f"segmentation method must be one of {METHODS}, got '{self.method}'")
+
+
+@dataclass(frozen=True)
+class Detection:
+    pixel: np.ndarray  # (u, v) mask centroid
+    point: np.ndarray  # (3,) centre in `base` (from depth, else on the assumed-height plane); NaN if unknown
+    area_px: int
+    colour: np.ndarray  # mean RGB of the object's pixels
+    hue: float  # circular mean hue, OpenCV scale [0, 180)
+
+
+def object_mask(rgb: np.ndarray, config: SegmentationConfig, depth: np.ndarray | None = None,
+                camera: CameraModel | None = None, reference: np.ndarray | None = None,
+                table_z: float = 0.0) -> np.ndarray:
+    """Boolean (H, W) mask of object pixels; raises ValueError if the chosen method lacks its input."""
+    if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+        raise ValueError(f"expected an (H, W, 3) uint8 RGB image, got {rgb.shape} {rgb.dtype}")
+    if config.method == "saturation":
+        mask = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)[..., 1] > config.saturation_min
+    elif config.method == "reference":
+        if reference is None or reference.shape != rgb.shape:
+            raise ValueError("method 'reference' needs an empty-table image of the same size as the frame")
+        mask = np.abs(rgb.astype(np.int16) - reference.astype(np.int16)).max(axis=2) > config.reference_threshold
+    else:
+        if depth is None or camera is None or depth.shape != rgb.shape[:2]:
+            raise ValueError("method 'depth' needs a depth image of the frame's size and the camera model")
+        mask = height_above_table(depth, camera, table_z) > config.height_min_m
+    if config.open_px > 0:
+        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * config.open_px + 1, 2 * config.open_px + 1))
+        mask = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_OPEN, k).astype(bool)
+    return mask
+
+
+def height_above_table(depth: np.ndarray, camera: CameraModel, table_z: float) -> np.ndarray:
+    """Per-pixel height (m) of what the camera sees above the plane z = table_z; NaN where depth is invalid."""
+    h, w = depth.shape
+    u, v = np.meshgrid(np.arange(w), np.arange(h))
+    pts = camera.pixel_depth_to_base(np.column_stack([u.ravel(), v.ravel()]), depth.ravel())
+    return (pts[:, 2] - table_z).reshape(h, w)
+
+
+def _hue_clusters(hues: np.ndarray, min_count: int) -> list[float]:
+    """Centres of the well-populated hue clusters (10-degree bins merged when adjacent, circularly)."""
+    counts = np.bincount((hues // 10).astype(int) % 18, minlength=18)
+    full = counts >= max(3, min_count // 3)
+    if full.all():
+        return []
+    start = int(np.argmin(full))  # begin the circular scan on an empty bin
+    clusters, current = [], []
+    for i in range(start, start + 18):
+        b = i % 18
+        if full[b]:
+            current.append(b)
+        elif current:
+            clusters.append(current)
+            current = []
+    if current:
+        clusters.append(current)
+    centres = []
+    for bins in clusters:
+        if counts[bins].sum() >= min_count:
+            weights = counts[bins].astype(float)
+            centres.append(float(np.average([b * 10 + 5 for b in bins], weights=weights)))
+    return centres
+
+
+def _circular_hue(hues: np.ndarray) -> float:
+    angle = hues.astype(float) * (2 * np.pi / 180)
+    return float(np.degrees(np.arctan2(np.sin(angle).mean(), np.cos(angle).mean())) / 2 % 180)
+
+
+def detect_objects(rgb: np.ndarray, config: SegmentationConfig, depth: np.ndarray | None = None,
+                   camera: CameraModel | None = None, reference: np.ndarray | None = None,
+                   table_z: float = 0.0) -> list[Detection]:
+    """Objects in a frame, sorted left to right (by centroid u)."""
+    mask = object_mask(rgb, config, depth, camera, reference, table_z)
+    n, labels = cv2.connectedComponents(mask.astype(np.uint8), connectivity=8)
+    hue = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)[..., 0]
+    regions: list[np.ndarray] = []
+    for k in range(1, n):
+        region = labels == k
+        if region.sum() < config.min_area_px:
+            continue
+        centres = _hue_clusters(hue[region], config.min_area_px) if config.split_hues else []
+        if len(centres) >= 2:  # touching objects of different colours: split by nearest hue
+            h = hue[region].astype(float)
+            dist = np.abs(((h[:, None] - np.array(centres)[None]) + 90) % 180 - 90)
+            owner = np.argmin(dist, axis=1)
+            coords = np.argwhere(region)
+            for c in range(len(centres)):
+                part = np.zeros_like(region)
+                part[tuple(coords[owner == c].T)] = True
+                if part.sum() >= config.min_area_px:
+                    regions.append(part)
+        else:
+            regions.append(region)
+    detections = []
+    for region in regions:
+        vs, us = np.nonzero(region)
+        pixel = np.array([us.mean(), vs.mean()])
+        point = np.full(3, np.nan)
+        if camera is not None:
+            if depth is not None:
+                d = depth[region]
+                d = d[np.isfinite(d) & (d > 0)]
+                if len(d):
+                    point = camera.pixel_depth_to_base(pixel, [np.median(d)])[0]
+            if not np.isfinite(point).all():
+                point = camera.pixel_to_plane(pixel, table_z + config.assumed_height_m)[0]
+        detections.append(Detection(pixel, point, int(region.sum()), rgb[region].mean(axis=0),
+                                    _circular_hue(hue[region])))
+    return sorted(detections, key=lambda d: d.pixel[0])
+
+
+def match_by_appearance(current: list[Detection], goal: list[Detection]) -> list[int]:
+    """For each current object, the index of the goal object that looks the same (optimal assignment).
+
+    Cost: distance of mean colours in CIE Lab, plus relative area difference. Raises ValueError when
+    the counts differ, since a goal needs exactly the objects that are on the table.
+    """
+    if len(current) != len(goal):
+        raise ValueError(f"the goal shows {len(goal)} object(s) but the scene has {len(current)}")
+    if len(current) > 8:
+        raise ValueError(f"matching supports at most 8 objects, got {len(current)}")
+    if not current:
+        return []
+
+    def lab(d: Detection) -> np.ndarray:
+        return cv2.cvtColor(d.colour.reshape(1, 1, 3).astype(np.float32) / 255, cv2.COLOR_RGB2LAB).ravel()
+
+    cost = np.array([[np.linalg.norm(lab(c) - lab(g)) + 20 * abs(c.area_px - g.area_px) / max(c.area_px, g.area_px)
+                      for g in goal] for c in current])
+    best = min(itertools.permutations(range(len(goal))), key=lambda p: cost[np.arange(len(p)), p].sum())
+    return list(best)
