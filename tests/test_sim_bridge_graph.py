@@ -9,8 +9,7 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Pose, PoseArray, PoseStamped
 from ocmpc_perception import image_codec, topics
-from ocmpc_perception.camera_model import CameraModel, pose_matrix
-from ocmpc_perception.pose_messages import msg_to_poses, push_to_msg
+from ocmpc_perception.pose_messages import camera_from_msgs, msg_to_poses, push_to_msg
 from ocmpc_sim_bridge.process_graph import ProcessGraph, isolated_ros_env
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
@@ -80,9 +79,7 @@ def test_camera_topics_are_consistent(graph):
 
 def test_a_push_changes_the_image_where_the_object_was(graph):
     _, probe = graph
-    p = probe.latest[topics.CAMERA_POSE].pose
-    cam = CameraModel.from_camera_info(probe.latest[topics.COLOR_INFO], pose_matrix(
-        [p.position.x, p.position.y, p.position.z], [p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w]))
+    cam = camera_from_msgs(probe.latest[topics.COLOR_INFO], probe.latest[topics.CAMERA_POSE])
     before = image_codec.decode_rgb(probe.latest[topics.COLOR_IMAGE]).astype(int)
     xyz, _ = msg_to_poses(probe.latest[topics.SIM_OBJECT_POSES])
     target = xyz[0]

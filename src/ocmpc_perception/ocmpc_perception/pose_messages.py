@@ -54,3 +54,13 @@ def push_from_msg(msg: PoseArray, base_frame: str = "base") -> tuple[np.ndarray,
         raise PushMessageError(f"push must hold exactly 2 poses [start, end], got {len(msg.poses)}")
     xyz, _ = msg_to_poses(msg)
     return xyz[0, :2], xyz[1, :2]
+
+
+def camera_from_msgs(info, camera_pose) -> "CameraModel":
+    """CameraModel from a sensor_msgs/CameraInfo and the optical frame's pose (PoseStamped in `base`)."""
+    from .camera_model import CameraModel, pose_matrix
+
+    p = camera_pose.pose
+    T = pose_matrix([p.position.x, p.position.y, p.position.z],
+                    [p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w])
+    return CameraModel.from_camera_info(info, T)

@@ -149,23 +149,59 @@ def detect_objects(rgb: np.ndarray, config: SegmentationConfig, depth: np.ndarra
     return sorted(detections, key=lambda d: d.pixel[0])
 
 
-def match_by_appearance(current: list[Detection], goal: list[Detection]) -> list[int]:
-    """For each current object, the index of the goal object that looks the same (optimal assignment).
-
-    Cost: distance of mean colours in CIE Lab, plus relative area difference. Raises ValueError when
-    the counts differ, since a goal needs exactly the objects that are on the table.
-    """
-    if len(current) != len(goal):
-        raise ValueError(f"the goal shows {len(goal)} object(s) but the scene has {len(current)}")
-    if len(current) > 8:
-        raise ValueError(f"matching supports at most 8 objects, got {len(current)}")
-    if not current:
-        return []
-
+def _appearance_cost(a: list[Detection], b: list[Detection]) -> np.ndarray:
+    """Distance of mean colours in CIE Lab plus a small relative-area term."""
     def lab(d: Detection) -> np.ndarray:
         return cv2.cvtColor(d.colour.reshape(1, 1, 3).astype(np.float32) / 255, cv2.COLOR_RGB2LAB).ravel()
 
-    cost = np.array([[np.linalg.norm(lab(c) - lab(g)) + 20 * abs(c.area_px - g.area_px) / max(c.area_px, g.area_px)
-                      for g in goal] for c in current])
-    best = min(itertools.permutations(range(len(goal))), key=lambda p: cost[np.arange(len(p)), p].sum())
-    return list(best)
+    return np.array([[np.linalg.norm(lab(x) - lab(y)) + 10 * abs(x.area_px - y.area_px) / max(x.area_px, y.area_px)
+                      for y in b] for x in a])
+
+
+def assign_by_appearance(reference: list[Detection], observed: list[Detection]) -> list[int | None]:
+    """For each reference object, the observed object that looks most like it (optimal assignment);
+    None where fewer objects were observed than referenced."""
+    if max(len(reference), len(observed)) > 8:
+        raise ValueError(f"matching supports at most 8 objects, got {len(reference)} and {len(observed)}")
+    if not reference or not observed:
+        return [None] * len(reference)
+    cost = _appearance_cost(reference, observed)
+    if len(observed) >= len(reference):
+        best = min(itertools.permutations(range(len(observed)), len(reference)),
+                   key=lambda p: cost[np.arange(len(reference)), list(p)].sum())
+        return list(best)
+    best = min(itertools.permutations(range(len(reference)), len(observed)),
+               key=lambda p: cost[list(p), np.arange(len(observed))].sum())
+    out: list[int | None] = [None] * len(reference)
+    for obs, ref in enumerate(best):
+        out[ref] = obs
+    return out
+
+
+def match_by_appearance(current: list[Detection], goal: list[Detection]) -> list[int]:
+    """For each current object, the index of the goal object that looks the same.
+
+    Raises ValueError when the counts differ: a goal needs exactly the objects that are on the table.
+    """
+    if len(current) != len(goal):
+        raise ValueError(f"the goal shows {len(goal)} object(s) but the scene has {len(current)}")
+    return [int(i) for i in assign_by_appearance(current, goal)]
+
+
+class AppearanceRegistry:
+    """Stable object ids across frames: the first non-empty detection defines ids 0..N-1 (left to
+    right); later detections are put in that order by appearance, None for an object not seen."""
+
+    def __init__(self) -> None:
+        self.reference: list[Detection] | None = None
+
+    def reset(self) -> None:
+        self.reference = None
+
+    def assign(self, detections: list[Detection]) -> list[Detection | None]:
+        if self.reference is None:
+            if detections:
+                self.reference = list(detections)
+            return list(detections)
+        idx = assign_by_appearance(self.reference, detections)
+        return [None if i is None else detections[i] for i in idx]

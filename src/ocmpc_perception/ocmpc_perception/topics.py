@@ -20,6 +20,13 @@ PUSH = "/ocmpc/push"  # geometry_msgs/PoseArray [start, end] in `base`
 PUSH_STATUS = "/ocmpc/push/status"  # diagnostic_msgs/DiagnosticStatus: OK done / ERROR rejected
 GOAL_IMAGE = "/ocmpc/goal_image"  # sensor_msgs/Image: what the user wants the table to look like
 
+DETECTED_OBJECTS = "/ocmpc/objects/detected"  # geometry_msgs/PoseArray: centres by object id (NaN: unseen)
+GOAL_OBJECTS = "/ocmpc/goal/objects"  # geometry_msgs/PoseArray: goal centres in the same id order, latched
+TRACKED_OBJECTS = "/ocmpc/objects/tracked"  # geometry_msgs/PoseArray: the tracker's estimate
+PREDICTED_OBJECTS = "/ocmpc/objects/predicted"  # geometry_msgs/PoseArray: the planner's prediction
+PERCEPTION_STATUS = "/ocmpc/perception/status"  # diagnostic_msgs/DiagnosticStatus
+PERCEPTION_RESET = "/ocmpc/perception/reset"  # std_srvs/Trigger: forget object ids
+
 SIM_OBJECT_POSES = "/sim/object_poses"  # geometry_msgs/PoseArray ground truth, evaluation only
 SIM_RESET = "/sim/reset"  # std_srvs/Trigger
 

@@ -16,9 +16,8 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseArray, PoseStamped
 from ocmpc_perception import image_codec, topics
-from ocmpc_perception.camera_model import CameraModel, pose_matrix
 from ocmpc_perception.node_runtime import int_range, run_node
-from ocmpc_perception.pose_messages import msg_to_poses, push_to_msg
+from ocmpc_perception.pose_messages import camera_from_msgs, msg_to_poses, push_to_msg
 from ocmpc_planner.push_envelope import PushEnvelope
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
@@ -69,12 +68,6 @@ class ScriptedPusherNode(Node):
         self.waiting_since = float(values.get("frame_stamp", "0"))
         self.records[-1]["status"] = msg.message
 
-    def _camera(self) -> CameraModel:
-        p = self.camera_pose.pose
-        T = pose_matrix([p.position.x, p.position.y, p.position.z],
-                        [p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w])
-        return CameraModel.from_camera_info(self.info, T)
-
     def _step(self) -> None:
         if self.done or None in (self.image, self.info, self.camera_pose, self.truth):
             return
@@ -92,7 +85,7 @@ class ScriptedPusherNode(Node):
     def _record_frame(self) -> None:
         rgb = image_codec.decode_rgb(self.image).copy()
         if self.records:
-            cam = self._camera()
+            cam = camera_from_msgs(self.info, self.camera_pose)
             last = self.records[-1]
             uv = cam.project([[*last["start"], 0.0], [*last["end"], 0.0]])
             scale = 4

@@ -1,0 +1,167 @@
+"""`ros2 run ocmpc_perception segmentation`: camera frames -> object centres; a goal image -> goal objects.
+
+Every colour frame (with the latest depth within `depth_max_age_s`) is segmented; the detections are
+put in a stable order by appearance (ids fixed by the first non-empty frame; /ocmpc/perception/reset
+forgets them) and published on /ocmpc/objects/detected, one pose per object id (NaN position: that
+object was not seen). A goal image on /ocmpc/goal_image is segmented by colour only and published on
+/ocmpc/goal/objects in the same id order; a goal with another object count is refused with a status.
+Bad frames are logged and skipped; the node keeps serving.
+"""
+from __future__ import annotations
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticStatus
+from geometry_msgs.msg import PoseArray, PoseStamped
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from sensor_msgs.msg import CameraInfo, Image
+from std_msgs.msg import Header
+from std_srvs.srv import Trigger
+
+from . import image_codec, topics
+from .camera_model import CameraModel
+from .image_codec import ImageDecodeError
+from .node_runtime import float_range, int_range, run_node
+from .pose_messages import camera_from_msgs, poses_to_msg
+from .segmentation import (METHODS, AppearanceRegistry, Detection, SegmentationConfig, detect_objects,
+                           match_by_appearance)
+
+
+def _stamp_s(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+class SegmentationNode(Node):
+    def __init__(self) -> None:
+        super().__init__("segmentation")
+        d = SegmentationConfig()
+        self.declare_parameter("method", d.method, ParameterDescriptor(
+            description=f"how object pixels are found in camera frames: {', '.join(METHODS)}"))
+        self.declare_parameter("goal_method", "saturation", ParameterDescriptor(
+            description="how object pixels are found in goal images (no depth there): saturation or reference"))
+        self.declare_parameter("reference_image", "", ParameterDescriptor(
+            description="PNG of the empty table (methods 'reference'); empty: none"))
+        self.declare_parameter("saturation_min", d.saturation_min, int_range("HSV saturation threshold", 0, 255))
+        self.declare_parameter("height_min_m", d.height_min_m, float_range("height above the table (m)", 0.0, 0.5))
+        self.declare_parameter("min_area_px", d.min_area_px, int_range("smallest object (px)", 1, 100000))
+        self.declare_parameter("table_z", 0.0, float_range("table plane height in base (m)", -2.0, 2.0))
+        self.declare_parameter("depth_max_age_s", 0.2, float_range("pair colour with depth this close in time", 0.0, 5.0))
+        p = lambda n: self.get_parameter(n).value  # noqa: E731
+        self.config = SegmentationConfig(method=p("method"), saturation_min=p("saturation_min"),
+                                         height_min_m=p("height_min_m"), min_area_px=p("min_area_px"))
+        self.goal_config = SegmentationConfig(method=p("goal_method"), saturation_min=p("saturation_min"),
+                                              min_area_px=p("min_area_px"))
+        if self.goal_config.method == "depth":
+            raise ValueError("goal_method cannot be 'depth': goal images carry no depth")
+        self.reference = None
+        if p("reference_image"):
+            import cv2
+            img = cv2.imread(str(p("reference_image")), cv2.IMREAD_COLOR)
+            if img is None:
+                raise ValueError(f"reference_image '{p('reference_image')}' cannot be read")
+            self.reference = img[:, :, ::-1].copy()
+        self.table_z = float(p("table_z"))
+        self.max_age = float(p("depth_max_age_s"))
+        self.registry = AppearanceRegistry()
+        self.info: CameraInfo | None = None
+        self.camera_pose: PoseStamped | None = None
+        self.depth: Image | None = None
+        self.pending_goal: Image | None = None
+        self.pub_detected = self.create_publisher(PoseArray, topics.DETECTED_OBJECTS, topics.RELIABLE_QOS)
+        self.pub_goal = self.create_publisher(PoseArray, topics.GOAL_OBJECTS, topics.LATCHED_QOS)
+        self.pub_status = self.create_publisher(DiagnosticStatus, topics.PERCEPTION_STATUS, topics.RELIABLE_QOS)
+        self.create_subscription(Image, topics.COLOR_IMAGE, self._on_color, topics.SENSOR_QOS)
+        self.create_subscription(Image, topics.DEPTH_IMAGE, lambda m: setattr(self, "depth", m), topics.SENSOR_QOS)
+        self.create_subscription(CameraInfo, topics.COLOR_INFO, lambda m: setattr(self, "info", m), topics.SENSOR_QOS)
+        self.create_subscription(PoseStamped, topics.CAMERA_POSE, lambda m: setattr(self, "camera_pose", m),
+                                 topics.LATCHED_QOS)
+        self.create_subscription(Image, topics.GOAL_IMAGE, self._on_goal, topics.RELIABLE_QOS)
+        self.create_service(Trigger, topics.PERCEPTION_RESET, self._on_reset)
+        self.get_logger().info(f"segmentation ready: method {self.config.method}, goal method {self.goal_config.method}")
+
+    # ---- helpers -------------------------------------------------------------------------------
+    def _status(self, level: bytes, message: str) -> None:
+        log = self.get_logger()
+        if level == DiagnosticStatus.ERROR:  # one call site per severity (an rclpy rule)
+            log.error(message)
+        elif level == DiagnosticStatus.WARN:
+            log.warning(message)
+        else:
+            log.info(message)
+        self.pub_status.publish(DiagnosticStatus(level=level, name="segmentation", message=message))
+
+    def _camera(self, width: int, height: int) -> CameraModel | None:
+        if self.info is None or self.camera_pose is None:
+            return None
+        cam = camera_from_msgs(self.info, self.camera_pose)
+        return cam if (cam.width, cam.height) == (width, height) else cam.resized(width, height)
+
+    def _publish(self, pub, dets: list[Detection | None], stamp) -> None:
+        xyz = np.array([d.point if d is not None else np.full(3, np.nan) for d in dets]).reshape(-1, 3)
+        pub.publish(poses_to_msg(xyz, None, Header(stamp=stamp, frame_id=topics.BASE_FRAME)))
+
+    # ---- callbacks -----------------------------------------------------------------------------
+    def _on_reset(self, request, response):
+        self.registry.reset()
+        response.success, response.message = True, "object ids forgotten; the next frame defines them"
+        return response
+
+    def _on_color(self, msg: Image) -> None:
+        try:
+            rgb = image_codec.decode_rgb(msg)
+        except ImageDecodeError as exc:
+            self._status(DiagnosticStatus.ERROR, f"colour frame rejected: {exc}")
+            return
+        cam = self._camera(rgb.shape[1], rgb.shape[0])
+        if cam is None:
+            self.get_logger().warning("waiting for camera_info and /camera/extrinsics", throttle_duration_sec=5.0)
+            return
+        depth = None
+        if self.depth is not None and abs(_stamp_s(self.depth.header.stamp) - _stamp_s(msg.header.stamp)) <= self.max_age:
+            try:
+                depth = image_codec.decode_depth_m(self.depth)
+                if depth.shape != rgb.shape[:2]:
+                    self._status(DiagnosticStatus.WARN, f"depth {depth.shape} does not match colour {rgb.shape[:2]}; ignored")
+                    depth = None
+            except ImageDecodeError as exc:
+                self._status(DiagnosticStatus.ERROR, f"depth frame rejected: {exc}")
+        try:
+            dets = detect_objects(rgb, self.config, depth, cam, self.reference, self.table_z)
+        except ValueError as exc:  # e.g. method 'depth' before depth or extrinsics arrived
+            self._status(DiagnosticStatus.WARN, f"frame skipped: {exc}")
+            return
+        ordered = self.registry.assign(dets)
+        if self.registry.reference is not None and len(dets) != len(self.registry.reference):
+            self._status(DiagnosticStatus.WARN, f"{len(dets)} object(s) detected, {len(self.registry.reference)} known")
+        self._publish(self.pub_detected, ordered, msg.header.stamp)
+        if self.pending_goal is not None and self.registry.reference is not None:
+            goal, self.pending_goal = self.pending_goal, None
+            self._on_goal(goal)
+
+    def _on_goal(self, msg: Image) -> None:
+        try:
+            rgb = image_codec.decode_rgb(msg)
+        except ImageDecodeError as exc:
+            self._status(DiagnosticStatus.ERROR, f"goal image rejected: {exc}")
+            return
+        cam = self._camera(rgb.shape[1], rgb.shape[0])
+        if self.registry.reference is None or cam is None:
+            self.pending_goal = msg
+            self._status(DiagnosticStatus.WARN, "goal image received before any objects were seen; kept until then")
+            return
+        try:
+            goal = detect_objects(rgb, self.goal_config, None, cam, self.reference, self.table_z)
+            match = match_by_appearance(self.registry.reference, goal)
+        except ValueError as exc:
+            self._status(DiagnosticStatus.ERROR, f"goal refused: {exc}")
+            return
+        self._publish(self.pub_goal, [goal[i] for i in match], msg.header.stamp)
+        self._status(DiagnosticStatus.OK, f"goal with {len(goal)} object(s) published")
+
+
+def main(args=None) -> int:
+    return run_node(SegmentationNode, "segmentation", args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
