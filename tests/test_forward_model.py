@@ -111,28 +111,6 @@ def test_analytic_model_moves_only_the_object_on_the_stroke():
     torch.testing.assert_close(model.step_b(b, mask, away), b)
 
 
-@pytest.fixture(scope="module")
-def tiny_folder(tmp_path_factory):
-    """Two tiny collections, `train` and `val`, from the real cell at 64 px."""
-    import os
-    import subprocess
-    import sys
-
-    folder = tmp_path_factory.mktemp("tiny")
-    for name, seed, videos in (("train", 0, 12), ("val", 1, 4)):
-        subprocess.run([sys.executable, "-m", "ocmpc_sim_bridge.collect", "--out", str(folder / name), "--videos",
-                        str(videos), "--steps", "12", "--size", "64", "64", "--seed", str(seed), "--workers", "1",
-                        "--objects", "2"], check=True, capture_output=True, env=dict(os.environ, MUJOCO_GL="egl"))
-    return folder
-
-
-@pytest.fixture(scope="module")
-def tiny_data(tiny_folder):
-    from ocmpc_planner.transition_data import TransitionData
-
-    return TransitionData.load(tiny_folder / "train"), TransitionData.load(tiny_folder / "val")
-
-
 def test_training_loss_falls_and_resume_continues(tiny_data, tmp_path):
     from ocmpc_planner.train_forward import train
 

@@ -1,3 +1,5 @@
+from glob import glob
+
 from setuptools import find_packages, setup
 
 package_name = 'ocmpc_perception'
@@ -9,6 +11,9 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
+        # shipped weights (top-level models/), so nodes find them by name from any directory
+        ('share/' + package_name + '/models', glob('../../models/correction*.safetensors')
+         + glob('../../models/correction*.json')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -19,6 +24,8 @@ setup(
     entry_points={
         'console_scripts': [
             'segmentation = ocmpc_perception.segmentation_node:main',
+            'tracker = ocmpc_perception.tracker_node:main',
+            'train_correction = ocmpc_perception.train_correction:main',
         ],
     },
 )

@@ -26,6 +26,7 @@ TRACKED_OBJECTS = "/ocmpc/objects/tracked"  # geometry_msgs/PoseArray: the track
 PREDICTED_OBJECTS = "/ocmpc/objects/predicted"  # geometry_msgs/PoseArray: the planner's prediction
 PERCEPTION_STATUS = "/ocmpc/perception/status"  # diagnostic_msgs/DiagnosticStatus
 PERCEPTION_RESET = "/ocmpc/perception/reset"  # std_srvs/Trigger: forget object ids
+TRACKER_RESET = "/ocmpc/tracker/reset"  # std_srvs/Trigger: start tracking again
 
 SIM_OBJECT_POSES = "/sim/object_poses"  # geometry_msgs/PoseArray ground truth, evaluation only
 SIM_RESET = "/sim/reset"  # std_srvs/Trigger

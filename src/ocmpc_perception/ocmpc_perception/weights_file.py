@@ -116,3 +116,20 @@ class WeightsFileModule:
         expected = {k: v.shape for k, v in model.state_dict().items()}
         model.load_state_dict(load_weights(stem, expected, device))
         return model.to(device).eval()
+
+
+def resolve_weights(name_or_path: str, package: str) -> Path:
+    """A weights stem from a path (as given, relative to the working directory) or, failing that, a name
+    shipped in `<package share>/models/` by colcon; raises WeightsError listing where it looked."""
+    given = Path(name_or_path)
+    candidates = [given]
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        candidates.append(Path(get_package_share_directory(package)) / "models" / given.name)
+    except (LookupError, OSError, ValueError):
+        pass
+    for stem in candidates:
+        if stem.with_suffix(".safetensors").is_file() or Path(str(stem) + ".safetensors").is_file():
+            return stem
+    raise WeightsError(f"weights '{name_or_path}' not found (looked at {', '.join(str(c) for c in candidates)})")

@@ -22,7 +22,7 @@ from ocmpc_perception.weights_file import WeightsError
 
 from .analytic_model import AnalyticModel
 from .forward_model import ForwardModel
-from .transition_data import TransitionData
+from ocmpc_perception.transition_data import TransitionData
 
 HORIZONS = (1, 5, 10)
 MOVED_M = 0.002

@@ -18,18 +18,12 @@ from pathlib import Path
 import numpy as np
 import torch
 from ocmpc_perception.push_dataset import DatasetError
+from ocmpc_perception.training_log import plot_history
 from ocmpc_perception.weights_file import WeightsError, load_weights, save_weights
 
 from .forward_model import ForwardModel, ForwardModelConfig
 from .implicit_model import ImplicitForwardModel, ImplicitModelConfig
-from .transition_data import TransitionData
-
-VAL_EVERY_NTH_VIDEO = 20
-
-
-def is_validation_video(video_index: int) -> bool:
-    return video_index % VAL_EVERY_NTH_VIDEO == VAL_EVERY_NTH_VIDEO - 1
-
+from ocmpc_perception.transition_data import VAL_EVERY_NTH_VIDEO, TransitionData, is_validation_video
 
 def _batch_losses(model, batch: dict) -> dict:
     im, b = batch["images"], batch["b"]
@@ -63,29 +57,7 @@ def save_checkpoint(work: Path, model: torch.nn.Module, opt, step: int, history:
     os.replace(tmp, work / "checkpoint_state.json")
 
 
-def plot_history(history: list[dict], path: Path) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.5))
-    for split, style in (("train", "-"), ("val", "o-")):
-        rows = [h for h in history if h["split"] == split]
-        if not rows:
-            continue
-        steps = [h["step"] for h in rows]
-        axes[0].plot(steps, [h["total"] for h in rows], style, label=f"{split} total")
-        axes[1].plot(steps, [np.sqrt(h["location_px2"]) for h in rows], style, label=f"{split} location RMSE")
-    axes[0].set_yscale("log")
-    axes[0].set_xlabel("step")
-    axes[1].set_xlabel("step")
-    axes[1].set_ylabel("px")
-    for ax in axes:
-        ax.legend()
-        ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+LOSS_PANELS = [("total", "loss", True), ("location_rmse_px", "1-step location RMSE (px)", False)]
 
 
 def model_class(config: ForwardModelConfig | ImplicitModelConfig):
@@ -132,6 +104,7 @@ def train(config: ForwardModelConfig | ImplicitModelConfig, train_data: Transiti
         if step % 50 == 0 or step == steps:
             n = 50 if step % 50 == 0 else step % 50
             history.append({"split": "train", "step": step, **{k: v / n for k, v in running.items()}})
+            history[-1]["location_rmse_px"] = float(np.sqrt(history[-1]["location_px2"]))
             bar.set_postfix(loss=f"{history[-1]['total']:.3f}", loc_px=f"{np.sqrt(history[-1]['location_px2']):.2f}")
             running = {}
         if step % val_every == 0 or step == steps:
@@ -140,9 +113,10 @@ def train(config: ForwardModelConfig | ImplicitModelConfig, train_data: Transiti
                 rows = [_batch_losses(model, vb) for vb in val_batches]
             history.append({"split": "val", "step": step,
                             **{k: float(np.mean([float(r[k]) for r in rows])) for k in rows[0]}})
+            history[-1]["location_rmse_px"] = float(np.sqrt(history[-1]["location_px2"]))
             if rank == 0:
                 save_checkpoint(work, model, opt, step, history, rng.bit_generator.state)
-                plot_history(history, work / "loss.png")
+                plot_history(history, work / "loss.png", LOSS_PANELS)
     bar.close()
     return model.eval(), history
 
@@ -254,7 +228,7 @@ def main(argv: list[str] | None = None) -> int:
                                   "steps": a.steps, "batch": a.batch, "lr": a.lr, "seed": a.seed,
                                   "device": device, "world_size": world, "wall_time_s": round(wall, 1),
                                   "final_val": {k: round(v, 5) for k, v in val.items() if k not in ("split",)}})
-        plot_history(history, work / "loss.png")
+        plot_history(history, work / "loss.png", LOSS_PANELS)
         write_model_card(out, model, history, train_data, val_data, a, wall, device, world)
         print(f"train_forward: wrote {out}.safetensors/.json/.md in {wall:.0f} s; val loss {val['total']:.4f}, "
               f"location RMSE {np.sqrt(val['location_px2']):.2f} px; curve {work / 'loss.png'}")

@@ -10,7 +10,15 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from ocmpc_perception.push_dataset import DatasetError, camera_of, complete_shards, open_shard
+from .push_dataset import DatasetError, camera_of, complete_shards, open_shard
+
+
+VAL_EVERY_NTH_VIDEO = 20
+
+
+def is_validation_video(video_index: int) -> bool:
+    """The one train/validation split of a collection: every 20th video index is held out."""
+    return video_index % VAL_EVERY_NTH_VIDEO == VAL_EVERY_NTH_VIDEO - 1
 
 
 @dataclass
@@ -90,6 +98,16 @@ class TransitionData:
             "actions": torch.from_numpy(self.actions_px[v, t[:, :-1]]).float().to(device),
             "mask": torch.from_numpy(self.mask[videos]).to(device),
         }
+
+    def sample_pairs(self, rng: np.random.Generator, batch: int, device: str = "cpu") -> dict:
+        """First frame of a random video with a random later frame of it (for the correction model)."""
+        v = rng.integers(0, self.videos, batch)
+        t = rng.integers(0, self.steps + 1, batch)
+        to_t = lambda a: torch.from_numpy(a).to(device).permute(0, 3, 1, 2).float() / 255.0  # noqa: E731
+        return {"first_images": to_t(self.images[v, 0]), "images": to_t(self.images[v, t]),
+                "first_b": torch.from_numpy(np.nan_to_num(self.centres_px[v, 0])).float().to(device),
+                "b": torch.from_numpy(np.nan_to_num(self.centres_px[v, t])).float().to(device),
+                "mask": torch.from_numpy(self.mask[v]).to(device)}
 
     def sample(self, rng: np.random.Generator, batch: int, horizon: int = 1, device: str = "cpu") -> dict:
         videos = rng.integers(0, self.videos, batch)

@@ -1,0 +1,126 @@
+"""`ros2 run ocmpc_perception tracker`: object identities and centres across pushes, closed loop.
+
+Initialises from the first detection in which every object is seen, then, for every detection message,
+takes the matching colour frame, the planner's latest prediction (/ocmpc/objects/predicted, used once),
+applies the correction model and associates with the detections; publishes /ocmpc/objects/tracked
+(PoseArray in `base`, index = object id) and explains unusual objects on /ocmpc/perception/status.
+"""
+from __future__ import annotations
+
+from collections import OrderedDict
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseArray, PoseStamped
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from sensor_msgs.msg import CameraInfo, Image
+from std_msgs.msg import Header
+from std_srvs.srv import Trigger
+
+from . import image_codec, topics
+from .correction_model import CorrectionModel
+from .image_codec import ImageDecodeError
+from .node_runtime import float_range, run_node
+from .pose_messages import camera_from_msgs, msg_to_poses, poses_to_msg
+from .tracker import ObjectTracker, TrackerConfig
+from .weights_file import WeightsError, resolve_weights
+
+
+def _key(stamp) -> tuple[int, int]:
+    return (stamp.sec, stamp.nanosec)
+
+
+class TrackerNode(Node):
+    def __init__(self) -> None:
+        super().__init__("tracker")
+        self.declare_parameter("correction_model", "correction", ParameterDescriptor(
+            description="correction weights: a path stem, or a name shipped in share/ocmpc_perception/models; "
+                        "empty: no correction"))
+        self.declare_parameter("gate_px", 6.0, float_range("snap to a detection this close (px)", 0.0, 100.0))
+        self.declare_parameter("associate", True, ParameterDescriptor(description="snap estimates to detections"))
+        self.declare_parameter("object_height_m", 0.035, float_range("centres lie this high above the table", 0.0, 0.5))
+        self.declare_parameter("table_z", 0.0, float_range("table plane height in base (m)", -2.0, 2.0))
+        p = lambda n: self.get_parameter(n).value  # noqa: E731
+        correction = None
+        if p("correction_model"):
+            try:
+                stem = resolve_weights(str(p("correction_model")), "ocmpc_perception")
+                correction = CorrectionModel.load(stem)
+                self.get_logger().info(f"correction model {stem}")
+            except WeightsError as exc:
+                self.get_logger().warning(f"running without correction: {exc}")
+        self.tracker = ObjectTracker(correction, TrackerConfig(gate_px=p("gate_px"), associate=p("associate")))
+        self.plane_z = float(p("table_z")) + float(p("object_height_m"))
+        self.frames: OrderedDict = OrderedDict()
+        self.prediction: PoseArray | None = None
+        self.info: CameraInfo | None = None
+        self.camera_pose: PoseStamped | None = None
+        self.pub = self.create_publisher(PoseArray, topics.TRACKED_OBJECTS, topics.RELIABLE_QOS)
+        self.pub_status = self.create_publisher(DiagnosticStatus, topics.PERCEPTION_STATUS, topics.RELIABLE_QOS)
+        self.create_subscription(Image, topics.COLOR_IMAGE, self._on_image, topics.SENSOR_QOS)
+        self.create_subscription(PoseArray, topics.DETECTED_OBJECTS, self._on_detected, topics.RELIABLE_QOS)
+        self.create_subscription(PoseArray, topics.PREDICTED_OBJECTS, lambda m: setattr(self, "prediction", m),
+                                 topics.RELIABLE_QOS)
+        self.create_subscription(CameraInfo, topics.COLOR_INFO, lambda m: setattr(self, "info", m), topics.SENSOR_QOS)
+        self.create_subscription(PoseStamped, topics.CAMERA_POSE, lambda m: setattr(self, "camera_pose", m),
+                                 topics.LATCHED_QOS)
+        self.create_service(Trigger, topics.TRACKER_RESET, self._on_reset)
+
+    def _on_reset(self, request, response):
+        self.tracker = ObjectTracker(self.tracker.correction, self.tracker.config)
+        response.success, response.message = True, "tracker will start again from the next full detection"
+        return response
+
+    def _on_image(self, msg: Image) -> None:
+        self.frames[_key(msg.header.stamp)] = msg
+        while len(self.frames) > 10:
+            self.frames.popitem(last=False)
+
+    def _on_detected(self, msg: PoseArray) -> None:
+        frame = self.frames.get(_key(msg.header.stamp))
+        if frame is None or self.info is None or self.camera_pose is None:
+            return  # its frame was dropped (best-effort images) or the camera is unknown yet
+        try:
+            rgb = image_codec.decode_rgb(frame)
+        except ImageDecodeError as exc:
+            self.get_logger().error(f"frame rejected: {exc}")
+            return
+        cam = camera_from_msgs(self.info, self.camera_pose)
+        if (cam.width, cam.height) != (rgb.shape[1], rgb.shape[0]):
+            cam = cam.resized(rgb.shape[1], rgb.shape[0])
+        xyz, _ = msg_to_poses(msg)
+        detected_px = cam.project(xyz) if len(xyz) else np.zeros((0, 2))
+        if not self.tracker.initialised:
+            if len(detected_px) and np.isfinite(detected_px).all():
+                state = self.tracker.initialise(rgb, detected_px)
+                self.get_logger().info(f"tracking {len(detected_px)} object(s)")
+            else:
+                return
+        else:
+            predicted_px = None
+            if self.prediction is not None:
+                pxyz, _ = msg_to_poses(self.prediction)
+                predicted_px = cam.project(pxyz)
+                self.prediction = None
+            try:
+                state = self.tracker.update(rgb, predicted_px, detected_px)
+            except ValueError as exc:
+                self.get_logger().error(f"tracking step skipped: {exc}")
+                return
+            if state.warnings:
+                self.get_logger().warning("; ".join(state.warnings), throttle_duration_sec=2.0)
+        points = cam.pixel_to_plane(state.b, self.plane_z)
+        self.pub.publish(poses_to_msg(points, None, Header(stamp=msg.header.stamp, frame_id=topics.BASE_FRAME)))
+        if any(s in ("unmatched", "out_of_view") for s in state.status):
+            self.pub_status.publish(DiagnosticStatus(
+                level=DiagnosticStatus.WARN, name="tracker", message="; ".join(state.warnings),
+                values=[KeyValue(key=f"object_{i}", value=s) for i, s in enumerate(state.status)]))
+
+
+def main(args=None) -> int:
+    return run_node(TrackerNode, "tracker", args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,137 @@
+"""`ros2 run ocmpc_perception train_correction`: train the correction model C on collected videos.
+
+Pairs (first frame of a video, a later frame of it) with the true centres; each step jitters the true
+centres of the later frame and regresses the way back. Progress bar, validation on held-out videos
+(every 20th video index, or --val-data) reporting the jittered error before and after correction,
+a loss-curve plot, the weights at --out (.safetensors + .json) and a model card (.md).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .correction_model import CorrectionConfig, CorrectionModel
+from .push_dataset import DatasetError
+from .training_log import plot_history
+from .transition_data import TransitionData, is_validation_video
+
+
+@torch.no_grad()
+def jitter_errors(model: CorrectionModel, data: TransitionData, batches: int = 8, batch: int = 64,
+                  seed: int = 123) -> tuple[float, float]:
+    """Mean centre error (px) of jittered locations before and after correction, on `data`."""
+    model.eval()
+    rng, gen = np.random.default_rng(seed), torch.Generator().manual_seed(seed)
+    before, after = [], []
+    for _ in range(batches):
+        p = data.sample_pairs(rng, batch)
+        r = model.config.max_jitter_px * torch.sqrt(torch.rand(p["b"].shape[:2], generator=gen))
+        a = 2 * np.pi * torch.rand(p["b"].shape[:2], generator=gen)
+        start = p["b"] + torch.stack([r * torch.cos(a), r * torch.sin(a)], -1)
+        fixed = model.correct(model.templates(p["first_images"], p["first_b"]), p["images"], start, p["mask"])
+        m = p["mask"]
+        before.append(torch.linalg.norm(start - p["b"], dim=-1)[m].numpy())
+        after.append(torch.linalg.norm(fixed - p["b"], dim=-1)[m].numpy())
+    return float(np.concatenate(before).mean()), float(np.concatenate(after).mean())
+
+
+def train(config: CorrectionConfig, train_data: TransitionData, val_data: TransitionData, *, steps: int,
+          batch: int, lr: float, seed: int, val_every: int, device: str = "cpu",
+          progress: bool = True) -> tuple[CorrectionModel, list[dict]]:
+    torch.manual_seed(seed)
+    rng, gen = np.random.default_rng(seed), torch.Generator().manual_seed(seed)
+    model = CorrectionModel(config).to(device)
+    opt = torch.optim.Adam(model.parameters(), lr=lr)
+    history: list[dict] = []
+    from tqdm import tqdm
+
+    bar = tqdm(range(1, steps + 1), desc="train_correction", unit="step", disable=not progress, file=sys.stderr)
+    running = 0.0
+    for step in bar:
+        model.train()
+        p = train_data.sample_pairs(rng, batch, device)
+        loss = model(p["first_images"], p["first_b"], p["images"], p["b"], p["mask"], gen)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        running += float(loss.detach())
+        if step % 50 == 0:
+            history.append({"split": "train", "step": step, "rmse_px": float(np.sqrt(running / 50))})
+            bar.set_postfix(rmse_px=f"{history[-1]['rmse_px']:.2f}")
+            running = 0.0
+        if step % val_every == 0 or step == steps:
+            before, after = jitter_errors(model, val_data)
+            history.append({"split": "val", "step": step, "error_before_px": before, "error_after_px": after})
+    return model.eval(), history
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", required=True)
+    ap.add_argument("--val-data", default=None)
+    ap.add_argument("--out", required=True, help="weights stem, e.g. models/correction")
+    ap.add_argument("--steps", type=int, default=3000)
+    ap.add_argument("--batch", type=int, default=64)
+    ap.add_argument("--lr", type=float, default=1e-3)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--width", type=int, default=16)
+    ap.add_argument("--val-every", type=int, default=500)
+    ap.add_argument("--max-videos", type=int, default=None)
+    ap.add_argument("--threads", type=int, default=None)
+    ap.add_argument("--device", default="cpu")
+    a = ap.parse_args(argv)
+    if a.threads:
+        torch.set_num_threads(a.threads)
+    try:
+        if a.val_data:
+            train_data = TransitionData.load(a.data, max_videos=a.max_videos)
+            val_data = TransitionData.load(a.val_data)
+        else:
+            train_data = TransitionData.load(a.data, keep=lambda v: not is_validation_video(v), max_videos=a.max_videos)
+            val_data = TransitionData.load(a.data, keep=is_validation_video)
+    except DatasetError as exc:
+        print(f"train_correction: {exc}", file=sys.stderr)
+        return 2
+    config = replace(CorrectionConfig(), image_size=train_data.image_size, width=a.width)
+    t0 = time.perf_counter()
+    model, history = train(config, train_data, val_data, steps=a.steps, batch=a.batch, lr=a.lr, seed=a.seed,
+                           val_every=a.val_every, device=a.device)
+    wall = time.perf_counter() - t0
+    out = Path(a.out)
+    val = [h for h in history if h["split"] == "val"][-1]
+    model.save(out, training={"data": a.data, "train_videos": train_data.videos, "steps": a.steps, "batch": a.batch,
+                              "lr": a.lr, "seed": a.seed, "wall_time_s": round(wall, 1),
+                              "val_error_before_px": round(val["error_before_px"], 3),
+                              "val_error_after_px": round(val["error_after_px"], 3)})
+    plot_history(history, out.with_name(out.name + "_loss.png"),
+                 [("rmse_px", "offset RMSE (px)", True), ("error_after_px", "val error after C (px)", False)])
+    n_params = sum(p.numel() for p in model.parameters())
+    out.with_suffix(".md").write_text("\n".join([
+        f"# Model card: `{out.name}`", "",
+        f"Correction model C (ResNet-18-topology over [first-frame crop, current crop], width {a.width}); "
+        f"{n_params / 1e6:.2f} M parameters, safetensors + JSON config.", "",
+        "## How it was made", "",
+        f"- Command: `ros2 run ocmpc_perception train_correction {' '.join(sys.argv[1:])}`",
+        f"- Data: `{a.data}`: {train_data.videos} training videos x {train_data.steps + 1} frames, "
+        f"{val_data.videos} validation videos; jitters uniform in a {config.max_jitter_px:.0f} px disc",
+        f"- Training: {a.steps} steps, batch {a.batch}, Adam lr {a.lr}, seed {a.seed}",
+        f"- Wall time: {wall / 60:.1f} min on {a.device} ({platform.machine()}, {os.cpu_count()} CPU cores, "
+        f"torch {torch.__version__}, {torch.get_num_threads()} threads)",
+        f"- Held-out jittered centres: mean error {val['error_before_px']:.2f} px before, "
+        f"{val['error_after_px']:.2f} px after correction ({config.iterations} passes)",
+        f"- Curves: `{out.name}_loss.png`", ""]) + "\n")
+    print(f"train_correction: wrote {out}.safetensors/.json/.md in {wall:.0f} s; held-out jitter error "
+          f"{val['error_before_px']:.2f} -> {val['error_after_px']:.2f} px")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
