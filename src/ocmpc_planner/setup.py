@@ -20,6 +20,7 @@ setup(
         'console_scripts': [
             'train_forward = ocmpc_planner.train_forward:main',
             'eval_forward = ocmpc_planner.eval_forward:main',
+            'eval_correction = ocmpc_planner.eval_correction:main',
         ],
     },
 )

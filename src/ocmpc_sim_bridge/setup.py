@@ -23,6 +23,7 @@ setup(
             'demo = ocmpc_sim_bridge.demo:main',
             'bench_cell = ocmpc_sim_bridge.bench_cell:main',
             'collect = ocmpc_sim_bridge.collect:main',
+            'bench_perception = ocmpc_sim_bridge.bench_perception:main',
         ],
     },
 )

@@ -1,6 +1,6 @@
 """`ros2 run ocmpc_perception segmentation`: camera frames -> object centres; a goal image -> goal objects.
 
-Every colour frame (with the latest depth within `depth_max_age_s`) is segmented; the detections are
+Every colour frame is segmented together with the depth frame of the same stamp; the detections are
 put in a stable order by appearance (ids fixed by the first non-empty frame; /ocmpc/perception/reset
 forgets them) and published on /ocmpc/objects/detected, one pose per object id (NaN position: that
 object was not seen). A goal image on /ocmpc/goal_image is segmented by colour only and published on
@@ -45,7 +45,8 @@ class SegmentationNode(Node):
         self.declare_parameter("height_min_m", d.height_min_m, float_range("height above the table (m)", 0.0, 0.5))
         self.declare_parameter("min_area_px", d.min_area_px, int_range("smallest object (px)", 1, 100000))
         self.declare_parameter("table_z", 0.0, float_range("table plane height in base (m)", -2.0, 2.0))
-        self.declare_parameter("depth_max_age_s", 0.2, float_range("pair colour with depth this close in time", 0.0, 5.0))
+        self.declare_parameter("sync_tolerance_s", 0.005,
+                               float_range("colour and depth frames this close in time are one frame", 0.0, 1.0))
         p = lambda n: self.get_parameter(n).value  # noqa: E731
         self.config = SegmentationConfig(method=p("method"), saturation_min=p("saturation_min"),
                                          height_min_m=p("height_min_m"), min_area_px=p("min_area_px"))
@@ -61,17 +62,18 @@ class SegmentationNode(Node):
                 raise ValueError(f"reference_image '{p('reference_image')}' cannot be read")
             self.reference = img[:, :, ::-1].copy()
         self.table_z = float(p("table_z"))
-        self.max_age = float(p("depth_max_age_s"))
+        self.sync_tol = float(p("sync_tolerance_s"))
         self.registry = AppearanceRegistry()
         self.info: CameraInfo | None = None
         self.camera_pose: PoseStamped | None = None
-        self.depth: Image | None = None
+        self.depths: list[Image] = []  # recent depth frames, waiting for their colour frame
+        self.colours: list[Image] = []  # recent colour frames, waiting for their depth frame
         self.pending_goal: Image | None = None
         self.pub_detected = self.create_publisher(PoseArray, topics.DETECTED_OBJECTS, topics.RELIABLE_QOS)
         self.pub_goal = self.create_publisher(PoseArray, topics.GOAL_OBJECTS, topics.LATCHED_QOS)
         self.pub_status = self.create_publisher(DiagnosticStatus, topics.PERCEPTION_STATUS, topics.RELIABLE_QOS)
         self.create_subscription(Image, topics.COLOR_IMAGE, self._on_color, topics.SENSOR_QOS)
-        self.create_subscription(Image, topics.DEPTH_IMAGE, lambda m: setattr(self, "depth", m), topics.SENSOR_QOS)
+        self.create_subscription(Image, topics.DEPTH_IMAGE, self._on_depth, topics.SENSOR_QOS)
         self.create_subscription(CameraInfo, topics.COLOR_INFO, lambda m: setattr(self, "info", m), topics.SENSOR_QOS)
         self.create_subscription(PoseStamped, topics.CAMERA_POSE, lambda m: setattr(self, "camera_pose", m),
                                  topics.LATCHED_QOS)
@@ -106,7 +108,31 @@ class SegmentationNode(Node):
         response.success, response.message = True, "object ids forgotten; the next frame defines them"
         return response
 
+    def _take(self, queue: list[Image], stamp) -> Image | None:
+        for i, m in enumerate(queue):
+            if abs(_stamp_s(m.header.stamp) - _stamp_s(stamp)) <= self.sync_tol:
+                return queue.pop(i)
+        return None
+
+    def _on_depth(self, msg: Image) -> None:
+        colour = self._take(self.colours, msg.header.stamp)
+        if colour is not None:
+            self._process(colour, msg)
+        else:
+            self.depths = (self.depths + [msg])[-5:]
+
     def _on_color(self, msg: Image) -> None:
+        depth = self._take(self.depths, msg.header.stamp)
+        if depth is not None:
+            self._process(msg, depth)
+            return
+        newest_depth = max((_stamp_s(d.header.stamp) for d in self.depths), default=None)
+        if self.config.method != "depth" and (newest_depth is None or newest_depth < _stamp_s(msg.header.stamp) - 1.0):
+            self._process(msg, None)  # no depth stream: colour alone will do
+        else:
+            self.colours = (self.colours + [msg])[-5:]  # its depth frame is probably on the way
+
+    def _process(self, msg: Image, depth_msg: Image | None) -> None:
         try:
             rgb = image_codec.decode_rgb(msg)
         except ImageDecodeError as exc:
@@ -117,9 +143,9 @@ class SegmentationNode(Node):
             self.get_logger().warning("waiting for camera_info and /camera/extrinsics", throttle_duration_sec=5.0)
             return
         depth = None
-        if self.depth is not None and abs(_stamp_s(self.depth.header.stamp) - _stamp_s(msg.header.stamp)) <= self.max_age:
+        if depth_msg is not None:
             try:
-                depth = image_codec.decode_depth_m(self.depth)
+                depth = image_codec.decode_depth_m(depth_msg)
                 if depth.shape != rgb.shape[:2]:
                     self._status(DiagnosticStatus.WARN, f"depth {depth.shape} does not match colour {rgb.shape[:2]}; ignored")
                     depth = None

@@ -22,7 +22,7 @@ STATUSES = ("detected", "corrected", "predicted", "unmatched", "out_of_view")
 class TrackerConfig:
     use_correction: bool = True
     associate: bool = True  # snap to a detection when one lies within gate_px
-    gate_px: float = 6.0
+    gate_px: float = 10.0
     image_margin_px: float = 2.0  # an estimate this far outside the image is out of view
 
 
