@@ -13,7 +13,8 @@ setup(
         ('share/' + package_name, ['package.xml']),
         # shipped weights (top-level models/), so nodes find them by name from any directory
         ('share/' + package_name + '/models', glob('../../models/correction*.safetensors')
-         + glob('../../models/correction*.json')),
+         + glob('../../models/correction*.json') + glob('../../models/segmenter*.safetensors')
+         + glob('../../models/segmenter*.json')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -26,6 +27,7 @@ setup(
             'segmentation = ocmpc_perception.segmentation_node:main',
             'tracker = ocmpc_perception.tracker_node:main',
             'train_correction = ocmpc_perception.train_correction:main',
+            'train_segmentation = ocmpc_perception.train_segmentation:main',
         ],
     },
 )

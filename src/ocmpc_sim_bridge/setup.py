@@ -24,6 +24,7 @@ setup(
             'bench_cell = ocmpc_sim_bridge.bench_cell:main',
             'collect = ocmpc_sim_bridge.collect:main',
             'bench_perception = ocmpc_sim_bridge.bench_perception:main',
+            'make_segmentation_set = ocmpc_sim_bridge.make_segmentation_set:main',
         ],
     },
 )

@@ -3,7 +3,8 @@
 Three ways to tell object pixels from table pixels, chosen by `SegmentationConfig.method`:
 - "saturation": objects are coloured, the table is grey (needs nothing; works on goal images too);
 - "reference": what differs from an image of the empty table (appendix A's background subtraction);
-- "depth": what stands more than `height_min_m` above the table plane (needs depth + extrinsics).
+- "depth": what stands more than `height_min_m` above the table plane (needs depth + extrinsics);
+- "learned": a trained U-Net's mask (the paper's real-robot path; see unet_segmenter).
 The mask is cleaned (opening), split into connected components, and components that hold two
 clearly different hues (touching objects of distinct colours) are split again. Each object's centre
 is its mask centroid (the paper's labels); with depth it is also lifted to 3D in `base`.
@@ -18,7 +19,7 @@ import numpy as np
 
 from .camera_model import CameraModel
 
-METHODS = ("saturation", "reference", "depth")
+METHODS = ("saturation", "reference", "depth", "learned")
 
 
 @dataclass(frozen=True)
@@ -48,12 +49,16 @@ class Detection:
 
 def object_mask(rgb: np.ndarray, config: SegmentationConfig, depth: np.ndarray | None = None,
                 camera: CameraModel | None = None, reference: np.ndarray | None = None,
-                table_z: float = 0.0) -> np.ndarray:
+                table_z: float = 0.0, learned=None) -> np.ndarray:
     """Boolean (H, W) mask of object pixels; raises ValueError if the chosen method lacks its input."""
     if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
         raise ValueError(f"expected an (H, W, 3) uint8 RGB image, got {rgb.shape} {rgb.dtype}")
     if config.method == "saturation":
         mask = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)[..., 1] > config.saturation_min
+    elif config.method == "learned":
+        if learned is None:
+            raise ValueError("method 'learned' needs a segmentation model")
+        mask = learned.mask(rgb)
     elif config.method == "reference":
         if reference is None or reference.shape != rgb.shape:
             raise ValueError("method 'reference' needs an empty-table image of the same size as the frame")
@@ -108,9 +113,9 @@ def _circular_hue(hues: np.ndarray) -> float:
 
 def detect_objects(rgb: np.ndarray, config: SegmentationConfig, depth: np.ndarray | None = None,
                    camera: CameraModel | None = None, reference: np.ndarray | None = None,
-                   table_z: float = 0.0) -> list[Detection]:
-    """Objects in a frame, sorted left to right (by centroid u)."""
-    mask = object_mask(rgb, config, depth, camera, reference, table_z)
+                   table_z: float = 0.0, learned=None) -> list[Detection]:
+    """Objects in a frame, sorted left to right (by centroid u). `learned`: a UNetSegmenter."""
+    mask = object_mask(rgb, config, depth, camera, reference, table_z, learned)
     n, labels = cv2.connectedComponents(mask.astype(np.uint8), connectivity=8)
     hue = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)[..., 0]
     regions: list[np.ndarray] = []

@@ -38,7 +38,9 @@ class SegmentationNode(Node):
         self.declare_parameter("method", d.method, ParameterDescriptor(
             description=f"how object pixels are found in camera frames: {', '.join(METHODS)}"))
         self.declare_parameter("goal_method", "saturation", ParameterDescriptor(
-            description="how object pixels are found in goal images (no depth there): saturation or reference"))
+            description="how object pixels are found in goal images (no depth there): saturation, reference, learned"))
+        self.declare_parameter("segmentation_model", "segmenter", ParameterDescriptor(
+            description="U-Net weights for method 'learned': a path stem or a name in share/ocmpc_perception/models"))
         self.declare_parameter("reference_image", "", ParameterDescriptor(
             description="PNG of the empty table (methods 'reference'); empty: none"))
         self.declare_parameter("saturation_min", d.saturation_min, int_range("HSV saturation threshold", 0, 255))
@@ -61,6 +63,11 @@ class SegmentationNode(Node):
             if img is None:
                 raise ValueError(f"reference_image '{p('reference_image')}' cannot be read")
             self.reference = img[:, :, ::-1].copy()
+        self.learned = None
+        if "learned" in (self.config.method, self.goal_config.method):
+            from .unet_segmenter import UNetSegmenter
+            from .weights_file import resolve_weights
+            self.learned = UNetSegmenter.load(resolve_weights(str(p("segmentation_model")), "ocmpc_perception"))
         self.table_z = float(p("table_z"))
         self.sync_tol = float(p("sync_tolerance_s"))
         self.registry = AppearanceRegistry()
@@ -152,7 +159,7 @@ class SegmentationNode(Node):
             except ImageDecodeError as exc:
                 self._status(DiagnosticStatus.ERROR, f"depth frame rejected: {exc}")
         try:
-            dets = detect_objects(rgb, self.config, depth, cam, self.reference, self.table_z)
+            dets = detect_objects(rgb, self.config, depth, cam, self.reference, self.table_z, self.learned)
         except ValueError as exc:  # e.g. method 'depth' before depth or extrinsics arrived
             self._status(DiagnosticStatus.WARN, f"frame skipped: {exc}")
             return
@@ -176,7 +183,7 @@ class SegmentationNode(Node):
             self._status(DiagnosticStatus.WARN, "goal image received before any objects were seen; kept until then")
             return
         try:
-            goal = detect_objects(rgb, self.goal_config, None, cam, self.reference, self.table_z)
+            goal = detect_objects(rgb, self.goal_config, None, cam, self.reference, self.table_z, self.learned)
             match = match_by_appearance(self.registry.reference, goal)
         except ValueError as exc:
             self._status(DiagnosticStatus.ERROR, f"goal refused: {exc}")
