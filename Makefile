@@ -9,7 +9,7 @@ WS := source ros_ws/install/setup.bash
 export MUJOCO_GL := egl
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: all bootstrap build test demo bench-cell train clean
+.PHONY: all bootstrap build test demo bench-cell bench-perception train clean
 all: test
 
 bootstrap: $(VENV)/.installed
@@ -30,8 +30,9 @@ test: build
 demo: build
 	$(WS) && scripts/ros2run ocmpc_sim_bridge demo --out out/demo
 
-# The shipped forward models, end to end: collect -> train (IN and w/o IN) -> evaluate -> model cards.
-# ~70 min on the 2-core CPU machine (collection ~2.5 min; each model ~35 min with the two in parallel).
+# The shipped models, end to end: collect -> train (IN, w/o IN, correction, segmenter) -> evaluate -> cards.
+# ~60 min on the 2-core CPU machine: collection ~1.5 min, the two forward models ~45 min in parallel,
+# correction ~5 min, segmenter ~1 min.
 DATA := data/sim_l12
 TEST_DATA := data/sim_l12_test
 RUN := $(WS) && scripts/ros2run
@@ -43,9 +44,18 @@ train: build
 	wait $$pid
 	$(RUN) ocmpc_planner eval_forward --data $(TEST_DATA) --model models/forward_in --no-in models/forward_no_in \
 	  --json docs/eval_forward.json --figure docs/eval_forward.png --card models/forward_in.md --card models/forward_no_in.md
+	$(RUN) ocmpc_perception train_correction --data $(DATA) --out models/correction --steps 3000 --threads 2
+	$(RUN) ocmpc_planner eval_correction --data $(TEST_DATA) --model models/forward_in --correction models/correction \
+	  --json docs/correction_ablation.json --card models/correction.md
+	$(RUN) ocmpc_sim_bridge make_segmentation_set --out data/segmentation_set --images 30
+	$(RUN) ocmpc_perception train_segmentation --images data/segmentation_set/images \
+	  --masks data/segmentation_set/masks --out models/segmenter
 
 bench-cell: build
 	$(WS) && scripts/ros2run ocmpc_sim_bridge bench_cell
+
+bench-perception: build
+	$(WS) && scripts/ros2run ocmpc_sim_bridge bench_perception
 
 clean:
 	rm -rf ros_ws/build ros_ws/install ros_ws/log out

@@ -75,6 +75,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--correction", required=True, help="correction-model weights stem")
     ap.add_argument("--json", default="out/eval_correction/correction_ablation.json")
     ap.add_argument("--max-videos", type=int, default=None)
+    ap.add_argument("--card", default=None, help="model card to (re)write the ablation section of")
     a = ap.parse_args(argv)
     try:
         data = TransitionData.load(a.data, max_videos=a.max_videos)
@@ -88,6 +89,14 @@ def main(argv: list[str] | None = None) -> int:
     out.write_text(json.dumps(result, indent=2))
     plot(result, out.with_suffix(".png"))
     without, with_c = result["error_px_without_correction"][-1], result["error_px_with_correction"][-1]
+    if a.card:
+        marker = "## Correction ablation (eval_correction)"
+        card = Path(a.card)
+        text = card.read_text().split(marker)[0].rstrip() if card.exists() else f"# Model card: `{card.stem}`"
+        card.write_text(f"{text}\n\n{marker}\n\n`ros2 run ocmpc_planner eval_correction {' '.join(sys.argv[1:])}` "
+                        f"({result['windows']} held-out 10-push windows): mean centre error after 10 pushes "
+                        f"{without:.2f} px open loop, {with_c:.2f} px corrected on each intermediate image "
+                        f"({100 * with_c / without:.0f} %). Per push: `{out}`.\n")
     print(f"eval_correction: 10-push centre error {without:.2f} px without C, {with_c:.2f} px with C "
           f"({100 * with_c / without:.0f} %); wrote {out} and {out.with_suffix('.png')}")
     return 0
