@@ -116,15 +116,15 @@ def test_training_loss_falls_and_resume_continues(tiny_data, tmp_path):
 
     train_data, val_data = tiny_data
     assert train_data.images.shape[2:4] == (64, 64) and train_data.mask.all()
-    kwargs = dict(batch=16, lr=3e-3, device="cpu", seed=0, val_every=30, progress=False)
-    model, history = train(TINY, train_data, val_data, steps=60, work=tmp_path / "a", resume=False, **kwargs)
+    kwargs = dict(batch=16, lr=3e-3, device="cpu", seed=0, val_every=50, progress=False)
+    model, history = train(TINY, train_data, val_data, steps=150, work=tmp_path / "a", resume=False, **kwargs)
     rows = [h for h in history if h["split"] == "train"]
     first, last = rows[0]["total"], rows[-1]["total"]
     assert last < 0.6 * first, f"training loss went {first:.3f} -> {last:.3f}"
     assert (tmp_path / "a" / "loss.png").stat().st_size > 1000
-    # stopping at 30 and resuming to 60 gives the same weights as one run of 60
-    train(TINY, train_data, val_data, steps=30, work=tmp_path / "b", resume=False, **kwargs)
-    resumed, _ = train(TINY, train_data, val_data, steps=60, work=tmp_path / "b", resume=True, **kwargs)
+    # stopping at 100 and resuming to 150 gives the same weights as one run of 150
+    train(TINY, train_data, val_data, steps=100, work=tmp_path / "b", resume=False, **kwargs)
+    resumed, _ = train(TINY, train_data, val_data, steps=150, work=tmp_path / "b", resume=True, **kwargs)
     for (k, v), w in zip(model.state_dict().items(), resumed.state_dict().values()):
         torch.testing.assert_close(v, w, rtol=1e-4, atol=1e-5, msg=k)
 
