@@ -1,3 +1,5 @@
+from glob import glob
+
 from setuptools import find_packages, setup
 
 package_name = 'ocmpc_planner'
@@ -9,6 +11,9 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
+        # shipped weights (top-level models/), so nodes find them by name from any directory
+        ('share/' + package_name + '/models', glob('../../models/forward*.safetensors')
+         + glob('../../models/forward*.json')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -21,6 +26,7 @@ setup(
             'train_forward = ocmpc_planner.train_forward:main',
             'eval_forward = ocmpc_planner.eval_forward:main',
             'eval_correction = ocmpc_planner.eval_correction:main',
+            'planner = ocmpc_planner.planner_node:main',
         ],
     },
 )

@@ -25,6 +25,7 @@ setup(
             'collect = ocmpc_sim_bridge.collect:main',
             'bench_perception = ocmpc_sim_bridge.bench_perception:main',
             'make_segmentation_set = ocmpc_sim_bridge.make_segmentation_set:main',
+            'goal_publisher = ocmpc_sim_bridge.goal_publisher_node:main',
         ],
     },
 )

@@ -116,5 +116,12 @@ class ObjectCentricMPC:
         self.image = rgb
         return state
 
+    def set_observation(self, rgb: np.ndarray, centres_px: np.ndarray) -> None:
+        """Use an external tracker's estimate (the tracker node) instead of the built-in one."""
+        centres_px = np.asarray(centres_px, dtype=np.float64).reshape(-1, 2)
+        if self.tracker.b is not None and centres_px.shape != self.tracker.b.shape:
+            raise ValueError(f"observation has {len(centres_px)} object(s), the plan {len(self.tracker.b)}")
+        self.tracker.b, self.image = centres_px.copy(), rgb
+
     def goal_pixels(self) -> np.ndarray:
         return self.goal.b[0].numpy()

@@ -150,6 +150,25 @@ class PushCell:
                 return np.array(placed)
         raise RuntimeError(f"could not lay out {len(radii)} objects without overlap in the workspace")
 
+    def goal_poses(self, rng: np.random.Generator, distance_m: float) -> np.ndarray:
+        """A goal configuration: each object moved `distance_m` in a random direction (and turned),
+        inside the workspace and clear of the others (bounding circles 1 cm apart)."""
+        env, margin = self.config.envelope, self.config.object_margin_m
+        radii = [o.bounding_radius for o in self.objects]
+        current = self.poses()
+        for _ in range(2000):
+            angles = rng.uniform(-np.pi, np.pi, len(radii))
+            goal = current.copy()
+            goal[:, :2] += distance_m * np.column_stack([np.cos(angles), np.sin(angles)])
+            goal[:, 2] = rng.uniform(-np.pi, np.pi, len(radii))
+            inside = all(env.x_min + margin + r <= x <= env.x_max - margin - r and
+                         env.y_min + margin + r <= y <= env.y_max - margin - r for (x, y, _), r in zip(goal, radii))
+            apart = all(np.linalg.norm(goal[i, :2] - goal[j, :2]) > radii[i] + radii[j] + 0.01
+                        for i in range(len(radii)) for j in range(i))
+            if inside and apart:
+                return goal
+        raise RuntimeError(f"no goal {distance_m} m away fits in the workspace for this layout")
+
     def set_poses(self, poses: np.ndarray) -> None:
         """Teleport each object to (x, y, yaw), resting on the table, at rest; finger parked."""
         poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)

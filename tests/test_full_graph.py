@@ -1,0 +1,57 @@
+"""The whole graph as separate processes over real DDS: sim_bridge, segmentation, tracker, planner,
+and a goal image from the goal publisher. At least one object must get measurably closer to its goal."""
+import os
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticStatus
+from geometry_msgs.msg import PoseArray
+from ocmpc_perception import topics
+from ocmpc_perception.pose_messages import msg_to_poses
+from ocmpc_sim_bridge.goal_publisher_node import SIM_GOAL_POSES
+from ocmpc_sim_bridge.process_graph import ProcessGraph, isolated_ros_env
+
+from ros_probe import Probe
+
+pytestmark = pytest.mark.graph
+SCENE = ["-p", "seed:=3", "-p", "n_objects:=2"]
+
+
+def test_closed_loop_through_the_graph(tmp_path):
+    env = isolated_ros_env()
+    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
+    with ProcessGraph(tmp_path, env) as g:
+        g.start("sim_bridge", "ocmpc_sim_bridge", "sim_bridge", ros_args=SCENE)
+        g.start("segmentation", "ocmpc_perception", "segmentation")
+        g.start("tracker", "ocmpc_perception", "tracker")
+        g.start("planner", "ocmpc_planner", "planner", ros_args=["-p", "max_steps:=8"])
+        g.start("goal_publisher", "ocmpc_sim_bridge", "goal_publisher", ros_args=SCENE + ["-p", "goal_distance_m:=0.08"])
+        probe = Probe(g.domain_id)
+        try:
+            for msg_type, topic, qos in [(PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS),
+                                         (PoseArray, SIM_GOAL_POSES, topics.LATCHED_QOS),
+                                         (DiagnosticStatus, topics.PLANNER_STATUS, topics.RELIABLE_QOS)]:
+                probe.watch(msg_type, topic, qos)
+            probe.spin_until(lambda: {topics.SIM_OBJECT_POSES, SIM_GOAL_POSES} <= set(probe.latest), 60, "the scene")
+            goal, _ = msg_to_poses(probe.latest[SIM_GOAL_POSES])
+            start, _ = msg_to_poses(probe.latest[topics.SIM_OBJECT_POSES])
+
+            def finished():
+                s = probe.latest.get(topics.PLANNER_STATUS)
+                return s is not None and {kv.key: kv.value for kv in s.values}.get("state") in ("done", "failed")
+
+            logs = lambda: "\n".join(f"--- {n}\n{g.log(n)[-1500:]}" for n in g.procs)  # noqa: E731
+            try:
+                probe.spin_until(finished, 240, "the planner to finish")
+            except AssertionError as exc:
+                raise AssertionError(f"{exc}\n{logs()}") from None
+            end, _ = msg_to_poses(probe.latest[topics.SIM_OBJECT_POSES])
+            before = np.linalg.norm(start[:, :2] - goal[:, :2], axis=1)
+            after = np.linalg.norm(end[:, :2] - goal[:, :2], axis=1)
+            steps = len([s for s in probe.history[topics.PLANNER_STATUS]])
+            print(f"distance to goal per object {before.round(3)} -> {after.round(3)} m in {steps - 1} pushes")
+            assert (before - after).max() > 0.02, f"no object got 2 cm closer: {before} -> {after}\n{logs()}"
+        finally:
+            probe.close()
+        codes = g.stop_all()
+    assert all(c == 0 for c in codes.values()), codes
