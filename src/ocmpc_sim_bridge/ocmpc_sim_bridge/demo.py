@@ -1,50 +1,195 @@
-"""`ros2 run ocmpc_sim_bridge demo`: the simulated cell end to end, as separate ROS 2 processes.
+"""`ros2 run ocmpc_sim_bridge demo`: one closed-loop episode of the whole graph on the simulated cell.
 
-Starts the sim bridge and the scripted pusher in an isolated ROS domain, waits for the episode to
-finish, reaps every process and leaves `episode.gif`, `summary.json` and the node logs in --out.
-(Until the planner exists the pusher is scripted; the same harness will run the full graph.)
+Starts sim_bridge, segmentation, tracker, planner and goal_publisher as separate processes in an
+isolated ROS domain (no ros2 launch needed), follows the episode from this process (a recorder node),
+prints the distance to the goal after every push (ground truth), and writes `summary.json`,
+`episode.gif` (frames with tracked centres, goal markers and the executed push) and `distance.png`
+to --out, with every node's log in `--out/logs`. `--scripted` runs the earlier scripted-push smoke demo.
 """
 from __future__ import annotations
 
 import argparse
 import json
 import sys
+import time
 from pathlib import Path
 
+import numpy as np
+
 from .process_graph import ProcessGraph, isolated_ros_env
+
+
+def _t(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+class Recorder:
+    """Follows the episode over DDS: frames, tracked estimates, pushes, ground truth, planner status."""
+
+    def __init__(self, domain_id: int) -> None:
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticStatus
+        from geometry_msgs.msg import PoseArray
+        from ocmpc_perception import topics
+        from sensor_msgs.msg import Image
+
+        from .goal_publisher_node import SIM_GOAL_POSES
+
+        self.rclpy, self.topics = rclpy, topics
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node("demo_recorder", context=self.context)
+        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.history: dict[str, list] = {}
+        subs = [(Image, topics.COLOR_IMAGE, topics.SENSOR_QOS), (PoseArray, topics.TRACKED_OBJECTS, topics.RELIABLE_QOS),
+                (PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS), (PoseArray, SIM_GOAL_POSES, topics.LATCHED_QOS),
+                (PoseArray, topics.PUSH, topics.RELIABLE_QOS), (DiagnosticStatus, topics.PLANNER_STATUS, topics.RELIABLE_QOS)]
+        for msg_type, topic, qos in subs:
+            self.node.create_subscription(msg_type, topic, lambda m, t=topic: self.history.setdefault(t, []).append(m), qos)
+
+    def after(self, topic: str, stamp_s: float):
+        """The first message on `topic` stamped after `stamp_s` (None if there is none)."""
+        return next((m for m in self.history.get(topic, []) if _t(m.header.stamp) > stamp_s), None)
+
+    def spin(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.rclpy.try_shutdown(context=self.context)
+
+
+def _draw(rgb: np.ndarray, camera, tracked, goal, push, scale: int = 4) -> np.ndarray:
+    import cv2
+
+    img = cv2.resize(rgb, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
+    to_px = lambda p: tuple(int(v) for v in (camera.project(p)[0] + 0.5) * scale)  # noqa: E731
+    for g in goal:
+        c = to_px(g)
+        cv2.drawMarker(img, c, (255, 200, 0), cv2.MARKER_STAR, 18, 2)
+    for t in tracked:
+        cv2.circle(img, to_px(t), 7, (0, 170, 0), 2)
+    if push is not None:
+        cv2.arrowedLine(img, to_px([*push[0], 0.0]), to_px([*push[1], 0.0]), (20, 20, 20), 2, tipLength=0.25)
+    return img
+
+
+def run_episode(out: Path, seed: int, goal_distance: float, max_steps: int, timeout: float) -> int:
+    from ocmpc_perception.camera_model import CameraModel
+    from ocmpc_perception.pose_messages import msg_to_poses
+
+    from .push_cell import CellConfig
+
+    out.mkdir(parents=True, exist_ok=True)
+    env = isolated_ros_env()
+    print(f"demo: ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, logs in {out / 'logs'}", flush=True)
+    scene = ["-p", f"seed:={seed}", "-p", "n_objects:=2"]
+    camera: CameraModel = CellConfig().camera_model()
+    frames, distances, push_log = [], [], []
+    with ProcessGraph(out / "logs", env) as graph:
+        graph.start("sim_bridge", "ocmpc_sim_bridge", "sim_bridge", ros_args=scene)
+        graph.start("segmentation", "ocmpc_perception", "segmentation")
+        graph.start("tracker", "ocmpc_perception", "tracker")
+        graph.start("planner", "ocmpc_planner", "planner", ros_args=["-p", f"max_steps:={max_steps}"])
+        graph.start("goal_publisher", "ocmpc_sim_bridge", "goal_publisher",
+                    ros_args=scene + ["-p", f"goal_distance_m:={goal_distance}"])
+        rec = Recorder(graph.domain_id)
+        t = rec.topics
+        state = "timeout"
+        try:
+            deadline = time.monotonic() + timeout
+            while time.monotonic() < deadline and state == "timeout":
+                rec.spin(0.1)
+                for status in rec.history.get(t.PLANNER_STATUS, []):
+                    value = {kv.key: kv.value for kv in status.values}.get("state")
+                    if value in ("done", "failed"):
+                        state = value
+            rec.spin(0.5)  # the last frames
+        finally:
+            rec.close()
+    from ocmpc_perception.image_codec import decode_rgb
+
+    goal_msgs, truth_msgs = rec.history.get("/sim/goal_poses", []), rec.history.get(t.SIM_OBJECT_POSES, [])
+    if goal_msgs and truth_msgs:
+        goal = msg_to_poses(goal_msgs[-1])[0]
+        pushes = rec.history.get(t.PUSH, [])
+        distances.append(float(np.linalg.norm(msg_to_poses(truth_msgs[0])[0][:, :2] - goal[:, :2], axis=1).mean()))
+        print(f"step 0: mean distance to goal {distances[0]:.3f} m")
+        for k, push_msg in enumerate(pushes, 1):
+            stamp = _t(push_msg.header.stamp)
+            truth, image = rec.after(t.SIM_OBJECT_POSES, stamp), rec.after(t.COLOR_IMAGE, stamp)
+            if truth is None:
+                break
+            d = float(np.linalg.norm(msg_to_poses(truth)[0][:, :2] - goal[:, :2], axis=1).mean())
+            distances.append(d)
+            push = msg_to_poses(push_msg)[0][:, :2]
+            push_log.append(push.tolist())
+            print(f"step {k}: mean distance to goal {d:.3f} m")
+            if image is not None:
+                tracked = rec.after(t.TRACKED_OBJECTS, _t(image.header.stamp) - 1e-6)
+                centres = msg_to_poses(tracked)[0] if tracked is not None else msg_to_poses(truth)[0]
+                frames.append(_draw(decode_rgb(image), camera, centres, goal, push))
+    goal_ok = bool(goal_msgs)
+    summary = {"success": state == "done", "state": state, "steps": len(push_log),
+               "initial_distance_m": distances[0] if distances else None,
+               "final_distance_m": distances[-1] if distances else None, "distance_m": distances,
+               "pushes_m": push_log, "goal_distance_per_object_m": goal_distance, "seed": seed}
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    if frames:
+        import imageio.v2 as imageio
+        imageio.mimsave(out / "episode.gif", frames, duration=0.5, loop=0)
+    if distances:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        fig, ax = plt.subplots(figsize=(5, 3.2))
+        ax.plot(range(len(distances)), distances, "o-")
+        ax.axhline(0.02, color="grey", ls="--", label="success (2 cm)")
+        ax.set_xlabel("push")
+        ax.set_ylabel("mean distance to goal (m)")
+        ax.grid(alpha=0.3)
+        ax.legend()
+        fig.tight_layout()
+        fig.savefig(out / "distance.png", dpi=90)
+        plt.close(fig)
+    print(f"demo: {state} after {len(push_log)} pushes, distance {summary['initial_distance_m']} -> "
+          f"{summary['final_distance_m']} m; wrote {out}/summary.json, episode.gif, distance.png")
+    return 0 if goal_ok and distances else 1
+
+
+def run_scripted(out: Path, pushes: int, seed: int, timeout: float) -> int:
+    out.mkdir(parents=True, exist_ok=True)
+    with ProcessGraph(out / "logs", isolated_ros_env()) as graph:
+        graph.start("sim_bridge", "ocmpc_sim_bridge", "sim_bridge", ros_args=["-p", f"seed:={seed}"])
+        graph.start("scripted_pusher", "ocmpc_sim_bridge", "scripted_pusher",
+                    ros_args=["-p", f"out_dir:={out}", "-p", f"n_pushes:={pushes}"])
+        code = graph.wait("scripted_pusher", timeout)
+    print(f"demo (scripted): exit {code}; wrote {out}/episode.gif and summary.json")
+    return code
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="out/demo", help="output folder (default: out/demo)")
-    ap.add_argument("--pushes", type=int, default=6, help="pushes to execute (default: 6)")
     ap.add_argument("--seed", type=int, default=0, help="scene seed (default: 0)")
-    ap.add_argument("--timeout", type=float, default=120.0, help="seconds before giving up (default: 120)")
-    args = ap.parse_args(argv)
-    out = Path(args.out).resolve()
-    out.mkdir(parents=True, exist_ok=True)
-    env = isolated_ros_env()
-    print(f"demo: ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, logs in {out / 'logs'}", flush=True)
-    with ProcessGraph(out / "logs", env) as graph:
-        graph.start("sim_bridge", "ocmpc_sim_bridge", "sim_bridge", ros_args=["-p", f"seed:={args.seed}"])
-        graph.start("scripted_pusher", "ocmpc_sim_bridge", "scripted_pusher",
-                    ros_args=["-p", f"out_dir:={out}", "-p", f"n_pushes:={args.pushes}"])
-        try:
-            code = graph.wait("scripted_pusher", args.timeout)
-        except TimeoutError as exc:
-            print(f"demo: {exc}", file=sys.stderr)
-            return 1
-    if code != 0 or not (out / "summary.json").exists():
-        print(f"demo: scripted_pusher exited with {code}; see {out / 'logs'}", file=sys.stderr)
+    ap.add_argument("--goal-distance", type=float, default=0.15, help="each object's goal distance (m, default 0.15)")
+    ap.add_argument("--max-steps", type=int, default=40, help="push budget (default 40)")
+    ap.add_argument("--timeout", type=float, default=300.0, help="seconds before giving up (default: 300)")
+    ap.add_argument("--scripted", action="store_true", help="scripted pushes instead of the planner")
+    ap.add_argument("--pushes", type=int, default=6, help="with --scripted: pushes to execute")
+    a = ap.parse_args(argv)
+    out = Path(a.out).resolve()
+    try:
+        if a.scripted:
+            return run_scripted(out, a.pushes, a.seed, a.timeout)
+        return run_episode(out, a.seed, a.goal_distance, a.max_steps, a.timeout)
+    except TimeoutError as exc:
+        print(f"demo: {exc}", file=sys.stderr)
         return 1
-    summary = json.loads((out / "summary.json").read_text())
-    for i, rec in enumerate(summary["pushes"], 1):
-        moved = [((a[0] - b[0]) ** 2 + (a[1] - b[1]) ** 2) ** 0.5
-                 for a, b in zip(rec["poses_after"], rec["poses_before"])]
-        print(f"push {i}: object {rec['object']} {rec['status']}, object displacement (m): "
-              + ", ".join(f"{m:.3f}" for m in moved))
-    print(f"demo: wrote {out / 'episode.gif'} and {out / 'summary.json'}")
-    return 0
 
 
 if __name__ == "__main__":
