@@ -9,7 +9,7 @@ WS := source ros_ws/install/setup.bash
 export MUJOCO_GL := egl
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: all bootstrap build test demo bench-cell bench-perception train clean
+.PHONY: all bootstrap build test demo bench-cell bench-perception bench-cem train clean
 all: test
 
 bootstrap: $(VENV)/.installed
@@ -56,6 +56,9 @@ bench-cell: build
 
 bench-perception: build
 	$(WS) && scripts/ros2run ocmpc_sim_bridge bench_perception
+
+bench-cem: build
+	$(WS) && scripts/ros2run ocmpc_sim_bridge bench_cem
 
 clean:
 	rm -rf ros_ws/build ros_ws/install ros_ws/log out

@@ -49,3 +49,39 @@ def test_starts_are_drawn_near_the_objects_first():
     starts = result.history[0]["samples"][:, :, 0].reshape(-1, 2)
     nearest = np.min(np.linalg.norm(starts[:, None] - anchors[None], axis=-1), axis=1)
     assert np.median(nearest) < 0.06
+
+
+def test_a_non_greedy_plan_appears_where_the_greedy_push_collides():
+    """Disc world: object A must reach a goal behind object B without moving B. Pushing A straight at
+    its goal shoves B away; CEM over a 5-push horizon must find a plan that goes around."""
+    from ocmpc_planner.analytic_model import AnalyticModel
+
+    radius, finger = 0.02, 0.01
+    a0, b0, goal_a = np.array([0.52, 0.0]), np.array([0.62, 0.0]), np.array([0.72, 0.0])
+    pusher = AnalyticModel(contact_radius_px=radius + finger)  # works in any unit: metres here
+
+    def rollout(pushes: torch.Tensor) -> torch.Tensor:
+        S = len(pushes)
+        pos = torch.tensor(np.stack([a0, b0]), dtype=torch.float32).expand(S, 2, 2).clone()
+        mask = torch.ones(S, 2, dtype=torch.bool)
+        for h in range(pushes.shape[1]):
+            pos = pusher.step_b(pos, mask, pushes[:, h])
+            gap = pos[:, 1] - pos[:, 0]
+            dist = torch.linalg.norm(gap, dim=-1, keepdim=True).clamp(min=1e-9)
+            overlap = (2 * radius - dist).clamp(min=0)
+            pos[:, 1] = pos[:, 1] + gap / dist * overlap  # A shoves B out of its way
+        return pos
+
+    goal = torch.tensor(np.stack([goal_a, b0]), dtype=torch.float32)
+    cost = lambda pushes: ((rollout(pushes) - goal) ** 2).sum((1, 2))  # noqa: E731
+    greedy = torch.tensor([[[0.52 - 0.03 + 0.05 * h, 0.0], [0.52 + 0.02 + 0.05 * h, 0.0]] for h in range(5)])[None]
+    planner = CrossEntropyPlanner(ENV, CEMConfig(samples=400, elites=20, iterations=6, horizon=5), seed=0)
+    result = planner.plan(cost, anchors=np.stack([a0, b0]))
+    plan = torch.as_tensor(result.actions, dtype=torch.float32)[None]
+    b_moved_greedy = float(torch.linalg.norm(rollout(greedy)[0, 1] - goal[1]))
+    b_moved_plan = float(torch.linalg.norm(rollout(plan)[0, 1] - goal[1]))
+    assert b_moved_greedy > 0.02  # the greedy straight push displaces B
+    assert result.cost < float(cost(greedy)[0])
+    assert b_moved_plan < 0.5 * b_moved_greedy, (b_moved_plan, b_moved_greedy)
+    first = result.actions[0]
+    print(f"CEM first push {first.round(3).tolist()}, B moved {b_moved_plan:.3f} m vs greedy {b_moved_greedy:.3f} m")

@@ -14,6 +14,9 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>visualization_msgs</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <!-- Python wheels not in rosdep (torch, mujoco, safetensors, h5py): see requirements.txt. -->
   <test_depend>python3-pytest</test_depend>

@@ -9,6 +9,7 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/launch', ['launch/sim_demo.launch.py']),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -26,6 +27,7 @@ setup(
             'bench_perception = ocmpc_sim_bridge.bench_perception:main',
             'make_segmentation_set = ocmpc_sim_bridge.make_segmentation_set:main',
             'goal_publisher = ocmpc_sim_bridge.goal_publisher_node:main',
+            'bench_cem = ocmpc_sim_bridge.bench_cem:main',
         ],
     },
 )
