@@ -32,14 +32,16 @@ class MPCConfig:
     segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
 
 
-def _to_image(rgb: np.ndarray) -> torch.Tensor:
-    return torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1)[None].float() / 255.0
+def _to_image(rgb: np.ndarray, device: torch.device | str = "cpu") -> torch.Tensor:
+    return torch.from_numpy(np.ascontiguousarray(rgb)).to(device).permute(2, 0, 1)[None].float() / 255.0
 
 
 class ObjectCentricMPC:
     def __init__(self, model: ForwardModel, camera: CameraModel, envelope: PushEnvelope,
                  correction: CorrectionModel | None = None, config: MPCConfig | None = None, seed: int = 0,
-                 tracker_config: TrackerConfig | None = None) -> None:
+                 tracker_config: TrackerConfig | None = None, device: str = "cpu") -> None:
+        self.device = torch.device(device)
+        model = model.to(self.device)
         if (camera.width, camera.height) != (model.config.image_size, model.config.image_size):
             camera = camera.resized(model.config.image_size, model.config.image_size)
         self.model, self.camera, self.envelope = model.eval(), camera, envelope
@@ -59,7 +61,7 @@ class ObjectCentricMPC:
         """(..., 2, 2) metres on the table -> pixels (the action space the model was trained in)."""
         flat = pushes_m.reshape(-1, 2).double().numpy()
         pts = np.column_stack([flat, np.full(len(flat), self.config.table_z)])
-        return torch.from_numpy(self.camera.project(pts)).float().reshape(pushes_m.shape)
+        return torch.from_numpy(self.camera.project(pts)).float().reshape(pushes_m.shape).to(self.device)
 
     # ---- the loop ------------------------------------------------------------------------------
     @torch.no_grad()
@@ -68,36 +70,47 @@ class ObjectCentricMPC:
         centres_px, goal_px = np.asarray(centres_px, float), np.asarray(goal_px, float)
         if centres_px.shape != goal_px.shape:
             raise ValueError(f"goal has {len(goal_px)} object(s), the scene {len(centres_px)}")
-        mask = torch.ones(1, len(goal_px), dtype=torch.bool)
-        self.goal = self.model.encode(_to_image(goal_rgb), torch.from_numpy(goal_px).float()[None], mask)
+        mask = torch.ones(1, len(goal_px), dtype=torch.bool, device=self.device)
+        self.goal = self.model.encode(_to_image(goal_rgb, self.device),
+                                      torch.from_numpy(goal_px).float()[None].to(self.device), mask)
         self.tracker.initialise(rgb, centres_px)
         self.image, self.last = rgb, None
 
     @torch.no_grad()
-    def plan(self) -> tuple[np.ndarray, np.ndarray, CEMResult]:
-        """Best next push ((2, 2) metres [start, end]), the predicted centres after it (px), the CEM record."""
+    def plan(self, batched: bool = True) -> tuple[np.ndarray, np.ndarray, CEMResult]:
+        """Best next push ((2, 2) metres [start, end]), the predicted centres after it (px), the CEM record.
+
+        `batched=False` rolls each sample out on its own (a plain Python loop): the benchmark's baseline.
+        """
         if self.goal is None:
             raise RuntimeError("MPC.plan called before start")
-        b = torch.from_numpy(self.tracker.b).float()[None]
-        state = self.model.encode(_to_image(self.image), b, torch.ones(1, b.shape[1], dtype=torch.bool))
+        b = torch.from_numpy(self.tracker.b).float()[None].to(self.device)
+        state = self.model.encode(_to_image(self.image, self.device), b,
+                                  torch.ones(1, b.shape[1], dtype=torch.bool, device=self.device))
         goal, lam = self.goal, self.config.feature_weight
         occupied = self._occupancy(self.image)
 
         def cost(pushes_m: torch.Tensor) -> torch.Tensor:
             pushes_px = self.pushes_to_pixels(pushes_m)
-            final = self.model.predict(state.expand(len(pushes_m)), pushes_px)[-1]
-            c = ((final.b - goal.b) ** 2).sum((1, 2)) + lam * ((final.f - goal.f) ** 2).sum((1, 2))
+            if batched:
+                final = self.model.predict(state.expand(len(pushes_m)), pushes_px)[-1]
+                c = ((final.b - goal.b) ** 2).sum((1, 2)) + lam * ((final.f - goal.f) ** 2).sum((1, 2))
+            else:
+                c = torch.empty(len(pushes_m), device=self.device)
+                for i in range(len(pushes_m)):
+                    f = self.model.predict(state, pushes_px[i:i + 1])[-1]
+                    c[i] = ((f.b - goal.b) ** 2).sum() + lam * ((f.f - goal.f) ** 2).sum()
             # the executor cannot lower the finger onto an object: such first pushes do nothing
             u = pushes_px[:, 0, 0, 0].round().long().clamp(0, occupied.shape[1] - 1)
             v = pushes_px[:, 0, 0, 1].round().long().clamp(0, occupied.shape[0] - 1)
-            return torch.where(occupied[v, u], torch.full_like(c, float("inf")), c)
+            return torch.where(occupied[v.cpu(), u.cpu()].to(self.device), torch.full_like(c, float("inf")), c).cpu()
 
         mean = self.cem.warm_start(self.last) if (self.last is not None and self.config.warm_start) else None
         anchors = self.pixels_to_metres(self.tracker.b)
         result = self.cem.plan(cost, anchors=anchors, mean=mean)
         self.last = result
         push = result.actions[0]
-        predicted = self.model.step(state, self.pushes_to_pixels(torch.from_numpy(push).float())[None]).b[0].numpy()
+        predicted = self.model.step(state, self.pushes_to_pixels(torch.from_numpy(push).float())[None]).b[0].cpu().numpy()
         return push, predicted, result
 
     def _occupancy(self, rgb: np.ndarray) -> torch.Tensor:
@@ -124,4 +137,4 @@ class ObjectCentricMPC:
         self.tracker.b, self.image = centres_px.copy(), rgb
 
     def goal_pixels(self) -> np.ndarray:
-        return self.goal.b[0].numpy()
+        return self.goal.b[0].cpu().numpy()

@@ -50,6 +50,7 @@ class PlannerNode(Node):
         self.declare_parameter("success_m", 0.02, float_range("every object this close to its goal = done", 0.001, 1.0))
         self.declare_parameter("max_steps", 60, int_range("push budget", 1, 10000))
         self.declare_parameter("seed", 0, int_range("CEM seed", 0, 2**31 - 1))
+        self.declare_parameter("device", "cpu", ParameterDescriptor(description="torch device: cpu or cuda[:k]"))
         self.declare_parameter("push_timeout_s", 30.0, float_range("replan if no push status arrives", 1.0, 600.0))
         for name, value in (("workspace_x_min", env.x_min), ("workspace_x_max", env.x_max),
                             ("workspace_y_min", env.y_min), ("workspace_y_max", env.y_max)):
@@ -64,12 +65,19 @@ class PlannerNode(Node):
                                     feature_weight=p("feature_weight"))
         self.success_m, self.max_steps = float(p("success_m")), int(p("max_steps"))
         self.seed, self.push_timeout = int(p("seed")), float(p("push_timeout_s"))
+        self.device = str(p("device"))
+        if self.device.startswith("cuda"):
+            import torch
+            if not torch.cuda.is_available():
+                raise ValueError(f"device '{self.device}' asked for but torch sees no CUDA device")
         self.mpc: ObjectCentricMPC | None = None
         self.frames: OrderedDict = OrderedDict()
         self.info = self.camera_pose = self.goal_image = self.goal_objects = self.tracked = None
         self.state = "waiting"  # waiting -> planning <-> executing -> done / failed
         self.step, self.waiting_for_stamp, self.push_sent_at = 0, None, None
         self.distances: list[float] = []
+        self.latencies: list[float] = []
+        self.plan_from_stamp = 0.0
         self.pub_push = self.create_publisher(PoseArray, topics.PUSH, topics.RELIABLE_QOS)
         self.pub_pred = self.create_publisher(PoseArray, topics.PREDICTED_OBJECTS, topics.RELIABLE_QOS)
         self.pub_markers = self.create_publisher(MarkerArray, topics.PLAN_MARKERS, topics.RELIABLE_QOS)
@@ -140,15 +148,18 @@ class PlannerNode(Node):
                          f"goal has {len(goal)} object(s), the scene {len(tracked)}; not starting")
             self.state = "failed"
             return
-        self.mpc = ObjectCentricMPC(self.model, cam, self.envelope, None, self.mpc_config, self.seed)
+        self.mpc = ObjectCentricMPC(self.model, cam, self.envelope, None, self.mpc_config, self.seed,
+                                    device=self.device)
         self.cam = self.mpc.camera
         self.goal_xy = goal[:, :2]
         self.mpc.start(rgb, self.cam.project(tracked), goal_rgb, self.cam.project(goal))
         self.get_logger().info(f"goal received: {len(goal)} object(s); planning")
+        self.plan_from_stamp = _t(self.tracked.header.stamp)
         self._report(tracked)
         self._plan()
 
     def _observe_and_plan(self, msg: PoseArray) -> None:
+        self.plan_from_stamp = _t(msg.header.stamp)
         frame = self._frame_for(msg.header.stamp)
         if frame is None:
             return  # its image was dropped; the next tracked estimate will do
@@ -186,10 +197,14 @@ class PlannerNode(Node):
         self._publish_markers(push, record, header)
         self.step += 1
         self.state, self.push_sent_at = "executing", _t(stamp)
+        latency_ms = 1000 * (_t(stamp) - self.plan_from_stamp)  # camera frame -> push, through the graph
+        self.latencies.append(latency_ms)
         self.pub_push.publish(push_to_msg(push[0], push[1], self.mpc.config.table_z, header))
 
     def _status(self, level: bytes, state: str, message: str, distances: np.ndarray | None = None) -> None:
         values = [KeyValue(key="state", value=state), KeyValue(key="step", value=str(self.step))]
+        if self.latencies:
+            values.append(KeyValue(key="image_to_push_ms", value=f"{self.latencies[-1]:.1f}"))
         if distances is not None:
             values += [KeyValue(key="mean_distance_m", value=f"{float(np.mean(distances)):.4f}"),
                        KeyValue(key="max_distance_m", value=f"{float(np.max(distances)):.4f}")]

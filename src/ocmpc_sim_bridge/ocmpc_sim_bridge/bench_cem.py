@@ -1,8 +1,8 @@
 """`ros2 run ocmpc_sim_bridge bench_cem`: time of one CEM planning step at the paper's settings.
 
 S=200 samples, K=10 elites, tau=3 iterations, H=5 pushes, through the shipped forward model, from real
-frames of the simulated cell; median and p90 over --repeats plans, for 1 and 2 objects, on the CPU
-(and on CUDA when torch sees a GPU).
+frames of the simulated cell; median and p90 over --repeats plans, for 1 and 2 objects, against the
+same plan with each sample rolled out in a plain Python loop (same model, same run).
 """
 from __future__ import annotations
 
@@ -16,7 +16,8 @@ import numpy as np
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", default="models/forward_in")
-    ap.add_argument("--repeats", type=int, default=30)
+    ap.add_argument("--repeats", type=int, default=50, help="plans per measurement (default 50)")
+    ap.add_argument("--loop-repeats", type=int, default=3, help="plans of the per-sample loop baseline (default 3)")
     a = ap.parse_args(argv)
     os.environ.setdefault("MUJOCO_GL", "egl")
     import torch
@@ -28,21 +29,26 @@ def main(argv: list[str] | None = None) -> None:
     cell = PushCell()
     print(f"CEM step, S=200 K=10 tau=3 H=5: {os.cpu_count()} cores, torch {torch.__version__} "
           f"({torch.get_num_threads()} threads)")
-    devices = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
-    for device in devices:
-        model = ForwardModel.load(a.model, device="cpu")
+    for device in ["cpu"]:
+        model = ForwardModel.load(a.model, device=device)
         for n in (1, 2):
             states = cell.reset(1, n_objects=n)
             goal = cell.goal_poses(np.random.default_rng(0), 0.1)
             goal_px = cell.camera.project(np.column_stack([goal[:, :2], [o.height for o in cell.objects]]))
             mpc = ObjectCentricMPC(model, cell.camera, cell.config.envelope, None, seed=0)
             mpc.start(cell.render().rgb, np.array([s.pixel for s in states]), cell.goal_image(goal), goal_px)
-            times = []
-            for _ in range(a.repeats):
-                t0 = time.perf_counter()
-                mpc.plan()
-                times.append(1000 * (time.perf_counter() - t0))
-            print(f"  {device} {n} object(s): median {np.median(times):.1f} ms, p90 {np.percentile(times, 90):.1f} ms")
+            def timed(batched: bool, repeats: int) -> list[float]:
+                out = []
+                for _ in range(repeats):
+                    t0 = time.perf_counter()
+                    mpc.plan(batched=batched)
+                    out.append(1000 * (time.perf_counter() - t0))
+                return out
+
+            times, loop = timed(True, a.repeats), timed(False, a.loop_repeats)
+            print(f"  {device} {n} object(s): batched median {np.median(times):.1f} ms (p90 "
+                  f"{np.percentile(times, 90):.1f}) over {a.repeats}; per-sample loop median {np.median(loop):.0f} ms "
+                  f"over {a.loop_repeats} -> x{np.median(loop) / np.median(times):.0f}")
     cell.close()
 
 

@@ -134,7 +134,14 @@ def run_episode(out: Path, seed: int, goal_distance: float, max_steps: int, time
                 centres = msg_to_poses(tracked)[0] if tracked is not None else msg_to_poses(truth)[0]
                 frames.append(_draw(decode_rgb(image), camera, centres, goal, push))
     goal_ok = bool(goal_msgs)
+    per_step = {}  # the status after push k carries push k's camera-frame -> push latency
+    for st in rec.history.get(t.PLANNER_STATUS, []):
+        values = {kv.key: kv.value for kv in st.values}
+        if "image_to_push_ms" in values:
+            per_step[values["step"]] = float(values["image_to_push_ms"])
+    latencies = list(per_step.values())
     summary = {"success": state == "done", "state": state, "steps": len(push_log),
+               "image_to_push_ms_median": float(np.median(latencies)) if latencies else None,
                "initial_distance_m": distances[0] if distances else None,
                "final_distance_m": distances[-1] if distances else None, "distance_m": distances,
                "pushes_m": push_log, "goal_distance_per_object_m": goal_distance, "seed": seed}
@@ -156,8 +163,8 @@ def run_episode(out: Path, seed: int, goal_distance: float, max_steps: int, time
         fig.tight_layout()
         fig.savefig(out / "distance.png", dpi=90)
         plt.close(fig)
-    print(f"demo: {state} after {len(push_log)} pushes, distance {summary['initial_distance_m']} -> "
-          f"{summary['final_distance_m']} m; wrote {out}/summary.json, episode.gif, distance.png")
+    print(f"demo: {state} after {len(push_log)} pushes, distance {summary['initial_distance_m']:.3f} -> "
+          f"{summary['final_distance_m']:.3f} m, camera frame -> push median {summary['image_to_push_ms_median']} ms; wrote {out}/summary.json, episode.gif, distance.png")
     return 0 if goal_ok and distances else 1
 
 
