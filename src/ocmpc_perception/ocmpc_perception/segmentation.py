@@ -74,11 +74,17 @@ def object_mask(rgb: np.ndarray, config: SegmentationConfig, depth: np.ndarray |
 
 
 def height_above_table(depth: np.ndarray, camera: CameraModel, table_z: float) -> np.ndarray:
-    """Per-pixel height (m) of what the camera sees above the plane z = table_z; NaN where depth is invalid."""
+    """Per-pixel height (m) of what the camera sees above the plane z = table_z; NaN where depth is invalid.
+
+    z_base = (row 3 of R K^-1 [u, v, 1]) * depth + t_z: one multiply-add per pixel.
+    """
     h, w = depth.shape
-    u, v = np.meshgrid(np.arange(w), np.arange(h))
-    pts = camera.pixel_depth_to_base(np.column_stack([u.ravel(), v.ravel()]), depth.ravel())
-    return (pts[:, 2] - table_z).reshape(h, w)
+    row = camera.T_base_camera[2, :3] @ np.linalg.inv(camera.K)  # (3,)
+    u = np.arange(w, dtype=np.float32)[None, :]
+    v = np.arange(h, dtype=np.float32)[:, None]
+    slope = (row[0] * u + row[1] * v + row[2]).astype(np.float32)
+    d = np.where(np.isfinite(depth) & (depth > 0), depth, np.nan).astype(np.float32)
+    return slope * d + np.float32(camera.T_base_camera[2, 3] - table_z)
 
 
 def _hue_clusters(hues: np.ndarray, min_count: int) -> list[float]:
