@@ -1,5 +1,4 @@
 """The forward model: crops, unroll shapes and batching, interaction structure, files, baselines, training."""
-import numpy as np
 import pytest
 import torch
 from ocmpc_perception.crop_encoder import crop_at

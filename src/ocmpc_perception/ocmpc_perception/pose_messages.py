@@ -9,6 +9,8 @@ from __future__ import annotations
 import numpy as np
 from geometry_msgs.msg import Point, Pose, PoseArray, Quaternion
 
+from .camera_model import CameraModel, pose_matrix
+
 
 class PushMessageError(ValueError):
     """A push message that does not follow the [start, end] in `base` contract."""
@@ -56,10 +58,8 @@ def push_from_msg(msg: PoseArray, base_frame: str = "base") -> tuple[np.ndarray,
     return xyz[0, :2], xyz[1, :2]
 
 
-def camera_from_msgs(info, camera_pose) -> "CameraModel":
+def camera_from_msgs(info, camera_pose) -> CameraModel:
     """CameraModel from a sensor_msgs/CameraInfo and the optical frame's pose (PoseStamped in `base`)."""
-    from .camera_model import CameraModel, pose_matrix
-
     p = camera_pose.pose
     T = pose_matrix([p.position.x, p.position.y, p.position.z],
                     [p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w])

@@ -15,7 +15,6 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PoseArray, PoseStamped
 from ocmpc_perception import image_codec, topics
-from ocmpc_perception.correction_model import CorrectionModel
 from ocmpc_perception.image_codec import ImageDecodeError
 from ocmpc_perception.node_runtime import float_range, int_range, run_node
 from ocmpc_perception.pose_messages import camera_from_msgs, msg_to_poses, poses_to_msg, push_to_msg
