@@ -61,7 +61,7 @@ def test_meta_refuses_a_resume_with_other_settings(tmp_path):
 
 
 def _collect_cmd(out):
-    return [sys.executable, "-m", "ocmpc_sim_bridge.collect", "--out", str(out), "--videos", "8", "--steps", "4",
+    return [sys.executable, "-m", "ocmpc_sim_bridge.collect", "--out", str(out), "--videos", "12", "--steps", "4",
             "--videos-per-shard", "2", "--workers", "1", "--seed", "3"]
 
 
@@ -84,11 +84,11 @@ def test_killed_collection_resumes_without_broken_or_duplicate_records(tmp_path)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     first = complete_shards(killed)
-    assert first and len(first) < 4, "the run should have been killed part-way"
+    assert first and len(first) < 6, "the run should have been killed part-way"
     subprocess.run(_collect_cmd(killed), env=env, check=True, capture_output=True)
     assert not list(killed.glob("*.partial"))
     resumed = _read_all(killed)
-    assert sorted(resumed["video_index"].tolist()) == list(range(8))
+    assert sorted(resumed["video_index"].tolist()) == list(range(12))
     clean = tmp_path / "clean"
     subprocess.run(_collect_cmd(clean), env=env, check=True, capture_output=True)
     reference = _read_all(clean)
