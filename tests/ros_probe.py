@@ -7,6 +7,17 @@ import rclpy
 from rclpy.node import Node
 
 
+def isolated_test_env() -> dict[str, str]:
+    """A fresh isolated ROS environment, also applied to this test process (for its Probe)."""
+    import os
+
+    from ocmpc_sim_bridge.process_graph import isolated_ros_env
+
+    env = isolated_ros_env()
+    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
+    return env
+
+
 class Probe:
     """Owns an rclpy context on the given domain; `spin_until` drives it until a condition holds."""
 
@@ -24,6 +35,11 @@ class Probe:
             self.latest[topic] = msg
             self.history.setdefault(topic, []).append(msg)
         self.node.create_subscription(msg_type, topic, store, qos)
+
+    def watch_all(self, subscriptions: list[tuple]) -> None:
+        """watch() each (msg_type, topic, qos)."""
+        for msg_type, topic, qos in subscriptions:
+            self.watch(msg_type, topic, qos)
 
     def spin_until(self, predicate, timeout_s: float, what: str = "condition"):
         deadline = time.monotonic() + timeout_s

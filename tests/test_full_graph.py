@@ -1,7 +1,5 @@
 """The whole graph as separate processes over real DDS: sim_bridge, segmentation, tracker, planner,
 and a goal image from the goal publisher. At least one object must get measurably closer to its goal."""
-import os
-
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
@@ -9,17 +7,16 @@ from geometry_msgs.msg import PoseArray
 from ocmpc_perception import topics
 from ocmpc_perception.pose_messages import msg_to_poses
 from ocmpc_sim_bridge.goal_publisher_node import SIM_GOAL_POSES
-from ocmpc_sim_bridge.process_graph import ProcessGraph, isolated_ros_env
+from ocmpc_sim_bridge.process_graph import ProcessGraph
 
-from ros_probe import Probe
+from ros_probe import Probe, isolated_test_env
 
 pytestmark = pytest.mark.graph
 SCENE = ["-p", "seed:=3", "-p", "n_objects:=2"]
 
 
 def test_closed_loop_through_the_graph(tmp_path):
-    env = isolated_ros_env()
-    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
+    env = isolated_test_env()
     with ProcessGraph(tmp_path, env) as g:
         g.start("sim_bridge", "ocmpc_sim_bridge", "sim_bridge", ros_args=SCENE)
         g.start("segmentation", "ocmpc_perception", "segmentation")
@@ -28,10 +25,9 @@ def test_closed_loop_through_the_graph(tmp_path):
         g.start("goal_publisher", "ocmpc_sim_bridge", "goal_publisher", ros_args=SCENE + ["-p", "goal_distance_m:=0.08"])
         probe = Probe(g.domain_id)
         try:
-            for msg_type, topic, qos in [(PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS),
+            probe.watch_all([(PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS),
                                          (PoseArray, SIM_GOAL_POSES, topics.LATCHED_QOS),
-                                         (DiagnosticStatus, topics.PLANNER_STATUS, topics.RELIABLE_QOS)]:
-                probe.watch(msg_type, topic, qos)
+                                         (DiagnosticStatus, topics.PLANNER_STATUS, topics.RELIABLE_QOS)])
             probe.spin_until(lambda: {topics.SIM_OBJECT_POSES, SIM_GOAL_POSES} <= set(probe.latest), 60, "the scene")
             goal, _ = msg_to_poses(probe.latest[SIM_GOAL_POSES])
             start, _ = msg_to_poses(probe.latest[topics.SIM_OBJECT_POSES])

@@ -1,17 +1,15 @@
 """The segmentation node with the sim bridge, as real processes over DDS: detections and goal objects."""
-import os
-
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseArray
 from ocmpc_perception import image_codec, topics
 from ocmpc_perception.pose_messages import msg_to_poses
-from ocmpc_sim_bridge.process_graph import ProcessGraph, isolated_ros_env
+from ocmpc_sim_bridge.process_graph import ProcessGraph
 from sensor_msgs.msg import Image
 from std_msgs.msg import Header
 
-from ros_probe import Probe
+from ros_probe import Probe, isolated_test_env
 
 pytestmark = pytest.mark.graph
 SEED = 7
@@ -19,18 +17,16 @@ SEED = 7
 
 @pytest.fixture(scope="module")
 def graph(tmp_path_factory):
-    env = isolated_ros_env()
-    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
+    env = isolated_test_env()
     g = ProcessGraph(tmp_path_factory.mktemp("segmentation_logs"), env)
     g.start("sim_bridge", "ocmpc_sim_bridge", "sim_bridge", ros_args=["-p", f"seed:={SEED}", "-p", "n_objects:=3",
                                                                       "-p", "publish_rate_hz:=5.0"])
     g.start("segmentation", "ocmpc_perception", "segmentation", ros_args=["-p", "method:=depth"])
     probe = Probe(g.domain_id)
-    for msg_type, topic, qos in [(PoseArray, topics.DETECTED_OBJECTS, topics.RELIABLE_QOS),
+    probe.watch_all([(PoseArray, topics.DETECTED_OBJECTS, topics.RELIABLE_QOS),
                                  (PoseArray, topics.GOAL_OBJECTS, topics.LATCHED_QOS),
                                  (PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS),
-                                 (DiagnosticStatus, topics.PERCEPTION_STATUS, topics.RELIABLE_QOS)]:
-        probe.watch(msg_type, topic, qos)
+                                 (DiagnosticStatus, topics.PERCEPTION_STATUS, topics.RELIABLE_QOS)])
     probe.goal_pub = probe.node.create_publisher(Image, topics.GOAL_IMAGE, topics.RELIABLE_QOS)
     try:
         probe.spin_until(lambda: topics.DETECTED_OBJECTS in probe.latest and topics.SIM_OBJECT_POSES in probe.latest,

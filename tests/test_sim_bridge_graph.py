@@ -2,8 +2,6 @@
 
 Publishes pushes like a planner would and checks the camera stream answers them.
 """
-import os
-
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
@@ -15,7 +13,7 @@ from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
-from ros_probe import Probe
+from ros_probe import Probe, isolated_test_env
 
 pytestmark = pytest.mark.graph
 
@@ -26,19 +24,17 @@ def _t(stamp) -> float:
 
 @pytest.fixture(scope="module")
 def graph(tmp_path_factory):
-    env = isolated_ros_env()
-    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
+    env = isolated_test_env()
     g = ProcessGraph(tmp_path_factory.mktemp("sim_bridge_logs"), env)
     g.start("sim_bridge", "ocmpc_sim_bridge", "sim_bridge",
             ros_args=["-p", "seed:=4", "-p", "publish_rate_hz:=5.0"])
     probe = Probe(g.domain_id)
-    for msg_type, topic, qos in [(Image, topics.COLOR_IMAGE, topics.SENSOR_QOS),
+    probe.watch_all([(Image, topics.COLOR_IMAGE, topics.SENSOR_QOS),
                                  (Image, topics.DEPTH_IMAGE, topics.SENSOR_QOS),
                                  (CameraInfo, topics.COLOR_INFO, topics.SENSOR_QOS),
                                  (PoseStamped, topics.CAMERA_POSE, topics.LATCHED_QOS),
                                  (PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS),
-                                 (DiagnosticStatus, topics.PUSH_STATUS, topics.RELIABLE_QOS)]:
-        probe.watch(msg_type, topic, qos)
+                                 (DiagnosticStatus, topics.PUSH_STATUS, topics.RELIABLE_QOS)])
     probe.push_pub = probe.node.create_publisher(PoseArray, topics.PUSH, topics.RELIABLE_QOS)
     try:
         probe.spin_until(lambda: all(t in probe.latest for t in (topics.COLOR_IMAGE, topics.DEPTH_IMAGE,

@@ -1,16 +1,14 @@
 """sim_bridge + segmentation + tracker as real processes: identities and centres follow a push."""
-import os
-
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseArray
 from ocmpc_perception import topics
 from ocmpc_perception.pose_messages import msg_to_poses, push_to_msg
-from ocmpc_sim_bridge.process_graph import ProcessGraph, isolated_ros_env
+from ocmpc_sim_bridge.process_graph import ProcessGraph
 from std_msgs.msg import Header
 
-from ros_probe import Probe
+from ros_probe import Probe, isolated_test_env
 
 pytestmark = pytest.mark.graph
 
@@ -20,18 +18,16 @@ def _t(stamp) -> float:
 
 
 def test_tracked_objects_follow_pushes_with_their_identities(tmp_path):
-    env = isolated_ros_env()
-    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
+    env = isolated_test_env()
     with ProcessGraph(tmp_path, env) as g:
         g.start("sim_bridge", "ocmpc_sim_bridge", "sim_bridge", ros_args=["-p", "seed:=2", "-p", "publish_rate_hz:=5.0"])
         g.start("segmentation", "ocmpc_perception", "segmentation", ros_args=["-p", "method:=depth"])
         g.start("tracker", "ocmpc_perception", "tracker")
         probe = Probe(g.domain_id)
         try:
-            for msg_type, topic, qos in [(PoseArray, topics.TRACKED_OBJECTS, topics.RELIABLE_QOS),
+            probe.watch_all([(PoseArray, topics.TRACKED_OBJECTS, topics.RELIABLE_QOS),
                                          (PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS),
-                                         (DiagnosticStatus, topics.PUSH_STATUS, topics.RELIABLE_QOS)]:
-                probe.watch(msg_type, topic, qos)
+                                         (DiagnosticStatus, topics.PUSH_STATUS, topics.RELIABLE_QOS)])
             push_pub = probe.node.create_publisher(PoseArray, topics.PUSH, topics.RELIABLE_QOS)
             probe.spin_until(lambda: {topics.TRACKED_OBJECTS, topics.SIM_OBJECT_POSES} <= set(probe.latest), 60,
                              "tracked objects:\n" + g.log("tracker") + g.log("segmentation"))

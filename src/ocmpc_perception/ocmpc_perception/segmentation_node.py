@@ -139,11 +139,16 @@ class SegmentationNode(Node):
         else:
             self.colours = (self.colours + [msg])[-5:]  # its depth frame is probably on the way
 
-    def _process(self, msg: Image, depth_msg: Image | None) -> None:
+    def _decode(self, msg: Image, what: str) -> np.ndarray | None:
         try:
-            rgb = image_codec.decode_rgb(msg)
+            return image_codec.decode_rgb(msg)
         except ImageDecodeError as exc:
-            self._status(DiagnosticStatus.ERROR, f"colour frame rejected: {exc}")
+            self._status(DiagnosticStatus.ERROR, f"{what} rejected: {exc}")
+            return None
+
+    def _process(self, msg: Image, depth_msg: Image | None) -> None:
+        rgb = self._decode(msg, "colour frame")
+        if rgb is None:
             return
         cam = self._camera(rgb.shape[1], rgb.shape[0])
         if cam is None:
@@ -172,10 +177,8 @@ class SegmentationNode(Node):
             self._on_goal(goal)
 
     def _on_goal(self, msg: Image) -> None:
-        try:
-            rgb = image_codec.decode_rgb(msg)
-        except ImageDecodeError as exc:
-            self._status(DiagnosticStatus.ERROR, f"goal image rejected: {exc}")
+        rgb = self._decode(msg, "goal image")
+        if rgb is None:
             return
         cam = self._camera(rgb.shape[1], rgb.shape[0])
         if self.registry.reference is None or cam is None:

@@ -39,6 +39,15 @@ class ForwardModelConfig:
     weight_feature: float = 1.0
 
 
+def unroll(step, state, actions: torch.Tensor) -> list:
+    """Apply `step(state, action)` for each of the H actions (B, H, 2, 2) -> the H successive states."""
+    out = []
+    for h in range(actions.shape[1]):
+        state = step(state, actions[:, h])
+        out.append(state)
+    return out
+
+
 @dataclass
 class ObjectStates:
     """A batch of scenes: b (B, N, 2) px, f (B, N, D), mask (B, N) bool (False = no object there)."""
@@ -86,11 +95,7 @@ class ForwardModel(WeightsFileModule, nn.Module):
 
     def predict(self, state: ObjectStates, actions: torch.Tensor) -> list[ObjectStates]:
         """Unroll H pushes, actions (B, H, 2, 2) px -> [x^1, ..., x^H]."""
-        out = []
-        for h in range(actions.shape[1]):
-            state = self.step(state, actions[:, h])
-            out.append(state)
-        return out
+        return unroll(self.step, state, actions)
 
     def decode(self, state: ObjectStates) -> torch.Tensor:
         return self.decoder(state.b, state.f, state.mask)

@@ -15,6 +15,7 @@ from ocmpc_perception.weights_file import WeightsFileModule
 from torch import nn
 from torch.nn import functional as F
 
+from .forward_model import unroll
 from .interaction_network import mlp
 
 
@@ -66,11 +67,7 @@ class ImplicitForwardModel(WeightsFileModule, nn.Module):
         return g + self.dynamics(torch.cat([g, emb], -1))
 
     def predict(self, g: torch.Tensor, actions: torch.Tensor) -> list[torch.Tensor]:
-        out = []
-        for h in range(actions.shape[1]):
-            g = self.step(g, actions[:, h])
-            out.append(g)
-        return out
+        return unroll(self.step, g, actions)
 
     def decode(self, g: torch.Tensor) -> torch.Tensor:
         x = self.fc(g).reshape(len(g), self.config.decoder_width, self.seed_hw, self.seed_hw)

@@ -63,6 +63,8 @@ class ScriptedPusherNode(Node):
         self.image = msg
 
     def _on_status(self, msg: DiagnosticStatus) -> None:
+        if not self.records or self.status is not None:
+            return  # not an answer to our push in flight
         self.status = msg
         values = {kv.key: kv.value for kv in msg.values}
         self.waiting_since = float(values.get("frame_stamp", "0"))
