@@ -28,6 +28,7 @@ setup(
             'make_segmentation_set = ocmpc_sim_bridge.make_segmentation_set:main',
             'goal_publisher = ocmpc_sim_bridge.goal_publisher_node:main',
             'bench_cem = ocmpc_sim_bridge.bench_cem:main',
+            'benchmark = ocmpc_sim_bridge.benchmark:main',
         ],
     },
 )

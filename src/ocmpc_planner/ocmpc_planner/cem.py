@@ -26,6 +26,7 @@ class CEMConfig:
     horizon: int = 5
     start_std_m: float = 0.04  # first-iteration spread of starts around the anchors
     min_std: float = 1e-3  # keeps the refit Gaussian from collapsing to a point
+    fresh_fraction: float = 0.5  # on a warm start, this share of the first samples is drawn around the anchors
 
     def __post_init__(self) -> None:
         if not 1 <= self.elites <= self.samples:
@@ -89,10 +90,15 @@ class CrossEntropyPlanner:
         best_cost, best = float("inf"), None
         for it in range(c.iterations):
             params = mu + std * torch.randn(S, H, 4, generator=g, dtype=torch.float64)
-            if it == 0 and mean is None and anchors is not None and len(anchors):
-                pick = torch.randint(len(anchors), (S, H), generator=g)
+            if it == 0 and anchors is not None and len(anchors):
+                # cold: every sample around the objects; warm: a share, so a poor previous plan can be left
+                fresh = S if mean is None else int(round(c.fresh_fraction * S))
+                pick = torch.randint(len(anchors), (fresh, H), generator=g)
                 anchor = torch.as_tensor(np.asarray(anchors, dtype=np.float64))[pick]
-                params[..., :2] = anchor + c.start_std_m * torch.randn(S, H, 2, generator=g, dtype=torch.float64)
+                params[S - fresh:, :, :2] = anchor + c.start_std_m * torch.randn(fresh, H, 2, generator=g,
+                                                                                dtype=torch.float64)
+                if mean is not None:
+                    params[S - fresh:, :, 2:] = half * torch.randn(fresh, H, 2, generator=g, dtype=torch.float64)
             pushes = to_pushes(params, env)
             params = torch.cat([pushes[..., 0, :], pushes[..., 1, :] - pushes[..., 0, :]], -1)  # what was executed
             costs = torch.as_tensor(cost_fn(pushes.float()), dtype=torch.float64).reshape(S)

@@ -13,23 +13,31 @@ import numpy as np
 import torch
 from ocmpc_perception.camera_model import CameraModel
 from ocmpc_perception.correction_model import CorrectionModel
-from ocmpc_perception.segmentation import SegmentationConfig, object_mask
+from ocmpc_perception.segmentation import SegmentationConfig
 from ocmpc_perception.tracker import ObjectTracker, TrackerConfig, TrackState
 
 from .cem import CEMConfig, CEMResult, CrossEntropyPlanner
 from .forward_model import ForwardModel, ObjectStates
 from .push_envelope import PushEnvelope
+from .table_plane import TablePlane, occupancy, starts_on_objects
 
 
 @dataclass(frozen=True)
 class MPCConfig:
     cem: CEMConfig = field(default_factory=CEMConfig)
     feature_weight: float = 100.0  # the paper's lambda
+    # "final": the paper's cost on the H-th predicted state; "all_steps" (default): summed over the
+    # horizon, which prefers plans whose first (executed) push already makes progress (docs/results.md)
+    horizon_cost: str = "all_steps"
     centre_height_m: float = 0.035  # image centres are lifted to this plane above the table
     table_z: float = 0.0
     warm_start: bool = True
     finger_clearance_px: int = 2  # a first push may not start on an object (grown by this much)
     segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
+
+    def __post_init__(self) -> None:
+        if self.horizon_cost not in ("final", "all_steps"):
+            raise ValueError(f"horizon_cost must be 'final' or 'all_steps', got {self.horizon_cost!r}")
 
 
 def _to_image(rgb: np.ndarray, device: torch.device | str = "cpu") -> torch.Tensor:
@@ -53,15 +61,19 @@ class ObjectCentricMPC:
         self.last: CEMResult | None = None
 
     # ---- geometry ------------------------------------------------------------------------------
+    @property
+    def plane(self) -> TablePlane:
+        return TablePlane(self.camera, self.config.centre_height_m, self.config.table_z)
+
     def pixels_to_metres(self, b_px: np.ndarray) -> np.ndarray:
-        return self.camera.pixel_to_plane(np.asarray(b_px).reshape(-1, 2),
-                                          self.config.table_z + self.config.centre_height_m)[:, :2]
+        return self.plane.pixels_to_metres(b_px)
 
     def pushes_to_pixels(self, pushes_m: torch.Tensor) -> torch.Tensor:
-        """(..., 2, 2) metres on the table -> pixels (the action space the model was trained in)."""
-        flat = pushes_m.reshape(-1, 2).double().numpy()
-        pts = np.column_stack([flat, np.full(len(flat), self.config.table_z)])
-        return torch.from_numpy(self.camera.project(pts)).float().reshape(pushes_m.shape).to(self.device)
+        return self.plane.pushes_to_pixels(pushes_m, self.device)
+
+    def estimated_distances_m(self) -> np.ndarray:
+        """Per object: the current estimate's distance to its goal (metres): what decides "done"."""
+        return np.linalg.norm(self.pixels_to_metres(self.tracker.b) - self.pixels_to_metres(self.goal_pixels()), axis=1)
 
     # ---- the loop ------------------------------------------------------------------------------
     @torch.no_grad()
@@ -88,22 +100,25 @@ class ObjectCentricMPC:
         state = self.model.encode(_to_image(self.image, self.device), b,
                                   torch.ones(1, b.shape[1], dtype=torch.bool, device=self.device))
         goal, lam = self.goal, self.config.feature_weight
-        occupied = self._occupancy(self.image)
+        occupied = occupancy(self.image, self.config.segmentation, self.config.finger_clearance_px)
 
         def cost(pushes_m: torch.Tensor) -> torch.Tensor:
             pushes_px = self.pushes_to_pixels(pushes_m)
+            def distance(s: ObjectStates) -> torch.Tensor:
+                return ((s.b - goal.b) ** 2).sum((1, 2)) + lam * ((s.f - goal.f) ** 2).sum((1, 2))
+
+            def rollout_cost(states: list[ObjectStates]) -> torch.Tensor:
+                return sum(distance(s) for s in states) if self.config.horizon_cost == "all_steps" \
+                    else distance(states[-1])
+
             if batched:
-                final = self.model.predict(state.expand(len(pushes_m)), pushes_px)[-1]
-                c = ((final.b - goal.b) ** 2).sum((1, 2)) + lam * ((final.f - goal.f) ** 2).sum((1, 2))
+                c = rollout_cost(self.model.predict(state.expand(len(pushes_m)), pushes_px))
             else:
-                c = torch.empty(len(pushes_m), device=self.device)
-                for i in range(len(pushes_m)):
-                    f = self.model.predict(state, pushes_px[i:i + 1])[-1]
-                    c[i] = ((f.b - goal.b) ** 2).sum() + lam * ((f.f - goal.f) ** 2).sum()
+                c = torch.cat([rollout_cost(self.model.predict(state, pushes_px[i:i + 1]))
+                               for i in range(len(pushes_m))])
             # the executor cannot lower the finger onto an object: such first pushes do nothing
-            u = pushes_px[:, 0, 0, 0].round().long().clamp(0, occupied.shape[1] - 1)
-            v = pushes_px[:, 0, 0, 1].round().long().clamp(0, occupied.shape[0] - 1)
-            return torch.where(occupied[v.cpu(), u.cpu()].to(self.device), torch.full_like(c, float("inf")), c).cpu()
+            blocked = starts_on_objects(occupied, pushes_px).to(self.device)
+            return torch.where(blocked, torch.full_like(c, float("inf")), c).cpu()
 
         mean = self.cem.warm_start(self.last) if (self.last is not None and self.config.warm_start) else None
         anchors = self.pixels_to_metres(self.tracker.b)
@@ -112,15 +127,6 @@ class ObjectCentricMPC:
         push = result.actions[0]
         predicted = self.model.step(state, self.pushes_to_pixels(torch.from_numpy(push).float())[None]).b[0].cpu().numpy()
         return push, predicted, result
-
-    def _occupancy(self, rgb: np.ndarray) -> torch.Tensor:
-        import cv2
-
-        mask = object_mask(rgb, self.config.segmentation).astype(np.uint8)
-        r = self.config.finger_clearance_px
-        if r > 0:
-            mask = cv2.dilate(mask, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
-        return torch.from_numpy(mask.astype(bool))
 
     def observe(self, rgb: np.ndarray, predicted_px: np.ndarray | None,
                 detections_px: np.ndarray | None = None) -> TrackState:

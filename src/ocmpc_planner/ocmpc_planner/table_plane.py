@@ -1,0 +1,55 @@
+"""Image <-> table geometry shared by every planner: where centres are, where pushes go, where the
+finger may not be lowered.
+
+Object centres live in pixels (the models' space) and are lifted to a plane `centre_height_m` above
+the table; pushes are strokes on the table plane (z = table_z). `occupancy` marks pixels covered by
+an object (grown by the finger's clearance): a push may not start there, the executor refuses it.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import torch
+from ocmpc_perception.camera_model import CameraModel
+from ocmpc_perception.segmentation import SegmentationConfig, object_mask
+
+
+@dataclass(frozen=True)
+class TablePlane:
+    camera: CameraModel
+    centre_height_m: float = 0.035
+    table_z: float = 0.0
+
+    def pixels_to_metres(self, b_px: np.ndarray) -> np.ndarray:
+        """(N, 2) centre pixels -> (N, 2) x, y metres (base)."""
+        return self.camera.pixel_to_plane(np.asarray(b_px, dtype=np.float64).reshape(-1, 2),
+                                          self.table_z + self.centre_height_m)[:, :2]
+
+    def metres_to_pixels(self, xy: np.ndarray) -> np.ndarray:
+        """(N, 2) centres in metres -> pixels (the inverse of `pixels_to_metres`)."""
+        xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        return self.camera.project(np.column_stack([xy, np.full(len(xy), self.table_z + self.centre_height_m)]))
+
+    def pushes_to_pixels(self, pushes_m: torch.Tensor, device: torch.device | str = "cpu") -> torch.Tensor:
+        """(..., 2, 2) metres on the table -> pixels (the action space the models were trained in)."""
+        flat = pushes_m.reshape(-1, 2).double().cpu().numpy()
+        pts = np.column_stack([flat, np.full(len(flat), self.table_z)])
+        return torch.from_numpy(self.camera.project(pts)).float().reshape(pushes_m.shape).to(device)
+
+
+def occupancy(rgb: np.ndarray, config: SegmentationConfig, clearance_px: int) -> torch.Tensor:
+    """(H, W) bool: object pixels of `rgb`, dilated by `clearance_px` (the finger's radius)."""
+    mask = object_mask(rgb, config).astype(np.uint8)
+    if clearance_px > 0:
+        r = clearance_px
+        mask = cv2.dilate(mask, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
+    return torch.from_numpy(mask.astype(bool))
+
+
+def starts_on_objects(occupied: torch.Tensor, pushes_px: torch.Tensor) -> torch.Tensor:
+    """(S,) bool: whether the first push of each (S, H, 2, 2) pixel sequence starts on an occupied pixel."""
+    u = pushes_px[:, 0, 0, 0].round().long().clamp(0, occupied.shape[1] - 1).cpu()
+    v = pushes_px[:, 0, 0, 1].round().long().clamp(0, occupied.shape[0] - 1).cpu()
+    return occupied[v, u]

@@ -1,0 +1,274 @@
+"""`ros2 run ocmpc_sim_bridge benchmark`: the paper's closed-loop evaluation (section 4.2-4.4), in process.
+
+Each episode lays out a scenario (`scenarios.py`), hands the controller the start image with the known
+centres and the goal image with the goal centres, then only new camera images after each push (the
+`analytic_oracle` ceiling alone gets the true centres every step). It ends when the controller's own
+estimate has every object within --stop-m of its goal, or after --steps pushes. Metrics come from the
+simulator's ground truth (`episode_metrics.py`). The controllers are the same cores the nodes use.
+Episodes run in --workers processes (each its own MuJoCo cell and GL context), one torch thread each.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from .episode_metrics import EpisodeRecord, summarise
+from .scenarios import SCENARIOS, Scenario, make_scenario
+
+METHODS = ("ocmpc", "analytic", "analytic_oracle", "no_interaction", "no_correction", "imp_plan")
+SHAPES = ("l", "t", "bar", "cylinder")
+
+
+@dataclass(frozen=True)
+class BenchmarkConfig:
+    steps: int = 60
+    push_length_m: float = 0.05  # the longest single push (the envelope's, as in the training data)
+    # Goals 15 x 1.5 cm away: 1.5 cm is how far a push moves an object on average in the training data
+    # (moving pushes, data/sim_l12). 15 x the 5 cm maximum (0.75 m) does not fit the 0.44 m table; see
+    # docs/results.md for the literal protocol run with 1.5 cm pushes.
+    distance_m: float = 0.225
+    stop_m: float = 0.01  # a controller whose estimate has every object this close stops
+    shapes: tuple[str, ...] = ("l",)
+    forward_model: str = "models/forward_in"
+    no_in_model: str = "models/forward_no_in"
+    correction_model: str = "models/correction"
+    implicit_model: str = "models/imp_plan"
+    feature_weight: float = 100.0
+    horizon_cost: str = "all_steps"
+    fresh_fraction: float = 0.5
+
+
+@dataclass(frozen=True)
+class Job:
+    scenario: str
+    method: str
+    seed: int
+    keep_frames: bool = False  # for the figures: every frame and the first CEM record
+
+
+# ---- one process's state ---------------------------------------------------------------------------
+_WORKER: dict = {}
+
+
+def _init_worker(config: BenchmarkConfig) -> None:
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    import torch
+
+    torch.set_num_threads(1)
+    from ocmpc_perception.correction_model import CorrectionModel
+    from ocmpc_planner.forward_model import ForwardModel
+    from ocmpc_planner.implicit_model import ImplicitForwardModel
+
+    from .push_cell import CellConfig, PushCell
+
+    envelope = replace(CellConfig().envelope, max_length_m=config.push_length_m)
+    _WORKER.update(config=config, cell=PushCell(CellConfig(envelope=envelope)), models={
+        "forward_in": lambda: ForwardModel.load(config.forward_model),
+        "forward_no_in": lambda: ForwardModel.load(config.no_in_model),
+        "correction": lambda: CorrectionModel.load(config.correction_model),
+        "imp_plan": lambda: ImplicitForwardModel.load(config.implicit_model),
+    }, loaded={})
+
+
+def _model(name: str):
+    loaded = _WORKER["loaded"]
+    if name not in loaded:
+        loaded[name] = _WORKER["models"][name]()
+    return loaded[name]
+
+
+def build_controller(method: str, cell, config: BenchmarkConfig, seed: int):
+    """The controller for `method`, over the cell's camera and push envelope."""
+    from ocmpc_planner.cem import CEMConfig
+    from ocmpc_planner.greedy_push import GreedyPushPlanner
+    from ocmpc_planner.implicit_mpc import ImplicitMPC
+    from ocmpc_planner.mpc import MPCConfig, ObjectCentricMPC
+
+    env, cam = cell.config.envelope, cell.camera
+    mpc_config = MPCConfig(CEMConfig(fresh_fraction=config.fresh_fraction), feature_weight=config.feature_weight,
+                           horizon_cost=config.horizon_cost)
+    if method in ("ocmpc", "no_interaction", "no_correction"):
+        model = _model("forward_no_in" if method == "no_interaction" else "forward_in")
+        correction = None if method == "no_correction" else _model("correction")
+        return ObjectCentricMPC(model, cam, env, correction, mpc_config, seed)
+    if method in ("analytic", "analytic_oracle"):
+        return GreedyPushPlanner(cam, env, _model("correction"))
+    if method == "imp_plan":
+        return ImplicitMPC(_model("imp_plan"), cam, env, mpc_config, seed)
+    raise ValueError(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
+
+
+def run_episode(cell, scenario: Scenario, method: str, controller, steps: int, stop_m: float,
+                keep_frames: bool = False) -> tuple[EpisodeRecord, dict]:
+    """One closed-loop episode from the cell's current (start) layout; returns its record and figure extras."""
+    oracle = method == "analytic_oracle"
+    heights = np.array([o.height for o in cell.objects])
+
+    def true_state() -> tuple[np.ndarray, np.ndarray]:
+        states = cell.object_states()
+        xy = np.array([s.xy for s in states])
+        return np.linalg.norm(xy - scenario.goal[:, :2], axis=1), np.array([s.pixel for s in states])
+
+    rgb = cell.render(depth=False, segmentation=False).rgb
+    goal_rgb = cell.goal_image(scenario.goal)
+    goal_px = cell.camera.project(np.column_stack([scenario.goal[:, :2], heights]))
+    distances, centres_px = true_state()
+    controller.start(rgb, centres_px, goal_rgb, goal_px)
+    record = EpisodeRecord(scenario.kind, method, scenario.seed, [distances])
+    extras: dict = {"frames": [rgb], "goal": goal_rgb, "pushes_px": []} if keep_frames else {}
+    for _ in range(steps):
+        estimate = controller.estimated_distances_m()
+        if estimate is not None and float(np.max(estimate)) < stop_m:
+            break
+        t0 = time.perf_counter()
+        push, predicted, cem = controller.plan()
+        record.plan_ms.append(1000 * (time.perf_counter() - t0))
+        if not cell.push(push[0], push[1]).executed:
+            record.refused_pushes += 1
+        rgb = cell.render(depth=False, segmentation=False).rgb
+        distances, centres_px = true_state()
+        if oracle:
+            controller.set_observation(rgb, centres_px)
+        else:
+            controller.observe(rgb, predicted)
+        record.distances_m.append(distances)
+        if keep_frames:
+            extras["frames"].append(rgb)
+            extras["pushes_px"].append(cell.camera.project(np.column_stack([push, np.zeros(2)])))
+            if cem is not None and "cem" not in extras:
+                extras["cem"] = [{"samples_px": cell.camera.project(np.column_stack(
+                    [h["samples"].reshape(-1, 2), np.zeros(h["samples"].size // 2)])).reshape(h["samples"].shape),
+                    "elites": h["elites"]} for h in cem.history]
+                extras["cem_frame"] = extras["frames"][-2]
+    record.distances_m = np.array(record.distances_m)
+    return record, extras
+
+
+def _run_job(job: Job) -> tuple[Job, EpisodeRecord | None, dict, str]:
+    cell, config = _WORKER["cell"], _WORKER["config"]
+    try:
+        scenario = make_scenario(cell, job.scenario, job.seed, config.distance_m, config.shapes)
+    except RuntimeError as e:
+        return job, None, {}, str(e)
+    controller = build_controller(job.method, cell, config, job.seed)
+    record, extras = run_episode(cell, scenario, job.method, controller, config.steps, config.stop_m, job.keep_frames)
+    return job, record, extras, ""
+
+
+def _choices(text: str, allowed: tuple[str, ...], what: str) -> list[str]:
+    items = list(allowed) if text == "all" else [t.strip() for t in text.split(",") if t.strip()]
+    bad = [t for t in items if t not in allowed]
+    if bad or not items:
+        raise SystemExit(f"benchmark: unknown {what} {', '.join(bad) or repr(text)}; "
+                         f"choose from {', '.join(allowed)} (comma-separated) or all")
+    return items
+
+
+def run(jobs: list[Job], config: BenchmarkConfig, workers: int, progress: bool = True):
+    """Run the jobs; yields (job, record or None, extras, error) in completion order."""
+    from tqdm import tqdm
+
+    bar = tqdm(total=len(jobs), desc="benchmark episodes", unit="ep", disable=not progress, file=sys.stderr)
+    if workers <= 1:
+        _init_worker(config)
+        results = map(_run_job, jobs)
+    else:
+        import multiprocessing as mp
+
+        pool = mp.get_context("spawn").Pool(workers, _init_worker, (config,))
+        results = pool.imap_unordered(_run_job, jobs)
+    try:
+        for out in results:
+            bar.update(1)
+            yield out
+    finally:
+        bar.close()
+        if workers > 1:
+            pool.terminate()
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default="one_object", help=f"{'|'.join(SCENARIOS)}, comma-separated, or all")
+    ap.add_argument("--method", default="ocmpc", help=f"{'|'.join(METHODS)}, comma-separated, or all")
+    ap.add_argument("--episodes", type=int, default=10, help="episodes per (scenario, method)")
+    ap.add_argument("--seed", type=int, default=0, help="episode i uses scenario seed S + i (same for every method)")
+    ap.add_argument("--steps", type=int, default=60, help="push budget per episode")
+    ap.add_argument("--shapes", default="l", help=f"object shapes drawn from, comma-separated: {'|'.join(SHAPES)}")
+    ap.add_argument("--push-length", type=float, default=BenchmarkConfig.push_length_m,
+                    help="longest single push (m), default the envelope's")
+    ap.add_argument("--distance", type=float, default=BenchmarkConfig.distance_m,
+                    help="start-to-goal distance of every object (m)")
+    ap.add_argument("--stop-m", type=float, default=BenchmarkConfig.stop_m)
+    ap.add_argument("--feature-weight", type=float, default=BenchmarkConfig.feature_weight, help="lambda")
+    ap.add_argument("--horizon-cost", choices=("final", "all_steps"), default=BenchmarkConfig.horizon_cost)
+    ap.add_argument("--fresh-fraction", type=float, default=BenchmarkConfig.fresh_fraction,
+                    help="share of warm-started CEM samples drawn around the objects")
+    ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
+    ap.add_argument("--json", default=None, help="write rows (and every episode) to this file")
+    ap.add_argument("--figures", default=None, help="also write the figures and results.md into this folder")
+    ap.add_argument("--no-progress", action="store_true")
+    a = ap.parse_args(argv)
+    scenarios = _choices(a.scenario, SCENARIOS, "scenario")
+    methods = _choices(a.method, METHODS, "method")
+    shapes = tuple(_choices(a.shapes, SHAPES, "shape"))
+    if min(a.episodes, a.steps, a.workers) < 1 or a.push_length <= 0 or a.distance <= 0:
+        raise SystemExit("benchmark: --episodes, --steps, --workers, --push-length and --distance must be positive")
+    config = BenchmarkConfig(steps=a.steps, push_length_m=a.push_length, distance_m=a.distance,
+                             stop_m=a.stop_m, shapes=shapes, feature_weight=a.feature_weight,
+                             horizon_cost=a.horizon_cost, fresh_fraction=a.fresh_fraction)
+    jobs = [Job(s, m, a.seed + i, keep_frames=a.figures is not None and i == 0)
+            for s in scenarios for m in methods for i in range(a.episodes)]
+    print(f"benchmark: {len(scenarios)} scenario(s) x {len(methods)} method(s) x {a.episodes} episode(s), "
+          f"goals {config.distance_m:.3f} m away, pushes up to {a.push_length:.3f} m, "
+          f"{a.steps} steps, {a.workers} worker(s)", file=sys.stderr)
+    t0 = time.perf_counter()
+    records: dict[tuple[str, str], list[EpisodeRecord]] = {}
+    extras: dict[tuple[str, str], dict] = {}
+    errors: list[str] = []
+    for job, record, extra, error in run(jobs, config, a.workers, not a.no_progress):
+        if record is None:
+            errors.append(f"{job.scenario} seed {job.seed}: {error}")
+            continue
+        records.setdefault((job.scenario, job.method), []).append(record)
+        if extra:
+            extras[(job.scenario, job.method)] = extra
+    rows = [summarise(sorted(records[(s, m)], key=lambda r: r.seed), a.steps, a.seed)
+            for s in scenarios for m in methods if (s, m) in records]
+    wall = time.perf_counter() - t0
+    print(format_table(rows))
+    print(f"wall time {wall / 60:.1f} min; {len(errors)} scenario(s) skipped" + "".join(f"\n  {e}" for e in errors))
+    result = {"config": {**config.__dict__, "shapes": list(shapes),
+                         "episodes": a.episodes, "seed": a.seed, "workers": a.workers, "wall_time_s": round(wall, 1),
+                         "cpu_count": os.cpu_count(), "command": " ".join(["benchmark", *(argv or sys.argv[1:])])},
+              "rows": rows, "skipped": errors,
+              "episodes": [r.to_json() for key in sorted(records) for r in sorted(records[key], key=lambda r: r.seed)]}
+    if a.json:
+        Path(a.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(a.json).write_text(json.dumps(result, indent=1))
+        print(f"wrote {a.json}")
+    if a.figures:
+        from .results_report import write_report
+
+        write_report(result, extras, Path(a.figures))
+
+
+def format_table(rows: list[dict]) -> str:
+    head = "| scenario | method | episodes | success 2 cm | success 5 cm | initial m | final m | pushes | plan ms |"
+    lines = [head, "|" + "---|" * 9]
+    for r in rows:
+        lines.append(f"| {r['scenario']} | {r['method']} | {r['episodes']} | {100 * r['success_rate_2cm']:.0f} % | "
+                     f"{100 * r['success_rate_5cm']:.0f} % | {r['mean_initial_distance_m']:.3f} | "
+                     f"{r['mean_final_distance_m']:.3f} | {r['pushes_mean']:.1f} | {r['plan_ms_median']:.1f} |")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    main()

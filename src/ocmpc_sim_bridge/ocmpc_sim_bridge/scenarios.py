@@ -1,0 +1,82 @@
+"""Benchmark scenarios (paper section 4.2): start and goal configurations ~15 push lengths apart.
+
+`one_object` and `two_objects` move every object `distance_m` (= ratio x the longest push) in a random
+direction; `obstacle` is the harder subset of two-object scenarios in which the other object lies on
+the straight path of the first to its goal, so a greedy straight push would shove it. Goals keep each
+object's yaw (the task is position; the success metric measures position only). Every scenario is a
+pure function of (kind, seed, distance, shapes): the same seed gives the same episode for every method.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .push_cell import PushCell
+
+SCENARIOS = ("one_object", "two_objects", "obstacle")
+CLEARANCE_M = 0.01  # bounding circles of different objects stay this far apart, at start and goal
+
+
+@dataclass(frozen=True)
+class Scenario:
+    kind: str
+    seed: int
+    shapes: tuple[str, ...]
+    start: np.ndarray  # (N, 3) x, y, yaw
+    goal: np.ndarray  # (N, 3)
+    radii: np.ndarray  # (N,) bounding radii (m)
+
+    @property
+    def n_objects(self) -> int:
+        return len(self.start)
+
+    def distances_m(self) -> np.ndarray:
+        return np.linalg.norm(self.goal[:, :2] - self.start[:, :2], axis=1)
+
+
+def blocks_path(mover_start: np.ndarray, mover_goal: np.ndarray, other: np.ndarray, reach_m: float,
+                middle: tuple[float, float] = (0.2, 0.8)) -> bool:
+    """Whether `other` (xy) lies on the straight path of the mover: within `reach_m` of the segment,
+    projecting onto its `middle` part (fractions of the way)."""
+    a, b, p = (np.asarray(v, dtype=np.float64)[:2] for v in (mover_start, mover_goal, other))
+    d = b - a
+    s = float(np.dot(p - a, d) / max(np.dot(d, d), 1e-12))
+    return middle[0] <= s <= middle[1] and float(np.linalg.norm(a + s * d - p)) < reach_m
+
+
+def _apart(xy: np.ndarray, radii: np.ndarray) -> bool:
+    return all(np.linalg.norm(xy[i] - xy[j]) > radii[i] + radii[j] + CLEARANCE_M
+               for i in range(len(xy)) for j in range(i))
+
+
+def make_scenario(cell: PushCell, kind: str, seed: int, distance_m: float,
+                  shapes: tuple[str, ...] = ("l",), tries: int = 20000) -> Scenario:
+    """Lay out the cell for this scenario (objects from `seed`) and return it; the cell is left at the start.
+
+    Raises ValueError for an unknown kind and RuntimeError when no layout fits the workspace.
+    """
+    if kind not in SCENARIOS:
+        raise ValueError(f"unknown scenario {kind!r}; choose one of {', '.join(SCENARIOS)}")
+    n = 1 if kind == "one_object" else 2
+    cell.reset(seed, n_objects=n, shapes=shapes)
+    radii = np.array([o.bounding_radius for o in cell.objects])
+    env, margin = cell.config.envelope, cell.config.object_margin_m
+    lo = np.array([env.x_min, env.y_min])[None] + margin + radii[:, None]
+    hi = np.array([env.x_max, env.y_max])[None] - margin - radii[:, None]
+    rng = np.random.default_rng([seed, SCENARIOS.index(kind)])
+    for _ in range(tries):
+        start = rng.uniform(lo, hi)
+        angle = rng.uniform(-np.pi, np.pi, n)
+        goal = start + distance_m * np.column_stack([np.cos(angle), np.sin(angle)])
+        if not ((goal >= lo).all() and (goal <= hi).all() and _apart(start, radii) and _apart(goal, radii)):
+            continue
+        if kind == "obstacle" and not blocks_path(start[0], goal[0], start[1], radii[0] + radii[1]):
+            continue
+        yaw = rng.uniform(-np.pi, np.pi, n)
+        start_poses, goal_poses = np.column_stack([start, yaw]), np.column_stack([goal, yaw])
+        cell.reset(seed, n_objects=n, shapes=shapes, poses=start_poses)
+        settled = cell.poses()  # objects come to rest a hair away from where they were placed
+        return Scenario(kind, seed, tuple(shapes), settled, goal_poses, radii)
+    raise RuntimeError(f"no {kind} layout with goals {distance_m:.3f} m away fits the workspace "
+                       f"(seed {seed}, bounding radii {np.round(radii, 3).tolist()} m)")
