@@ -9,7 +9,7 @@ WS := source ros_ws/install/setup.bash
 export MUJOCO_GL := egl
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: all bootstrap build test demo bench-cell bench-perception bench-cem train clean
+.PHONY: all bootstrap build test demo bench bench-cell bench-perception bench-cem train clean
 all: test
 
 bootstrap: $(VENV)/.installed
@@ -31,8 +31,8 @@ demo: build
 	$(WS) && scripts/ros2run ocmpc_sim_bridge demo --out out/demo
 
 # The shipped models, end to end: collect -> train (IN, w/o IN, correction, segmenter) -> evaluate -> cards.
-# ~60 min on the 2-core CPU machine: collection ~1.5 min, the two forward models ~45 min in parallel,
-# correction ~5 min, segmenter ~1 min.
+# ~110 min on the 2-core CPU machine: collection ~1.5 min, the two forward models ~45 min in parallel,
+# correction ~11 min, the Imp-Plan baseline ~50 min, segmenter ~1 min.
 DATA := data/sim_l12
 TEST_DATA := data/sim_l12_test
 RUN := $(WS) && scripts/ros2run
@@ -47,9 +47,25 @@ train: build
 	$(RUN) ocmpc_perception train_correction --data $(DATA) --out models/correction --steps 3000 --threads 2
 	$(RUN) ocmpc_planner eval_correction --data $(TEST_DATA) --model models/forward_in --correction models/correction \
 	  --json docs/correction_ablation.json --card models/correction.md
+	$(RUN) ocmpc_planner train_forward --model implicit --data $(DATA) --out models/imp_plan --steps 3000 --threads 2
 	$(RUN) ocmpc_sim_bridge make_segmentation_set --out data/segmentation_set --images 30
 	$(RUN) ocmpc_perception train_segmentation --images data/segmentation_set/images \
 	  --masks data/segmentation_set/masks --out models/segmenter
+
+# The closed-loop benchmark (docs/results.md): two supplementary runs, then every scenario x method,
+# whose run writes docs/results.md and its figures. BENCH_EPISODES=100 for the full count.
+BENCH_EPISODES ?= 50
+BENCH_SEED ?= 1000
+bench: build
+	@mkdir -p out/bench
+	$(RUN) ocmpc_sim_bridge benchmark --scenario all --method ocmpc --horizon-cost final \
+	  --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --json out/bench/final_cost.json
+	$(RUN) ocmpc_sim_bridge benchmark --scenario one_object,two_objects --method ocmpc,analytic,analytic_oracle \
+	  --push-length 0.015 --episodes 20 --seed $(BENCH_SEED) --json out/bench/literal_protocol.json
+	$(RUN) ocmpc_sim_bridge benchmark --scenario all --method all --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) \
+	  --json out/bench/results.json --figures docs \
+	  --supplement "Ablation: the paper's cost on the final predicted state only (ocmpc, --horizon-cost final)=out/bench/final_cost.json" \
+	  --supplement "The literal protocol: pushes up to 1.5 cm, goals 15 x 1.5 cm away (--push-length 0.015)=out/bench/literal_protocol.json"
 
 bench-cell: build
 	$(WS) && scripts/ros2run ocmpc_sim_bridge bench_cell

@@ -13,7 +13,8 @@ setup(
         ('share/' + package_name, ['package.xml']),
         # shipped weights (top-level models/), so nodes find them by name from any directory
         ('share/' + package_name + '/models', glob('../../models/forward*.safetensors')
-         + glob('../../models/forward*.json')),
+         + glob('../../models/forward*.json') + glob('../../models/imp_plan*.safetensors')
+         + glob('../../models/imp_plan*.json')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

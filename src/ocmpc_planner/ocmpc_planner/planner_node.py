@@ -46,6 +46,8 @@ class PlannerNode(Node):
         self.declare_parameter("iterations", cem.iterations, int_range("CEM iterations tau", 1, 100))
         self.declare_parameter("horizon", cem.horizon, int_range("planning horizon H", 1, 50))
         self.declare_parameter("feature_weight", 100.0, float_range("cost weight lambda of features", 0.0, 1e6))
+        self.declare_parameter("horizon_cost", MPCConfig.horizon_cost, ParameterDescriptor(
+            description="'all_steps' (distance summed over the horizon) or 'final' (the paper's H-th state only)"))
         self.declare_parameter("success_m", 0.02, float_range("every object this close to its goal = done", 0.001, 1.0))
         self.declare_parameter("max_steps", 60, int_range("push budget", 1, 10000))
         self.declare_parameter("seed", 0, int_range("CEM seed", 0, 2**31 - 1))
@@ -61,7 +63,7 @@ class PlannerNode(Node):
         self.model = ForwardModel.load(resolve_weights(str(p("forward_model")), "ocmpc_planner"))
         self.mpc_config = MPCConfig(cem=CEMConfig(samples=p("samples"), elites=p("elites"),
                                                   iterations=p("iterations"), horizon=p("horizon")),
-                                    feature_weight=p("feature_weight"))
+                                    feature_weight=p("feature_weight"), horizon_cost=str(p("horizon_cost")))
         self.success_m, self.max_steps = float(p("success_m")), int(p("max_steps"))
         self.seed, self.push_timeout = int(p("seed")), float(p("push_timeout_s"))
         self.device = str(p("device"))

@@ -36,6 +36,7 @@ class BenchmarkConfig:
     distance_m: float = 0.225
     stop_m: float = 0.01  # a controller whose estimate has every object this close stops
     shapes: tuple[str, ...] = ("l",)
+    # weights: a path (relative to the working directory), else the same name shipped with the packages
     forward_model: str = "models/forward_in"
     no_in_model: str = "models/forward_no_in"
     correction_model: str = "models/correction"
@@ -53,7 +54,37 @@ class Job:
     keep_frames: bool = False  # for the figures: every frame and the first CEM record
 
 
-# ---- one process's state ---------------------------------------------------------------------------
+class ModelBank:
+    """The benchmark's weights, each loaded on first use (a worker running only baselines loads none)."""
+
+    def __init__(self, config: BenchmarkConfig) -> None:
+        self.config, self._loaded = config, {}
+
+    def get(self, name: str):
+        if name not in self._loaded:
+            from ocmpc_perception.correction_model import CorrectionModel
+            from ocmpc_perception.weights_file import resolve_weights
+            from ocmpc_planner.forward_model import ForwardModel
+            from ocmpc_planner.implicit_model import ImplicitForwardModel
+
+            c = self.config
+            cls, stem, package = {
+                "forward_in": (ForwardModel, c.forward_model, "ocmpc_planner"),
+                "forward_no_in": (ForwardModel, c.no_in_model, "ocmpc_planner"),
+                "correction": (CorrectionModel, c.correction_model, "ocmpc_perception"),
+                "imp_plan": (ImplicitForwardModel, c.implicit_model, "ocmpc_planner")}[name]
+            self._loaded[name] = cls.load(resolve_weights(stem, package))
+        return self._loaded[name]
+
+
+def make_cell(config: BenchmarkConfig):
+    """A cell whose push envelope (the executor's check) has the benchmark's longest push."""
+    from .push_cell import CellConfig, PushCell
+
+    return PushCell(CellConfig(envelope=replace(CellConfig().envelope, max_length_m=config.push_length_m)))
+
+
+# ---- one worker process's state ----------------------------------------------------------------------
 _WORKER: dict = {}
 
 
@@ -62,29 +93,10 @@ def _init_worker(config: BenchmarkConfig) -> None:
     import torch
 
     torch.set_num_threads(1)
-    from ocmpc_perception.correction_model import CorrectionModel
-    from ocmpc_planner.forward_model import ForwardModel
-    from ocmpc_planner.implicit_model import ImplicitForwardModel
-
-    from .push_cell import CellConfig, PushCell
-
-    envelope = replace(CellConfig().envelope, max_length_m=config.push_length_m)
-    _WORKER.update(config=config, cell=PushCell(CellConfig(envelope=envelope)), models={
-        "forward_in": lambda: ForwardModel.load(config.forward_model),
-        "forward_no_in": lambda: ForwardModel.load(config.no_in_model),
-        "correction": lambda: CorrectionModel.load(config.correction_model),
-        "imp_plan": lambda: ImplicitForwardModel.load(config.implicit_model),
-    }, loaded={})
+    _WORKER.update(config=config, cell=make_cell(config), bank=ModelBank(config))
 
 
-def _model(name: str):
-    loaded = _WORKER["loaded"]
-    if name not in loaded:
-        loaded[name] = _WORKER["models"][name]()
-    return loaded[name]
-
-
-def build_controller(method: str, cell, config: BenchmarkConfig, seed: int):
+def build_controller(method: str, cell, config: BenchmarkConfig, seed: int, bank: ModelBank):
     """The controller for `method`, over the cell's camera and push envelope."""
     from ocmpc_planner.cem import CEMConfig
     from ocmpc_planner.greedy_push import GreedyPushPlanner
@@ -95,13 +107,13 @@ def build_controller(method: str, cell, config: BenchmarkConfig, seed: int):
     mpc_config = MPCConfig(CEMConfig(fresh_fraction=config.fresh_fraction), feature_weight=config.feature_weight,
                            horizon_cost=config.horizon_cost)
     if method in ("ocmpc", "no_interaction", "no_correction"):
-        model = _model("forward_no_in" if method == "no_interaction" else "forward_in")
-        correction = None if method == "no_correction" else _model("correction")
+        model = bank.get("forward_no_in" if method == "no_interaction" else "forward_in")
+        correction = None if method == "no_correction" else bank.get("correction")
         return ObjectCentricMPC(model, cam, env, correction, mpc_config, seed)
     if method in ("analytic", "analytic_oracle"):
-        return GreedyPushPlanner(cam, env, _model("correction"))
+        return GreedyPushPlanner(cam, env, bank.get("correction"))
     if method == "imp_plan":
-        return ImplicitMPC(_model("imp_plan"), cam, env, mpc_config, seed)
+        return ImplicitMPC(bank.get("imp_plan"), cam, env, mpc_config, seed)
     raise ValueError(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
 
 
@@ -157,7 +169,7 @@ def _run_job(job: Job) -> tuple[Job, EpisodeRecord | None, dict, str]:
         scenario = make_scenario(cell, job.scenario, job.seed, config.distance_m, config.shapes)
     except RuntimeError as e:
         return job, None, {}, str(e)
-    controller = build_controller(job.method, cell, config, job.seed)
+    controller = build_controller(job.method, cell, config, job.seed, _WORKER["bank"])
     record, extras = run_episode(cell, scenario, job.method, controller, config.steps, config.stop_m, job.keep_frames)
     return job, record, extras, ""
 
@@ -214,8 +226,16 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     ap.add_argument("--json", default=None, help="write rows (and every episode) to this file")
     ap.add_argument("--figures", default=None, help="also write the figures and results.md into this folder")
+    ap.add_argument("--supplement", action="append", default=[], metavar="TITLE=JSON",
+                    help="with --figures: add the table of an earlier run's --json under this title (repeatable)")
     ap.add_argument("--no-progress", action="store_true")
     a = ap.parse_args(argv)
+    supplements = []
+    for item in a.supplement:
+        title, sep, path = item.partition("=")
+        if not sep or not Path(path).is_file():
+            raise SystemExit(f"benchmark: --supplement wants TITLE=JSON of an existing file, got {item!r}")
+        supplements.append((title, json.loads(Path(path).read_text())))
     scenarios = _choices(a.scenario, SCENARIOS, "scenario")
     methods = _choices(a.method, METHODS, "method")
     shapes = tuple(_choices(a.shapes, SHAPES, "shape"))
@@ -257,7 +277,7 @@ def main(argv: list[str] | None = None) -> None:
     if a.figures:
         from .results_report import write_report
 
-        write_report(result, extras, Path(a.figures))
+        write_report(result, extras, Path(a.figures), supplements)
 
 
 def format_table(rows: list[dict]) -> str:

@@ -1,0 +1,95 @@
+"""The closed-loop benchmark (issue 6): scenarios, metrics on a hand-made trajectory, every method's episode."""
+import json
+
+import numpy as np
+import pytest
+from ocmpc_sim_bridge import benchmark
+from ocmpc_sim_bridge.episode_metrics import EpisodeRecord, summarise
+from ocmpc_sim_bridge.scenarios import blocks_path, make_scenario
+
+CONFIG = benchmark.BenchmarkConfig()
+
+
+@pytest.mark.parametrize("kind", ["one_object", "two_objects", "obstacle"])
+def test_scenarios_keep_the_distance_and_the_workspace(cell, kind):
+    env, margin = cell.config.envelope, cell.config.object_margin_m
+    for seed in range(4):
+        s = make_scenario(cell, kind, seed, CONFIG.distance_m)
+        assert s.n_objects == (1 if kind == "one_object" else 2)
+        # the start is where the cell settled the objects: within 3 mm of the placed layout
+        assert np.allclose(s.distances_m(), CONFIG.distance_m, atol=0.003), s.distances_m()
+        np.testing.assert_allclose(cell.poses()[:, :2], s.start[:, :2], atol=1e-9)
+        for poses in (s.start, s.goal):
+            for (x, y, _), r in zip(poses, s.radii):
+                assert env.x_min + margin + r - 0.003 <= x <= env.x_max - margin - r + 0.003
+                assert env.y_min + margin + r - 0.003 <= y <= env.y_max - margin - r + 0.003
+        if kind == "obstacle":  # the other object lies on the first one's straight path to its goal
+            assert blocks_path(s.start[0], s.goal[0], s.start[1], s.radii.sum())
+    again = make_scenario(cell, kind, 2, CONFIG.distance_m)
+    np.testing.assert_allclose(again.goal, make_scenario(cell, kind, 2, CONFIG.distance_m).goal)
+
+
+def test_blocks_path_geometry():
+    a, b = np.array([0.0, 0.0]), np.array([1.0, 0.0])
+    assert blocks_path(a, b, [0.5, 0.05], 0.1)
+    assert not blocks_path(a, b, [0.5, 0.15], 0.1)  # beside the path
+    assert not blocks_path(a, b, [0.1, 0.0], 0.1)  # at the mover, not between it and its goal
+    assert not blocks_path(a, b, [1.2, 0.0], 0.1)  # beyond the goal
+
+
+def test_metrics_on_a_hand_made_trajectory():
+    # two objects; episode 1 stops after 2 pushes with both within 2 cm; episode 2 uses all 3 and misses
+    e1 = EpisodeRecord("two_objects", "ocmpc", 0, np.array([[0.2, 0.1], [0.1, 0.05], [0.01, 0.015]]), [10.0, 30.0])
+    e2 = EpisodeRecord("two_objects", "ocmpc", 1, np.array([[0.2, 0.2], [0.1, 0.2], [0.04, 0.01], [0.03, 0.01]]),
+                       [20.0, 40.0, 50.0], refused_pushes=1)
+    row = summarise([e1, e2], steps=3, seed=0)
+    assert row["episodes"] == 2 and row["seed"] == 0
+    assert row["success_rate_2cm"] == 0.5  # e2's first object ends at 3 cm
+    assert row["success_rate_5cm"] == 1.0
+    assert row["mean_initial_distance_m"] == pytest.approx(0.175)
+    assert row["mean_final_distance_m"] == pytest.approx((0.01 + 0.015 + 0.03 + 0.01) / 4)
+    # e1 holds its last value for step 3
+    expected = [(0.15 + 0.2) / 2, (0.075 + 0.15) / 2, (0.0125 + 0.025) / 2, (0.0125 + 0.02) / 2]
+    np.testing.assert_allclose(row["distance_curve_m"], expected, atol=1e-5)
+    assert row["pushes_mean"] == 2.5
+    assert row["plan_ms_median"] == 30.0
+    assert row["refused_pushes_mean"] == 0.5
+    for key in ("scenario", "method", "episodes", "seed", "success_rate_2cm", "success_rate_5cm",
+                "mean_initial_distance_m", "mean_final_distance_m", "distance_curve_m", "pushes_mean", "plan_ms_median"):
+        assert key in row
+    with pytest.raises(ValueError):
+        summarise([e1, EpisodeRecord("obstacle", "ocmpc", 0, np.zeros((2, 2)))], steps=3, seed=0)
+    with pytest.raises(ValueError):
+        e2.curve(steps=2)  # more pushes than steps
+
+
+@pytest.mark.parametrize("method", benchmark.METHODS)
+def test_every_method_runs_a_short_episode(cell, method):
+    bank = benchmark.ModelBank(CONFIG)
+    scenario = make_scenario(cell, "two_objects", 3, CONFIG.distance_m)
+    controller = benchmark.build_controller(method, cell, CONFIG, 0, bank)
+    record, extras = benchmark.run_episode(cell, scenario, method, controller, steps=3, stop_m=0.01, keep_frames=True)
+    assert record.distances_m.shape == (4, 2) and np.isfinite(record.distances_m).all()
+    np.testing.assert_allclose(record.distances_m[0], scenario.distances_m(), atol=1e-9)
+    assert len(record.plan_ms) == 3 and record.refused_pushes <= 3
+    assert len(extras["frames"]) == 4 and len(extras["pushes_px"]) == 3
+    np.testing.assert_allclose(record.distances_m[-1],
+                               np.linalg.norm(cell.poses()[:, :2] - scenario.goal[:, :2], axis=1), atol=1e-9)
+    if method in ("ocmpc", "no_interaction", "no_correction", "imp_plan"):
+        assert len(extras["cem"]) == 3  # the CEM record of the first plan, for the samples figure
+
+
+def test_command_line_writes_rows_and_report(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    benchmark.main(["--scenario", "one_object", "--method", "ocmpc,analytic_oracle", "--episodes", "2",
+                    "--steps", "2", "--workers", "2", "--json", str(out), "--figures", str(tmp_path), "--no-progress"])
+    result = json.loads(out.read_text())
+    assert [(r["scenario"], r["method"]) for r in result["rows"]] == [("one_object", "ocmpc"),
+                                                                       ("one_object", "analytic_oracle")]
+    assert all(r["episodes"] == 2 and len(r["distance_curve_m"]) == 3 for r in result["rows"])
+    assert len(result["episodes"]) == 4
+    report = (tmp_path / "results.md").read_text()
+    assert "| one_object | ocmpc | 2 |" in report and "one_object, ocmpc >= 95 %" in report
+    assert (tmp_path / "results_distance.png").stat().st_size > 1000
+    with pytest.raises(SystemExit, match="unknown method"):
+        benchmark.main(["--method", "ocmpc,magic"])
