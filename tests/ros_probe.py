@@ -50,6 +50,15 @@ class Probe:
             self.executor.spin_once(timeout_sec=0.05)
         raise AssertionError(f"timed out after {timeout_s:.0f} s waiting for {what}")
 
+    def call(self, srv_type, name: str, request, timeout_s: float = 15.0):
+        """Call a service over DDS and return its response."""
+        client = self.node.create_client(srv_type, name)
+        self.spin_until(client.service_is_ready, timeout_s, f"service {name}")
+        future = client.call_async(request)
+        self.spin_until(future.done, timeout_s, f"the reply of {name}")
+        self.node.destroy_client(client)
+        return future.result()
+
     def close(self) -> None:
         self.executor.shutdown()
         self.node.destroy_node()

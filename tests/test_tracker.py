@@ -44,3 +44,13 @@ def test_bad_input_is_named():
     assert "prediction has 2 objects, tracking 1" in state.warnings[0]
     state = t.update(RGB, predicted_px=[[np.nan, np.nan]], detections_px=np.zeros((0, 2)))
     np.testing.assert_allclose(state.b, [[10.0, 10.0]])  # NaN prediction: the last estimate is used
+
+
+def test_a_frame_without_any_detection_keeps_the_estimates_and_says_so():
+    """Empty table / covered camera: every in-view object keeps its estimate, marked unmatched."""
+    t = ObjectTracker(None, TrackerConfig())
+    t.initialise(RGB, [[10.0, 10.0], [20.0, 12.0]])
+    state = t.update(RGB, predicted_px=None, detections_px=np.full((2, 2), np.nan))
+    np.testing.assert_allclose(state.b, [[10.0, 10.0], [20.0, 12.0]])
+    assert state.status == ["unmatched", "unmatched"]
+    assert all("has no detection" in w for w in state.warnings) and len(state.warnings) == 2

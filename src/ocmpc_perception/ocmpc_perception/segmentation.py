@@ -66,11 +66,25 @@ def object_mask(rgb: np.ndarray, config: SegmentationConfig, depth: np.ndarray |
     else:
         if depth is None or camera is None or depth.shape != rgb.shape[:2]:
             raise ValueError("method 'depth' needs a depth image of the frame's size and the camera model")
-        mask = height_above_table(depth, camera, table_z) > config.height_min_m
+        mask = _fill_invalid(height_above_table(depth, camera, table_z), config.height_min_m)
     if config.open_px > 0:
         k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * config.open_px + 1, 2 * config.open_px + 1))
         mask = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_OPEN, k).astype(bool)
     return mask
+
+
+def _fill_invalid(height: np.ndarray, threshold: float) -> np.ndarray:
+    """height > threshold, where pixels without a depth reading (NaN: REP 117's 0 / NaN / inf) take the
+    majority label of the valid pixels around them (3x3), so dropouts neither punch holes in objects
+    nor grow them."""
+    valid = np.isfinite(height)
+    above = np.where(valid, height, -np.inf) > threshold
+    if valid.all():
+        return above
+    k = np.ones((3, 3), np.float32)
+    n_above = cv2.filter2D(above.astype(np.float32), -1, k, borderType=cv2.BORDER_CONSTANT)
+    n_valid = cv2.filter2D(valid.astype(np.float32), -1, k, borderType=cv2.BORDER_CONSTANT)
+    return np.where(valid, above, 2 * n_above > n_valid)
 
 
 def height_above_table(depth: np.ndarray, camera: CameraModel, table_z: float) -> np.ndarray:

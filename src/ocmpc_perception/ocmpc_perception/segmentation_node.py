@@ -76,6 +76,7 @@ class SegmentationNode(Node):
         self.depths: list[Image] = []  # recent depth frames, waiting for their colour frame
         self.colours: list[Image] = []  # recent colour frames, waiting for their depth frame
         self.pending_goal: Image | None = None
+        self.last_count: int | None = None  # objects in the previous frame: a change is reported once
         self.pub_detected = self.create_publisher(PoseArray, topics.DETECTED_OBJECTS, topics.RELIABLE_QOS)
         self.pub_goal = self.create_publisher(PoseArray, topics.GOAL_OBJECTS, topics.LATCHED_QOS)
         self.pub_status = self.create_publisher(DiagnosticStatus, topics.PERCEPTION_STATUS, topics.RELIABLE_QOS)
@@ -169,8 +170,16 @@ class SegmentationNode(Node):
             self._status(DiagnosticStatus.WARN, f"frame skipped: {exc}")
             return
         ordered = self.registry.assign(dets)
-        if self.registry.reference is not None and len(dets) != len(self.registry.reference):
-            self._status(DiagnosticStatus.WARN, f"{len(dets)} object(s) detected, {len(self.registry.reference)} known")
+        if len(dets) != self.last_count:
+            known = self.registry.reference
+            if not dets:
+                self._status(DiagnosticStatus.WARN, "no objects on the table: every known object published as not seen (NaN)")
+            elif known is not None and len(dets) != len(known):
+                self._status(DiagnosticStatus.WARN, f"{len(dets)} object(s) detected, {len(known)} known "
+                                                    "(touching, occluded or out of view?)")
+            else:
+                self._status(DiagnosticStatus.OK, f"{len(dets)} object(s) detected")
+            self.last_count = len(dets)
         self._publish(self.pub_detected, ordered, msg.header.stamp)
         if self.pending_goal is not None and self.registry.reference is not None:
             goal, self.pending_goal = self.pending_goal, None

@@ -97,7 +97,9 @@ class ObjectTracker:
         if self.config.associate and detections_px is not None:
             det = np.asarray(detections_px, dtype=np.float64).reshape(-1, 2)
             det = det[np.isfinite(det).all(1)]
-            if len(det):
+            if not len(det):  # nothing seen at all (empty table, camera covered): every object unmatched
+                status = ["unmatched" if i else s for i, s in zip(inside, status)]
+            else:
                 dist = np.linalg.norm(estimate[:, None] - det[None], axis=-1)
                 taken: set[int] = set()
                 for i in np.argsort(dist.min(1)):  # closest pairs first

@@ -53,6 +53,7 @@ class TrackerNode(Node):
         self.tracker = ObjectTracker(correction, TrackerConfig(gate_px=p("gate_px"), associate=p("associate")))
         self.plane_z = float(p("table_z")) + float(p("object_height_m"))
         self.frames: OrderedDict = OrderedDict()
+        self.early: OrderedDict = OrderedDict()  # detections that arrived before their frame
         self.prediction: PoseArray | None = None
         self.info: CameraInfo | None = None
         self.camera_pose: PoseStamped | None = None
@@ -73,14 +74,22 @@ class TrackerNode(Node):
         return response
 
     def _on_image(self, msg: Image) -> None:
-        self.frames[_key(msg.header.stamp)] = msg
+        key = _key(msg.header.stamp)
+        self.frames[key] = msg
         while len(self.frames) > 10:
             self.frames.popitem(last=False)
+        if key in self.early:  # its detections came first (they travel a different path)
+            self._on_detected(self.early.pop(key))
 
     def _on_detected(self, msg: PoseArray) -> None:
         frame = self.frames.get(_key(msg.header.stamp))
-        if frame is None or self.info is None or self.camera_pose is None:
-            return  # its frame was dropped (best-effort images) or the camera is unknown yet
+        if frame is None:  # not here yet, or dropped (best-effort images): wait a little for it
+            self.early[_key(msg.header.stamp)] = msg
+            while len(self.early) > 5:
+                self.early.popitem(last=False)
+            return
+        if self.info is None or self.camera_pose is None:
+            return  # the camera is unknown yet
         try:
             rgb = image_codec.decode_rgb(frame)
         except ImageDecodeError as exc:

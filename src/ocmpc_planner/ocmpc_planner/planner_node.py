@@ -53,6 +53,8 @@ class PlannerNode(Node):
         self.declare_parameter("seed", 0, int_range("CEM seed", 0, 2**31 - 1))
         self.declare_parameter("device", "cpu", ParameterDescriptor(description="torch device: cpu or cuda[:k]"))
         self.declare_parameter("push_timeout_s", 30.0, float_range("replan if no push status arrives", 1.0, 600.0))
+        self.declare_parameter("max_plan_failures", 5, int_range(
+            "consecutive plans with non-finite model output before the episode ends as failed", 1, 1000))
         for name, value in (("workspace_x_min", env.x_min), ("workspace_x_max", env.x_max),
                             ("workspace_y_min", env.y_min), ("workspace_y_max", env.y_max)):
             self.declare_parameter(name, value, float_range(f"push envelope {name[10:]} (m, base)", -2.0, 2.0))
@@ -66,6 +68,7 @@ class PlannerNode(Node):
                                     feature_weight=p("feature_weight"), horizon_cost=str(p("horizon_cost")))
         self.success_m, self.max_steps = float(p("success_m")), int(p("max_steps"))
         self.seed, self.push_timeout = int(p("seed")), float(p("push_timeout_s"))
+        self.max_plan_failures, self.plan_failures = int(p("max_plan_failures")), 0
         self.device = str(p("device"))
         if self.device.startswith("cuda"):
             import torch
@@ -78,6 +81,7 @@ class PlannerNode(Node):
         self.step, self.waiting_for_stamp, self.push_sent_at = 0, None, None
         self.distances: list[float] = []
         self.latencies: list[float] = []
+        self.frames_behind: list[int] = []  # frames newer than the planned-from one, at push time
         self.plan_from_stamp = 0.0
         self.pub_push = self.create_publisher(PoseArray, topics.PUSH, topics.RELIABLE_QOS)
         self.pub_pred = self.create_publisher(PoseArray, topics.PREDICTED_OBJECTS, topics.RELIABLE_QOS)
@@ -165,7 +169,12 @@ class PlannerNode(Node):
         if frame is None:
             return  # its image was dropped; the next tracked estimate will do
         tracked, _ = msg_to_poses(msg)
-        self.mpc.set_observation(image_codec.decode_rgb(frame), self.cam.project(tracked))
+        try:
+            rgb = image_codec.decode_rgb(frame)
+        except ImageDecodeError as exc:
+            self.get_logger().error(f"frame rejected: {exc}; waiting for the next estimate")
+            return
+        self.mpc.set_observation(rgb, self.cam.project(tracked))
         if self._report(tracked):
             return
         self._plan()
@@ -185,11 +194,25 @@ class PlannerNode(Node):
         return False
 
     def _plan(self) -> None:
-        push, predicted_px, record = self.mpc.plan()
-        if not (np.isfinite(push).all() and np.isfinite(predicted_px).all()):
-            self.get_logger().error("plan or prediction not finite; not published, replanning")
-            self.state, self.waiting_for_stamp = "observing", 0.0
+        try:
+            push, predicted_px, record = self.mpc.plan()
+            finite = bool(np.isfinite(push).all() and np.isfinite(predicted_px).all())
+        except RuntimeError as exc:  # CEM: every sampled sequence had a non-finite cost
+            finite, reason = False, str(exc)
+        else:
+            reason = "plan or prediction not finite"
+        if not finite:
+            self.plan_failures += 1
+            if self.plan_failures >= self.max_plan_failures:
+                self.state = "failed"
+                self._status(DiagnosticStatus.ERROR, "failed", f"model output not finite in {self.plan_failures} "
+                             f"plans in a row ({reason}); nothing published, episode ended")
+                return
+            self._status(DiagnosticStatus.ERROR, "planning", f"{reason}; step skipped, nothing published, "
+                         f"replanning from the next estimate ({self.plan_failures}/{self.max_plan_failures})")
+            self.state, self.waiting_for_stamp = "observing", _t(self.get_clock().now().to_msg())
             return
+        self.plan_failures = 0
         self.envelope.check(*push)  # the planner samples inside the envelope; this is a tripwire
         stamp = self.get_clock().now().to_msg()
         header = Header(stamp=stamp, frame_id=topics.BASE_FRAME)
@@ -200,12 +223,14 @@ class PlannerNode(Node):
         self.state, self.push_sent_at = "executing", _t(stamp)
         latency_ms = 1000 * (_t(stamp) - self.plan_from_stamp)  # camera frame -> push, through the graph
         self.latencies.append(latency_ms)
+        self.frames_behind.append(sum(1 for k in self.frames if k[0] + k[1] * 1e-9 > self.plan_from_stamp + 1e-6))
         self.pub_push.publish(push_to_msg(push[0], push[1], self.mpc.config.table_z, header))
 
     def _status(self, level: bytes, state: str, message: str, distances: np.ndarray | None = None) -> None:
         values = [KeyValue(key="state", value=state), KeyValue(key="step", value=str(self.step))]
         if self.latencies:
             values.append(KeyValue(key="image_to_push_ms", value=f"{self.latencies[-1]:.1f}"))
+            values.append(KeyValue(key="frames_behind", value=str(self.frames_behind[-1])))
         if distances is not None:
             values += [KeyValue(key="mean_distance_m", value=f"{float(np.mean(distances)):.4f}"),
                        KeyValue(key="max_distance_m", value=f"{float(np.max(distances)):.4f}")]

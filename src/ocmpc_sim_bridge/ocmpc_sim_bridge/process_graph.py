@@ -102,6 +102,17 @@ class ProcessGraph:
         self._logs[name].close()
         return code
 
+    def kill(self, name: str) -> int:
+        """SIGKILL `name` (a crash, as far as the rest of the graph can tell) and forget it; its exit code."""
+        proc = self.procs.pop(name)
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        code = proc.wait()
+        self._logs.pop(name).close()
+        return code
+
     def stop_all(self) -> dict[str, int]:
         return {name: self.stop(name) for name in list(self.procs)}
 
