@@ -176,6 +176,12 @@ def test_every_numeric_parameter_has_a_range_and_out_of_range_sets_are_refused(g
                                 SetParameters.Request(parameters=[Parameter(name=d.name, value=value)])).results[0]
             assert not result.successful, f"{node}.{d.name} accepted an out-of-range value"
             checked += 1
+    # the push envelope is read at start: an in-range runtime change is refused too, not silently ignored
+    for node in ("sim_bridge", "planner"):
+        value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=0.8)
+        result = probe.call(SetParameters, f"/{node}/set_parameters", SetParameters.Request(
+            parameters=[Parameter(name="workspace_x_max", value=value)])).results[0]
+        assert not result.successful and "read-only" in result.reason, result
     print(f"{checked} numeric parameters over {len(NODES)} nodes: all ranged, out-of-range sets refused")
     _keeps_serving(g, probe, logs)
 

@@ -21,9 +21,9 @@ def int_range(description: str, lo: int, hi: int) -> ParameterDescriptor:
                                integer_range=[IntegerRange(from_value=lo, to_value=hi, step=1)])
 
 
-def float_range(description: str, lo: float, hi: float) -> ParameterDescriptor:
+def float_range(description: str, lo: float, hi: float, read_only: bool = False) -> ParameterDescriptor:
     """Descriptor of a float parameter in [lo, hi]; out-of-range values are refused by rclpy."""
-    return ParameterDescriptor(description=description,
+    return ParameterDescriptor(description=description, read_only=read_only,
                                floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi)])
 
 

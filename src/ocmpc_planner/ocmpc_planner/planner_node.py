@@ -26,9 +26,9 @@ from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
 from .cem import CEMConfig
+from .envelope_parameters import declare_push_envelope
 from .forward_model import ForwardModel
 from .mpc import MPCConfig, ObjectCentricMPC
-from .push_envelope import PushEnvelope
 
 
 def _t(stamp) -> float:
@@ -38,7 +38,7 @@ def _t(stamp) -> float:
 class PlannerNode(Node):
     def __init__(self) -> None:
         super().__init__("planner")
-        env, cem = PushEnvelope(), CEMConfig()
+        cem = CEMConfig()
         self.declare_parameter("forward_model", "forward_in", ParameterDescriptor(
             description="forward-model weights: a path stem or a name shipped in share/ocmpc_planner/models"))
         self.declare_parameter("samples", cem.samples, int_range("CEM samples S", 2, 100000))
@@ -55,13 +55,8 @@ class PlannerNode(Node):
         self.declare_parameter("push_timeout_s", 30.0, float_range("replan if no push status arrives", 1.0, 600.0))
         self.declare_parameter("max_plan_failures", 5, int_range(
             "consecutive plans with non-finite model output before the episode ends as failed", 1, 1000))
-        for name, value in (("workspace_x_min", env.x_min), ("workspace_x_max", env.x_max),
-                            ("workspace_y_min", env.y_min), ("workspace_y_max", env.y_max)):
-            self.declare_parameter(name, value, float_range(f"push envelope {name[10:]} (m, base)", -2.0, 2.0))
-        self.declare_parameter("max_push_length_m", env.max_length_m, float_range("longest push (m)", 0.005, 0.5))
+        self.envelope = declare_push_envelope(self)
         p = lambda n: self.get_parameter(n).value  # noqa: E731
-        self.envelope = PushEnvelope(p("workspace_x_min"), p("workspace_x_max"), p("workspace_y_min"),
-                                     p("workspace_y_max"), p("max_push_length_m"))
         self.model = ForwardModel.load(resolve_weights(str(p("forward_model")), "ocmpc_planner"))
         self.mpc_config = MPCConfig(cem=CEMConfig(samples=p("samples"), elites=p("elites"),
                                                   iterations=p("iterations"), horizon=p("horizon")),

@@ -14,7 +14,8 @@ from ocmpc_perception import image_codec, topics
 from ocmpc_perception.camera_model import quaternion_from_rotation
 from ocmpc_perception.node_runtime import float_range, int_range, run_node
 from ocmpc_perception.pose_messages import PushMessageError, poses_to_msg, push_from_msg
-from ocmpc_planner.push_envelope import PushEnvelope, PushRejected
+from ocmpc_planner.envelope_parameters import declare_push_envelope
+from ocmpc_planner.push_envelope import PushRejected
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
@@ -28,7 +29,6 @@ from .push_cell import CellConfig, PushCell
 class SimBridgeNode(Node):
     def __init__(self) -> None:
         super().__init__("sim_bridge")
-        env = PushEnvelope()
         self.declare_parameter("seed", 0, int_range("scene seed; reset k uses seed + k", 0, 2**31 - 1))
         self.declare_parameter("n_objects", 2, int_range("objects on the table", 1, 4))
         self.declare_parameter("shapes", "l", ParameterDescriptor(
@@ -37,11 +37,7 @@ class SimBridgeNode(Node):
         self.declare_parameter("image_height", 128, int_range("camera image height (px)", 16, 1080))
         self.declare_parameter("publish_rate_hz", 2.0,
                                float_range("re-publish the latest frame this often (0: only on change)", 0.0, 30.0))
-        for name, value in (("workspace_x_min", env.x_min), ("workspace_x_max", env.x_max),
-                            ("workspace_y_min", env.y_min), ("workspace_y_max", env.y_max)):
-            self.declare_parameter(name, value, float_range(f"push envelope {name[10:]} (m, base)", -2.0, 2.0))
-        self.declare_parameter("max_push_length_m", env.max_length_m,
-                               float_range("longest allowed push (m)", 0.005, 0.5))
+        envelope = declare_push_envelope(self)
 
         p = lambda name: self.get_parameter(name).value  # noqa: E731 - local accessor
         shapes = tuple(s.strip() for s in str(p("shapes")).split(",") if s.strip())
@@ -49,8 +45,6 @@ class SimBridgeNode(Node):
         if unknown or not shapes:
             raise ValueError(f"parameter 'shapes' has unknown shapes {unknown} (known: {', '.join(SHAPES)})")
         self._shapes = shapes
-        envelope = PushEnvelope(p("workspace_x_min"), p("workspace_x_max"), p("workspace_y_min"),
-                                p("workspace_y_max"), p("max_push_length_m"))
         self._cell = PushCell(CellConfig(image_width=p("image_width"), image_height=p("image_height"),
                                          envelope=envelope))
         self._resets = 0

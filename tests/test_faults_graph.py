@@ -1,0 +1,164 @@
+"""Issue 7's fault rows, with real processes over DDS: a model that outputs NaN, bad model files at start,
+a 30 Hz camera while planning, a node killed and restarted mid-episode, and a sim reset during a push."""
+import json
+import os
+import pickle
+
+import numpy as np
+import pytest
+import torch
+from diagnostic_msgs.msg import DiagnosticStatus
+from geometry_msgs.msg import PoseArray
+from ocmpc_perception import topics
+from ocmpc_planner.forward_model import ForwardModel
+from ocmpc_sim_bridge.process_graph import ProcessGraph
+from std_srvs.srv import Trigger
+
+from ros_probe import Probe, isolated_test_env
+
+pytestmark = pytest.mark.graph
+SCENE = ["-p", "seed:=3", "-p", "n_objects:=2"]
+
+
+def _state(status: DiagnosticStatus) -> dict:
+    return {kv.key: kv.value for kv in status.values}
+
+
+def _start_graph(g: ProcessGraph, planner_args: list[str], rate_hz: float = 2.0) -> None:
+    g.start("sim_bridge", "ocmpc_sim_bridge", "sim_bridge", ros_args=SCENE + ["-p", f"publish_rate_hz:={rate_hz}"])
+    g.start("segmentation", "ocmpc_perception", "segmentation")
+    g.start("tracker", "ocmpc_perception", "tracker")
+    g.start("planner", "ocmpc_planner", "planner", ros_args=planner_args)
+    g.start("goal_publisher", "ocmpc_sim_bridge", "goal_publisher", ros_args=SCENE + ["-p", "goal_distance_m:=0.08"])
+
+
+def _logs(g: ProcessGraph) -> str:
+    return "\n".join(f"--- {n}\n{g.log(n)[-1500:]}" for n in g.procs)
+
+
+def test_a_model_that_outputs_nan_never_gets_a_push_published(tmp_path):
+    model = ForwardModel()
+    with torch.no_grad():
+        for p in model.parameters():
+            p.fill_(float("nan"))
+    model.save(tmp_path / "nan_model")
+    env = isolated_test_env()
+    with ProcessGraph(tmp_path, env) as g:
+        _start_graph(g, ["-p", f"forward_model:={tmp_path / 'nan_model'}", "-p", "max_plan_failures:=3"])
+        probe = Probe(g.domain_id)
+        try:
+            probe.watch_all([(PoseArray, topics.PUSH, topics.RELIABLE_QOS),
+                             (DiagnosticStatus, topics.PLANNER_STATUS, topics.RELIABLE_QOS)])
+            try:
+                probe.spin_until(lambda: _state(probe.latest[topics.PLANNER_STATUS]).get("state") == "failed"
+                                 if topics.PLANNER_STATUS in probe.latest else False, 120, "the planner to give up")
+            except AssertionError as exc:
+                raise AssertionError(f"{exc}\n{_logs(g)}") from None
+            messages = [s.message for s in probe.history[topics.PLANNER_STATUS]]
+            assert sum("step skipped, nothing published" in m for m in messages) == 2, messages
+            assert "not finite in 3 plans in a row" in messages[-1]
+            assert topics.PUSH not in probe.history, "a push was published from a NaN model"
+            assert g.procs["planner"].poll() is None  # still serving (a new goal could start it again)
+        finally:
+            probe.close()
+        codes = g.stop_all()
+    assert all(c == 0 for c in codes.values()), codes
+
+
+class _Payload:
+    """A pickle that would create a file if anything ever unpickled it."""
+
+    def __init__(self, marker: str) -> None:
+        self.marker = marker
+
+    def __reduce__(self):
+        return (open, (self.marker, "w"))
+
+
+def _bad_files(tmp_path) -> dict[str, tuple[str, str]]:
+    """case -> (weights stem, text the error must contain)."""
+    good = tmp_path / "good"
+    ForwardModel().save(good)
+    data = (tmp_path / "good.safetensors").read_bytes()
+    cases = {}
+    (tmp_path / "corrupt.safetensors").write_bytes(os.urandom(4096))
+    (tmp_path / "truncated.safetensors").write_bytes(data[: len(data) // 3])
+    (tmp_path / "pickled.safetensors").write_bytes(pickle.dumps(_Payload(str(tmp_path / "EXECUTED"))))
+    for name in ("corrupt", "truncated", "pickled"):
+        (tmp_path / f"{name}.json").write_text((tmp_path / "good.json").read_text())
+    (tmp_path / "wrong_shape.safetensors").write_bytes(data)
+    config = json.loads((tmp_path / "good.json").read_text())
+    config["feature_dim"] = 2 * config["feature_dim"]
+    (tmp_path / "wrong_shape.json").write_text(json.dumps(config))
+    cases["missing"] = (str(tmp_path / "missing"), "not found")
+    cases["corrupt"] = (str(tmp_path / "corrupt"), "corrupt.safetensors")
+    cases["truncated"] = (str(tmp_path / "truncated"), "truncated.safetensors")
+    cases["wrong_shape"] = (str(tmp_path / "wrong_shape"), "tensor shapes do not match")
+    cases["pickled"] = (str(tmp_path / "pickled"), "refusing to load it")
+    return cases
+
+
+def test_bad_model_files_stop_the_planner_with_the_file_named_and_pickles_never_run(tmp_path):
+    env = isolated_test_env()
+    with ProcessGraph(tmp_path / "logs", env) as g:
+        for case, (stem, text) in _bad_files(tmp_path).items():
+            g.start(case, "ocmpc_planner", "planner", ros_args=["-p", f"forward_model:={stem}"])
+        for case, (stem, text) in _bad_files(tmp_path).items():
+            assert g.wait(case, 60) == 2, g.log(case)
+            log = g.log(case)
+            assert text in log and os.path.basename(stem) in log and "Traceback" not in log, log
+        # the tracker falls back to no correction, says which file, and keeps serving
+        g.start("tracker", "ocmpc_perception", "tracker", ros_args=["-p", f"correction_model:={tmp_path / 'pickled'}"])
+        probe = Probe(g.domain_id)
+        try:
+            probe.spin_until(lambda: "running without correction" in g.log("tracker"), 60, "the tracker's fallback")
+            assert str(tmp_path / "pickled") in g.log("tracker") and g.procs["tracker"].poll() is None
+        finally:
+            probe.close()
+    assert not (tmp_path / "EXECUTED").exists(), "a pickle in a weights file was executed"
+
+
+def test_graph_rides_out_a_30_hz_camera_a_killed_tracker_and_a_reset_during_a_push(tmp_path):
+    env = isolated_test_env()
+    with ProcessGraph(tmp_path, env) as g:
+        _start_graph(g, ["-p", "max_steps:=8"], rate_hz=30.0)
+        probe = Probe(g.domain_id)
+        try:
+            probe.watch_all([(PoseArray, topics.PUSH, topics.RELIABLE_QOS),
+                             (DiagnosticStatus, topics.PLANNER_STATUS, topics.RELIABLE_QOS),
+                             (DiagnosticStatus, topics.PUSH_STATUS, topics.RELIABLE_QOS)])
+            pushes = lambda: len(probe.history.get(topics.PUSH, []))  # noqa: E731
+
+            def wait_pushes(n: int, what: str) -> None:
+                try:
+                    probe.spin_until(lambda: pushes() >= n, 150, what)
+                except AssertionError as exc:
+                    raise AssertionError(f"{exc}\n{_logs(g)}") from None
+
+            wait_pushes(2, "two pushes")
+            assert g.kill("tracker") == -9  # a crash, mid-episode
+            g.start("tracker_restarted", "ocmpc_perception", "tracker")
+            wait_pushes(4, "pushes after the tracker was restarted")
+            # a reset arriving while the bridge executes a push: it is served after the push is answered
+            wait_pushes(5, "a fifth push")
+            assert probe.call(Trigger, topics.SIM_RESET, Trigger.Request()).success
+            probe.spin_until(lambda: len(probe.history.get(topics.PUSH_STATUS, [])) >= 5, 10, "the fifth push's answer")
+            try:
+                probe.spin_until(lambda: _state(probe.latest[topics.PLANNER_STATUS]).get("state") in ("done", "failed"),
+                                 180, "the episode to end with a status")
+            except AssertionError as exc:
+                raise AssertionError(f"{exc}\n{_logs(g)}") from None
+            pushed = [_state(s) for s in probe.history[topics.PLANNER_STATUS] if "frames_behind" in _state(s)]
+            behind = [int(s["frames_behind"]) for s in pushed]
+            latency = [float(s["image_to_push_ms"]) for s in pushed]
+            print(f"30 Hz camera: frames newer than the planned-from frame at push time {behind} (median "
+                  f"{np.median(behind):.0f}); frame -> push {np.round(latency).astype(int).tolist()} ms; {pushes()} pushes")
+            # a queue would grow over the episode until the planner's 10-frame buffer no longer held the frame
+            # its estimate came from (and it stalled); the latest frame is used if the count stays flat
+            half = len(behind) // 2
+            assert max(behind) < 10 and np.median(behind[half:]) <= np.median(behind[:half]) + 3, behind
+            assert all(p.poll() is None for p in g.procs.values()), _logs(g)
+        finally:
+            probe.close()
+        codes = g.stop_all()
+    assert all(c == 0 for c in codes.values()), codes
