@@ -102,6 +102,10 @@ def test_bad_pushes_are_answered_and_the_node_keeps_serving(graph):
     assert status.level == DiagnosticStatus.ERROR and "outside the workspace" in status.message
     status = _send_push(probe, [0.6, 0.0], [0.7, 0.0])
     assert status.level == DiagnosticStatus.ERROR and "exceeds the maximum" in status.message
+    before = msg_to_poses(probe.latest[topics.SIM_OBJECT_POSES])[0]
+    status = _send_push(probe, [float("nan"), 0.0], [0.6, 0.0])
+    assert status.level == DiagnosticStatus.ERROR and "not finite" in status.message, status.message
+    np.testing.assert_array_equal(msg_to_poses(probe.latest[topics.SIM_OBJECT_POSES])[0], before)  # nothing moved
     n = len(probe.history[topics.PUSH_STATUS])
     probe.push_pub.publish(PoseArray(header=Header(frame_id="base"), poses=[Pose()] * 3))
     probe.spin_until(lambda: len(probe.history[topics.PUSH_STATUS]) > n, 20, "an answer to a 3-pose push")
