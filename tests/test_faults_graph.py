@@ -3,6 +3,7 @@ a 30 Hz camera while planning, a node killed and restarted mid-episode, and a si
 import json
 import os
 import pickle
+import time
 
 import numpy as np
 import pytest
@@ -128,6 +129,10 @@ def test_graph_rides_out_a_30_hz_camera_a_killed_tracker_and_a_reset_during_a_pu
                              (DiagnosticStatus, topics.PLANNER_STATUS, topics.RELIABLE_QOS),
                              (DiagnosticStatus, topics.PUSH_STATUS, topics.RELIABLE_QOS)])
             pushes = lambda: len(probe.history.get(topics.PUSH, []))  # noqa: E731
+            ages: dict[str, list[float]] = {topics.DETECTED_OBJECTS: [], topics.TRACKED_OBJECTS: []}
+            for topic, store in ages.items():  # how old each frame is when its result comes out
+                probe.node.create_subscription(PoseArray, topic, lambda m, store=store: store.append(
+                    time.time() - (m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec)), topics.RELIABLE_QOS)
 
             def wait_pushes(n: int, what: str) -> None:
                 try:
@@ -151,12 +156,15 @@ def test_graph_rides_out_a_30_hz_camera_a_killed_tracker_and_a_reset_during_a_pu
             pushed = [_state(s) for s in probe.history[topics.PLANNER_STATUS] if "frames_behind" in _state(s)]
             behind = [int(s["frames_behind"]) for s in pushed]
             latency = [float(s["image_to_push_ms"]) for s in pushed]
-            print(f"30 Hz camera: frames newer than the planned-from frame at push time {behind} (median "
-                  f"{np.median(behind):.0f}); frame -> push {np.round(latency).astype(int).tolist()} ms; {pushes()} pushes")
-            # a queue would grow over the episode until the planner's 10-frame buffer no longer held the frame
-            # its estimate came from (and it stalled); the latest frame is used if the count stays flat
-            half = len(behind) // 2
-            assert max(behind) < 10 and np.median(behind[half:]) <= np.median(behind[:half]) + 3, behind
+            det_ms, trk_ms = (1000 * np.array(ages[t]) for t in (topics.DETECTED_OBJECTS, topics.TRACKED_OBJECTS))
+            print(f"30 Hz camera, {pushes()} pushes: frame age when its detections come out median "
+                  f"{np.median(det_ms):.0f} ms (p90 {np.percentile(det_ms, 90):.0f}, {len(det_ms)} frames), when its "
+                  f"tracked estimate comes out median {np.median(trk_ms):.0f} ms (p90 {np.percentile(trk_ms, 90):.0f}); "
+                  f"frame -> push {np.round(latency).astype(int).tolist()} ms; frames newer than the planned-from "
+                  f"one at push time {behind}")
+            # queue depth in frames = age / (1/30 s): a backlog would make it grow far past the 5 frames
+            # an image subscription may hold; the latest frames are the ones being processed
+            assert np.median(det_ms) < 5 * 1000 / 30 and np.median(trk_ms) < 10 * 1000 / 30, (det_ms, trk_ms)
             assert all(p.poll() is None for p in g.procs.values()), _logs(g)
         finally:
             probe.close()

@@ -36,5 +36,7 @@ SIM_RESET = "/sim/reset"  # std_srvs/Trigger
 SENSOR_QOS = qos_profile_sensor_data  # best effort, keep last 5: images never back up
 RELIABLE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                           history=HistoryPolicy.KEEP_LAST)
+# reliable, keep only the newest: a consumer slower than the stream takes the latest sample, never a queue
+LATEST_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL, history=HistoryPolicy.KEEP_LAST)

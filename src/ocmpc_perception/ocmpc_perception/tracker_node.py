@@ -27,6 +27,10 @@ from .tracker import ObjectTracker, TrackerConfig
 from .weights_file import WeightsError, resolve_weights
 
 
+def _seconds(stamp) -> float:
+    return stamp.sec + 1e-9 * stamp.nanosec
+
+
 def _key(stamp) -> tuple[int, int]:
     return (stamp.sec, stamp.nanosec)
 
@@ -60,7 +64,7 @@ class TrackerNode(Node):
         self.pub = self.create_publisher(PoseArray, topics.TRACKED_OBJECTS, topics.RELIABLE_QOS)
         self.pub_status = self.create_publisher(DiagnosticStatus, topics.PERCEPTION_STATUS, topics.RELIABLE_QOS)
         self.create_subscription(Image, topics.COLOR_IMAGE, self._on_image, topics.SENSOR_QOS)
-        self.create_subscription(PoseArray, topics.DETECTED_OBJECTS, self._on_detected, topics.RELIABLE_QOS)
+        self.create_subscription(PoseArray, topics.DETECTED_OBJECTS, self._on_detected, topics.LATEST_QOS)
         self.create_subscription(PoseArray, topics.PREDICTED_OBJECTS, lambda m: setattr(self, "prediction", m),
                                  topics.RELIABLE_QOS)
         self.create_subscription(CameraInfo, topics.COLOR_INFO, lambda m: setattr(self, "info", m), topics.SENSOR_QOS)
@@ -108,7 +112,8 @@ class TrackerNode(Node):
                 return
         else:
             predicted_px = None
-            if self.prediction is not None:
+            # a prediction is for the scene after its push: apply it to the first frame taken after that
+            if self.prediction is not None and _seconds(msg.header.stamp) >= _seconds(self.prediction.header.stamp):
                 pxyz, _ = msg_to_poses(self.prediction)
                 predicted_px = cam.project(pxyz)
                 self.prediction = None

@@ -89,7 +89,7 @@ class PlannerNode(Node):
         self.create_subscription(Image, topics.GOAL_IMAGE, lambda m: setattr(self, "goal_image", m), topics.RELIABLE_QOS)
         self.create_subscription(PoseArray, topics.GOAL_OBJECTS, lambda m: setattr(self, "goal_objects", m),
                                  topics.LATCHED_QOS)
-        self.create_subscription(PoseArray, topics.TRACKED_OBJECTS, self._on_tracked, topics.RELIABLE_QOS)
+        self.create_subscription(PoseArray, topics.TRACKED_OBJECTS, self._on_tracked, topics.LATEST_QOS)
         self.create_subscription(DiagnosticStatus, topics.PUSH_STATUS, self._on_push_status, topics.RELIABLE_QOS)
         self.create_timer(0.5, self._watchdog)
         self.get_logger().info(f"planner ready: {self.mpc_config.cem}")
