@@ -93,3 +93,27 @@ def test_command_line_writes_rows_and_report(tmp_path, capsys):
     assert (tmp_path / "results_distance.png").stat().st_size > 1000
     with pytest.raises(SystemExit, match="unknown method"):
         benchmark.main(["--method", "ocmpc,magic"])
+
+
+def test_greedy_push_starts_off_the_object_and_heads_through_its_centre_to_the_goal(cell):
+    from ocmpc_planner.greedy_push import GreedyPushPlanner
+
+    scenario = make_scenario(cell, "one_object", 4, CONFIG.distance_m)
+    planner = GreedyPushPlanner(cell.camera, cell.config.envelope)
+    px = np.array([s.pixel for s in cell.object_states()])
+    heights = np.array([o.height for o in cell.objects])
+    planner.start(cell.render().rgb, px, cell.goal_image(scenario.goal),
+                  cell.camera.project(np.column_stack([scenario.goal[:, :2], heights])))
+    push, predicted, _ = planner.plan()
+    centre, goal = scenario.start[0, :2], scenario.goal[0, :2]
+    to_goal = (goal - centre) / np.linalg.norm(goal - centre)
+    stroke = (push[1] - push[0]) / np.linalg.norm(push[1] - push[0])
+    assert stroke @ to_goal > 0.99  # straight toward the goal
+    assert (centre - push[0]) @ to_goal > 0  # from behind the object
+    assert not cell.occupied(push[0])  # the finger can be lowered there
+    cell.config.envelope.check(*push)
+    before = cell.poses()[0, :2]
+    assert cell.push(*push).executed
+    moved = cell.poses()[0, :2] - before
+    assert moved @ to_goal > 0.01  # and it does move the object toward its goal
+    assert np.linalg.norm(predicted[0] - px[0]) > 1.0  # the naive model predicts motion too
