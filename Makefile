@@ -53,8 +53,8 @@ train: build
 	  --masks data/segmentation_set/masks --out models/segmenter
 
 # The closed-loop benchmark (docs/results.md): two supplementary runs, then every scenario x method,
-# whose run writes docs/results.md and its figures. BENCH_EPISODES=100 for the full count.
-BENCH_EPISODES ?= 50
+# whose run writes docs/results.md and its figures (~25 min here; BENCH_EPISODES=10 for a quick look).
+BENCH_EPISODES ?= 100
 BENCH_SEED ?= 1000
 bench: build
 	@mkdir -p out/bench

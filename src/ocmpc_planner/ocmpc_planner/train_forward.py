@@ -147,8 +147,9 @@ def write_model_card(out: Path, model: torch.nn.Module, history: list, train_dat
         f"- Training: {a.steps} steps, batch {a.batch}, Adam lr {a.lr}, seed {a.seed}",
         f"- Wall time: {wall_s / 60:.1f} min on {device} x{world} ({platform.machine()}, {os.cpu_count()} CPU cores, "
         f"torch {torch.__version__}, {torch.get_num_threads()} threads)",
-        f"- Final validation: location RMSE {np.sqrt(val['location_px2']):.2f} px (1 step), "
-        f"recon L1 {val['recon']:.4f}, predicted-image L1 {val['pred_image']:.4f}, feature MSE {val['feature']:.4f}",
+        "- Final validation: " + ("" if a.model == "implicit" else  # the implicit model has no locations
+                                  f"location RMSE {np.sqrt(val['location_px2']):.2f} px (1 step), ") +
+        f"recon L1 {val['recon']:.4f}, predicted-image L1 {val['pred_image']:.4f}, feature MSE {val['feature']:.4g}",
         f"- Loss curves: `{out.name}_loss.png`", "",
     ]
     out.with_suffix(".md").write_text("\n".join(lines) + "\n")
