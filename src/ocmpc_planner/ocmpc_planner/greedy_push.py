@@ -31,6 +31,8 @@ class GreedyPushConfig:
     finger_clearance_px: int = 3  # one more than the MPC's: a greedy start has no cost to fall back on
     standoff_step_m: float = 0.002  # resolution of the search for a free start behind the object
     max_standoff_m: float = 0.15
+    backoff_m: float = 0.005  # a push that left its object in place starts this much farther back next time
+    max_backoff_m: float = 0.03
     segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
 
 
@@ -53,6 +55,7 @@ class GreedyPushPlanner:
         if centres_px.shape != goal_px.shape:
             raise ValueError(f"goal has {len(goal_px)} object(s), the scene {len(centres_px)}")
         self.goal_px, self._last = goal_px, None
+        self._backoff = np.zeros(len(goal_px))
         self.tracker.initialise(rgb, centres_px)
         self.image = rgb
 
@@ -68,9 +71,15 @@ class GreedyPushPlanner:
         xy, goal = p.pixels_to_metres(self.tracker.b), p.pixels_to_metres(self.goal_px)
         gap = goal - xy
         order = list(np.argsort(-np.linalg.norm(gap, axis=1)))
-        if self._last is not None and len(order) > 1 and \
-                np.linalg.norm(self.tracker.b[self._last[0]] - self._last[1]) < 0.5:
-            order.remove(self._last[0])  # the last push did not move its object (blocked?): try another
+        if self._last is not None and np.linalg.norm(self.tracker.b[self._last[0]] - self._last[1]) < 0.5:
+            # the last push left its object in place: the finger was refused (start on the object) or the
+            # object is blocked. Start farther back next time, and try another object first if there is one.
+            j = self._last[0]
+            self._backoff[j] = min(self._backoff[j] + c.backoff_m, c.max_backoff_m)
+            if len(order) > 1:
+                order.remove(j)
+        elif self._last is not None:
+            self._backoff[self._last[0]] = 0.0
         k = int(order[0])
         self._last = (k, self.tracker.b[k].copy())
         remaining = float(np.linalg.norm(gap[k]))
@@ -83,6 +92,7 @@ class GreedyPushPlanner:
             if not inside or not occupied[v, u]:
                 standoff = s + c.standoff_step_m
                 break
+        standoff += self._backoff[k]
         start = xy[k] - standoff * direction
         end = start + direction * (standoff + remaining)
         start, end = self.envelope.clip(start, end)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shlex
 import sys
 import time
 from dataclasses import dataclass, replace
@@ -267,7 +268,7 @@ def main(argv: list[str] | None = None) -> None:
     print(f"wall time {wall / 60:.1f} min; {len(errors)} scenario(s) skipped" + "".join(f"\n  {e}" for e in errors))
     result = {"config": {**config.__dict__, "shapes": list(shapes),
                          "episodes": a.episodes, "seed": a.seed, "workers": a.workers, "wall_time_s": round(wall, 1),
-                         "cpu_count": os.cpu_count(), "command": " ".join(["benchmark", *(argv or sys.argv[1:])])},
+                         "cpu_count": os.cpu_count(), "command": shlex.join(["benchmark", *(argv if argv is not None else sys.argv[1:])])},
               "rows": rows, "skipped": errors,
               "episodes": [r.to_json() for key in sorted(records) for r in sorted(records[key], key=lambda r: r.seed)]}
     if a.json:

@@ -120,7 +120,7 @@ def plot_strip(extras: dict[str, dict], path: Path, columns: int = STRIP_COLUMNS
 
 def _command(cfg: dict) -> str:
     c = cfg["command"]
-    return f"ros2 run ocmpc_sim_bridge {c.removeprefix('benchmark ')}" if c.startswith("benchmark") else c
+    return f"ros2 run ocmpc_sim_bridge {c}" if c.startswith("benchmark") else c
 
 
 def write_report(result: dict, extras: dict[tuple[str, str], dict], folder: Path,
