@@ -117,3 +117,20 @@ def test_greedy_push_starts_off_the_object_and_heads_through_its_centre_to_the_g
     moved = cell.poses()[0, :2] - before
     assert moved @ to_goal > 0.01  # and it does move the object toward its goal
     assert np.linalg.norm(predicted[0] - px[0]) > 1.0  # the naive model predicts motion too
+
+
+def test_greedy_push_backs_off_after_a_push_that_moved_nothing(cell):
+    from ocmpc_planner.greedy_push import GreedyPushPlanner
+
+    scenario = make_scenario(cell, "one_object", 4, CONFIG.distance_m)
+    planner = GreedyPushPlanner(cell.camera, cell.config.envelope)
+    rgb = cell.render().rgb
+    px = np.array([s.pixel for s in cell.object_states()])
+    heights = np.array([o.height for o in cell.objects])
+    planner.start(rgb, px, rgb, cell.camera.project(np.column_stack([scenario.goal[:, :2], heights])))
+    first, _, _ = planner.plan()
+    planner.observe(rgb, px)  # as if the push had been refused: the same image, the object where it was
+    second, _, _ = planner.plan()
+    centre = scenario.start[0, :2]
+    back = np.linalg.norm(second[0] - centre) - np.linalg.norm(first[0] - centre)
+    assert back == pytest.approx(planner.config.backoff_m, abs=1e-6)

@@ -29,6 +29,7 @@ setup(
             'goal_publisher = ocmpc_sim_bridge.goal_publisher_node:main',
             'bench_cem = ocmpc_sim_bridge.bench_cem:main',
             'benchmark = ocmpc_sim_bridge.benchmark:main',
+            'results_report = ocmpc_sim_bridge.results_report:main',
         ],
     },
 )

@@ -231,12 +231,9 @@ def main(argv: list[str] | None = None) -> None:
                     help="with --figures: add the table of an earlier run's --json under this title (repeatable)")
     ap.add_argument("--no-progress", action="store_true")
     a = ap.parse_args(argv)
-    supplements = []
-    for item in a.supplement:
-        title, sep, path = item.partition("=")
-        if not sep or not Path(path).is_file():
-            raise SystemExit(f"benchmark: --supplement wants TITLE=JSON of an existing file, got {item!r}")
-        supplements.append((title, json.loads(Path(path).read_text())))
+    from .results_report import load_supplements
+
+    supplements = load_supplements(a.supplement)
     scenarios = _choices(a.scenario, SCENARIOS, "scenario")
     methods = _choices(a.method, METHODS, "method")
     shapes = tuple(_choices(a.shapes, SHAPES, "shape"))

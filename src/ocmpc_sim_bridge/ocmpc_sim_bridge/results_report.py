@@ -123,25 +123,38 @@ def _command(cfg: dict) -> str:
     return f"ros2 run ocmpc_sim_bridge {c}" if c.startswith("benchmark") else c
 
 
-def write_report(result: dict, extras: dict[tuple[str, str], dict], folder: Path,
+def write_report(result: dict, extras: dict[tuple[str, str], dict] | None, folder: Path,
                  supplements: list[tuple[str, dict]] = ()) -> Path:
-    """Figures + results.md in `folder` (with the tables of `supplements` runs); returns results.md's path."""
+    """Figures + results.md in `folder` (with the tables of `supplements` runs); returns results.md's path.
+
+    `extras` None: rewrite the text (and the curves, which need only the rows) and keep the CEM and strip
+    figures already in `folder` from the run that made them.
+    """
     from .benchmark import format_table
 
     folder.mkdir(parents=True, exist_ok=True)
     rows, cfg = result["rows"], result["config"]
+    first = cfg["seed"]
     plot_curves(rows, folder / "results_distance.png")
-    figures = ["![distance to goal per push](results_distance.png)"]
-    cem_key = next((k for k in (("obstacle", "ocmpc"), ("two_objects", "ocmpc"), ("one_object", "ocmpc"))
-                    if "cem" in extras.get(k, {})), None)
-    if cem_key:
-        plot_cem(extras[cem_key], folder / "results_cem_samples.png")
-        figures.append(f"![CEM samples, {cem_key[0]}](results_cem_samples.png)")
-    for s in dict.fromkeys(k[0] for k in extras):
-        strip = {m: e for (sc, m), e in extras.items() if sc == s and "frames" in e}
-        if strip:
-            plot_strip(strip, folder / f"results_strip_{s}.png")
-            figures.append(f"![executed sequences, {s}](results_strip_{s}.png)")
+    figures = ["![distance to goal per push](results_distance.png)\n\nMean distance to goal over objects and "
+               "episodes after each push (paper Figs. 5 and 7); an episode that stopped early holds its last value."]
+    if extras is not None:
+        cem_key = next((k for k in (("obstacle", "ocmpc"), ("two_objects", "ocmpc"), ("one_object", "ocmpc"))
+                        if "cem" in extras.get(k, {})), None)
+        if cem_key:
+            plot_cem(extras[cem_key], folder / "results_cem_samples.png")
+        for s in dict.fromkeys(k[0] for k in extras):
+            strip = {m: e for (sc, m), e in extras.items() if sc == s and "frames" in e}
+            if strip:
+                plot_strip(strip, folder / f"results_strip_{s}.png")
+    if (folder / "results_cem_samples.png").is_file():
+        figures.append(f"![CEM samples](results_cem_samples.png)\n\nPaper Fig. 8: the S = 200 sampled push sequences "
+                       f"(blue, one segment per push) and the K = 10 elites (green, dots at the first push's start) "
+                       f"of each CEM iteration of ocmpc's first plan in the first obstacle episode (seed {first}).")
+    for s in ("one_object", "two_objects", "obstacle"):
+        if (folder / f"results_strip_{s}.png").is_file():
+            figures.append(f"![executed sequences, {s}](results_strip_{s}.png)\n\nPaper Fig. 6: episode seed {first} "
+                           f"of `{s}` for each method, frames evenly spaced to its last push, the goal image last.")
     notes = folder / "results_notes.md"
     text = [
         "# Closed-loop benchmark results",
@@ -167,6 +180,8 @@ def write_report(result: dict, extras: dict[tuple[str, str], dict], folder: Path
         "",
         "## Figures",
         "",
+        "Every figure is redrawn by the command above.",
+        "",
         *[f + "\n" for f in figures],
     ]
     for title, sup in supplements:
@@ -185,4 +200,27 @@ def write_report(result: dict, extras: dict[tuple[str, str], dict], folder: Path
     return out
 
 
-__all__ = ["goal_lines", "write_report"]
+def load_supplements(items: list[str]) -> list[tuple[str, dict]]:
+    """TITLE=JSON arguments -> (title, run result); SystemExit naming a bad one."""
+    out = []
+    for item in items:
+        title, sep, path = item.partition("=")
+        if not sep or not Path(path).is_file():
+            raise SystemExit(f"--supplement wants TITLE=JSON of an existing file, got {item!r}")
+        out.append((title, json.loads(Path(path).read_text())))
+    return out
+
+
+def main(argv: list[str] | None = None) -> None:
+    """`ros2 run ocmpc_sim_bridge results_report`: rewrite results.md from a run's --json (no episodes run)."""
+    import argparse
+
+    ap = argparse.ArgumentParser(description=main.__doc__)
+    ap.add_argument("--json", required=True, help="the main run's --json")
+    ap.add_argument("--folder", default="docs")
+    ap.add_argument("--supplement", action="append", default=[], metavar="TITLE=JSON")
+    a = ap.parse_args(argv)
+    write_report(json.loads(Path(a.json).read_text()), None, Path(a.folder), load_supplements(a.supplement))
+
+
+__all__ = ["goal_lines", "load_supplements", "main", "write_report"]
