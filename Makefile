@@ -62,10 +62,16 @@ bench: build
 	  --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --json out/bench/final_cost.json
 	$(RUN) ocmpc_sim_bridge benchmark --scenario one_object,two_objects --method ocmpc,analytic,analytic_oracle \
 	  --push-length 0.015 --episodes 20 --seed $(BENCH_SEED) --json out/bench/literal_protocol.json
+	$(RUN) ocmpc_sim_bridge benchmark --scenario one_object,two_objects --method ocmpc --turn-goals \
+	  --episodes 20 --seed $(BENCH_SEED) --json out/bench/turned_goals.json
+	$(RUN) ocmpc_sim_bridge benchmark --scenario one_object,two_objects --method ocmpc --turn-goals --feature-weight 0 \
+	  --episodes 20 --seed $(BENCH_SEED) --json out/bench/turned_goals_lambda0.json
 	$(RUN) ocmpc_sim_bridge benchmark --scenario all --method all --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) \
 	  --json out/bench/results.json --figures docs \
 	  --supplement "Ablation: the paper's cost on the final predicted state only (ocmpc, --horizon-cost final)=out/bench/final_cost.json" \
-	  --supplement "The literal protocol: pushes up to 1.5 cm, goals 15 x 1.5 cm away (--push-length 0.015)=out/bench/literal_protocol.json"
+	  --supplement "The literal protocol: pushes up to 1.5 cm, goals 15 x 1.5 cm away (--push-length 0.015)=out/bench/literal_protocol.json" \
+	  --supplement "Goal orientations at random (--turn-goals), feature weight lambda = 100 (default)=out/bench/turned_goals.json" \
+	  --supplement "Goal orientations at random (--turn-goals), feature weight lambda = 0 (--feature-weight 0)=out/bench/turned_goals_lambda0.json"
 
 bench-cell: build
 	$(WS) && scripts/ros2run ocmpc_sim_bridge bench_cell

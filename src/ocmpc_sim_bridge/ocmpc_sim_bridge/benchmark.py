@@ -45,6 +45,7 @@ class BenchmarkConfig:
     feature_weight: float = 100.0
     horizon_cost: str = "all_steps"
     fresh_fraction: float = 0.5
+    turn_goals: bool = False  # goal yaw drawn at random instead of kept
 
 
 @dataclass(frozen=True)
@@ -167,7 +168,8 @@ def run_episode(cell, scenario: Scenario, method: str, controller, steps: int, s
 def _run_job(job: Job) -> tuple[Job, EpisodeRecord | None, dict, str]:
     cell, config = _WORKER["cell"], _WORKER["config"]
     try:
-        scenario = make_scenario(cell, job.scenario, job.seed, config.distance_m, config.shapes)
+        scenario = make_scenario(cell, job.scenario, job.seed, config.distance_m, config.shapes,
+                                 turn_goals=config.turn_goals)
     except RuntimeError as e:
         return job, None, {}, str(e)
     controller = build_controller(job.method, cell, config, job.seed, _WORKER["bank"])
@@ -224,6 +226,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--horizon-cost", choices=("final", "all_steps"), default=BenchmarkConfig.horizon_cost)
     ap.add_argument("--fresh-fraction", type=float, default=BenchmarkConfig.fresh_fraction,
                     help="share of warm-started CEM samples drawn around the objects")
+    ap.add_argument("--turn-goals", action="store_true", help="goal orientations at random (default: kept)")
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     ap.add_argument("--json", default=None, help="write rows (and every episode) to this file")
     ap.add_argument("--figures", default=None, help="also write the figures and results.md into this folder")
@@ -241,7 +244,8 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit("benchmark: --episodes, --steps, --workers, --push-length and --distance must be positive")
     config = BenchmarkConfig(steps=a.steps, push_length_m=a.push_length, distance_m=a.distance,
                              stop_m=a.stop_m, shapes=shapes, feature_weight=a.feature_weight,
-                             horizon_cost=a.horizon_cost, fresh_fraction=a.fresh_fraction)
+                             horizon_cost=a.horizon_cost, fresh_fraction=a.fresh_fraction,
+                             turn_goals=a.turn_goals)
     jobs = [Job(s, m, a.seed + i, keep_frames=a.figures is not None and i == 0)
             for s in scenarios for m in methods for i in range(a.episodes)]
     print(f"benchmark: {len(scenarios)} scenario(s) x {len(methods)} method(s) x {a.episodes} episode(s), "

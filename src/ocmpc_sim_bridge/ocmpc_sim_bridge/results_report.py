@@ -187,7 +187,8 @@ def write_report(result: dict, extras: dict[tuple[str, str], dict] | None, folde
     for title, sup in supplements:
         c = sup["config"]
         text += [f"## {title}", "", f"Command: `{_command(c)}` (goals {c['distance_m']:.3f} m, pushes up to "
-                 f"{c['push_length_m']:.3f} m, horizon cost {c.get('horizon_cost', 'final')}, {c['episodes']} episodes, "
+                 f"{c['push_length_m']:.3f} m, horizon cost {c.get('horizon_cost', 'final')}, lambda {c['feature_weight']:g}, "
+                 f"goal yaw {'random' if c.get('turn_goals') else 'kept'}, {c['episodes']} episodes, "
                  f"seeds from {c['seed']}; wall time {c['wall_time_s'] / 60:.1f} min)", "", format_table(sup["rows"]), ""]
     if result.get("skipped"):
         text += ["## Skipped scenarios", "", *[f"- {e}" for e in result["skipped"]], ""]
@@ -204,7 +205,7 @@ def load_supplements(items: list[str]) -> list[tuple[str, dict]]:
     """TITLE=JSON arguments -> (title, run result); SystemExit naming a bad one."""
     out = []
     for item in items:
-        title, sep, path = item.partition("=")
+        title, sep, path = item.rpartition("=")  # titles may hold "=", paths do not
         if not sep or not Path(path).is_file():
             raise SystemExit(f"--supplement wants TITLE=JSON of an existing file, got {item!r}")
         out.append((title, json.loads(Path(path).read_text())))

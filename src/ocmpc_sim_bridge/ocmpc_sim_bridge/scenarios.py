@@ -51,8 +51,11 @@ def _apart(xy: np.ndarray, radii: np.ndarray) -> bool:
 
 
 def make_scenario(cell: PushCell, kind: str, seed: int, distance_m: float,
-                  shapes: tuple[str, ...] = ("l",), tries: int = 20000) -> Scenario:
+                  shapes: tuple[str, ...] = ("l",), tries: int = 20000, turn_goals: bool = False) -> Scenario:
     """Lay out the cell for this scenario (objects from `seed`) and return it; the cell is left at the start.
+
+    `turn_goals`: the goal yaw of every object is drawn at random instead of kept (what a user arranging
+    the goal by hand would give; the goal image then also asks for orientations).
 
     Raises ValueError for an unknown kind and RuntimeError when no layout fits the workspace.
     """
@@ -74,7 +77,8 @@ def make_scenario(cell: PushCell, kind: str, seed: int, distance_m: float,
         if kind == "obstacle" and not blocks_path(start[0], goal[0], start[1], radii[0] + radii[1]):
             continue
         yaw = rng.uniform(-np.pi, np.pi, n)
-        start_poses, goal_poses = np.column_stack([start, yaw]), np.column_stack([goal, yaw])
+        goal_yaw = rng.uniform(-np.pi, np.pi, n) if turn_goals else yaw
+        start_poses, goal_poses = np.column_stack([start, yaw]), np.column_stack([goal, goal_yaw])
         cell.reset(seed, n_objects=n, shapes=shapes, poses=start_poses)
         settled = cell.poses()  # objects come to rest a hair away from where they were placed
         return Scenario(kind, seed, tuple(shapes), settled, goal_poses, radii)
