@@ -100,7 +100,7 @@ def test_bad_colour_frames_are_rejected_with_the_reason(graph, case, reason):
     _inject(probe, case(stamp), image_codec.encode(probe.frame.depth, "32FC1", Header(stamp=stamp)))
     status = _wait_status(probe, n, "colour frame rejected")
     assert reason in status.message and status.level == DiagnosticStatus.ERROR
-    assert reason in g.log("segmentation")  # logged as well as published
+    probe.spin_until(lambda: reason in g.log("segmentation"), 10, "the reason in the log")  # logged as well
     _keeps_serving(g, probe, logs)
 
 
@@ -198,4 +198,4 @@ def test_planner_refuses_a_goal_with_another_object_count(graph, cell):
     status = _wait_status(probe, n, "not starting", topic=topics.PLANNER_STATUS, timeout_s=30)
     assert status.level == DiagnosticStatus.ERROR and "goal has 2 object(s), the scene 3" in status.message
     assert topics.PUSH not in probe.latest  # nothing was sent to the executor
-    assert "goal has 2 object(s), the scene 3" in g.log("planner")
+    probe.spin_until(lambda: "goal has 2 object(s), the scene 3" in g.log("planner"), 10, "the refusal in the log")

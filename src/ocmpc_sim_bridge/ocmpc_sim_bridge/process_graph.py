@@ -43,6 +43,7 @@ def isolated_ros_env(domain_id: int | None = None) -> dict[str, str]:
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env.setdefault("MUJOCO_GL", "egl")
     env["PYTHONUNBUFFERED"] = "1"
+    env.setdefault("RCUTILS_LOGGING_BUFFERED_STREAM", "0")  # node logs reach their files as they happen
     return env
 
 
