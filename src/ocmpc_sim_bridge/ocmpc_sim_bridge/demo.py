@@ -78,7 +78,8 @@ def _draw(rgb: np.ndarray, camera, tracked, goal, push, scale: int = 4) -> np.nd
     return img
 
 
-def run_episode(out: Path, seed: int, goal_distance: float, max_steps: int, timeout: float) -> int:
+def run_episode(out: Path, seed: int, goal_distance: float, max_steps: int, timeout: float,
+                tracker_args: list[str] | None = None) -> int:
     from ocmpc_perception.camera_model import CameraModel
     from ocmpc_perception.pose_messages import msg_to_poses
 
@@ -93,7 +94,7 @@ def run_episode(out: Path, seed: int, goal_distance: float, max_steps: int, time
     with ProcessGraph(out / "logs", env) as graph:
         graph.start("sim_bridge", "ocmpc_sim_bridge", "sim_bridge", ros_args=scene)
         graph.start("segmentation", "ocmpc_perception", "segmentation")
-        graph.start("tracker", "ocmpc_perception", "tracker")
+        graph.start("tracker", "ocmpc_perception", "tracker", ros_args=tracker_args or None)
         graph.start("planner", "ocmpc_planner", "planner", ros_args=["-p", f"max_steps:={max_steps}"])
         graph.start("goal_publisher", "ocmpc_sim_bridge", "goal_publisher",
                     ros_args=scene + ["-p", f"goal_distance_m:={goal_distance}"])
@@ -186,6 +187,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--goal-distance", type=float, default=0.15, help="each object's goal distance (m, default 0.15)")
     ap.add_argument("--max-steps", type=int, default=40, help="push budget (default 40)")
     ap.add_argument("--timeout", type=float, default=300.0, help="seconds before giving up (default: 300)")
+    ap.add_argument("--associate", choices=("true", "false"), default=None,
+                    help="the tracker's 'associate' parameter (default: the node's default)")
     ap.add_argument("--scripted", action="store_true", help="scripted pushes instead of the planner")
     ap.add_argument("--pushes", type=int, default=6, help="with --scripted: pushes to execute")
     a = ap.parse_args(argv)
@@ -193,7 +196,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if a.scripted:
             return run_scripted(out, a.pushes, a.seed, a.timeout)
-        return run_episode(out, a.seed, a.goal_distance, a.max_steps, a.timeout)
+        tracker_args = ["-p", f"associate:={a.associate}"] if a.associate else None
+        return run_episode(out, a.seed, a.goal_distance, a.max_steps, a.timeout, tracker_args)
     except TimeoutError as exc:
         print(f"demo: {exc}", file=sys.stderr)
         return 1
