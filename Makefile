@@ -53,7 +53,7 @@ train: build
 	  --masks data/segmentation_set/masks --out models/segmenter
 
 # The closed-loop benchmark (docs/results.md): two supplementary runs, then every scenario x method,
-# whose run writes docs/results.md and its figures (~25 min here; BENCH_EPISODES=10 for a quick look).
+# whose run writes docs/results.md and its figures (~27 min here; BENCH_EPISODES=10 for a quick look).
 BENCH_EPISODES ?= 100
 BENCH_SEED ?= 1000
 bench: build
@@ -66,12 +66,15 @@ bench: build
 	  --episodes 20 --seed $(BENCH_SEED) --json out/bench/turned_goals.json
 	$(RUN) ocmpc_sim_bridge benchmark --scenario one_object,two_objects --method ocmpc --turn-goals --feature-weight 0 \
 	  --episodes 20 --seed $(BENCH_SEED) --json out/bench/turned_goals_lambda0.json
+	$(RUN) ocmpc_sim_bridge benchmark --scenario two_objects,obstacle --method ocmpc --associate \
+	  --episodes 50 --seed $(BENCH_SEED) --json out/bench/associate.json
 	$(RUN) ocmpc_sim_bridge benchmark --scenario all --method all --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) \
 	  --json out/bench/results.json --figures docs \
 	  --supplement "Ablation: the paper's cost on the final predicted state only (ocmpc, --horizon-cost final)=out/bench/final_cost.json" \
 	  --supplement "The literal protocol: pushes up to 1.5 cm, goals 15 x 1.5 cm away (--push-length 0.015)=out/bench/literal_protocol.json" \
 	  --supplement "Goal orientations at random (--turn-goals), feature weight lambda = 100 (default)=out/bench/turned_goals.json" \
-	  --supplement "Goal orientations at random (--turn-goals), feature weight lambda = 0 (--feature-weight 0)=out/bench/turned_goals_lambda0.json"
+	  --supplement "Goal orientations at random (--turn-goals), feature weight lambda = 0 (--feature-weight 0)=out/bench/turned_goals_lambda0.json" \
+	  --supplement "The tracker also snapping to segmentation detections (--associate; the main table does not)=out/bench/associate.json"
 
 bench-cell: build
 	$(WS) && scripts/ros2run ocmpc_sim_bridge bench_cell

@@ -22,7 +22,7 @@ def test_tracked_objects_follow_pushes_with_their_identities(tmp_path):
     with ProcessGraph(tmp_path, env) as g:
         g.start("sim_bridge", "ocmpc_sim_bridge", "sim_bridge", ros_args=["-p", "seed:=2", "-p", "publish_rate_hz:=5.0"])
         g.start("segmentation", "ocmpc_perception", "segmentation", ros_args=["-p", "method:=depth"])
-        g.start("tracker", "ocmpc_perception", "tracker")
+        g.start("tracker", "ocmpc_perception", "tracker", ros_args=["-p", "associate:=true"])  # no predictions here
         probe = Probe(g.domain_id)
         try:
             probe.watch_all([(PoseArray, topics.TRACKED_OBJECTS, topics.RELIABLE_QOS),

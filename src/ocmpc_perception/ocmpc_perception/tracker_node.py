@@ -42,7 +42,9 @@ class TrackerNode(Node):
             description="correction weights: a path stem, or a name shipped in share/ocmpc_perception/models; "
                         "empty: no correction"))
         self.declare_parameter("gate_px", 10.0, float_range("snap to a detection this close (px)", 0.0, 100.0))
-        self.declare_parameter("associate", True, ParameterDescriptor(description="snap estimates to detections"))
+        self.declare_parameter("associate", False, ParameterDescriptor(
+            description="also snap estimates to segmentation detections (off: prediction -> correction only, as "
+                        "benchmarked; on: needed when nobody publishes predictions, e.g. the scripted pusher)"))
         self.declare_parameter("object_height_m", 0.035, float_range("centres lie this high above the table", 0.0, 0.5))
         self.declare_parameter("table_z", 0.0, float_range("table plane height in base (m)", -2.0, 2.0))
         p = lambda n: self.get_parameter(n).value  # noqa: E731

@@ -46,6 +46,7 @@ class BenchmarkConfig:
     horizon_cost: str = "all_steps"
     fresh_fraction: float = 0.5
     turn_goals: bool = False  # goal yaw drawn at random instead of kept
+    associate: bool = False  # the tracker also snaps estimates to segmentation detections (as the node can)
 
 
 @dataclass(frozen=True)
@@ -100,6 +101,7 @@ def _init_worker(config: BenchmarkConfig) -> None:
 
 def build_controller(method: str, cell, config: BenchmarkConfig, seed: int, bank: ModelBank):
     """The controller for `method`, over the cell's camera and push envelope."""
+    from ocmpc_perception.tracker import TrackerConfig
     from ocmpc_planner.cem import CEMConfig
     from ocmpc_planner.greedy_push import GreedyPushPlanner
     from ocmpc_planner.implicit_mpc import ImplicitMPC
@@ -111,7 +113,8 @@ def build_controller(method: str, cell, config: BenchmarkConfig, seed: int, bank
     if method in ("ocmpc", "no_interaction", "no_correction"):
         model = bank.get("forward_no_in" if method == "no_interaction" else "forward_in")
         correction = None if method == "no_correction" else bank.get("correction")
-        return ObjectCentricMPC(model, cam, env, correction, mpc_config, seed)
+        return ObjectCentricMPC(model, cam, env, correction, mpc_config, seed,
+                                tracker_config=TrackerConfig(associate=config.associate))
     if method in ("analytic", "analytic_oracle"):
         return GreedyPushPlanner(cam, env, bank.get("correction"))
     if method == "imp_plan":
@@ -120,8 +123,13 @@ def build_controller(method: str, cell, config: BenchmarkConfig, seed: int, bank
 
 
 def run_episode(cell, scenario: Scenario, method: str, controller, steps: int, stop_m: float,
-                keep_frames: bool = False) -> tuple[EpisodeRecord, dict]:
-    """One closed-loop episode from the cell's current (start) layout; returns its record and figure extras."""
+                keep_frames: bool = False, detect: bool = False) -> tuple[EpisodeRecord, dict]:
+    """One closed-loop episode from the cell's current (start) layout; returns its record and figure extras.
+
+    `detect`: segment every new image (saturation) and hand the detections to the controller's tracker.
+    """
+    from ocmpc_perception.segmentation import SegmentationConfig, detect_objects
+
     oracle = method == "analytic_oracle"
     heights = np.array([o.height for o in cell.objects])
 
@@ -150,6 +158,9 @@ def run_episode(cell, scenario: Scenario, method: str, controller, steps: int, s
         distances, centres_px = true_state()
         if oracle:
             controller.set_observation(rgb, centres_px)
+        elif detect:
+            found = detect_objects(rgb, SegmentationConfig())
+            controller.observe(rgb, predicted, np.array([d.pixel for d in found]).reshape(-1, 2))
         else:
             controller.observe(rgb, predicted)
         record.distances_m.append(distances)
@@ -173,7 +184,8 @@ def _run_job(job: Job) -> tuple[Job, EpisodeRecord | None, dict, str]:
     except RuntimeError as e:
         return job, None, {}, str(e)
     controller = build_controller(job.method, cell, config, job.seed, _WORKER["bank"])
-    record, extras = run_episode(cell, scenario, job.method, controller, config.steps, config.stop_m, job.keep_frames)
+    record, extras = run_episode(cell, scenario, job.method, controller, config.steps, config.stop_m, job.keep_frames,
+                                 detect=config.associate)
     return job, record, extras, ""
 
 
@@ -226,6 +238,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--horizon-cost", choices=("final", "all_steps"), default=BenchmarkConfig.horizon_cost)
     ap.add_argument("--fresh-fraction", type=float, default=BenchmarkConfig.fresh_fraction,
                     help="share of warm-started CEM samples drawn around the objects")
+    ap.add_argument("--associate", action="store_true",
+                    help="ocmpc-family trackers also snap to segmentation detections (the tracker node's option)")
     ap.add_argument("--turn-goals", action="store_true", help="goal orientations at random (default: kept)")
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     ap.add_argument("--json", default=None, help="write rows (and every episode) to this file")
@@ -245,7 +259,7 @@ def main(argv: list[str] | None = None) -> None:
     config = BenchmarkConfig(steps=a.steps, push_length_m=a.push_length, distance_m=a.distance,
                              stop_m=a.stop_m, shapes=shapes, feature_weight=a.feature_weight,
                              horizon_cost=a.horizon_cost, fresh_fraction=a.fresh_fraction,
-                             turn_goals=a.turn_goals)
+                             turn_goals=a.turn_goals, associate=a.associate)
     jobs = [Job(s, m, a.seed + i, keep_frames=a.figures is not None and i == 0)
             for s in scenarios for m in methods for i in range(a.episodes)]
     print(f"benchmark: {len(scenarios)} scenario(s) x {len(methods)} method(s) x {a.episodes} episode(s), "

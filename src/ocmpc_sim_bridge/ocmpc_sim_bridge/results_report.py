@@ -188,7 +188,8 @@ def write_report(result: dict, extras: dict[tuple[str, str], dict] | None, folde
         c = sup["config"]
         text += [f"## {title}", "", f"Command: `{_command(c)}` (goals {c['distance_m']:.3f} m, pushes up to "
                  f"{c['push_length_m']:.3f} m, horizon cost {c.get('horizon_cost', 'final')}, lambda {c['feature_weight']:g}, "
-                 f"goal yaw {'random' if c.get('turn_goals') else 'kept'}, {c['episodes']} episodes, "
+                 f"goal yaw {'random' if c.get('turn_goals') else 'kept'}, "
+                 f"association {'on' if c.get('associate') else 'off'}, {c['episodes']} episodes, "
                  f"seeds from {c['seed']}; wall time {c['wall_time_s'] / 60:.1f} min)", "", format_table(sup["rows"]), ""]
     if result.get("skipped"):
         text += ["## Skipped scenarios", "", *[f"- {e}" for e in result["skipped"]], ""]
