@@ -15,7 +15,7 @@ pytestmark = pytest.mark.graph
 SCENE = ["-p", "seed:=3", "-p", "n_objects:=2"]
 
 
-def test_closed_loop_through_the_graph(tmp_path):
+def test_closed_loop_through_the_graph(tmp_path, cell):
     env = isolated_test_env()
     with ProcessGraph(tmp_path, env) as g:
         g.start("sim_bridge", "ocmpc_sim_bridge", "sim_bridge", ros_args=SCENE)
@@ -30,7 +30,10 @@ def test_closed_loop_through_the_graph(tmp_path):
                                          (DiagnosticStatus, topics.PLANNER_STATUS, topics.RELIABLE_QOS)])
             probe.spin_until(lambda: {topics.SIM_OBJECT_POSES, SIM_GOAL_POSES} <= set(probe.latest), 60, "the scene")
             goal, _ = msg_to_poses(probe.latest[SIM_GOAL_POSES])
-            start, _ = msg_to_poses(probe.latest[topics.SIM_OBJECT_POSES])
+            # the bridge's first scene, reproduced here: the planner may already have pushed by the time
+            # this probe hears the first /sim/object_poses
+            cell.reset(seed=3, n_objects=2)
+            start = cell.poses()
 
             def finished():
                 s = probe.latest.get(topics.PLANNER_STATUS)
