@@ -55,9 +55,10 @@ def test_a_model_that_outputs_nan_never_gets_a_push_published(tmp_path):
                                  if topics.PLANNER_STATUS in probe.latest else False, 120, "the planner to give up")
             except AssertionError as exc:
                 raise AssertionError(f"{exc}\n{_logs(g)}") from None
-            messages = [s.message for s in probe.history[topics.PLANNER_STATUS]]
-            assert sum("step skipped, nothing published" in m for m in messages) == 2, messages
-            assert "not finite in 3 plans in a row" in messages[-1]
+            assert "not finite in 3 plans in a row" in probe.latest[topics.PLANNER_STATUS].message
+            # the probe may join after the first statuses went out; the planner's log has them all
+            probe.spin_until(lambda: g.log("planner").count("step skipped, nothing published") == 2, 10,
+                             "two skipped steps in the planner's log:\n" + g.log("planner"))
             assert topics.PUSH not in probe.history, "a push was published from a NaN model"
             assert g.procs["planner"].poll() is None  # still serving (a new goal could start it again)
         finally:

@@ -17,11 +17,12 @@ import torch
 from ocmpc_perception.camera_model import CameraModel
 from ocmpc_perception.correction_model import CorrectionModel
 from ocmpc_perception.segmentation import SegmentationConfig
-from ocmpc_perception.tracker import ObjectTracker, TrackerConfig, TrackState
+from ocmpc_perception.tracker import ObjectTracker, TrackerConfig
 
 from .analytic_model import AnalyticModel
 from .push_envelope import PushEnvelope
 from .table_plane import TablePlane, occupancy
+from .tracked_state import TrackedState
 
 
 @dataclass(frozen=True)
@@ -36,7 +37,7 @@ class GreedyPushConfig:
     segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
 
 
-class GreedyPushPlanner:
+class GreedyPushPlanner(TrackedState):
     def __init__(self, camera: CameraModel, envelope: PushEnvelope, correction: CorrectionModel | None = None,
                  config: GreedyPushConfig | None = None, image_size: int = 128) -> None:
         if (camera.width, camera.height) != (image_size, image_size):
@@ -101,12 +102,3 @@ class GreedyPushPlanner:
         b = torch.from_numpy(self.tracker.b).float()[None]
         predicted = self.dynamics.step_b(b, torch.ones(1, len(xy), dtype=torch.bool), push_px[None])[0].numpy()
         return push, predicted, None
-
-    def observe(self, rgb: np.ndarray, predicted_px: np.ndarray | None,
-                detections_px: np.ndarray | None = None) -> TrackState:
-        state = self.tracker.update(rgb, predicted_px, detections_px)
-        self.image = rgb
-        return state
-
-    def set_observation(self, rgb: np.ndarray, centres_px: np.ndarray) -> None:
-        self.tracker.b, self.image = np.asarray(centres_px, dtype=np.float64).reshape(-1, 2).copy(), rgb

@@ -14,12 +14,13 @@ import torch
 from ocmpc_perception.camera_model import CameraModel
 from ocmpc_perception.correction_model import CorrectionModel
 from ocmpc_perception.segmentation import SegmentationConfig
-from ocmpc_perception.tracker import ObjectTracker, TrackerConfig, TrackState
+from ocmpc_perception.tracker import ObjectTracker, TrackerConfig
 
 from .cem import CEMConfig, CEMResult, CrossEntropyPlanner
 from .forward_model import ForwardModel, ObjectStates
 from .push_envelope import PushEnvelope
 from .table_plane import TablePlane, occupancy, starts_on_objects
+from .tracked_state import TrackedState
 
 
 @dataclass(frozen=True)
@@ -44,7 +45,7 @@ def _to_image(rgb: np.ndarray, device: torch.device | str = "cpu") -> torch.Tens
     return torch.from_numpy(np.ascontiguousarray(rgb)).to(device).permute(2, 0, 1)[None].float() / 255.0
 
 
-class ObjectCentricMPC:
+class ObjectCentricMPC(TrackedState):
     def __init__(self, model: ForwardModel, camera: CameraModel, envelope: PushEnvelope,
                  correction: CorrectionModel | None = None, config: MPCConfig | None = None, seed: int = 0,
                  tracker_config: TrackerConfig | None = None, device: str = "cpu") -> None:
@@ -127,20 +128,6 @@ class ObjectCentricMPC:
         push = result.actions[0]
         predicted = self.model.step(state, self.pushes_to_pixels(torch.from_numpy(push).float())[None]).b[0].cpu().numpy()
         return push, predicted, result
-
-    def observe(self, rgb: np.ndarray, predicted_px: np.ndarray | None,
-                detections_px: np.ndarray | None = None) -> TrackState:
-        """The image after the executed push: the state is the corrected prediction."""
-        state = self.tracker.update(rgb, predicted_px, detections_px)
-        self.image = rgb
-        return state
-
-    def set_observation(self, rgb: np.ndarray, centres_px: np.ndarray) -> None:
-        """Use an external tracker's estimate (the tracker node) instead of the built-in one."""
-        centres_px = np.asarray(centres_px, dtype=np.float64).reshape(-1, 2)
-        if self.tracker.b is not None and centres_px.shape != self.tracker.b.shape:
-            raise ValueError(f"observation has {len(centres_px)} object(s), the plan {len(self.tracker.b)}")
-        self.tracker.b, self.image = centres_px.copy(), rgb
 
     def goal_pixels(self) -> np.ndarray:
         return self.goal.b[0].cpu().numpy()
