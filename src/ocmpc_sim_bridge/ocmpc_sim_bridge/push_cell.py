@@ -23,6 +23,15 @@ from .offscreen_renderer import OffscreenRenderer
 _R_BASE_OPTICAL_DOWN = np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 
 
+LAYOUT_CLEARANCE_M = 0.01  # bounding circles of different objects stay this far apart in generated layouts
+
+
+def circles_apart(xy: np.ndarray, radii: np.ndarray, clearance: float = LAYOUT_CLEARANCE_M) -> bool:
+    """Whether objects at `xy` (N, 2) with bounding `radii` are pairwise `clearance` apart."""
+    return all(np.linalg.norm(xy[i] - xy[j]) > radii[i] + radii[j] + clearance
+               for i in range(len(xy)) for j in range(i))
+
+
 def _mujoco_xyaxes(camera: CameraModel) -> tuple[float, ...]:
     """MuJoCo cameras look along -z with image-up = +y: flip the optical frame's y and z."""
     R = camera.T_base_camera[:3, :3]
@@ -142,7 +151,7 @@ class PushCell:
                 lo = np.array([env.x_min, env.y_min]) + margin + r
                 hi = np.array([env.x_max, env.y_max]) - margin - r
                 xy = rng.uniform(lo, hi)
-                if all(np.linalg.norm(xy - p[:2]) > r + rq + 0.01 for p, rq in zip(placed, radii)):
+                if all(np.linalg.norm(xy - p[:2]) > r + rq + LAYOUT_CLEARANCE_M for p, rq in zip(placed, radii)):
                     placed.append(np.array([*xy, rng.uniform(-np.pi, np.pi)]))
                 else:
                     break
@@ -163,8 +172,7 @@ class PushCell:
             goal[:, 2] = rng.uniform(-np.pi, np.pi, len(radii))
             inside = all(env.x_min + margin + r <= x <= env.x_max - margin - r and
                          env.y_min + margin + r <= y <= env.y_max - margin - r for (x, y, _), r in zip(goal, radii))
-            apart = all(np.linalg.norm(goal[i, :2] - goal[j, :2]) > radii[i] + radii[j] + 0.01
-                        for i in range(len(radii)) for j in range(i))
+            apart = circles_apart(goal[:, :2], radii)
             if inside and apart:
                 return goal
         raise RuntimeError(f"no goal {distance_m} m away fits in the workspace for this layout")

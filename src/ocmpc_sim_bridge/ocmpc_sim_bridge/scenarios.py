@@ -12,10 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .push_cell import PushCell
+from .push_cell import PushCell, circles_apart
 
 SCENARIOS = ("one_object", "two_objects", "obstacle")
-CLEARANCE_M = 0.01  # bounding circles of different objects stay this far apart, at start and goal
 
 
 @dataclass(frozen=True)
@@ -45,11 +44,6 @@ def blocks_path(mover_start: np.ndarray, mover_goal: np.ndarray, other: np.ndarr
     return middle[0] <= s <= middle[1] and float(np.linalg.norm(a + s * d - p)) < reach_m
 
 
-def _apart(xy: np.ndarray, radii: np.ndarray) -> bool:
-    return all(np.linalg.norm(xy[i] - xy[j]) > radii[i] + radii[j] + CLEARANCE_M
-               for i in range(len(xy)) for j in range(i))
-
-
 def make_scenario(cell: PushCell, kind: str, seed: int, distance_m: float,
                   shapes: tuple[str, ...] = ("l",), tries: int = 20000, turn_goals: bool = False) -> Scenario:
     """Lay out the cell for this scenario (objects from `seed`) and return it; the cell is left at the start.
@@ -72,7 +66,8 @@ def make_scenario(cell: PushCell, kind: str, seed: int, distance_m: float,
         start = rng.uniform(lo, hi)
         angle = rng.uniform(-np.pi, np.pi, n)
         goal = start + distance_m * np.column_stack([np.cos(angle), np.sin(angle)])
-        if not ((goal >= lo).all() and (goal <= hi).all() and _apart(start, radii) and _apart(goal, radii)):
+        inside = (goal >= lo).all() and (goal <= hi).all()
+        if not (inside and circles_apart(start, radii) and circles_apart(goal, radii)):
             continue
         if kind == "obstacle" and not blocks_path(start[0], goal[0], start[1], radii[0] + radii[1]):
             continue
