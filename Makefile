@@ -28,7 +28,7 @@ test: build
 	$(WS) && $(PY) -m pytest tests
 
 demo: build
-	$(WS) && scripts/ros2run ocmpc_sim_bridge demo --out out/demo
+	$(WS) && scripts/ros2run ocmpc_bringup demo --out out/demo
 
 # The shipped models, end to end: collect -> train (IN, w/o IN, correction, segmenter) -> evaluate -> cards.
 # ~110 min on the 2-core CPU machine: collection ~1.5 min, the two forward models ~45 min in parallel,
@@ -42,10 +42,10 @@ train: build
 	$(RUN) ocmpc_planner train_forward --data $(DATA) --out models/forward_in --steps 6000 --threads 1 & pid=$$!; \
 	$(RUN) ocmpc_planner train_forward --data $(DATA) --out models/forward_no_in --rounds 0 --steps 6000 --threads 1; \
 	wait $$pid
-	$(RUN) ocmpc_planner eval_forward --data $(TEST_DATA) --model models/forward_in --no-in models/forward_no_in \
+	$(RUN) ocmpc_evaluation eval_forward --data $(TEST_DATA) --model models/forward_in --no-in models/forward_no_in \
 	  --json docs/eval_forward.json --figure docs/eval_forward.png --card models/forward_in.md --card models/forward_no_in.md
 	$(RUN) ocmpc_perception train_correction --data $(DATA) --out models/correction --steps 3000 --threads 2
-	$(RUN) ocmpc_planner eval_correction --data $(TEST_DATA) --model models/forward_in --correction models/correction \
+	$(RUN) ocmpc_evaluation eval_correction --data $(TEST_DATA) --model models/forward_in --correction models/correction \
 	  --json docs/correction_ablation.json --card models/correction.md
 	$(RUN) ocmpc_planner train_forward --model implicit --data $(DATA) --out models/imp_plan --steps 3000 --threads 2
 	$(RUN) ocmpc_sim_bridge make_segmentation_set --out data/segmentation_set --images 30
@@ -58,17 +58,17 @@ BENCH_EPISODES ?= 100
 BENCH_SEED ?= 1000
 bench: build
 	@mkdir -p out/bench
-	$(RUN) ocmpc_sim_bridge benchmark --scenario all --method ocmpc --horizon-cost final \
+	$(RUN) ocmpc_evaluation benchmark --scenario all --method ocmpc --horizon-cost final \
 	  --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --json out/bench/final_cost.json
-	$(RUN) ocmpc_sim_bridge benchmark --scenario one_object,two_objects --method ocmpc,analytic,analytic_oracle \
+	$(RUN) ocmpc_evaluation benchmark --scenario one_object,two_objects --method ocmpc,analytic,analytic_oracle \
 	  --push-length 0.015 --episodes 20 --seed $(BENCH_SEED) --json out/bench/literal_protocol.json
-	$(RUN) ocmpc_sim_bridge benchmark --scenario one_object,two_objects --method ocmpc --turn-goals \
+	$(RUN) ocmpc_evaluation benchmark --scenario one_object,two_objects --method ocmpc --turn-goals \
 	  --episodes 20 --seed $(BENCH_SEED) --json out/bench/turned_goals.json
-	$(RUN) ocmpc_sim_bridge benchmark --scenario one_object,two_objects --method ocmpc --turn-goals --feature-weight 0 \
+	$(RUN) ocmpc_evaluation benchmark --scenario one_object,two_objects --method ocmpc --turn-goals --feature-weight 0 \
 	  --episodes 20 --seed $(BENCH_SEED) --json out/bench/turned_goals_lambda0.json
-	$(RUN) ocmpc_sim_bridge benchmark --scenario two_objects,obstacle --method ocmpc --associate \
+	$(RUN) ocmpc_evaluation benchmark --scenario two_objects,obstacle --method ocmpc --associate \
 	  --episodes 50 --seed $(BENCH_SEED) --json out/bench/associate.json
-	$(RUN) ocmpc_sim_bridge benchmark --scenario all --method all --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) \
+	$(RUN) ocmpc_evaluation benchmark --scenario all --method all --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) \
 	  --json out/bench/results.json --figures docs \
 	  --supplement "Ablation: the paper's cost on the final predicted state only (ocmpc, --horizon-cost final)=out/bench/final_cost.json" \
 	  --supplement "The literal protocol: pushes up to 1.5 cm, goals 15 x 1.5 cm away (--push-length 0.015)=out/bench/literal_protocol.json" \
@@ -77,13 +77,13 @@ bench: build
 	  --supplement "The tracker also snapping to segmentation detections (--associate; the main table does not)=out/bench/associate.json"
 
 bench-cell: build
-	$(WS) && scripts/ros2run ocmpc_sim_bridge bench_cell
+	$(WS) && scripts/ros2run ocmpc_evaluation bench_cell
 
 bench-perception: build
-	$(WS) && scripts/ros2run ocmpc_sim_bridge bench_perception
+	$(WS) && scripts/ros2run ocmpc_evaluation bench_perception
 
 bench-cem: build
-	$(WS) && scripts/ros2run ocmpc_sim_bridge bench_cem
+	$(WS) && scripts/ros2run ocmpc_evaluation bench_cem
 
 clean:
 	rm -rf ros_ws/build ros_ws/install ros_ws/log out

@@ -32,6 +32,6 @@ def tiny_folder(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def tiny_data(tiny_folder):
-    from ocmpc_perception.transition_data import TransitionData
+    from ocmpc_core.transition_data import TransitionData
 
     return TransitionData.load(tiny_folder / "train"), TransitionData.load(tiny_folder / "val")

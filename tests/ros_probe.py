@@ -11,7 +11,7 @@ def isolated_test_env() -> dict[str, str]:
     """A fresh isolated ROS environment, also applied to this test process (for its Probe)."""
     import os
 
-    from ocmpc_sim_bridge.process_graph import isolated_ros_env
+    from ocmpc_bringup.process_graph import isolated_ros_env
 
     env = isolated_ros_env()
     os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})

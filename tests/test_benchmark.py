@@ -3,9 +3,9 @@ import json
 
 import numpy as np
 import pytest
-from ocmpc_sim_bridge import benchmark
-from ocmpc_sim_bridge.episode_metrics import EpisodeRecord, summarise
-from ocmpc_sim_bridge.scenarios import blocks_path, make_scenario
+from ocmpc_evaluation import benchmark
+from ocmpc_evaluation.episode_metrics import EpisodeRecord, summarise
+from ocmpc_evaluation.scenarios import blocks_path, make_scenario
 
 CONFIG = benchmark.BenchmarkConfig()
 

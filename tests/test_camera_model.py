@@ -1,7 +1,7 @@
 """The camera model: projection and back-projection agree, CameraInfo round trips, edge cases."""
 import numpy as np
 import pytest
-from ocmpc_perception.camera_model import (CameraModel, pose_matrix, quaternion_from_rotation,
+from ocmpc_core.camera_model import (CameraModel, pose_matrix, quaternion_from_rotation,
                                            rotation_from_quaternion)
 from sensor_msgs.msg import CameraInfo
 

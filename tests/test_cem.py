@@ -2,7 +2,7 @@
 import numpy as np
 import torch
 from ocmpc_planner.cem import CEMConfig, CrossEntropyPlanner
-from ocmpc_planner.push_envelope import PushEnvelope
+from ocmpc_core.push_envelope import PushEnvelope
 
 ENV = PushEnvelope()
 

@@ -11,7 +11,7 @@ import h5py
 import numpy as np
 import pytest
 from ocmpc_perception.background_subtraction import foreground_mask
-from ocmpc_perception.push_dataset import (DatasetError, complete_shards, open_shard, read_pushing_dataset,
+from ocmpc_core.push_dataset import (DatasetError, complete_shards, open_shard, read_pushing_dataset,
                                            shard_info, write_meta, write_shard)
 from ocmpc_sim_bridge.push_sampling import appendix_a_push, random_push
 

@@ -10,9 +10,9 @@ import pytest
 import torch
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseArray
-from ocmpc_perception import topics
+from ocmpc_core import topics
 from ocmpc_planner.forward_model import ForwardModel
-from ocmpc_sim_bridge.process_graph import ProcessGraph
+from ocmpc_bringup.process_graph import ProcessGraph
 from std_srvs.srv import Trigger
 
 from ros_probe import Probe, isolated_test_env

@@ -1,8 +1,8 @@
 """The forward model: crops, unroll shapes and batching, interaction structure, files, baselines, training."""
 import pytest
 import torch
-from ocmpc_perception.crop_encoder import crop_at
-from ocmpc_perception.weights_file import WeightsError
+from ocmpc_core.crop_encoder import crop_at
+from ocmpc_core.weights_file import WeightsError
 from ocmpc_planner.analytic_model import AnalyticModel
 from ocmpc_planner.forward_model import ForwardModel, ForwardModelConfig, ObjectStates
 
@@ -158,8 +158,7 @@ def test_train_cli_under_torchrun_ddp(tiny_folder, tmp_path):
 
     root = Path(__file__).resolve().parents[1]
     data = tiny_folder
-    env = dict(os.environ, PYTHONPATH=":".join([str(root / "src" / p) for p in
-                                                ("ocmpc_perception", "ocmpc_planner", "ocmpc_sim_bridge")]
+    env = dict(os.environ, PYTHONPATH=":".join([str(p) for p in sorted((root / "src").iterdir())]
                                                + [os.environ.get("PYTHONPATH", "")]), OMP_NUM_THREADS="1")
     out = tmp_path / "ddp_model"
     r = subprocess.run([sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--module",

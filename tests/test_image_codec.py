@@ -1,8 +1,8 @@
 """The Image <-> numpy codec: round trips, row padding, byte order, and clear rejections."""
 import numpy as np
 import pytest
-from ocmpc_perception import image_codec
-from ocmpc_perception.image_codec import ImageDecodeError
+from ocmpc_core import image_codec
+from ocmpc_core.image_codec import ImageDecodeError
 from sensor_msgs.msg import Image
 
 RNG = np.random.default_rng(0)

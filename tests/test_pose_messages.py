@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 from geometry_msgs.msg import Pose, PoseArray
-from ocmpc_perception.pose_messages import PushMessageError, msg_to_poses, poses_to_msg, push_from_msg, push_to_msg
+from ocmpc_core.pose_messages import PushMessageError, msg_to_poses, poses_to_msg, push_from_msg, push_to_msg
 from std_msgs.msg import Header
 
 

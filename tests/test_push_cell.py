@@ -1,7 +1,7 @@
 """The MuJoCo pushing cell core (no rclpy): physics of a push, camera geometry, envelope, seeds."""
 import numpy as np
 import pytest
-from ocmpc_planner.push_envelope import PushRejected
+from ocmpc_core.push_envelope import PushRejected
 from ocmpc_sim_bridge.cell_scene import SHAPES
 
 

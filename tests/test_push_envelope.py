@@ -1,7 +1,7 @@
 """The shared push-envelope check: what is refused, why, and that clipping always satisfies it."""
 import numpy as np
 import pytest
-from ocmpc_planner.push_envelope import PushEnvelope, PushRejected
+from ocmpc_core.push_envelope import PushEnvelope, PushRejected
 
 ENV = PushEnvelope(0.4, 0.9, -0.25, 0.25, 0.05)
 

@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseArray
-from ocmpc_perception import image_codec, topics
-from ocmpc_perception.pose_messages import msg_to_poses, poses_to_msg
-from ocmpc_sim_bridge.process_graph import ProcessGraph
+from ocmpc_core import image_codec, topics
+from ocmpc_core.pose_messages import msg_to_poses, poses_to_msg
+from ocmpc_bringup.process_graph import ProcessGraph
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import DescribeParameters, ListParameters, SetParameters
 from sensor_msgs.msg import Image

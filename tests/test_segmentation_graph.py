@@ -3,9 +3,9 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseArray
-from ocmpc_perception import image_codec, topics
-from ocmpc_perception.pose_messages import msg_to_poses
-from ocmpc_sim_bridge.process_graph import ProcessGraph
+from ocmpc_core import image_codec, topics
+from ocmpc_core.pose_messages import msg_to_poses
+from ocmpc_bringup.process_graph import ProcessGraph
 from sensor_msgs.msg import Image
 from std_msgs.msg import Header
 

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Pose, PoseArray, PoseStamped
-from ocmpc_perception import image_codec, topics
-from ocmpc_perception.pose_messages import camera_from_msgs, msg_to_poses, push_to_msg
-from ocmpc_sim_bridge.process_graph import ProcessGraph, isolated_ros_env
+from ocmpc_core import image_codec, topics
+from ocmpc_core.pose_messages import camera_from_msgs, msg_to_poses, push_to_msg
+from ocmpc_bringup.process_graph import ProcessGraph, isolated_ros_env
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger

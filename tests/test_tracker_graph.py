@@ -3,9 +3,9 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseArray
-from ocmpc_perception import topics
-from ocmpc_perception.pose_messages import msg_to_poses, push_to_msg
-from ocmpc_sim_bridge.process_graph import ProcessGraph
+from ocmpc_core import topics
+from ocmpc_core.pose_messages import msg_to_poses, push_to_msg
+from ocmpc_bringup.process_graph import ProcessGraph
 from std_msgs.msg import Header
 
 from ros_probe import Probe, isolated_test_env

@@ -2,17 +2,20 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>ocmpc_planner</name>
-  <version>0.1.0</version>
-  <description>Predicting and deciding for ocmpc: push envelope, forward model, CEM planner, MPC.</description>
+  <version>0.2.0</version>
+  <description>Deciding for ocmpc: the object-centric forward model, CEM planner, MPC loop, episode core and planner node.</description>
   <maintainer email="maintainers@ocmpc.invalid">ocmpc maintainers</maintainer>
   <license>Apache-2.0</license>
+  <exec_depend>ocmpc_core</exec_depend>
   <exec_depend>ocmpc_perception</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <!-- Python wheels not in rosdep (torch, mujoco, safetensors, h5py): see requirements.txt. -->
+  <!-- Python wheels not in rosdep (torch, mujoco, safetensors, h5py, tqdm): see requirements.txt. -->
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -6,28 +6,24 @@ package_name = 'ocmpc_planner'
 
 setup(
     name=package_name,
-    version='0.1.0',
+    version='0.2.0',
     packages=find_packages(exclude=['test']),
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         # shipped weights (top-level models/), so nodes find them by name from any directory
-        ('share/' + package_name + '/models', glob('../../models/forward*.safetensors')
-         + glob('../../models/forward*.json') + glob('../../models/imp_plan*.safetensors')
-         + glob('../../models/imp_plan*.json')),
+        ('share/' + package_name + '/models', glob('../../models/forward*.safetensors') + glob('../../models/forward*.json') + glob('../../models/imp_plan*.safetensors') + glob('../../models/imp_plan*.json')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
     maintainer='ocmpc maintainers',
     maintainer_email='maintainers@ocmpc.invalid',
-    description='Predicting and deciding for ocmpc: push envelope, forward model, CEM planner, MPC.',
+    description='Deciding for ocmpc: the object-centric forward model, CEM planner, MPC loop, episode core and planner node.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'train_forward = ocmpc_planner.train_forward:main',
-            'eval_forward = ocmpc_planner.eval_forward:main',
-            'eval_correction = ocmpc_planner.eval_correction:main',
             'planner = ocmpc_planner.planner_node:main',
+            'train_forward = ocmpc_planner.train_forward:main',
         ],
     },
 )

@@ -2,11 +2,11 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>ocmpc_sim_bridge</name>
-  <version>0.1.0</version>
-  <description>The stand-in world for ocmpc: MuJoCo pushing cell, its ROS 2 bridge node, demo and benchmarks.</description>
+  <version>0.2.0</version>
+  <description>The stand-in world for ocmpc: the MuJoCo pushing cell, its ROS 2 bridge node, goal publisher, scripted pusher and sim-only data tools.</description>
   <maintainer email="maintainers@ocmpc.invalid">ocmpc maintainers</maintainer>
   <license>Apache-2.0</license>
-  <exec_depend>ocmpc_planner</exec_depend>
+  <exec_depend>ocmpc_core</exec_depend>
   <exec_depend>ocmpc_perception</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
@@ -14,11 +14,8 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
-  <exec_depend>visualization_msgs</exec_depend>
-  <exec_depend>launch</exec_depend>
-  <exec_depend>launch_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <!-- Python wheels not in rosdep (torch, mujoco, safetensors, h5py): see requirements.txt. -->
+  <!-- Python wheels not in rosdep (torch, mujoco, safetensors, h5py, tqdm): see requirements.txt. -->
   <test_depend>python3-pytest</test_depend>
 
   <export>

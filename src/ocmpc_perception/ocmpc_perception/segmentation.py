@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from .camera_model import CameraModel
+from ocmpc_core.camera_model import CameraModel
 
 METHODS = ("saturation", "reference", "depth", "learned")
 

@@ -18,17 +18,14 @@ from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
-from . import image_codec, topics
-from .camera_model import CameraModel
-from .image_codec import ImageDecodeError
-from .node_runtime import float_range, int_range, run_node
-from .pose_messages import camera_from_msgs, poses_to_msg
+from ocmpc_core import image_codec, topics
+from ocmpc_core.stamps import seconds
+from ocmpc_core.camera_model import CameraModel
+from ocmpc_core.image_codec import ImageDecodeError
+from ocmpc_core.node_runtime import float_range, int_range, run_node
+from ocmpc_core.pose_messages import camera_from_msgs, poses_to_msg
 from .segmentation import (METHODS, AppearanceRegistry, Detection, SegmentationConfig, detect_objects,
                            match_by_appearance)
-
-
-def _stamp_s(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
 
 
 class SegmentationNode(Node):
@@ -66,7 +63,7 @@ class SegmentationNode(Node):
         self.learned = None
         if "learned" in (self.config.method, self.goal_config.method):
             from .unet_segmenter import UNetSegmenter
-            from .weights_file import resolve_weights
+            from ocmpc_core.weights_file import resolve_weights
             self.learned = UNetSegmenter.load(resolve_weights(str(p("segmentation_model")), "ocmpc_perception"))
         self.table_z = float(p("table_z"))
         self.sync_tol = float(p("sync_tolerance_s"))
@@ -118,7 +115,7 @@ class SegmentationNode(Node):
 
     def _take(self, queue: list[Image], stamp) -> Image | None:
         for i, m in enumerate(queue):
-            if abs(_stamp_s(m.header.stamp) - _stamp_s(stamp)) <= self.sync_tol:
+            if abs(seconds(m.header.stamp) - seconds(stamp)) <= self.sync_tol:
                 return queue.pop(i)
         return None
 
@@ -134,8 +131,8 @@ class SegmentationNode(Node):
         if depth is not None:
             self._process(msg, depth)
             return
-        newest_depth = max((_stamp_s(d.header.stamp) for d in self.depths), default=None)
-        if self.config.method != "depth" and (newest_depth is None or newest_depth < _stamp_s(msg.header.stamp) - 1.0):
+        newest_depth = max((seconds(d.header.stamp) for d in self.depths), default=None)
+        if self.config.method != "depth" and (newest_depth is None or newest_depth < seconds(msg.header.stamp) - 1.0):
             self._process(msg, None)  # no depth stream: colour alone will do
         else:
             self.colours = (self.colours + [msg])[-5:]  # its depth frame is probably on the way

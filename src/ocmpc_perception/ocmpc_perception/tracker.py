@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import torch
+from ocmpc_core.image_tensor import rgb_to_tensor
 
 from .correction_model import CorrectionModel
 
@@ -31,10 +32,6 @@ class TrackState:
     b: np.ndarray  # (N, 2) px
     status: list[str]
     warnings: list[str] = field(default_factory=list)
-
-
-def _to_tensor_image(rgb: np.ndarray) -> torch.Tensor:
-    return torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1)[None].float() / 255.0
 
 
 class ObjectTracker:
@@ -58,7 +55,7 @@ class ObjectTracker:
         self.image_size = (rgb.shape[1], rgb.shape[0])
         if self.correction is not None:
             with torch.no_grad():
-                self._templates = self.correction.templates(_to_tensor_image(rgb),
+                self._templates = self.correction.templates(rgb_to_tensor(rgb),
                                                             torch.from_numpy(centres).float()[None])
         return TrackState(self.b.copy(), ["detected"] * len(self.b))
 
@@ -86,7 +83,7 @@ class ObjectTracker:
         estimate = prior.copy()
         if self.config.use_correction and self.correction is not None and inside.any():
             with torch.no_grad():
-                fixed = self.correction.correct(self._templates, _to_tensor_image(rgb),
+                fixed = self.correction.correct(self._templates, rgb_to_tensor(rgb),
                                                 torch.from_numpy(prior).float()[None],
                                                 torch.from_numpy(inside)[None])[0].double().numpy()
             if np.isfinite(fixed).all():

@@ -7,7 +7,6 @@ applies the correction model and associates with the detections; publishes /ocmp
 """
 from __future__ import annotations
 
-from collections import OrderedDict
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
@@ -18,21 +17,14 @@ from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
-from . import image_codec, topics
+from ocmpc_core import image_codec, topics
 from .correction_model import CorrectionModel
-from .image_codec import ImageDecodeError
-from .node_runtime import float_range, run_node
-from .pose_messages import camera_from_msgs, msg_to_poses, poses_to_msg
+from ocmpc_core.image_codec import ImageDecodeError
+from ocmpc_core.node_runtime import float_range, run_node
+from ocmpc_core.stamps import StampBuffer, seconds
+from ocmpc_core.pose_messages import camera_from_msgs, msg_to_poses, poses_to_msg
 from .tracker import ObjectTracker, TrackerConfig
-from .weights_file import WeightsError, resolve_weights
-
-
-def _seconds(stamp) -> float:
-    return stamp.sec + 1e-9 * stamp.nanosec
-
-
-def _key(stamp) -> tuple[int, int]:
-    return (stamp.sec, stamp.nanosec)
+from ocmpc_core.weights_file import WeightsError, resolve_weights
 
 
 class TrackerNode(Node):
@@ -58,8 +50,8 @@ class TrackerNode(Node):
                 self.get_logger().warning(f"running without correction: {exc}")
         self.tracker = ObjectTracker(correction, TrackerConfig(gate_px=p("gate_px"), associate=p("associate")))
         self.plane_z = float(p("table_z")) + float(p("object_height_m"))
-        self.frames: OrderedDict = OrderedDict()
-        self.early: OrderedDict = OrderedDict()  # detections that arrived before their frame
+        self.frames: StampBuffer[Image] = StampBuffer(10)
+        self.early: StampBuffer[PoseArray] = StampBuffer(5)  # detections that arrived before their frame
         self.prediction: PoseArray | None = None
         self.info: CameraInfo | None = None
         self.camera_pose: PoseStamped | None = None
@@ -80,19 +72,15 @@ class TrackerNode(Node):
         return response
 
     def _on_image(self, msg: Image) -> None:
-        key = _key(msg.header.stamp)
-        self.frames[key] = msg
-        while len(self.frames) > 10:
-            self.frames.popitem(last=False)
-        if key in self.early:  # its detections came first (they travel a different path)
-            self._on_detected(self.early.pop(key))
+        self.frames.put(msg.header.stamp, msg)
+        early = self.early.pop(msg.header.stamp)
+        if early is not None:  # its detections came first (they travel a different path)
+            self._on_detected(early)
 
     def _on_detected(self, msg: PoseArray) -> None:
-        frame = self.frames.get(_key(msg.header.stamp))
+        frame = self.frames.get(msg.header.stamp)
         if frame is None:  # not here yet, or dropped (best-effort images): wait a little for it
-            self.early[_key(msg.header.stamp)] = msg
-            while len(self.early) > 5:
-                self.early.popitem(last=False)
+            self.early.put(msg.header.stamp, msg)
             return
         if self.info is None or self.camera_pose is None:
             return  # the camera is unknown yet
@@ -115,7 +103,7 @@ class TrackerNode(Node):
         else:
             predicted_px = None
             # a prediction is for the scene after its push: apply it to the first frame taken after that
-            if self.prediction is not None and _seconds(msg.header.stamp) >= _seconds(self.prediction.header.stamp):
+            if self.prediction is not None and seconds(msg.header.stamp) >= seconds(self.prediction.header.stamp):
                 pxyz, _ = msg_to_poses(self.prediction)
                 predicted_px = cam.project(pxyz)
                 self.prediction = None

@@ -19,9 +19,9 @@ import numpy as np
 import torch
 
 from .correction_model import CorrectionConfig, CorrectionModel
-from .push_dataset import DatasetError
-from .training_log import plot_history
-from .transition_data import TransitionData, is_validation_video
+from ocmpc_core.push_dataset import DatasetError
+from ocmpc_core.training_log import plot_history
+from ocmpc_core.transition_data import TransitionData, is_validation_video
 
 
 @torch.no_grad()

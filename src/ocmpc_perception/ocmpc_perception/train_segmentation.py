@@ -14,6 +14,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import torch
+from ocmpc_core.image_tensor import rgb_to_tensor
 from torch.nn import functional as F
 
 from .unet_segmenter import UNetConfig, UNetSegmenter
@@ -53,7 +54,7 @@ def train(rgbs: np.ndarray, masks: np.ndarray, config: UNetConfig, steps: int, b
     rng = np.random.default_rng(seed)
     model = UNetSegmenter(config)
     opt = torch.optim.Adam(model.parameters(), lr=lr)
-    x_all = torch.from_numpy(rgbs).permute(0, 3, 1, 2).float() / 255.0
+    x_all = rgb_to_tensor(rgbs)
     y_all = torch.from_numpy(masks).float()[:, None]
     from tqdm import tqdm
 

@@ -12,7 +12,8 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from .weights_file import WeightsFileModule
+from ocmpc_core.weights_file import WeightsFileModule
+from ocmpc_core.image_tensor import rgb_to_tensor
 
 
 @dataclass(frozen=True)
@@ -58,6 +59,6 @@ class UNetSegmenter(WeightsFileModule, nn.Module):
             raise ValueError(f"U-Net needs image sides divisible by {k}, got {w}x{h}")
         was_training = self.training
         self.eval()
-        logits = self(torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1)[None].float() / 255.0)
+        logits = self(rgb_to_tensor(rgb))
         self.train(was_training)
         return (torch.sigmoid(logits)[0, 0] > threshold).numpy()

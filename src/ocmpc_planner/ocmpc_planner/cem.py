@@ -15,7 +15,7 @@ from typing import Callable
 import numpy as np
 import torch
 
-from .push_envelope import PushEnvelope
+from ocmpc_core.push_envelope import PushEnvelope
 
 
 @dataclass(frozen=True)

@@ -11,8 +11,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import torch
-from ocmpc_perception.crop_encoder import CropEncoder, crop_at
-from ocmpc_perception.weights_file import WeightsFileModule
+from ocmpc_core.crop_encoder import CropEncoder, crop_at
+from ocmpc_core.weights_file import WeightsFileModule
 from torch import nn
 from torch.nn import functional as F
 
@@ -60,11 +60,6 @@ class ObjectStates:
         """Repeat a single scene (B = 1) `samples` times (for CEM rollouts)."""
         return ObjectStates(self.b.expand(samples, -1, -1), self.f.expand(samples, -1, -1),
                             self.mask.expand(samples, -1))
-
-
-def to_model_image(images_uint8: torch.Tensor) -> torch.Tensor:
-    """(B, H, W, 3) uint8 -> (B, 3, H, W) float in [0, 1]."""
-    return images_uint8.permute(0, 3, 1, 2).float() / 255.0
 
 
 class ForwardModel(WeightsFileModule, nn.Module):

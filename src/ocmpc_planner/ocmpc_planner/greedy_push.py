@@ -14,13 +14,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import torch
-from ocmpc_perception.camera_model import CameraModel
+from ocmpc_core.camera_model import CameraModel
 from ocmpc_perception.correction_model import CorrectionModel
 from ocmpc_perception.segmentation import SegmentationConfig
 from ocmpc_perception.tracker import ObjectTracker, TrackerConfig
 
 from .analytic_model import AnalyticModel
-from .push_envelope import PushEnvelope
+from ocmpc_core.push_envelope import PushEnvelope
 from .table_plane import TablePlane, occupancy
 from .tracked_state import TrackedState
 

@@ -10,8 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import torch
-from ocmpc_perception.crop_encoder import CropEncoder
-from ocmpc_perception.weights_file import WeightsFileModule
+from ocmpc_core.crop_encoder import CropEncoder
+from ocmpc_core.weights_file import WeightsFileModule
 from torch import nn
 from torch.nn import functional as F
 

@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-from ocmpc_perception.camera_model import CameraModel
+from ocmpc_core.camera_model import CameraModel
 
 from .cem import CEMConfig, CEMResult, CrossEntropyPlanner
 from .implicit_model import ImplicitForwardModel
-from .mpc import MPCConfig, _to_image
-from .push_envelope import PushEnvelope
+from .mpc import MPCConfig
+from ocmpc_core.push_envelope import PushEnvelope
+from ocmpc_core.image_tensor import rgb_to_tensor
 from .table_plane import TablePlane, occupancy, starts_on_objects
 
 
@@ -36,7 +37,7 @@ class ImplicitMPC:
     @torch.no_grad()
     def start(self, rgb: np.ndarray, centres_px: np.ndarray, goal_rgb: np.ndarray, goal_px: np.ndarray) -> None:
         """Locations are accepted for interface parity and not used: this model has none."""
-        self.goal = self.model.encode(_to_image(goal_rgb, self.device))
+        self.goal = self.model.encode(rgb_to_tensor(goal_rgb, self.device))
         self.image, self.last = rgb, None
 
     def estimated_distances_m(self) -> None:
@@ -46,7 +47,7 @@ class ImplicitMPC:
     def plan(self) -> tuple[np.ndarray, None, CEMResult]:
         if self.goal is None:
             raise RuntimeError("ImplicitMPC.plan called before start")
-        g = self.model.encode(_to_image(self.image, self.device))
+        g = self.model.encode(rgb_to_tensor(self.image, self.device))
         occupied = occupancy(self.image, self.config.segmentation, self.config.finger_clearance_px)
 
         def cost(pushes_m: torch.Tensor) -> torch.Tensor:

@@ -11,14 +11,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import torch
-from ocmpc_perception.camera_model import CameraModel
+from ocmpc_core.camera_model import CameraModel
 from ocmpc_perception.correction_model import CorrectionModel
 from ocmpc_perception.segmentation import SegmentationConfig
 from ocmpc_perception.tracker import ObjectTracker, TrackerConfig
 
 from .cem import CEMConfig, CEMResult, CrossEntropyPlanner
 from .forward_model import ForwardModel, ObjectStates
-from .push_envelope import PushEnvelope
+from ocmpc_core.push_envelope import PushEnvelope
+from ocmpc_core.image_tensor import rgb_to_tensor
 from .table_plane import TablePlane, occupancy, starts_on_objects
 from .tracked_state import TrackedState
 
@@ -39,10 +40,6 @@ class MPCConfig:
     def __post_init__(self) -> None:
         if self.horizon_cost not in ("final", "all_steps"):
             raise ValueError(f"horizon_cost must be 'final' or 'all_steps', got {self.horizon_cost!r}")
-
-
-def _to_image(rgb: np.ndarray, device: torch.device | str = "cpu") -> torch.Tensor:
-    return torch.from_numpy(np.ascontiguousarray(rgb)).to(device).permute(2, 0, 1)[None].float() / 255.0
 
 
 class ObjectCentricMPC(TrackedState):
@@ -84,7 +81,7 @@ class ObjectCentricMPC(TrackedState):
         if centres_px.shape != goal_px.shape:
             raise ValueError(f"goal has {len(goal_px)} object(s), the scene {len(centres_px)}")
         mask = torch.ones(1, len(goal_px), dtype=torch.bool, device=self.device)
-        self.goal = self.model.encode(_to_image(goal_rgb, self.device),
+        self.goal = self.model.encode(rgb_to_tensor(goal_rgb, self.device),
                                       torch.from_numpy(goal_px).float()[None].to(self.device), mask)
         self.tracker.initialise(rgb, centres_px)
         self.image, self.last = rgb, None
@@ -98,7 +95,7 @@ class ObjectCentricMPC(TrackedState):
         if self.goal is None:
             raise RuntimeError("MPC.plan called before start")
         b = torch.from_numpy(self.tracker.b).float()[None].to(self.device)
-        state = self.model.encode(_to_image(self.image, self.device), b,
+        state = self.model.encode(rgb_to_tensor(self.image, self.device), b,
                                   torch.ones(1, b.shape[1], dtype=torch.bool, device=self.device))
         goal, lam = self.goal, self.config.feature_weight
         occupied = occupancy(self.image, self.config.segmentation, self.config.finger_clearance_px)

@@ -14,11 +14,11 @@ from collections import OrderedDict
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PoseArray, PoseStamped
-from ocmpc_perception import image_codec, topics
-from ocmpc_perception.image_codec import ImageDecodeError
-from ocmpc_perception.node_runtime import float_range, int_range, run_node
-from ocmpc_perception.pose_messages import camera_from_msgs, msg_to_poses, poses_to_msg, push_to_msg
-from ocmpc_perception.weights_file import resolve_weights
+from ocmpc_core import image_codec, topics
+from ocmpc_core.image_codec import ImageDecodeError
+from ocmpc_core.node_runtime import float_range, int_range, run_node
+from ocmpc_core.pose_messages import camera_from_msgs, msg_to_poses, poses_to_msg, push_to_msg
+from ocmpc_core.weights_file import resolve_weights
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
@@ -26,7 +26,7 @@ from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
 from .cem import CEMConfig
-from .envelope_parameters import declare_push_envelope
+from ocmpc_core.envelope_parameters import declare_push_envelope
 from .forward_model import ForwardModel
 from .mpc import MPCConfig, ObjectCentricMPC
 

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 import torch
-from ocmpc_perception.camera_model import CameraModel
+from ocmpc_core.camera_model import CameraModel
 from ocmpc_perception.segmentation import SegmentationConfig, object_mask
 
 

@@ -17,13 +17,13 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from ocmpc_perception.push_dataset import DatasetError
-from ocmpc_perception.training_log import plot_history
-from ocmpc_perception.weights_file import WeightsError, load_weights, save_weights
+from ocmpc_core.push_dataset import DatasetError
+from ocmpc_core.training_log import plot_history
+from ocmpc_core.weights_file import WeightsError, load_weights, save_weights
 
 from .forward_model import ForwardModel, ForwardModelConfig
 from .implicit_model import ImplicitForwardModel, ImplicitModelConfig
-from ocmpc_perception.transition_data import VAL_EVERY_NTH_VIDEO, TransitionData, is_validation_video
+from ocmpc_core.transition_data import VAL_EVERY_NTH_VIDEO, TransitionData, is_validation_video
 
 def _batch_losses(model, batch: dict) -> dict:
     im, b = batch["images"], batch["b"]

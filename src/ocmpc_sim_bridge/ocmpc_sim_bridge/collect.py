@@ -17,7 +17,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
-from ocmpc_perception.push_dataset import DatasetError, complete_shards, shard_path, write_meta, write_shard
+from ocmpc_core.push_dataset import DatasetError, complete_shards, shard_path, write_meta, write_shard
 
 from .cell_scene import SHAPES
 from .push_cell import CellConfig, PushCell

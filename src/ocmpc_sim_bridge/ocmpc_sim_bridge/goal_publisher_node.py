@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 from geometry_msgs.msg import PoseArray
-from ocmpc_perception import image_codec, topics
-from ocmpc_perception.node_runtime import float_range, int_range, run_node
-from ocmpc_perception.pose_messages import poses_to_msg
+from ocmpc_core import image_codec, topics
+from ocmpc_core.node_runtime import float_range, int_range, run_node
+from ocmpc_core.pose_messages import poses_to_msg
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import Image

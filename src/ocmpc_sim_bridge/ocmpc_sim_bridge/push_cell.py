@@ -12,8 +12,8 @@ from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
-from ocmpc_perception.camera_model import CameraModel
-from ocmpc_planner.push_envelope import PushEnvelope, PushRejected
+from ocmpc_core.camera_model import CameraModel
+from ocmpc_core.push_envelope import PushEnvelope, PushRejected
 
 from .cell_scene import ObjectRanges, ObjectSpec, build_mjcf, sample_objects
 from .offscreen_renderer import OffscreenRenderer

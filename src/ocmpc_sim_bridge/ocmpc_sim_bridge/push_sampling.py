@@ -8,8 +8,8 @@ from typing import Callable
 
 import numpy as np
 from ocmpc_perception.background_subtraction import foreground_mask
-from ocmpc_perception.camera_model import CameraModel
-from ocmpc_planner.push_envelope import PushEnvelope
+from ocmpc_core.camera_model import CameraModel
+from ocmpc_core.push_envelope import PushEnvelope
 
 EDGE_M = 0.06  # an object closer than this to the workspace edge is pushed back inwards
 TOWARD_OTHER_P = 0.5  # with several objects, this share of pushes heads at another object

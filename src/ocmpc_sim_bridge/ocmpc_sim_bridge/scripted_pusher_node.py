@@ -15,20 +15,17 @@ import cv2
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseArray, PoseStamped
-from ocmpc_perception import image_codec, topics
-from ocmpc_perception.node_runtime import int_range, run_node
-from ocmpc_perception.pose_messages import camera_from_msgs, msg_to_poses, push_to_msg
-from ocmpc_planner.push_envelope import PushEnvelope
+from ocmpc_core import image_codec, topics
+from ocmpc_core.node_runtime import int_range, run_node
+from ocmpc_core.pose_messages import camera_from_msgs, msg_to_poses, push_to_msg
+from ocmpc_core.push_envelope import PushEnvelope
+from ocmpc_core.stamps import seconds, status_stamp
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 
 START_BEHIND_M = 0.065  # start this far behind the object's centre: off any object of default size
-
-
-def _stamp_s(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
 
 
 class ScriptedPusherNode(Node):
@@ -66,8 +63,7 @@ class ScriptedPusherNode(Node):
         if not self.records or self.status is not None:
             return  # not an answer to our push in flight
         self.status = msg
-        values = {kv.key: kv.value for kv in msg.values}
-        self.waiting_since = float(values.get("frame_stamp", "0"))
+        self.waiting_since = status_stamp(msg) or 0.0
         self.records[-1]["status"] = msg.message
 
     def _step(self) -> None:
@@ -75,8 +71,8 @@ class ScriptedPusherNode(Node):
             return
         if self.records and self.status is None:
             return  # push in flight
-        if self.waiting_since is not None and min(_stamp_s(self.image.header.stamp),
-                                                  _stamp_s(self.truth.header.stamp)) + 1e-6 < self.waiting_since:
+        if self.waiting_since is not None and min(seconds(self.image.header.stamp),
+                                                  seconds(self.truth.header.stamp)) + 1e-6 < self.waiting_since:
             return  # the frame after the push has not arrived yet
         self._record_frame()
         if len(self.records) >= self.n_pushes:

@@ -8,14 +8,15 @@ answers each one on /ocmpc/push/status (a rejected push is logged and answered, 
 from __future__ import annotations
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, Quaternion
-from ocmpc_perception import image_codec, topics
-from ocmpc_perception.camera_model import quaternion_from_rotation
-from ocmpc_perception.node_runtime import float_range, int_range, run_node
-from ocmpc_perception.pose_messages import PushMessageError, poses_to_msg, push_from_msg
-from ocmpc_planner.envelope_parameters import declare_push_envelope
-from ocmpc_planner.push_envelope import PushRejected
+from ocmpc_core import image_codec, topics
+from ocmpc_core.camera_model import quaternion_from_rotation
+from ocmpc_core.node_runtime import float_range, int_range, run_node
+from ocmpc_core.pose_messages import PushMessageError, poses_to_msg, push_from_msg
+from ocmpc_core.envelope_parameters import declare_push_envelope
+from ocmpc_core.stamps import FRAME_STAMP, PUSH_STAMP, stamp_value
+from ocmpc_core.push_envelope import PushRejected
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
@@ -101,9 +102,9 @@ class SimBridgeNode(Node):
             self._answer(msg, DiagnosticStatus.WARN, f"not executed: {outcome.reason}", stamp)
 
     def _answer(self, push: PoseArray, level: bytes, message: str, frame_stamp) -> None:
-        values = [KeyValue(key="push_stamp", value=f"{push.header.stamp.sec}.{push.header.stamp.nanosec:09d}")]
+        values = [stamp_value(PUSH_STAMP, push.header.stamp)]
         if frame_stamp is not None:
-            values.append(KeyValue(key="frame_stamp", value=f"{frame_stamp.sec}.{frame_stamp.nanosec:09d}"))
+            values.append(stamp_value(FRAME_STAMP, frame_stamp))
         self._pub_status.publish(DiagnosticStatus(level=level, name="sim_bridge/push", message=message,
                                                   hardware_id="mujoco_push_cell", values=values))
 

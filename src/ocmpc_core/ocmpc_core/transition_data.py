@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import torch
 from .push_dataset import DatasetError, camera_of, complete_shards, open_shard
+from .image_tensor import rgb_to_tensor
 
 
 VAL_EVERY_NTH_VIDEO = 20
@@ -91,9 +92,8 @@ class TransitionData:
         actions (B, horizon, 2, 2) px, mask (B, N)."""
         t = starts[:, None] + np.arange(horizon + 1)[None]
         v = videos[:, None]
-        images = torch.from_numpy(self.images[v, t]).to(device)
         return {
-            "images": images.permute(0, 1, 4, 2, 3).float() / 255.0,
+            "images": rgb_to_tensor(self.images[v, t], device),
             "b": torch.from_numpy(np.nan_to_num(self.centres_px[v, t])).float().to(device),
             "actions": torch.from_numpy(self.actions_px[v, t[:, :-1]]).float().to(device),
             "mask": torch.from_numpy(self.mask[videos]).to(device),

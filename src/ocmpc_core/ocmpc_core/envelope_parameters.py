@@ -5,7 +5,7 @@ silently ignored; refusing it says the truth. Set it in a parameters file shared
 """
 from __future__ import annotations
 
-from ocmpc_perception.node_runtime import float_range
+from .node_runtime import float_range
 from rclpy.node import Node
 
 from .push_envelope import PushEnvelope

@@ -1,6 +1,6 @@
 """`ros2 launch ocmpc_sim_bridge sim_demo.launch.py` — the simulated cell and the whole ocmpc graph.
 
-For machines with ROS 2 launch (a full apt install). Without it, `ros2 run ocmpc_sim_bridge demo`
+For machines with ROS 2 launch (a full apt install). Without it, `ros2 run ocmpc_bringup demo`
 starts the same processes (see ocmpc_sim_bridge/demo.py). On the real cell, drop sim_bridge and
 goal_publisher: the Kinect driver, a Sawyer push executor and your goal image take their places.
 """

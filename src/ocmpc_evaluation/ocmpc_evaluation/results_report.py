@@ -118,9 +118,19 @@ def plot_strip(extras: dict[str, dict], path: Path, columns: int = STRIP_COLUMNS
     plt.close(fig)
 
 
+def format_table(rows: list[dict]) -> str:
+    head = "| scenario | method | episodes | success 2 cm | success 5 cm | initial m | final m | pushes | plan ms |"
+    lines = [head, "|" + "---|" * 9]
+    for r in rows:
+        lines.append(f"| {r['scenario']} | {r['method']} | {r['episodes']} | {100 * r['success_rate_2cm']:.0f} % | "
+                     f"{100 * r['success_rate_5cm']:.0f} % | {r['mean_initial_distance_m']:.3f} | "
+                     f"{r['mean_final_distance_m']:.3f} | {r['pushes_mean']:.1f} | {r['plan_ms_median']:.1f} |")
+    return "\n".join(lines)
+
+
 def _command(cfg: dict) -> str:
     c = cfg["command"]
-    return f"ros2 run ocmpc_sim_bridge {c}" if c.startswith("benchmark") else c
+    return f"ros2 run ocmpc_evaluation {c}" if c.startswith("benchmark") else c
 
 
 def write_report(result: dict, extras: dict[tuple[str, str], dict] | None, folder: Path,
@@ -130,7 +140,6 @@ def write_report(result: dict, extras: dict[tuple[str, str], dict] | None, folde
     `extras` None: rewrite the text (and the curves, which need only the rows) and keep the CEM and strip
     figures already in `folder` from the run that made them.
     """
-    from .benchmark import format_table
 
     folder.mkdir(parents=True, exist_ok=True)
     rows, cfg = result["rows"], result["config"]
@@ -214,7 +223,7 @@ def load_supplements(items: list[str]) -> list[tuple[str, dict]]:
 
 
 def main(argv: list[str] | None = None) -> None:
-    """`ros2 run ocmpc_sim_bridge results_report`: rewrite results.md from a run's --json (no episodes run)."""
+    """`ros2 run ocmpc_evaluation results_report`: rewrite results.md from a run's --json (no episodes run)."""
     import argparse
 
     ap = argparse.ArgumentParser(description=main.__doc__)

@@ -1,4 +1,4 @@
-"""`ros2 run ocmpc_sim_bridge bench_cell`: how fast the simulated cell pushes and renders.
+"""`ros2 run ocmpc_evaluation bench_cell`: how fast the simulated cell pushes and renders.
 
 Prints frames/s of each render mode at the training resolution and at 640x480, pushes/s of the
 physics alone, and pushes/s with one RGB frame per push (what data collection does) in 1 process and
@@ -14,8 +14,8 @@ import time
 
 import numpy as np
 
-from .push_cell import CellConfig, PushCell
-from .push_sampling import random_push
+from ocmpc_sim_bridge.push_cell import CellConfig, PushCell
+from ocmpc_sim_bridge.push_sampling import random_push
 
 
 def _run_pushes(size: tuple[int, int], n_pushes: int, render: bool, seed: int, pushes_per_reset: int = 60) -> float:

@@ -1,4 +1,4 @@
-"""`ros2 run ocmpc_planner eval_correction`: the paper's correction ablation (Fig. 10, left).
+"""`ros2 run ocmpc_evaluation eval_correction`: the paper's correction ablation (Fig. 10, left).
 
 On every 10-push window of held-out videos, from the true state at t: unroll the forward model
 open loop (no correction), or closed loop — after each push, correct the predicted centres with C on
@@ -15,11 +15,11 @@ from pathlib import Path
 import numpy as np
 import torch
 from ocmpc_perception.correction_model import CorrectionModel
-from ocmpc_perception.push_dataset import DatasetError
-from ocmpc_perception.transition_data import TransitionData
-from ocmpc_perception.weights_file import WeightsError
+from ocmpc_core.push_dataset import DatasetError
+from ocmpc_core.transition_data import TransitionData
+from ocmpc_core.weights_file import WeightsError
 
-from .forward_model import ForwardModel
+from ocmpc_planner.forward_model import ForwardModel
 
 
 @torch.no_grad()
@@ -93,7 +93,7 @@ def main(argv: list[str] | None = None) -> int:
         marker = "## Correction ablation (eval_correction)"
         card = Path(a.card)
         text = card.read_text().split(marker)[0].rstrip() if card.exists() else f"# Model card: `{card.stem}`"
-        card.write_text(f"{text}\n\n{marker}\n\n`ros2 run ocmpc_planner eval_correction {' '.join(sys.argv[1:])}` "
+        card.write_text(f"{text}\n\n{marker}\n\n`ros2 run ocmpc_evaluation eval_correction {' '.join(sys.argv[1:])}` "
                         f"({result['windows']} held-out 10-push windows): mean centre error after 10 pushes "
                         f"{without:.2f} px open loop, {with_c:.2f} px corrected on each intermediate image "
                         f"({100 * with_c / without:.0f} %). Per push: `{out}`.\n")

@@ -1,4 +1,4 @@
-"""`ros2 run ocmpc_sim_bridge bench_perception`: per-frame latency of segmentation and tracking.
+"""`ros2 run ocmpc_evaluation bench_perception`: per-frame latency of segmentation and tracking.
 
 Frames come from the simulated cell (2 objects, random pushes between frames). Prints the median and
 90th-percentile milliseconds per frame of each segmentation method, and of one tracker update
@@ -12,8 +12,8 @@ import time
 
 import numpy as np
 
-from .push_cell import CellConfig, PushCell
-from .push_sampling import random_push
+from ocmpc_sim_bridge.push_cell import CellConfig, PushCell
+from ocmpc_sim_bridge.push_sampling import random_push
 
 
 def _ms(fn, n: int) -> tuple[float, float]:

@@ -1,4 +1,4 @@
-"""`ros2 run ocmpc_sim_bridge demo`: one closed-loop episode of the whole graph on the simulated cell.
+"""`ros2 run ocmpc_bringup demo`: one closed-loop episode of the whole graph on the simulated cell.
 
 Starts sim_bridge, segmentation, tracker, planner and goal_publisher as separate processes in an
 isolated ROS domain (no ros2 launch needed), follows the episode from this process (a recorder node),
@@ -30,10 +30,10 @@ class Recorder:
         import rclpy
         from diagnostic_msgs.msg import DiagnosticStatus
         from geometry_msgs.msg import PoseArray
-        from ocmpc_perception import topics
+        from ocmpc_core import topics
         from sensor_msgs.msg import Image
 
-        from .goal_publisher_node import SIM_GOAL_POSES
+        from ocmpc_sim_bridge.goal_publisher_node import SIM_GOAL_POSES
 
         self.rclpy, self.topics = rclpy, topics
         self.context = rclpy.Context()
@@ -80,10 +80,10 @@ def _draw(rgb: np.ndarray, camera, tracked, goal, push, scale: int = 4) -> np.nd
 
 def run_episode(out: Path, seed: int, goal_distance: float, max_steps: int, timeout: float,
                 tracker_args: list[str] | None = None) -> int:
-    from ocmpc_perception.camera_model import CameraModel
-    from ocmpc_perception.pose_messages import msg_to_poses
+    from ocmpc_core.camera_model import CameraModel
+    from ocmpc_core.pose_messages import msg_to_poses
 
-    from .push_cell import CellConfig
+    from ocmpc_sim_bridge.push_cell import CellConfig
 
     out.mkdir(parents=True, exist_ok=True)
     env = isolated_ros_env()
@@ -112,7 +112,7 @@ def run_episode(out: Path, seed: int, goal_distance: float, max_steps: int, time
             rec.spin(0.5)  # the last frames
         finally:
             rec.close()
-    from ocmpc_perception.image_codec import decode_rgb
+    from ocmpc_core.image_codec import decode_rgb
 
     goal_msgs, truth_msgs = rec.history.get("/sim/goal_poses", []), rec.history.get(t.SIM_OBJECT_POSES, [])
     if goal_msgs and truth_msgs:

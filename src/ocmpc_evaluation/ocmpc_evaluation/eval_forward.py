@@ -1,4 +1,4 @@
-"""`ros2 run ocmpc_planner eval_forward`: how well forward models predict object locations.
+"""`ros2 run ocmpc_evaluation eval_forward`: how well forward models predict object locations.
 
 From every window of held-out videos: the true state at t (locations and the image), then k pushes
 unrolled without looking at any later image; the error of the predicted centre at steps 1, 5 and 10,
@@ -16,13 +16,13 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from ocmpc_perception.camera_model import CameraModel
-from ocmpc_perception.push_dataset import DatasetError
-from ocmpc_perception.weights_file import WeightsError
+from ocmpc_core.camera_model import CameraModel
+from ocmpc_core.push_dataset import DatasetError
+from ocmpc_core.weights_file import WeightsError
 
-from .analytic_model import AnalyticModel
-from .forward_model import ForwardModel
-from ocmpc_perception.transition_data import TransitionData
+from ocmpc_planner.analytic_model import AnalyticModel
+from ocmpc_planner.forward_model import ForwardModel
+from ocmpc_core.transition_data import TransitionData
 
 HORIZONS = (1, 5, 10)
 MOVED_M = 0.002
@@ -149,7 +149,7 @@ def write_card_section(card: Path, table: str, a: argparse.Namespace, data: Tran
     marker = "## Evaluation (eval_forward)"
     text = card.read_text() if card.exists() else f"# Model card: `{card.stem}`\n"
     text = text.split(marker)[0].rstrip() + "\n\n"
-    text += (f"{marker}\n\n`ros2 run ocmpc_planner eval_forward {' '.join(sys.argv[1:])}` on `{a.data}` "
+    text += (f"{marker}\n\n`ros2 run ocmpc_evaluation eval_forward {' '.join(sys.argv[1:])}` on `{a.data}` "
              f"({data.videos} held-out videos x {data.steps} pushes): mean error of the predicted centre after "
              f"k pushes unrolled from the true state, over all objects; collided = a window in which some push "
              f"moved two or more objects.\n\n{table}\n\nFigure: `{figure}`\n")

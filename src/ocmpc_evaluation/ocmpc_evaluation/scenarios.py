@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .push_cell import PushCell, circles_apart
+from ocmpc_sim_bridge.push_cell import PushCell, circles_apart
 
 SCENARIOS = ("one_object", "two_objects", "obstacle")
 

@@ -1,4 +1,4 @@
-"""`ros2 run ocmpc_sim_bridge benchmark`: the paper's closed-loop evaluation (section 4.2-4.4), in process.
+"""`ros2 run ocmpc_evaluation benchmark`: the paper's closed-loop evaluation (section 4.2-4.4), in process.
 
 Each episode lays out a scenario (`scenarios.py`), hands the controller the start image with the known
 centres and the goal image with the goal centres, then only new camera images after each push (the
@@ -20,11 +20,13 @@ from pathlib import Path
 
 import numpy as np
 
+from ocmpc_sim_bridge.cell_scene import SHAPES
+
 from .episode_metrics import EpisodeRecord, summarise
+from .results_report import format_table, load_supplements, write_report
 from .scenarios import SCENARIOS, Scenario, make_scenario
 
 METHODS = ("ocmpc", "analytic", "analytic_oracle", "no_interaction", "no_correction", "imp_plan")
-SHAPES = ("l", "t", "bar", "cylinder")
 
 
 @dataclass(frozen=True)
@@ -66,7 +68,7 @@ class ModelBank:
     def get(self, name: str):
         if name not in self._loaded:
             from ocmpc_perception.correction_model import CorrectionModel
-            from ocmpc_perception.weights_file import resolve_weights
+            from ocmpc_core.weights_file import resolve_weights
             from ocmpc_planner.forward_model import ForwardModel
             from ocmpc_planner.implicit_model import ImplicitForwardModel
 
@@ -82,7 +84,7 @@ class ModelBank:
 
 def make_cell(config: BenchmarkConfig):
     """A cell whose push envelope (the executor's check) has the benchmark's longest push."""
-    from .push_cell import CellConfig, PushCell
+    from ocmpc_sim_bridge.push_cell import CellConfig, PushCell
 
     return PushCell(CellConfig(envelope=replace(CellConfig().envelope, max_length_m=config.push_length_m)))
 
@@ -248,7 +250,6 @@ def main(argv: list[str] | None = None) -> None:
                     help="with --figures: add the table of an earlier run's --json under this title (repeatable)")
     ap.add_argument("--no-progress", action="store_true")
     a = ap.parse_args(argv)
-    from .results_report import load_supplements
 
     supplements = load_supplements(a.supplement)
     scenarios = _choices(a.scenario, SCENARIOS, "scenario")
@@ -291,19 +292,7 @@ def main(argv: list[str] | None = None) -> None:
         Path(a.json).write_text(json.dumps(result, indent=1))
         print(f"wrote {a.json}")
     if a.figures:
-        from .results_report import write_report
-
         write_report(result, extras, Path(a.figures), supplements)
-
-
-def format_table(rows: list[dict]) -> str:
-    head = "| scenario | method | episodes | success 2 cm | success 5 cm | initial m | final m | pushes | plan ms |"
-    lines = [head, "|" + "---|" * 9]
-    for r in rows:
-        lines.append(f"| {r['scenario']} | {r['method']} | {r['episodes']} | {100 * r['success_rate_2cm']:.0f} % | "
-                     f"{100 * r['success_rate_5cm']:.0f} % | {r['mean_initial_distance_m']:.3f} | "
-                     f"{r['mean_final_distance_m']:.3f} | {r['pushes_mean']:.1f} | {r['plan_ms_median']:.1f} |")
-    return "\n".join(lines)
 
 
 if __name__ == "__main__":

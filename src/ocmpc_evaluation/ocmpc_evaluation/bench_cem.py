@@ -1,4 +1,4 @@
-"""`ros2 run ocmpc_sim_bridge bench_cem`: time of one CEM planning step at the paper's settings.
+"""`ros2 run ocmpc_evaluation bench_cem`: time of one CEM planning step at the paper's settings.
 
 S=200 samples, K=10 elites, tau=3 iterations, H=5 pushes, through the shipped forward model, from real
 frames of the simulated cell; median and p90 over --repeats plans, for 1 and 2 objects, against the
@@ -24,7 +24,7 @@ def main(argv: list[str] | None = None) -> None:
     from ocmpc_planner.forward_model import ForwardModel
     from ocmpc_planner.mpc import ObjectCentricMPC
 
-    from .push_cell import PushCell
+    from ocmpc_sim_bridge.push_cell import PushCell
 
     cell = PushCell()
     print(f"CEM step, S=200 K=10 tau=3 H=5: {os.cpu_count()} cores, torch {torch.__version__} "

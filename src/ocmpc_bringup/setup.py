@@ -1,0 +1,27 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'ocmpc_bringup'
+
+setup(
+    name=package_name,
+    version='0.2.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='ocmpc maintainers',
+    maintainer_email='maintainers@ocmpc.invalid',
+    description='Bring-up of ocmpc: the demo graph (one list of nodes and parameters), its launch file, the process runner and the demo.',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'demo = ocmpc_bringup.demo:main',
+        ],
+    },
+)
