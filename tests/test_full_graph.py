@@ -7,22 +7,18 @@ from geometry_msgs.msg import PoseArray
 from ocmpc_core import topics
 from ocmpc_core.pose_messages import msg_to_poses
 from ocmpc_sim_bridge.goal_publisher_node import SIM_GOAL_POSES
+from ocmpc_bringup.demo_graph import demo_graph
 from ocmpc_bringup.process_graph import ProcessGraph
 
 from ros_probe import Probe, isolated_test_env
 
 pytestmark = pytest.mark.graph
-SCENE = ["-p", "seed:=3", "-p", "n_objects:=2"]
 
 
 def test_closed_loop_through_the_graph(tmp_path, cell):
     env = isolated_test_env()
     with ProcessGraph(tmp_path, env) as g:
-        g.start("sim_bridge", "ocmpc_sim_bridge", "sim_bridge", ros_args=SCENE)
-        g.start("segmentation", "ocmpc_perception", "segmentation")
-        g.start("tracker", "ocmpc_perception", "tracker")
-        g.start("planner", "ocmpc_planner", "planner", ros_args=["-p", "max_steps:=8"])
-        g.start("goal_publisher", "ocmpc_sim_bridge", "goal_publisher", ros_args=SCENE + ["-p", "goal_distance_m:=0.08"])
+        g.start_all(demo_graph(seed=3, n_objects=2, goal_distance_m=0.08, max_steps=8))
         probe = Probe(g.domain_id)
         try:
             probe.watch_all([(PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS),

@@ -24,7 +24,7 @@ ALLOWED = {
 }
 PACKAGES = tuple(ALLOWED)
 # Modules that talk to rclpy by design: nodes, the topic/QoS table, the node runtime, parameter helpers.
-ROS_MODULES = re.compile(r"(_node|\.topics|\.node_runtime|\.envelope_parameters)$")
+ROS_MODULES = re.compile(r"(_node|\.topics|\.node_runtime|_parameters)$")
 
 
 def project_modules() -> dict[str, Path]:

@@ -8,6 +8,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Pose, PoseArray, PoseStamped
 from ocmpc_core import image_codec, topics
 from ocmpc_core.pose_messages import camera_from_msgs, msg_to_poses, push_to_msg
+from ocmpc_core.stamps import seconds, status_stamp
 from ocmpc_bringup.process_graph import ProcessGraph, isolated_ros_env
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
@@ -16,10 +17,6 @@ from std_srvs.srv import Trigger
 from ros_probe import Probe, isolated_test_env
 
 pytestmark = pytest.mark.graph
-
-
-def _t(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
 
 
 @pytest.fixture(scope="module")
@@ -58,7 +55,7 @@ def _send_push(probe, start, end) -> DiagnosticStatus:
 
 
 def _frame_after(probe, stamp_s: float) -> Image:
-    return probe.spin_until(lambda: (m := probe.latest[topics.COLOR_IMAGE]) and _t(m.header.stamp) >= stamp_s - 1e-6 and m,
+    return probe.spin_until(lambda: (m := probe.latest[topics.COLOR_IMAGE]) and seconds(m.header.stamp) >= stamp_s - 1e-6 and m,
                             20, "a frame after the push")
 
 
@@ -84,7 +81,7 @@ def test_a_push_changes_the_image_where_the_object_was(graph):
     start = target[:2] - 0.065 * direction
     status = _send_push(probe, start, start + 0.05 * direction)
     assert status.level == DiagnosticStatus.OK and status.message == "done", status.message
-    frame_stamp = float({kv.key: kv.value for kv in status.values}["frame_stamp"])
+    frame_stamp = status_stamp(status)
     after = image_codec.decode_rgb(_frame_after(probe, frame_stamp)).astype(int)
     u, v = np.rint(cam.project(target)[0]).astype(int)
     r = 6

@@ -5,16 +5,13 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseArray
 from ocmpc_core import topics
 from ocmpc_core.pose_messages import msg_to_poses, push_to_msg
+from ocmpc_core.stamps import seconds, status_stamp
 from ocmpc_bringup.process_graph import ProcessGraph
 from std_msgs.msg import Header
 
 from ros_probe import Probe, isolated_test_env
 
 pytestmark = pytest.mark.graph
-
-
-def _t(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
 
 
 def test_tracked_objects_follow_pushes_with_their_identities(tmp_path):
@@ -45,10 +42,10 @@ def test_tracked_objects_follow_pushes_with_their_identities(tmp_path):
                 push_pub.publish(push_to_msg(start, start + 0.05 * direction, 0.0, Header(frame_id="base")))
                 status = probe.spin_until(lambda: len(probe.history.get(topics.PUSH_STATUS, [])) > n
                                           and probe.history[topics.PUSH_STATUS][n], 20, "push status")
-                frame_t = float({kv.key: kv.value for kv in status.values}["frame_stamp"])
-                probe.spin_until(lambda: _t(probe.latest[topics.TRACKED_OBJECTS].header.stamp) >= frame_t - 1e-6,
+                frame_t = status_stamp(status)
+                probe.spin_until(lambda: seconds(probe.latest[topics.TRACKED_OBJECTS].header.stamp) >= frame_t - 1e-6,
                                  20, "a tracked update after the push")
-                probe.spin_until(lambda: _t(probe.latest[topics.SIM_OBJECT_POSES].header.stamp) >= frame_t - 1e-6,
+                probe.spin_until(lambda: seconds(probe.latest[topics.SIM_OBJECT_POSES].header.stamp) >= frame_t - 1e-6,
                                  20, "ground truth after the push")
                 tracked, _ = msg_to_poses(probe.latest[topics.TRACKED_OBJECTS])
                 truth, _ = msg_to_poses(probe.latest[topics.SIM_OBJECT_POSES])

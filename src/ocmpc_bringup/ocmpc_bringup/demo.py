@@ -15,12 +15,10 @@ import time
 from pathlib import Path
 
 import numpy as np
+from ocmpc_core.stamps import seconds
 
+from .demo_graph import demo_graph
 from .process_graph import ProcessGraph, isolated_ros_env
-
-
-def _t(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
 
 
 class Recorder:
@@ -50,7 +48,7 @@ class Recorder:
 
     def after(self, topic: str, stamp_s: float):
         """The first message on `topic` stamped after `stamp_s` (None if there is none)."""
-        return next((m for m in self.history.get(topic, []) if _t(m.header.stamp) > stamp_s), None)
+        return next((m for m in self.history.get(topic, []) if seconds(m.header.stamp) > stamp_s), None)
 
     def spin(self, seconds: float) -> None:
         end = time.monotonic() + seconds
@@ -79,7 +77,7 @@ def _draw(rgb: np.ndarray, camera, tracked, goal, push, scale: int = 4) -> np.nd
 
 
 def run_episode(out: Path, seed: int, goal_distance: float, max_steps: int, timeout: float,
-                tracker_args: list[str] | None = None) -> int:
+                tracker: dict | None = None) -> int:
     from ocmpc_core.camera_model import CameraModel
     from ocmpc_core.pose_messages import msg_to_poses
 
@@ -88,16 +86,10 @@ def run_episode(out: Path, seed: int, goal_distance: float, max_steps: int, time
     out.mkdir(parents=True, exist_ok=True)
     env = isolated_ros_env()
     print(f"demo: ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, logs in {out / 'logs'}", flush=True)
-    scene = ["-p", f"seed:={seed}", "-p", "n_objects:=2"]
     camera: CameraModel = CellConfig().camera_model()
     frames, distances, push_log = [], [], []
     with ProcessGraph(out / "logs", env) as graph:
-        graph.start("sim_bridge", "ocmpc_sim_bridge", "sim_bridge", ros_args=scene)
-        graph.start("segmentation", "ocmpc_perception", "segmentation")
-        graph.start("tracker", "ocmpc_perception", "tracker", ros_args=tracker_args or None)
-        graph.start("planner", "ocmpc_planner", "planner", ros_args=["-p", f"max_steps:={max_steps}"])
-        graph.start("goal_publisher", "ocmpc_sim_bridge", "goal_publisher",
-                    ros_args=scene + ["-p", f"goal_distance_m:={goal_distance}"])
+        graph.start_all(demo_graph(seed=seed, goal_distance_m=goal_distance, max_steps=max_steps, tracker=tracker))
         rec = Recorder(graph.domain_id)
         t = rec.topics
         state = "timeout"
@@ -121,7 +113,7 @@ def run_episode(out: Path, seed: int, goal_distance: float, max_steps: int, time
         distances.append(float(np.linalg.norm(msg_to_poses(truth_msgs[0])[0][:, :2] - goal[:, :2], axis=1).mean()))
         print(f"step 0: mean distance to goal {distances[0]:.3f} m")
         for k, push_msg in enumerate(pushes, 1):
-            stamp = _t(push_msg.header.stamp)
+            stamp = seconds(push_msg.header.stamp)
             truth, image = rec.after(t.SIM_OBJECT_POSES, stamp), rec.after(t.COLOR_IMAGE, stamp)
             if truth is None:
                 break
@@ -131,7 +123,7 @@ def run_episode(out: Path, seed: int, goal_distance: float, max_steps: int, time
             push_log.append(push.tolist())
             print(f"step {k}: mean distance to goal {d:.3f} m")
             if image is not None:
-                tracked = rec.after(t.TRACKED_OBJECTS, _t(image.header.stamp) - 1e-6)
+                tracked = rec.after(t.TRACKED_OBJECTS, seconds(image.header.stamp) - 1e-6)
                 centres = msg_to_poses(tracked)[0] if tracked is not None else msg_to_poses(truth)[0]
                 frames.append(_draw(decode_rgb(image), camera, centres, goal, push))
     goal_ok = bool(goal_msgs)
@@ -196,8 +188,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if a.scripted:
             return run_scripted(out, a.pushes, a.seed, a.timeout)
-        tracker_args = ["-p", f"associate:={a.associate}"] if a.associate else None
-        return run_episode(out, a.seed, a.goal_distance, a.max_steps, a.timeout, tracker_args)
+        tracker = {"associate": a.associate == "true"} if a.associate else None
+        return run_episode(out, a.seed, a.goal_distance, a.max_steps, a.timeout, tracker)
     except TimeoutError as exc:
         print(f"demo: {exc}", file=sys.stderr)
         return 1

@@ -73,6 +73,11 @@ class ProcessGraph:
         self.procs[name] = proc
         return proc
 
+    def start_all(self, specs) -> None:
+        """Start every node of a graph list (`demo_graph.NodeSpec`s: name, package, executable, parameters)."""
+        for spec in specs:
+            self.start(spec.name, spec.package, spec.executable, ros_args=spec.ros_args() or None)
+
     def log(self, name: str) -> str:
         path = self.log_dir / f"{name}.log"
         return path.read_text(errors="replace") if path.exists() else ""

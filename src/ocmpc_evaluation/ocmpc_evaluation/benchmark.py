@@ -131,6 +131,7 @@ def run_episode(cell, scenario: Scenario, method: str, controller, steps: int, s
     `detect`: segment every new image (saturation) and hand the detections to the controller's tracker.
     """
     from ocmpc_perception.segmentation import SegmentationConfig, detect_objects
+    from ocmpc_planner.episode import EpisodeConfig, PlannedPush, PushEpisode, Report
 
     oracle = method == "analytic_oracle"
     heights = np.array([o.height for o in cell.objects])
@@ -144,31 +145,34 @@ def run_episode(cell, scenario: Scenario, method: str, controller, steps: int, s
     goal_rgb = cell.goal_image(scenario.goal)
     goal_px = cell.camera.project(np.column_stack([scenario.goal[:, :2], heights]))
     distances, centres_px = true_state()
-    controller.start(rgb, centres_px, goal_rgb, goal_px)
+    episode = PushEpisode(controller, EpisodeConfig(success_m=stop_m, max_steps=steps))
+    episode.start(rgb, centres_px, goal_rgb, goal_px)
     record = EpisodeRecord(scenario.kind, method, scenario.seed, [distances])
     extras: dict = {"frames": [rgb], "goal": goal_rgb, "pushes_px": []} if keep_frames else {}
-    for _ in range(steps):
-        estimate = controller.estimated_distances_m()
-        if estimate is not None and float(np.max(estimate)) < stop_m:
-            break
+    while not episode.finished:
         t0 = time.perf_counter()
-        push, predicted, cem = controller.plan()
+        outcome = episode.plan()
         record.plan_ms.append(1000 * (time.perf_counter() - t0))
-        if not cell.push(push[0], push[1]).executed:
+        if isinstance(outcome, Report) and episode.finished:
+            break  # non-finite plans ended the episode
+        planned = outcome if isinstance(outcome, PlannedPush) else None  # None: a skipped step
+        if planned is not None and not cell.push(planned.push[0], planned.push[1]).executed:
             record.refused_pushes += 1
+        predicted = None if planned is None else planned.predicted_px
         rgb = cell.render(depth=False, segmentation=False).rgb
         distances, centres_px = true_state()
         if oracle:
-            controller.set_observation(rgb, centres_px)
+            episode.set_observation(rgb, centres_px)
         elif detect:
             found = detect_objects(rgb, SegmentationConfig())
-            controller.observe(rgb, predicted, np.array([d.pixel for d in found]).reshape(-1, 2))
+            episode.observe(rgb, predicted, np.array([d.pixel for d in found]).reshape(-1, 2))
         else:
-            controller.observe(rgb, predicted)
+            episode.observe(rgb, predicted)
         record.distances_m.append(distances)
-        if keep_frames:
+        if keep_frames and planned is not None:
+            cem = planned.record
             extras["frames"].append(rgb)
-            extras["pushes_px"].append(cell.camera.project(np.column_stack([push, np.zeros(2)])))
+            extras["pushes_px"].append(cell.camera.project(np.column_stack([planned.push, np.zeros(2)])))
             if cem is not None and "cem" not in extras:
                 extras["cem"] = [{"samples_px": cell.camera.project(np.column_stack(
                     [h["samples"].reshape(-1, 2), np.zeros(h["samples"].size // 2)])).reshape(h["samples"].shape),

@@ -1,0 +1,177 @@
+"""The episode core (plan -> push -> observe -> done / failed) without DDS, a model or a simulator."""
+import numpy as np
+import pytest
+from ocmpc_planner.episode import (DONE, ERROR, EXECUTING, FAILED, OBSERVING, PLANNING, WARN, EpisodeConfig,
+                                   PlannedPush, PushEpisode, Report)
+
+
+class ScriptedController:
+    """Objects on a line: each push moves the estimate `gain` m towards the goal (1 px = 1 cm)."""
+
+    def __init__(self, distances_m, gain=0.01, bad_plans=(), knows_distance=True):
+        self.d = np.asarray(distances_m, float)
+        self.gain, self.bad_plans, self.knows = gain, set(bad_plans), knows_distance
+        self.plans = self.starts = 0
+        self.observed = []
+
+    def start(self, rgb, centres_px, goal_rgb, goal_px):
+        self.starts += 1
+
+    def plan(self):
+        self.plans += 1
+        if self.plans in self.bad_plans:
+            return np.full((2, 2), np.nan), np.zeros((len(self.d), 2)), None
+        return np.array([[0.5, 0.0], [0.52, 0.0]]), np.zeros((len(self.d), 2)), "record"
+
+    def observe(self, rgb, predicted_px, detections_px=None):
+        self.observed.append(("observe", predicted_px is not None))
+        self.d = np.maximum(self.d - self.gain, 0.0)
+
+    def set_observation(self, rgb, centres_px):
+        self.observed.append(("set", True))
+        self.d = np.maximum(self.d - self.gain, 0.0)
+
+    def estimated_distances_m(self):
+        return self.d.copy() if self.knows else None
+
+
+IMG = np.zeros((4, 4, 3), np.uint8)
+PX = np.zeros((2, 2))
+
+
+def run(episode, observe="observe"):
+    """Drive it as the benchmark does; returns the reports."""
+    reports = [episode.start(IMG, PX, IMG, PX)]
+    while not episode.finished:
+        out = episode.plan()
+        if isinstance(out, Report):
+            reports.append(out)
+            if episode.finished:
+                break
+        reports.append(getattr(episode, observe)(IMG, PX) if observe == "set_observation"
+                       else episode.observe(IMG, None if isinstance(out, Report) else out.predicted_px))
+    return reports
+
+
+def test_done_when_the_estimate_has_every_object_within_success_m():
+    ctrl = ScriptedController([0.045, 0.025])
+    episode = PushEpisode(ctrl, EpisodeConfig(success_m=0.02, max_steps=10))
+    reports = run(episode)
+    assert episode.phase == DONE and reports[-1].state == DONE and reports[-1].level == "ok"
+    assert episode.step == 3  # 0.045 -> 0.035 -> 0.025 -> 0.015: the farther object decides
+    assert [r.state for r in reports[:-1]] == ["running"] * 3
+    np.testing.assert_allclose(episode.mean_distances_m, [0.035, 0.025, 0.015, 0.0075])
+
+
+def test_already_at_the_goal_means_done_without_a_push():
+    ctrl = ScriptedController([0.001])
+    episode = PushEpisode(ctrl, EpisodeConfig())
+    assert episode.start(IMG, PX[:1], IMG, PX[:1]).state == DONE
+    assert ctrl.plans == 0
+
+
+def test_the_budget_ends_the_episode_as_failed_with_a_warning():
+    ctrl = ScriptedController([0.5], gain=0.001)
+    episode = PushEpisode(ctrl, EpisodeConfig(max_steps=4))
+    reports = run(episode)
+    assert episode.phase == FAILED and reports[-1].level == WARN and "budget of 4" in reports[-1].message
+    assert ctrl.plans == 4 and episode.step == 4
+
+
+def test_a_controller_that_cannot_say_when_it_is_done_runs_to_the_budget():
+    ctrl = ScriptedController([0.0], knows_distance=False)
+    episode = PushEpisode(ctrl, EpisodeConfig(max_steps=3))
+    reports = run(episode)
+    assert episode.phase == FAILED and ctrl.plans == 3 and reports[-1].distances_m is None
+
+
+def test_a_goal_with_another_object_count_is_refused_before_the_controller_starts():
+    ctrl = ScriptedController([0.1, 0.1])
+    episode = PushEpisode(ctrl)
+    report = episode.start(IMG, PX, IMG, np.zeros((3, 2)))
+    assert report.state == FAILED and report.level == ERROR and "goal has 3 object(s), the scene 2" in report.message
+    assert ctrl.starts == 0 and episode.finished
+    nan_goal = PushEpisode(ScriptedController([0.1, 0.1])).start(IMG, PX, IMG, np.full((2, 2), np.nan))
+    assert nan_goal.state == FAILED
+
+
+def test_non_finite_plans_skip_the_step_and_end_the_episode_after_max_plan_failures():
+    ctrl = ScriptedController([0.5], bad_plans={2, 3, 5, 6, 7})
+    episode = PushEpisode(ctrl, EpisodeConfig(max_plan_failures=3, max_steps=50))
+    episode.start(IMG, PX[:1], IMG, PX[:1])
+    assert isinstance(episode.plan(), PlannedPush) and episode.phase == EXECUTING
+    episode.observe(IMG, PX[:1])
+    skipped = episode.plan(now_s=7.0)
+    assert isinstance(skipped, Report) and skipped.state == PLANNING and skipped.level == ERROR
+    assert "step skipped, nothing published" in skipped.message and "(1/3)" in skipped.message
+    assert episode.phase == OBSERVING and episode.step == 1  # a skipped step is no push
+    assert not episode.wants(6.9) and episode.wants(7.0)  # the node waits for a later frame
+    episode.observe(IMG, None)
+    assert "(2/3)" in episode.plan().message
+    episode.observe(IMG, None)
+    assert isinstance(episode.plan(), PlannedPush)  # a finite plan resets the count
+    episode.observe(IMG, PX[:1])
+    for k in (1, 2):
+        assert f"({k}/3)" in episode.plan().message
+        episode.observe(IMG, None)
+    final = episode.plan()
+    assert final.state == FAILED and "not finite in 3 plans in a row" in final.message and episode.finished
+
+
+def test_a_planner_exception_for_all_infinite_costs_counts_as_a_non_finite_plan():
+    class Refusing(ScriptedController):
+        def plan(self):
+            raise RuntimeError("every sampled sequence had a non-finite cost")
+
+    episode = PushEpisode(Refusing([0.3]), EpisodeConfig(max_plan_failures=1))
+    episode.start(IMG, PX[:1], IMG, PX[:1])
+    report = episode.plan()
+    assert report.state == FAILED and "every sampled sequence" in report.message
+
+
+def test_after_a_push_only_frames_from_the_executors_frame_stamp_on_are_observed():
+    episode = PushEpisode(ScriptedController([0.3]), EpisodeConfig(push_timeout_s=5.0))
+    episode.start(IMG, PX[:1], IMG, PX[:1])
+    assert not episode.push_answered(1.0)  # nothing was sent: a stray status is ignored
+    episode.plan(now_s=10.0)
+    assert not episode.wants(11.0)  # still executing
+    assert episode.push_answered(frame_stamp_s=12.5, now_s=11.0) and episode.phase == OBSERVING
+    assert not episode.push_answered(13.0)  # one answer per push
+    assert not episode.wants(12.4) and episode.wants(12.5) and episode.wants(20.0)
+    episode.set_observation(IMG, PX[:1])
+    episode.plan(now_s=30.0)
+    assert episode.push_answered(None, now_s=31.0) and not episode.wants(30.9) and episode.wants(31.0)
+
+
+def test_without_an_answer_the_timeout_observes_frames_after_the_push():
+    episode = PushEpisode(ScriptedController([0.3]), EpisodeConfig(push_timeout_s=5.0))
+    episode.start(IMG, PX[:1], IMG, PX[:1])
+    episode.plan(now_s=100.0)
+    assert not episode.timed_out(104.9) and episode.phase == EXECUTING
+    assert episode.timed_out(105.1) and episode.phase == OBSERVING
+    assert not episode.wants(99.0) and episode.wants(100.0)
+    assert not episode.timed_out(200.0)  # only once
+
+
+def test_events_out_of_order_are_refused():
+    episode = PushEpisode(ScriptedController([0.3]))
+    with pytest.raises(RuntimeError, match="plan"):
+        episode.plan()
+    episode.start(IMG, PX[:1], IMG, PX[:1])
+    with pytest.raises(RuntimeError, match="observation"):
+        episode.observe(IMG, None)
+    episode.plan()
+    with pytest.raises(RuntimeError, match="plan"):
+        episode.plan()
+
+
+def test_external_estimates_drive_it_as_the_node_does():
+    ctrl = ScriptedController([0.03], gain=0.02)
+    reports = run(PushEpisode(ctrl, EpisodeConfig(success_m=0.02)), observe="set_observation")
+    assert reports[-1].state == DONE and ctrl.observed == [("set", True)]
+
+
+def test_config_is_validated():
+    for bad in (dict(max_steps=0), dict(max_plan_failures=0), dict(push_timeout_s=0), dict(success_m=-1)):
+        with pytest.raises(ValueError):
+            EpisodeConfig(**bad)
