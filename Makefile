@@ -9,7 +9,7 @@ WS := source ros_ws/install/setup.bash
 export MUJOCO_GL := egl
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: all bootstrap build test demo bench bench-cell bench-perception bench-cem train clean
+.PHONY: all bootstrap build lint test demo bench bench-cell bench-perception bench-cem train clean
 all: test
 
 bootstrap: $(VENV)/.installed
@@ -24,7 +24,11 @@ ros_ws/install/.built: $(VENV)/.installed $(SOURCES)
 	cd ros_ws && ../$(VENV)/bin/colcon build --event-handlers console_stderr-
 	@touch $@
 
-test: build
+lint: bootstrap
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+
+test: build lint
 	$(WS) && $(PY) -m pytest tests
 
 demo: build

@@ -1,4 +1,6 @@
-"""Shared fixtures. MuJoCo renders headless through EGL; every test module sees the same setting."""
+"""Shared fixtures. MuJoCo renders headless through EGL; every test module sees the same
+setting."""
+
 import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -18,15 +20,38 @@ def cell():
 
 @pytest.fixture(scope="session")
 def tiny_folder(tmp_path_factory):
-    """Two tiny collections, `train` and `val`, from the real cell at 64 px (the real collect command)."""
+    """Two tiny collections, `train` and `val`, from the real cell at 64 px (the real collect
+    command)."""
     import subprocess
     import sys
 
     folder = tmp_path_factory.mktemp("tiny")
     for name, seed, videos in (("train", 0, 12), ("val", 1, 4)):
-        subprocess.run([sys.executable, "-m", "ocmpc_sim_bridge.collect", "--out", str(folder / name), "--videos",
-                        str(videos), "--steps", "12", "--size", "64", "64", "--seed", str(seed), "--workers", "1",
-                        "--objects", "2"], check=True, capture_output=True, env=dict(os.environ, MUJOCO_GL="egl"))
+        subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "ocmpc_sim_bridge.collect",
+                "--out",
+                str(folder / name),
+                "--videos",
+                str(videos),
+                "--steps",
+                "12",
+                "--size",
+                "64",
+                "64",
+                "--seed",
+                str(seed),
+                "--workers",
+                "1",
+                "--objects",
+                "2",
+            ],
+            check=True,
+            capture_output=True,
+            env=dict(os.environ, MUJOCO_GL="egl"),
+        )
     return folder
 
 

@@ -1,4 +1,5 @@
 """A test-side rclpy node that records the latest message on each topic it is asked to watch."""
+
 from __future__ import annotations
 
 import time
@@ -19,7 +20,8 @@ def isolated_test_env() -> dict[str, str]:
 
 
 class Probe:
-    """Owns an rclpy context on the given domain; `spin_until` drives it until a condition holds."""
+    """Owns an rclpy context on the given domain; `spin_until` drives it until a condition
+    holds."""
 
     def __init__(self, domain_id: int, name: str = "test_probe") -> None:
         self.context = rclpy.Context()
@@ -34,6 +36,7 @@ class Probe:
         def store(msg, topic=topic):
             self.latest[topic] = msg
             self.history.setdefault(topic, []).append(msg)
+
         self.node.create_subscription(msg_type, topic, store, qos)
 
     def watch_all(self, subscriptions: list[tuple]) -> None:

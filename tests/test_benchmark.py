@@ -1,8 +1,11 @@
-"""The closed-loop benchmark (issue 6): scenarios, metrics on a hand-made trajectory, every method's episode."""
+"""The closed-loop benchmark (issue 6): scenarios, metrics on a hand-made trajectory, every
+method's episode."""
+
 import json
 
 import numpy as np
 import pytest
+
 from ocmpc_evaluation import benchmark
 from ocmpc_evaluation.episode_metrics import EpisodeRecord, summarise
 from ocmpc_evaluation.scenarios import blocks_path, make_scenario
@@ -23,7 +26,9 @@ def test_scenarios_keep_the_distance_and_the_workspace(cell, kind):
             for (x, y, _), r in zip(poses, s.radii):
                 assert env.x_min + margin + r - 0.003 <= x <= env.x_max - margin - r + 0.003
                 assert env.y_min + margin + r - 0.003 <= y <= env.y_max - margin - r + 0.003
-        if kind == "obstacle":  # the other object lies on the first one's straight path to its goal
+        if (
+            kind == "obstacle"
+        ):  # the other object lies on the first one's straight path to its goal
             assert blocks_path(s.start[0], s.goal[0], s.start[1], s.radii.sum())
     again = make_scenario(cell, kind, 2, CONFIG.distance_m)
     np.testing.assert_allclose(again.goal, make_scenario(cell, kind, 2, CONFIG.distance_m).goal)
@@ -38,10 +43,19 @@ def test_blocks_path_geometry():
 
 
 def test_metrics_on_a_hand_made_trajectory():
-    # two objects; episode 1 stops after 2 pushes with both within 2 cm; episode 2 uses all 3 and misses
-    e1 = EpisodeRecord("two_objects", "ocmpc", 0, np.array([[0.2, 0.1], [0.1, 0.05], [0.01, 0.015]]), [10.0, 30.0])
-    e2 = EpisodeRecord("two_objects", "ocmpc", 1, np.array([[0.2, 0.2], [0.1, 0.2], [0.04, 0.01], [0.03, 0.01]]),
-                       [20.0, 40.0, 50.0], refused_pushes=1)
+    # two objects; episode 1 stops after 2 pushes with both within 2 cm; episode 2 uses all 3 and
+    # misses
+    e1 = EpisodeRecord(
+        "two_objects", "ocmpc", 0, np.array([[0.2, 0.1], [0.1, 0.05], [0.01, 0.015]]), [10.0, 30.0]
+    )
+    e2 = EpisodeRecord(
+        "two_objects",
+        "ocmpc",
+        1,
+        np.array([[0.2, 0.2], [0.1, 0.2], [0.04, 0.01], [0.03, 0.01]]),
+        [20.0, 40.0, 50.0],
+        refused_pushes=1,
+    )
     row = summarise([e1, e2], steps=3, seed=0)
     assert row["episodes"] == 2 and row["seed"] == 0
     assert row["success_rate_2cm"] == 0.5  # e2's first object ends at 3 cm
@@ -54,8 +68,19 @@ def test_metrics_on_a_hand_made_trajectory():
     assert row["pushes_mean"] == 2.5
     assert row["plan_ms_median"] == 30.0
     assert row["refused_pushes_mean"] == 0.5
-    for key in ("scenario", "method", "episodes", "seed", "success_rate_2cm", "success_rate_5cm",
-                "mean_initial_distance_m", "mean_final_distance_m", "distance_curve_m", "pushes_mean", "plan_ms_median"):
+    for key in (
+        "scenario",
+        "method",
+        "episodes",
+        "seed",
+        "success_rate_2cm",
+        "success_rate_5cm",
+        "mean_initial_distance_m",
+        "mean_final_distance_m",
+        "distance_curve_m",
+        "pushes_mean",
+        "plan_ms_median",
+    ):
         assert key in row
     with pytest.raises(ValueError):
         summarise([e1, EpisodeRecord("obstacle", "ocmpc", 0, np.zeros((2, 2)))], steps=3, seed=0)
@@ -68,24 +93,48 @@ def test_every_method_runs_a_short_episode(cell, method):
     bank = benchmark.ModelBank(CONFIG)
     scenario = make_scenario(cell, "two_objects", 3, CONFIG.distance_m)
     controller = benchmark.build_controller(method, cell, CONFIG, 0, bank)
-    record, extras = benchmark.run_episode(cell, scenario, method, controller, steps=3, stop_m=0.01, keep_frames=True)
+    record, extras = benchmark.run_episode(
+        cell, scenario, method, controller, steps=3, stop_m=0.01, keep_frames=True
+    )
     assert record.distances_m.shape == (4, 2) and np.isfinite(record.distances_m).all()
     np.testing.assert_allclose(record.distances_m[0], scenario.distances_m(), atol=1e-9)
     assert len(record.plan_ms) == 3 and record.refused_pushes <= 3
     assert len(extras["frames"]) == 4 and len(extras["pushes_px"]) == 3
-    np.testing.assert_allclose(record.distances_m[-1],
-                               np.linalg.norm(cell.poses()[:, :2] - scenario.goal[:, :2], axis=1), atol=1e-9)
+    np.testing.assert_allclose(
+        record.distances_m[-1],
+        np.linalg.norm(cell.poses()[:, :2] - scenario.goal[:, :2], axis=1),
+        atol=1e-9,
+    )
     if method in ("ocmpc", "no_interaction", "no_correction", "imp_plan"):
         assert len(extras["cem"]) == 3  # the CEM record of the first plan, for the samples figure
 
 
 def test_command_line_writes_rows_and_report(tmp_path, capsys):
     out = tmp_path / "bench.json"
-    benchmark.main(["--scenario", "one_object", "--method", "ocmpc,analytic_oracle", "--episodes", "2",
-                    "--steps", "2", "--workers", "2", "--json", str(out), "--figures", str(tmp_path), "--no-progress"])
+    benchmark.main(
+        [
+            "--scenario",
+            "one_object",
+            "--method",
+            "ocmpc,analytic_oracle",
+            "--episodes",
+            "2",
+            "--steps",
+            "2",
+            "--workers",
+            "2",
+            "--json",
+            str(out),
+            "--figures",
+            str(tmp_path),
+            "--no-progress",
+        ]
+    )
     result = json.loads(out.read_text())
-    assert [(r["scenario"], r["method"]) for r in result["rows"]] == [("one_object", "ocmpc"),
-                                                                       ("one_object", "analytic_oracle")]
+    assert [(r["scenario"], r["method"]) for r in result["rows"]] == [
+        ("one_object", "ocmpc"),
+        ("one_object", "analytic_oracle"),
+    ]
     assert all(r["episodes"] == 2 and len(r["distance_curve_m"]) == 3 for r in result["rows"])
     assert len(result["episodes"]) == 4
     report = (tmp_path / "results.md").read_text()
@@ -102,8 +151,12 @@ def test_greedy_push_starts_off_the_object_and_heads_through_its_centre_to_the_g
     planner = GreedyPushPlanner(cell.camera, cell.config.envelope)
     px = np.array([s.pixel for s in cell.object_states()])
     heights = np.array([o.height for o in cell.objects])
-    planner.start(cell.render().rgb, px, cell.goal_image(scenario.goal),
-                  cell.camera.project(np.column_stack([scenario.goal[:, :2], heights])))
+    planner.start(
+        cell.render().rgb,
+        px,
+        cell.goal_image(scenario.goal),
+        cell.camera.project(np.column_stack([scenario.goal[:, :2], heights])),
+    )
     push, predicted, _ = planner.plan()
     centre, goal = scenario.start[0, :2], scenario.goal[0, :2]
     to_goal = (goal - centre) / np.linalg.norm(goal - centre)
@@ -127,9 +180,13 @@ def test_greedy_push_backs_off_after_a_push_that_moved_nothing(cell):
     rgb = cell.render().rgb
     px = np.array([s.pixel for s in cell.object_states()])
     heights = np.array([o.height for o in cell.objects])
-    planner.start(rgb, px, rgb, cell.camera.project(np.column_stack([scenario.goal[:, :2], heights])))
+    planner.start(
+        rgb, px, rgb, cell.camera.project(np.column_stack([scenario.goal[:, :2], heights]))
+    )
     first, _, _ = planner.plan()
-    planner.observe(rgb, px)  # as if the push had been refused: the same image, the object where it was
+    planner.observe(
+        rgb, px
+    )  # as if the push had been refused: the same image, the object where it was
     second, _, _ = planner.plan()
     centre = scenario.start[0, :2]
     back = np.linalg.norm(second[0] - centre) - np.linalg.norm(first[0] - centre)

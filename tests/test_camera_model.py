@@ -1,16 +1,24 @@
 """The camera model: projection and back-projection agree, CameraInfo round trips, edge cases."""
+
 import numpy as np
 import pytest
-from ocmpc_core.camera_model import (CameraModel, pose_matrix, quaternion_from_rotation,
-                                           rotation_from_quaternion)
 from sensor_msgs.msg import CameraInfo
+
+from ocmpc_core.camera_model import (
+    CameraModel,
+    pose_matrix,
+    quaternion_from_rotation,
+    rotation_from_quaternion,
+)
 
 
 def tilted_camera(width=160, height=120) -> CameraModel:
     """A camera 0.8 m above the table, looking down and tilted 20 deg towards the robot."""
     tilt = np.radians(20)
     down = np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
-    about_x = np.array([[1, 0, 0], [0, np.cos(tilt), -np.sin(tilt)], [0, np.sin(tilt), np.cos(tilt)]])
+    about_x = np.array(
+        [[1, 0, 0], [0, np.cos(tilt), -np.sin(tilt)], [0, np.sin(tilt), np.cos(tilt)]]
+    )
     T = np.eye(4)
     T[:3, :3] = down @ about_x
     T[:3, 3] = [0.9, 0.05, 0.8]
@@ -28,7 +36,9 @@ def test_quaternion_round_trip():
 def test_project_and_back_project_with_depth():
     cam = tilted_camera()
     rng = np.random.default_rng(2)
-    pts = np.column_stack([rng.uniform(0.5, 0.9, 50), rng.uniform(-0.2, 0.2, 50), rng.uniform(-0.05, 0.1, 50)])
+    pts = np.column_stack(
+        [rng.uniform(0.5, 0.9, 50), rng.uniform(-0.2, 0.2, 50), rng.uniform(-0.05, 0.1, 50)]
+    )
     uv = cam.project(pts)
     depth = (pts @ cam.T_camera_base[:3, :3].T + cam.T_camera_base[:3, 3])[:, 2]
     np.testing.assert_allclose(cam.pixel_depth_to_base(uv, depth), pts, atol=1e-9)

@@ -1,8 +1,11 @@
-"""CEM on known analytic costs: it finds a quadratic's optimum, stays in the envelope, warm-starts."""
+"""CEM on known analytic costs: it finds a quadratic's optimum, stays in the envelope,
+warm-starts."""
+
 import numpy as np
 import torch
-from ocmpc_planner.cem import CEMConfig, CrossEntropyPlanner
+
 from ocmpc_core.push_envelope import PushEnvelope
+from ocmpc_planner.cem import CEMConfig, CrossEntropyPlanner
 
 ENV = PushEnvelope()
 
@@ -14,7 +17,9 @@ def quadratic(target: np.ndarray):
 
 def test_finds_the_optimum_of_a_quadratic():
     target = np.array([[[0.60, 0.05], [0.63, 0.08]], [[0.70, -0.10], [0.66, -0.12]]])
-    planner = CrossEntropyPlanner(ENV, CEMConfig(samples=300, elites=20, iterations=8, horizon=2), seed=0)
+    planner = CrossEntropyPlanner(
+        ENV, CEMConfig(samples=300, elites=20, iterations=8, horizon=2), seed=0
+    )
     result = planner.plan(quadratic(target))
     assert np.abs(result.actions - target).max() < 0.01, result.actions
     assert result.history[-1]["costs"].min() < 0.01 * result.history[0]["costs"].min()
@@ -38,7 +43,9 @@ def test_warm_start_lowers_the_cost_after_a_shift():
     shifted = quadratic(target[1:6])
     cold = [CrossEntropyPlanner(ENV, config, seed=s).plan(shifted).cost for s in range(5)]
     mean = CrossEntropyPlanner(ENV, config).warm_start(first)
-    warm = [CrossEntropyPlanner(ENV, config, seed=s).plan(shifted, mean=mean).cost for s in range(5)]
+    warm = [
+        CrossEntropyPlanner(ENV, config, seed=s).plan(shifted, mean=mean).cost for s in range(5)
+    ]
     assert np.mean(warm) < np.mean(cold), (warm, cold)
 
 
@@ -52,7 +59,8 @@ def test_starts_are_drawn_near_the_objects_first():
 
 
 def test_a_non_greedy_plan_appears_where_the_greedy_push_collides():
-    """Disc world: object A must reach a goal behind object B without moving B. Pushing A straight at
+    """Disc world: object A must reach a goal behind object B without moving B. Pushing A straight
+    at
     its goal shoves B away; CEM over a 5-push horizon must find a plan that goes around."""
     from ocmpc_planner.analytic_model import AnalyticModel
 
@@ -74,8 +82,12 @@ def test_a_non_greedy_plan_appears_where_the_greedy_push_collides():
 
     goal = torch.tensor(np.stack([goal_a, b0]), dtype=torch.float32)
     cost = lambda pushes: ((rollout(pushes) - goal) ** 2).sum((1, 2))  # noqa: E731
-    greedy = torch.tensor([[[0.52 - 0.03 + 0.05 * h, 0.0], [0.52 + 0.02 + 0.05 * h, 0.0]] for h in range(5)])[None]
-    planner = CrossEntropyPlanner(ENV, CEMConfig(samples=400, elites=20, iterations=6, horizon=5), seed=0)
+    greedy = torch.tensor(
+        [[[0.52 - 0.03 + 0.05 * h, 0.0], [0.52 + 0.02 + 0.05 * h, 0.0]] for h in range(5)]
+    )[None]
+    planner = CrossEntropyPlanner(
+        ENV, CEMConfig(samples=400, elites=20, iterations=6, horizon=5), seed=0
+    )
     result = planner.plan(cost, anchors=np.stack([a0, b0]))
     plan = torch.as_tensor(result.actions, dtype=torch.float32)[None]
     b_moved_greedy = float(torch.linalg.norm(rollout(greedy)[0, 1] - goal[1]))
@@ -84,4 +96,7 @@ def test_a_non_greedy_plan_appears_where_the_greedy_push_collides():
     assert result.cost < float(cost(greedy)[0])
     assert b_moved_plan < 0.5 * b_moved_greedy, (b_moved_plan, b_moved_greedy)
     first = result.actions[0]
-    print(f"CEM first push {first.round(3).tolist()}, B moved {b_moved_plan:.3f} m vs greedy {b_moved_greedy:.3f} m")
+    print(
+        f"CEM first push {first.round(3).tolist()}, B moved {b_moved_plan:.3f} m vs greedy "
+        f"{b_moved_greedy:.3f} m"
+    )

@@ -1,4 +1,6 @@
-"""Random-push data collection: schema round trip, resumable shards, the two push protocols, real-data reader."""
+"""Random-push data collection: schema round trip, resumable shards, the two push protocols,
+real-data reader."""
+
 import json
 import os
 import signal
@@ -10,35 +12,63 @@ import cv2
 import h5py
 import numpy as np
 import pytest
+
+from ocmpc_core.push_dataset import (
+    DatasetError,
+    complete_shards,
+    open_shard,
+    read_pushing_dataset,
+    shard_info,
+    write_meta,
+    write_shard,
+)
 from ocmpc_perception.background_subtraction import foreground_mask
-from ocmpc_core.push_dataset import (DatasetError, complete_shards, open_shard, read_pushing_dataset,
-                                           shard_info, write_meta, write_shard)
 from ocmpc_sim_bridge.push_sampling import appendix_a_push, random_push
 
 
 def _video(n_objects, steps=3, size=8, index=0):
     rng = np.random.default_rng(index)
-    return {"images": rng.integers(0, 256, (steps + 1, size, size, 3), dtype=np.uint8),
-            "actions_m": rng.random((steps, 2, 2)), "actions_px": rng.random((steps, 2, 2)) * size,
-            "executed": np.ones(steps, bool), "centres_m": rng.random((steps + 1, n_objects, 2)),
-            "centres_px": rng.random((steps + 1, n_objects, 2)), "yaw": rng.random((steps + 1, n_objects)),
-            "ids": np.arange(n_objects), "n_objects": n_objects, "video_index": index, "seed": 100 + index,
-            "objects_json": json.dumps([{"shape": "l"}] * n_objects)}
+    return {
+        "images": rng.integers(0, 256, (steps + 1, size, size, 3), dtype=np.uint8),
+        "actions_m": rng.random((steps, 2, 2)),
+        "actions_px": rng.random((steps, 2, 2)) * size,
+        "executed": np.ones(steps, bool),
+        "centres_m": rng.random((steps + 1, n_objects, 2)),
+        "centres_px": rng.random((steps + 1, n_objects, 2)),
+        "yaw": rng.random((steps + 1, n_objects)),
+        "ids": np.arange(n_objects),
+        "n_objects": n_objects,
+        "video_index": index,
+        "seed": 100 + index,
+        "objects_json": json.dumps([{"shape": "l"}] * n_objects),
+    }
 
 
 def test_schema_round_trip_pads_absent_objects(tmp_path):
     videos = [_video(1, index=0), _video(2, index=1)]
-    attrs = {"camera_K": np.eye(3), "T_base_camera": np.eye(4), "image_width": 8, "image_height": 8,
-             "table_z": 0.0, "envelope": "{}", "protocol": "synthetic"}
+    attrs = {
+        "camera_K": np.eye(3),
+        "T_base_camera": np.eye(4),
+        "image_width": 8,
+        "image_height": 8,
+        "table_z": 0.0,
+        "envelope": "{}",
+        "protocol": "synthetic",
+    }
     write_shard(tmp_path / "shard-00000.h5", videos, attrs, with_depth=False)
     assert list(complete_shards(tmp_path)) == [0] and not list(tmp_path.glob("*.partial"))
     info = shard_info(tmp_path / "shard-00000.h5")
     assert (info.videos, info.steps, info.max_objects, info.image_size) == (2, 3, 2, (8, 8))
     with open_shard(tmp_path / "shard-00000.h5") as f:
         np.testing.assert_array_equal(f["images"][1], videos[1]["images"])
-        np.testing.assert_allclose(f["centres_px"][0, :, 0], videos[0]["centres_px"][:, 0], rtol=1e-6)
+        np.testing.assert_allclose(
+            f["centres_px"][0, :, 0], videos[0]["centres_px"][:, 0], rtol=1e-6
+        )
         assert np.isnan(f["centres_px"][0, :, 1]).all() and f["ids"][0].tolist() == [0, -1]
-        assert f["n_objects"][:].tolist() == [1, 2] and json.loads(f["objects_json"][1])[0]["shape"] == "l"
+        assert (
+            f["n_objects"][:].tolist() == [1, 2]
+            and json.loads(f["objects_json"][1])[0]["shape"] == "l"
+        )
         np.testing.assert_array_equal(f.attrs["T_base_camera"], np.eye(4))
 
 
@@ -61,8 +91,23 @@ def test_meta_refuses_a_resume_with_other_settings(tmp_path):
 
 
 def _collect_cmd(out):
-    return [sys.executable, "-m", "ocmpc_sim_bridge.collect", "--out", str(out), "--videos", "12", "--steps", "4",
-            "--videos-per-shard", "2", "--workers", "1", "--seed", "3"]
+    return [
+        sys.executable,
+        "-m",
+        "ocmpc_sim_bridge.collect",
+        "--out",
+        str(out),
+        "--videos",
+        "12",
+        "--steps",
+        "4",
+        "--videos-per-shard",
+        "2",
+        "--workers",
+        "1",
+        "--seed",
+        "3",
+    ]
 
 
 def _read_all(folder):
@@ -77,7 +122,9 @@ def _read_all(folder):
 def test_killed_collection_resumes_without_broken_or_duplicate_records(tmp_path):
     env = dict(os.environ, MUJOCO_GL="egl")
     killed = tmp_path / "killed"
-    proc = subprocess.Popen(_collect_cmd(killed), env=env, stderr=subprocess.DEVNULL, start_new_session=True)
+    proc = subprocess.Popen(
+        _collect_cmd(killed), env=env, stderr=subprocess.DEVNULL, start_new_session=True
+    )
     deadline = time.monotonic() + 60
     while not complete_shards(killed) and time.monotonic() < deadline:
         time.sleep(0.02)
@@ -98,7 +145,9 @@ def test_killed_collection_resumes_without_broken_or_duplicate_records(tmp_path)
 
 
 def test_collect_refuses_bad_arguments(tmp_path):
-    r = subprocess.run([*_collect_cmd(tmp_path / "x")[:5], "--objects", "0,7"], capture_output=True, text=True)
+    r = subprocess.run(
+        [*_collect_cmd(tmp_path / "x")[:5], "--objects", "0,7"], capture_output=True, text=True
+    )
     assert r.returncode == 2 and "--objects must be in 1..4" in r.stderr
 
 
@@ -122,21 +171,33 @@ def test_appendix_a_push_goes_through_an_object_from_off_it(cell):
     for _ in range(10):
         frame = cell.render()
         mask = foreground_mask(frame.rgb, background)
-        assert (mask == (frame.segmentation > 0)).mean() > 0.98  # background subtraction finds the objects
-        start, end = appendix_a_push(frame.rgb, frame.depth, background, cell.camera, cell.config.envelope, rng)
+        assert (
+            mask == (frame.segmentation > 0)
+        ).mean() > 0.98  # background subtraction finds the objects
+        start, end = appendix_a_push(
+            frame.rgb, frame.depth, background, cell.camera, cell.config.envelope, rng
+        )
         mid = cell.camera.project([[*(start + end) / 2, cell.config.table_z]])[0]
         u0, v0 = np.rint(cell.camera.project([[*start, cell.config.table_z]])[0]).astype(int)
         assert not mask[v0, u0]
-        assert mask[max(0, int(mid[1]) - 2):int(mid[1]) + 3, max(0, int(mid[0]) - 2):int(mid[0]) + 3].any()
+        assert mask[
+            max(0, int(mid[1]) - 2) : int(mid[1]) + 3, max(0, int(mid[0]) - 2) : int(mid[0]) + 3
+        ].any()
         cell.push(start, end)
 
 
 def test_pushing_dataset_reader(tmp_path):
     for name in ("a.png", "b.png"):
         cv2.imwrite(str(tmp_path / name), np.zeros((4, 4, 3), np.uint8))
-    (tmp_path / "data.txt").write_text("# start end sx sy ex ey\na.png b.png 1 2 3.5 4\n\nb.png a.png 0 0 1 1\n")
+    (tmp_path / "data.txt").write_text(
+        "# start end sx sy ex ey\na.png b.png 1 2 3.5 4\n\nb.png a.png 0 0 1 1\n"
+    )
     records = read_pushing_dataset(tmp_path)
-    assert len(records) == 2 and records[0].end_px.tolist() == [3.5, 4.0] and records[1].start_image.name == "b.png"
+    assert (
+        len(records) == 2
+        and records[0].end_px.tolist() == [3.5, 4.0]
+        and records[1].start_image.name == "b.png"
+    )
     (tmp_path / "data.txt").write_text("a.png b.png 1 2 3\n")
     with pytest.raises(DatasetError, match=r"data.txt:1: expected 6 fields"):
         read_pushing_dataset(tmp_path)

@@ -1,5 +1,7 @@
 """The correction model C: it re-centres jittered locations on held-out videos; files and masks."""
+
 import torch
+
 from ocmpc_perception.correction_model import CorrectionConfig, CorrectionModel
 from ocmpc_perception.train_correction import jitter_errors, train
 
@@ -8,8 +10,17 @@ TINY = CorrectionConfig(image_size=64, crop_size=16, width=8, max_jitter_px=4.0)
 
 def test_correction_reduces_the_error_of_jittered_centres(tiny_data, tmp_path):
     train_data, val_data = tiny_data
-    model, history = train(TINY, train_data, val_data, steps=250, batch=32, lr=3e-3, seed=0, val_every=250,
-                           progress=False)
+    model, history = train(
+        TINY,
+        train_data,
+        val_data,
+        steps=250,
+        batch=32,
+        lr=3e-3,
+        seed=0,
+        val_every=250,
+        progress=False,
+    )
     before, after = jitter_errors(model, val_data)
     print(f"held-out jittered centres: {before:.2f} px -> {after:.2f} px")
     assert after < 0.6 * before

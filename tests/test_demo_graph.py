@@ -1,4 +1,6 @@
-"""One list of the demo graph: the demo, the launch file and the full-graph test start the same nodes."""
+"""One list of the demo graph: the demo, the launch file and the full-graph test start the same
+nodes."""
+
 import sys
 import types
 from pathlib import Path
@@ -9,18 +11,36 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_parameters_become_ros_args():
-    spec = NodeSpec("n", "p", "e", {"seed": 3, "goal_distance_m": 0.08, "associate": False, "forward_model": "x"})
-    assert spec.ros_args() == ["-p", "seed:=3", "-p", "goal_distance_m:=0.08", "-p", "associate:=false",
-                               "-p", "forward_model:=x"]
+    spec = NodeSpec(
+        "n",
+        "p",
+        "e",
+        {"seed": 3, "goal_distance_m": 0.08, "associate": False, "forward_model": "x"},
+    )
+    assert spec.ros_args() == [
+        "-p",
+        "seed:=3",
+        "-p",
+        "goal_distance_m:=0.08",
+        "-p",
+        "associate:=false",
+        "-p",
+        "forward_model:=x",
+    ]
     assert NodeSpec("n", "p", "e").ros_args() == []
 
 
 def test_the_graph_has_the_five_nodes_with_one_scene():
-    graph = demo_graph(seed=7, n_objects=3, goal_distance_m=0.1, max_steps=9, tracker={"associate": True})
+    graph = demo_graph(
+        seed=7, n_objects=3, goal_distance_m=0.1, max_steps=9, tracker={"associate": True}
+    )
     assert [(s.name, s.package, s.executable) for s in graph] == [
-        ("sim_bridge", "ocmpc_sim_bridge", "sim_bridge"), ("segmentation", "ocmpc_perception", "segmentation"),
-        ("tracker", "ocmpc_perception", "tracker"), ("planner", "ocmpc_planner", "planner"),
-        ("goal_publisher", "ocmpc_sim_bridge", "goal_publisher")]
+        ("sim_bridge", "ocmpc_sim_bridge", "sim_bridge"),
+        ("segmentation", "ocmpc_perception", "segmentation"),
+        ("tracker", "ocmpc_perception", "tracker"),
+        ("planner", "ocmpc_planner", "planner"),
+        ("goal_publisher", "ocmpc_sim_bridge", "goal_publisher"),
+    ]
     by_name = {s.name: s.parameters for s in graph}
     assert by_name["sim_bridge"] == {"seed": 7, "n_objects": 3}
     assert by_name["goal_publisher"] == {"seed": 7, "n_objects": 3, "goal_distance_m": 0.1}
@@ -42,9 +62,12 @@ def test_the_launch_file_starts_the_demo_graph(monkeypatch):
 
         __hash__ = None
 
-    stubs = {"launch": {"LaunchDescription": Recorded}, "launch.actions": {"DeclareLaunchArgument": Recorded},
-             "launch.substitutions": {"LaunchConfiguration": LaunchConfiguration},
-             "launch_ros.actions": {"Node": Recorded}}
+    stubs = {
+        "launch": {"LaunchDescription": Recorded},
+        "launch.actions": {"DeclareLaunchArgument": Recorded},
+        "launch.substitutions": {"LaunchConfiguration": LaunchConfiguration},
+        "launch_ros.actions": {"Node": Recorded},
+    }
     for name, attrs in {**stubs, "launch_ros": {}}.items():
         module = types.ModuleType(name)
         for k, v in attrs.items():
@@ -55,10 +78,18 @@ def test_the_launch_file_starts_the_demo_graph(monkeypatch):
     exec(compile(path.read_text(), str(path), "exec"), namespace)
     description = namespace["generate_launch_description"]()
     actions = description.args[0]
-    declared = {a.args[0]: a.kwargs["default_value"] for a in actions if "default_value" in a.kwargs}
-    assert declared == {"seed": "0", "n_objects": "2", "goal_distance_m": "0.15", "max_steps": "40"}
+    declared = {
+        a.args[0]: a.kwargs["default_value"] for a in actions if "default_value" in a.kwargs
+    }
+    assert declared == {
+        "seed": "0",
+        "n_objects": "2",
+        "goal_distance_m": "0.15",
+        "max_steps": "40",
+    }
     nodes = [a.kwargs for a in actions if "executable" in a.kwargs]
     expected = demo_graph(**{k: LaunchConfiguration(k) for k in declared})
-    assert [(n["name"], n["package"], n["executable"]) for n in nodes] == \
-        [(s.name, s.package, s.executable) for s in expected]
+    assert [(n["name"], n["package"], n["executable"]) for n in nodes] == [
+        (s.name, s.package, s.executable) for s in expected
+    ]
     assert [n["parameters"] for n in nodes] == [[s.parameters] for s in expected]

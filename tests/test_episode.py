@@ -1,8 +1,22 @@
-"""The episode core (plan -> push -> observe -> done / failed) without DDS, a model or a simulator."""
+"""The episode core (plan -> push -> observe -> done / failed) without DDS, a model or a
+simulator."""
+
 import numpy as np
 import pytest
-from ocmpc_planner.episode import (DONE, ERROR, EXECUTING, FAILED, OBSERVING, PLANNING, WARN, EpisodeConfig,
-                                   PlannedPush, PushEpisode, Report)
+
+from ocmpc_planner.episode import (
+    DONE,
+    ERROR,
+    EXECUTING,
+    FAILED,
+    OBSERVING,
+    PLANNING,
+    WARN,
+    EpisodeConfig,
+    PlannedPush,
+    PushEpisode,
+    Report,
+)
 
 
 class ScriptedController:
@@ -48,8 +62,11 @@ def run(episode, observe="observe"):
             reports.append(out)
             if episode.finished:
                 break
-        reports.append(getattr(episode, observe)(IMG, PX) if observe == "set_observation"
-                       else episode.observe(IMG, None if isinstance(out, Report) else out.predicted_px))
+        reports.append(
+            getattr(episode, observe)(IMG, PX)
+            if observe == "set_observation"
+            else episode.observe(IMG, None if isinstance(out, Report) else out.predicted_px)
+        )
     return reports
 
 
@@ -74,7 +91,11 @@ def test_the_budget_ends_the_episode_as_failed_with_a_warning():
     ctrl = ScriptedController([0.5], gain=0.001)
     episode = PushEpisode(ctrl, EpisodeConfig(max_steps=4))
     reports = run(episode)
-    assert episode.phase == FAILED and reports[-1].level == WARN and "budget of 4" in reports[-1].message
+    assert (
+        episode.phase == FAILED
+        and reports[-1].level == WARN
+        and "budget of 4" in reports[-1].message
+    )
     assert ctrl.plans == 4 and episode.step == 4
 
 
@@ -89,9 +110,15 @@ def test_a_goal_with_another_object_count_is_refused_before_the_controller_start
     ctrl = ScriptedController([0.1, 0.1])
     episode = PushEpisode(ctrl)
     report = episode.start(IMG, PX, IMG, np.zeros((3, 2)))
-    assert report.state == FAILED and report.level == ERROR and "goal has 3 object(s), the scene 2" in report.message
+    assert (
+        report.state == FAILED
+        and report.level == ERROR
+        and "goal has 3 object(s), the scene 2" in report.message
+    )
     assert ctrl.starts == 0 and episode.finished
-    nan_goal = PushEpisode(ScriptedController([0.1, 0.1])).start(IMG, PX, IMG, np.full((2, 2), np.nan))
+    nan_goal = PushEpisode(ScriptedController([0.1, 0.1])).start(
+        IMG, PX, IMG, np.full((2, 2), np.nan)
+    )
     assert nan_goal.state == FAILED
 
 
@@ -115,7 +142,11 @@ def test_non_finite_plans_skip_the_step_and_end_the_episode_after_max_plan_failu
         assert f"({k}/3)" in episode.plan().message
         episode.observe(IMG, None)
     final = episode.plan()
-    assert final.state == FAILED and "not finite in 3 plans in a row" in final.message and episode.finished
+    assert (
+        final.state == FAILED
+        and "not finite in 3 plans in a row" in final.message
+        and episode.finished
+    )
 
 
 def test_a_planner_exception_for_all_infinite_costs_counts_as_a_non_finite_plan():
@@ -140,7 +171,9 @@ def test_after_a_push_only_frames_from_the_executors_frame_stamp_on_are_observed
     assert not episode.wants(12.4) and episode.wants(12.5) and episode.wants(20.0)
     episode.set_observation(IMG, PX[:1])
     episode.plan(now_s=30.0)
-    assert episode.push_answered(None, now_s=31.0) and not episode.wants(30.9) and episode.wants(31.0)
+    assert (
+        episode.push_answered(None, now_s=31.0) and not episode.wants(30.9) and episode.wants(31.0)
+    )
 
 
 def test_without_an_answer_the_timeout_observes_frames_after_the_push():
@@ -172,6 +205,11 @@ def test_external_estimates_drive_it_as_the_node_does():
 
 
 def test_config_is_validated():
-    for bad in (dict(max_steps=0), dict(max_plan_failures=0), dict(push_timeout_s=0), dict(success_m=-1)):
+    for bad in (
+        dict(max_steps=0),
+        dict(max_plan_failures=0),
+        dict(push_timeout_s=0),
+        dict(success_m=-1),
+    ):
         with pytest.raises(ValueError):
             EpisodeConfig(**bad)

@@ -1,5 +1,8 @@
-"""Issue 7's fault rows, with real processes over DDS: a model that outputs NaN, bad model files at start,
-a 30 Hz camera while planning, a node killed and restarted mid-episode, and a sim reset during a push."""
+"""Issue 7's fault rows, with real processes over DDS: a model that outputs NaN, bad model files at
+start,
+a 30 Hz camera while planning, a node killed and restarted mid-episode, and a sim reset during a
+push."""
+
 import json
 import os
 import pickle
@@ -10,10 +13,11 @@ import pytest
 import torch
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseArray
+from std_srvs.srv import Trigger
+
+from ocmpc_bringup.process_graph import ProcessGraph
 from ocmpc_core import topics
 from ocmpc_planner.forward_model import ForwardModel
-from ocmpc_bringup.process_graph import ProcessGraph
-from std_srvs.srv import Trigger
 
 from ros_probe import Probe, isolated_test_env
 
@@ -26,11 +30,21 @@ def _state(status: DiagnosticStatus) -> dict:
 
 
 def _start_graph(g: ProcessGraph, planner_args: list[str], rate_hz: float = 2.0) -> None:
-    g.start("sim_bridge", "ocmpc_sim_bridge", "sim_bridge", ros_args=SCENE + ["-p", f"publish_rate_hz:={rate_hz}"])
+    g.start(
+        "sim_bridge",
+        "ocmpc_sim_bridge",
+        "sim_bridge",
+        ros_args=SCENE + ["-p", f"publish_rate_hz:={rate_hz}"],
+    )
     g.start("segmentation", "ocmpc_perception", "segmentation")
     g.start("tracker", "ocmpc_perception", "tracker")
     g.start("planner", "ocmpc_planner", "planner", ros_args=planner_args)
-    g.start("goal_publisher", "ocmpc_sim_bridge", "goal_publisher", ros_args=SCENE + ["-p", "goal_distance_m:=0.08"])
+    g.start(
+        "goal_publisher",
+        "ocmpc_sim_bridge",
+        "goal_publisher",
+        ros_args=SCENE + ["-p", "goal_distance_m:=0.08"],
+    )
 
 
 def _logs(g: ProcessGraph) -> str:
@@ -45,22 +59,40 @@ def test_a_model_that_outputs_nan_never_gets_a_push_published(tmp_path):
     model.save(tmp_path / "nan_model")
     env = isolated_test_env()
     with ProcessGraph(tmp_path, env) as g:
-        _start_graph(g, ["-p", f"forward_model:={tmp_path / 'nan_model'}", "-p", "max_plan_failures:=3"])
+        _start_graph(
+            g, ["-p", f"forward_model:={tmp_path / 'nan_model'}", "-p", "max_plan_failures:=3"]
+        )
         probe = Probe(g.domain_id)
         try:
-            probe.watch_all([(PoseArray, topics.PUSH, topics.RELIABLE_QOS),
-                             (DiagnosticStatus, topics.PLANNER_STATUS, topics.RELIABLE_QOS)])
+            probe.watch_all(
+                [
+                    (PoseArray, topics.PUSH, topics.RELIABLE_QOS),
+                    (DiagnosticStatus, topics.PLANNER_STATUS, topics.RELIABLE_QOS),
+                ]
+            )
             try:
-                probe.spin_until(lambda: _state(probe.latest[topics.PLANNER_STATUS]).get("state") == "failed"
-                                 if topics.PLANNER_STATUS in probe.latest else False, 120, "the planner to give up")
+                probe.spin_until(
+                    lambda: (
+                        _state(probe.latest[topics.PLANNER_STATUS]).get("state") == "failed"
+                        if topics.PLANNER_STATUS in probe.latest
+                        else False
+                    ),
+                    120,
+                    "the planner to give up",
+                )
             except AssertionError as exc:
                 raise AssertionError(f"{exc}\n{_logs(g)}") from None
             assert "not finite in 3 plans in a row" in probe.latest[topics.PLANNER_STATUS].message
             # the probe may join after the first statuses went out; the planner's log has them all
-            probe.spin_until(lambda: g.log("planner").count("step skipped, nothing published") == 2, 10,
-                             "two skipped steps in the planner's log:\n" + g.log("planner"))
+            probe.spin_until(
+                lambda: g.log("planner").count("step skipped, nothing published") == 2,
+                10,
+                "two skipped steps in the planner's log:\n" + g.log("planner"),
+            )
             assert topics.PUSH not in probe.history, "a push was published from a NaN model"
-            assert g.procs["planner"].poll() is None  # still serving (a new goal could start it again)
+            assert (
+                g.procs["planner"].poll() is None
+            )  # still serving (a new goal could start it again)
         finally:
             probe.close()
         codes = g.stop_all()
@@ -85,7 +117,9 @@ def _bad_files(tmp_path) -> dict[str, tuple[str, str]]:
     cases = {}
     (tmp_path / "corrupt.safetensors").write_bytes(os.urandom(4096))
     (tmp_path / "truncated.safetensors").write_bytes(data[: len(data) // 3])
-    (tmp_path / "pickled.safetensors").write_bytes(pickle.dumps(_Payload(str(tmp_path / "EXECUTED"))))
+    (tmp_path / "pickled.safetensors").write_bytes(
+        pickle.dumps(_Payload(str(tmp_path / "EXECUTED")))
+    )
     for name in ("corrupt", "truncated", "pickled"):
         (tmp_path / f"{name}.json").write_text((tmp_path / "good.json").read_text())
     (tmp_path / "wrong_shape.safetensors").write_bytes(data)
@@ -110,11 +144,22 @@ def test_bad_model_files_stop_the_planner_with_the_file_named_and_pickles_never_
             log = g.log(case)
             assert text in log and os.path.basename(stem) in log and "Traceback" not in log, log
         # the tracker falls back to no correction, says which file, and keeps serving
-        g.start("tracker", "ocmpc_perception", "tracker", ros_args=["-p", f"correction_model:={tmp_path / 'pickled'}"])
+        g.start(
+            "tracker",
+            "ocmpc_perception",
+            "tracker",
+            ros_args=["-p", f"correction_model:={tmp_path / 'pickled'}"],
+        )
         probe = Probe(g.domain_id)
         try:
-            probe.spin_until(lambda: "running without correction" in g.log("tracker"), 60, "the tracker's fallback")
-            assert str(tmp_path / "pickled") in g.log("tracker") and g.procs["tracker"].poll() is None
+            probe.spin_until(
+                lambda: "running without correction" in g.log("tracker"),
+                60,
+                "the tracker's fallback",
+            )
+            assert (
+                str(tmp_path / "pickled") in g.log("tracker") and g.procs["tracker"].poll() is None
+            )
         finally:
             probe.close()
     assert not (tmp_path / "EXECUTED").exists(), "a pickle in a weights file was executed"
@@ -126,14 +171,27 @@ def test_graph_rides_out_a_30_hz_camera_a_killed_tracker_and_a_reset_during_a_pu
         _start_graph(g, ["-p", "max_steps:=8"], rate_hz=30.0)
         probe = Probe(g.domain_id)
         try:
-            probe.watch_all([(PoseArray, topics.PUSH, topics.RELIABLE_QOS),
-                             (DiagnosticStatus, topics.PLANNER_STATUS, topics.RELIABLE_QOS),
-                             (DiagnosticStatus, topics.PUSH_STATUS, topics.RELIABLE_QOS)])
+            probe.watch_all(
+                [
+                    (PoseArray, topics.PUSH, topics.RELIABLE_QOS),
+                    (DiagnosticStatus, topics.PLANNER_STATUS, topics.RELIABLE_QOS),
+                    (DiagnosticStatus, topics.PUSH_STATUS, topics.RELIABLE_QOS),
+                ]
+            )
             pushes = lambda: len(probe.history.get(topics.PUSH, []))  # noqa: E731
-            ages: dict[str, list[float]] = {topics.DETECTED_OBJECTS: [], topics.TRACKED_OBJECTS: []}
+            ages: dict[str, list[float]] = {
+                topics.DETECTED_OBJECTS: [],
+                topics.TRACKED_OBJECTS: [],
+            }
             for topic, store in ages.items():  # how old each frame is when its result comes out
-                probe.node.create_subscription(PoseArray, topic, lambda m, store=store: store.append(
-                    time.time() - (m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec)), topics.RELIABLE_QOS)
+                probe.node.create_subscription(
+                    PoseArray,
+                    topic,
+                    lambda m, store=store: store.append(
+                        time.time() - (m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec)
+                    ),
+                    topics.RELIABLE_QOS,
+                )
 
             def wait_pushes(n: int, what: str) -> None:
                 try:
@@ -145,27 +203,53 @@ def test_graph_rides_out_a_30_hz_camera_a_killed_tracker_and_a_reset_during_a_pu
             assert g.kill("tracker") == -9  # a crash, mid-episode
             g.start("tracker_restarted", "ocmpc_perception", "tracker")
             wait_pushes(4, "pushes after the tracker was restarted")
-            # a reset arriving while the bridge executes a push: it is served after the push is answered
+            # a reset arriving while the bridge executes a push: it is served after the push is
+            # answered
             wait_pushes(5, "a fifth push")
             assert probe.call(Trigger, topics.SIM_RESET, Trigger.Request()).success
-            probe.spin_until(lambda: len(probe.history.get(topics.PUSH_STATUS, [])) >= 5, 10, "the fifth push's answer")
+            probe.spin_until(
+                lambda: len(probe.history.get(topics.PUSH_STATUS, [])) >= 5,
+                10,
+                "the fifth push's answer",
+            )
             try:
-                probe.spin_until(lambda: _state(probe.latest[topics.PLANNER_STATUS]).get("state") in ("done", "failed"),
-                                 180, "the episode to end with a status")
+                probe.spin_until(
+                    lambda: (
+                        _state(probe.latest[topics.PLANNER_STATUS]).get("state")
+                        in ("done", "failed")
+                    ),
+                    180,
+                    "the episode to end with a status",
+                )
             except AssertionError as exc:
                 raise AssertionError(f"{exc}\n{_logs(g)}") from None
-            pushed = [_state(s) for s in probe.history[topics.PLANNER_STATUS] if "frames_behind" in _state(s)]
+            pushed = [
+                _state(s)
+                for s in probe.history[topics.PLANNER_STATUS]
+                if "frames_behind" in _state(s)
+            ]
             behind = [int(s["frames_behind"]) for s in pushed]
             latency = [float(s["image_to_push_ms"]) for s in pushed]
-            det_ms, trk_ms = (1000 * np.array(ages[t]) for t in (topics.DETECTED_OBJECTS, topics.TRACKED_OBJECTS))
-            print(f"30 Hz camera, {pushes()} pushes: frame age when its detections come out median "
-                  f"{np.median(det_ms):.0f} ms (p90 {np.percentile(det_ms, 90):.0f}, {len(det_ms)} frames), when its "
-                  f"tracked estimate comes out median {np.median(trk_ms):.0f} ms (p90 {np.percentile(trk_ms, 90):.0f}); "
-                  f"frame -> push {np.round(latency).astype(int).tolist()} ms; frames newer than the planned-from "
-                  f"one at push time {behind}")
-            # queue depth in frames = age / (1/30 s): a backlog would make it grow far past the 5 frames
+            det_ms, trk_ms = (
+                1000 * np.array(ages[t]) for t in (topics.DETECTED_OBJECTS, topics.TRACKED_OBJECTS)
+            )
+            print(
+                f"30 Hz camera, {pushes()} pushes: frame age when its detections come out median "
+                f"{np.median(det_ms):.0f} ms (p90 {np.percentile(det_ms, 90):.0f}, {len(det_ms)} "
+                "frames), when its "
+                f"tracked estimate comes out median {np.median(trk_ms):.0f} ms (p90 "
+                f"{np.percentile(trk_ms, 90):.0f}); "
+                f"frame -> push {np.round(latency).astype(int).tolist()} ms; frames newer than "
+                "the planned-from "
+                f"one at push time {behind}"
+            )
+            # queue depth in frames = age / (1/30 s): a backlog would make it grow far past the 5
+            # frames
             # an image subscription may hold; the latest frames are the ones being processed
-            assert np.median(det_ms) < 5 * 1000 / 30 and np.median(trk_ms) < 10 * 1000 / 30, (det_ms, trk_ms)
+            assert np.median(det_ms) < 5 * 1000 / 30 and np.median(trk_ms) < 10 * 1000 / 30, (
+                det_ms,
+                trk_ms,
+            )
             assert all(p.poll() is None for p in g.procs.values()), _logs(g)
         finally:
             probe.close()

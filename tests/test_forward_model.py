@@ -1,19 +1,34 @@
-"""The forward model: crops, unroll shapes and batching, interaction structure, files, baselines, training."""
+"""The forward model: crops, unroll shapes and batching, interaction structure, files, baselines,
+training."""
+
 import pytest
 import torch
+
 from ocmpc_core.crop_encoder import crop_at
 from ocmpc_core.weights_file import WeightsError
 from ocmpc_planner.analytic_model import AnalyticModel
 from ocmpc_planner.forward_model import ForwardModel, ForwardModelConfig, ObjectStates
 
-TINY = ForwardModelConfig(image_size=64, crop_size=16, encoder_width=4, feature_dim=8, hidden=32, action_dim=8,
-                          decoder_size=32, decoder_patch=8, decoder_width=8)
+TINY = ForwardModelConfig(
+    image_size=64,
+    crop_size=16,
+    encoder_width=4,
+    feature_dim=8,
+    hidden=32,
+    action_dim=8,
+    decoder_size=32,
+    decoder_patch=8,
+    decoder_width=8,
+)
 
 
 def _scene(B=3, N=2, D=8, seed=0):
     g = torch.Generator().manual_seed(seed)
-    return ObjectStates(torch.rand(B, N, 2, generator=g) * 40 + 12, torch.randn(B, N, D, generator=g),
-                        torch.ones(B, N, dtype=torch.bool))
+    return ObjectStates(
+        torch.rand(B, N, 2, generator=g) * 40 + 12,
+        torch.randn(B, N, D, generator=g),
+        torch.ones(B, N, dtype=torch.bool),
+    )
 
 
 def test_crop_is_centred_on_fractional_locations():
@@ -39,7 +54,10 @@ def test_unroll_shapes_and_batching():
         assert len(both) == 5 and both[-1].b.shape == (2, 2, 2) and both[-1].f.shape == (2, 2, 8)
         one = model.predict(ObjectStates(state.b[1:], state.f[1:], mask[1:]), actions[1:])
         torch.testing.assert_close(both[-1].b[1:], one[-1].b, rtol=1e-5, atol=1e-4)
-        many = model.predict(ObjectStates(state.b[:1], state.f[:1], mask[:1]).expand(200), torch.rand(200, 5, 2, 2) * 64)
+        many = model.predict(
+            ObjectStates(state.b[:1], state.f[:1], mask[:1]).expand(200),
+            torch.rand(200, 5, 2, 2) * 64,
+        )
         assert many[-1].b.shape == (200, 2, 2)
         assert model.decode(state).shape == (2, 3, 32, 32)
 
@@ -81,11 +99,15 @@ def test_weights_round_trip_and_refusals(tmp_path):
     with torch.no_grad():
         torch.testing.assert_close(model.step(s, action).b, again.step(s, action).b)
     # a config whose shapes differ from the tensors
-    ForwardModel(ForwardModelConfig(**{**TINY.__dict__, "feature_dim": 16})).save(tmp_path / "other")
+    ForwardModel(ForwardModelConfig(**{**TINY.__dict__, "feature_dim": 16})).save(
+        tmp_path / "other"
+    )
     (tmp_path / "m.json").write_text((tmp_path / "other.json").read_text())
     with pytest.raises(WeightsError, match="m.safetensors: tensor shapes do not match"):
         ForwardModel.load(tmp_path / "m")
-    (tmp_path / "other.safetensors").write_bytes((tmp_path / "other.safetensors").read_bytes()[:500])
+    (tmp_path / "other.safetensors").write_bytes(
+        (tmp_path / "other.safetensors").read_bytes()[:500]
+    )
     with pytest.raises(WeightsError, match="other.safetensors: not a valid safetensors file"):
         ForwardModel.load(tmp_path / "other")
     torch.save(model.state_dict(), tmp_path / "pickled.safetensors")
@@ -116,14 +138,18 @@ def test_training_loss_falls_and_resume_continues(tiny_data, tmp_path):
     train_data, val_data = tiny_data
     assert train_data.images.shape[2:4] == (64, 64) and train_data.mask.all()
     kwargs = dict(batch=16, lr=3e-3, device="cpu", seed=0, val_every=50, progress=False)
-    model, history = train(TINY, train_data, val_data, steps=150, work=tmp_path / "a", resume=False, **kwargs)
+    model, history = train(
+        TINY, train_data, val_data, steps=150, work=tmp_path / "a", resume=False, **kwargs
+    )
     rows = [h for h in history if h["split"] == "train"]
     first, last = rows[0]["total"], rows[-1]["total"]
     assert last < 0.6 * first, f"training loss went {first:.3f} -> {last:.3f}"
     assert (tmp_path / "a" / "loss.png").stat().st_size > 1000
     # stopping at 100 and resuming to 150 gives the same weights as one run of 150
     train(TINY, train_data, val_data, steps=100, work=tmp_path / "b", resume=False, **kwargs)
-    resumed, _ = train(TINY, train_data, val_data, steps=150, work=tmp_path / "b", resume=True, **kwargs)
+    resumed, _ = train(
+        TINY, train_data, val_data, steps=150, work=tmp_path / "b", resume=True, **kwargs
+    )
     for (k, v), w in zip(model.state_dict().items(), resumed.state_dict().values()):
         torch.testing.assert_close(v, w, rtol=1e-4, atol=1e-5, msg=k)
 
@@ -132,11 +158,24 @@ def test_implicit_baseline_shapes_files_and_training(tiny_data, tmp_path):
     from ocmpc_planner.implicit_model import ImplicitForwardModel, ImplicitModelConfig
     from ocmpc_planner.train_forward import train
 
-    config = ImplicitModelConfig(image_size=64, input_size=32, encoder_width=4, feature_dim=16, hidden=32,
-                                 decoder_width=8)
+    config = ImplicitModelConfig(
+        image_size=64, input_size=32, encoder_width=4, feature_dim=16, hidden=32, decoder_width=8
+    )
     train_data, val_data = tiny_data
-    model, history = train(config, train_data, val_data, steps=60, batch=16, lr=3e-3, device="cpu", seed=0,
-                           val_every=30, progress=False, work=tmp_path / "w", resume=False)
+    model, history = train(
+        config,
+        train_data,
+        val_data,
+        steps=60,
+        batch=16,
+        lr=3e-3,
+        device="cpu",
+        seed=0,
+        val_every=30,
+        progress=False,
+        work=tmp_path / "w",
+        resume=False,
+    )
     rows = [h for h in history if h["split"] == "train"]
     assert rows[-1]["total"] < 0.8 * rows[0]["total"]
     with torch.no_grad():
@@ -158,14 +197,47 @@ def test_train_cli_under_torchrun_ddp(tiny_folder, tmp_path):
 
     root = Path(__file__).resolve().parents[1]
     data = tiny_folder
-    env = dict(os.environ, PYTHONPATH=":".join([str(p) for p in sorted((root / "src").iterdir())]
-                                               + [os.environ.get("PYTHONPATH", "")]), OMP_NUM_THREADS="1")
+    env = dict(
+        os.environ,
+        PYTHONPATH=":".join(
+            [str(p) for p in sorted((root / "src").iterdir())] + [os.environ.get("PYTHONPATH", "")]
+        ),
+        OMP_NUM_THREADS="1",
+    )
     out = tmp_path / "ddp_model"
-    r = subprocess.run([sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--module",
-                        "ocmpc_planner.train_forward", "--data", str(data / "train"), "--val-data", str(data / "val"),
-                        "--out", str(out), "--work", str(tmp_path / "work"), "--steps", "6", "--batch", "4",
-                        "--val-every", "3", "--encoder-width", "4", "--feature-dim", "8"],
-                       env=env, capture_output=True, text=True, timeout=300)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "torch.distributed.run",
+            "--nproc_per_node",
+            "2",
+            "--module",
+            "ocmpc_planner.train_forward",
+            "--data",
+            str(data / "train"),
+            "--val-data",
+            str(data / "val"),
+            "--out",
+            str(out),
+            "--work",
+            str(tmp_path / "work"),
+            "--steps",
+            "6",
+            "--batch",
+            "4",
+            "--val-every",
+            "3",
+            "--encoder-width",
+            "4",
+            "--feature-dim",
+            "8",
+        ],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert r.returncode == 0, r.stderr[-3000:]
     assert '"world_size": 2' in out.with_suffix(".json").read_text()
     assert "x2" in out.with_suffix(".md").read_text()

@@ -1,14 +1,17 @@
 """The whole graph as separate processes over real DDS: sim_bridge, segmentation, tracker, planner,
-and a goal image from the goal publisher. At least one object must get measurably closer to its goal."""
+and a goal image from the goal publisher. At least one object must get measurably closer to its
+goal."""
+
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseArray
+
+from ocmpc_bringup.demo_graph import demo_graph
+from ocmpc_bringup.process_graph import ProcessGraph
 from ocmpc_core import topics
 from ocmpc_core.pose_messages import msg_to_poses
 from ocmpc_sim_bridge.goal_publisher_node import SIM_GOAL_POSES
-from ocmpc_bringup.demo_graph import demo_graph
-from ocmpc_bringup.process_graph import ProcessGraph
 
 from ros_probe import Probe, isolated_test_env
 
@@ -21,19 +24,31 @@ def test_closed_loop_through_the_graph(tmp_path, cell):
         g.start_all(demo_graph(seed=3, n_objects=2, goal_distance_m=0.08, max_steps=8))
         probe = Probe(g.domain_id)
         try:
-            probe.watch_all([(PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS),
-                                         (PoseArray, SIM_GOAL_POSES, topics.LATCHED_QOS),
-                                         (DiagnosticStatus, topics.PLANNER_STATUS, topics.RELIABLE_QOS)])
-            probe.spin_until(lambda: {topics.SIM_OBJECT_POSES, SIM_GOAL_POSES} <= set(probe.latest), 60, "the scene")
+            probe.watch_all(
+                [
+                    (PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS),
+                    (PoseArray, SIM_GOAL_POSES, topics.LATCHED_QOS),
+                    (DiagnosticStatus, topics.PLANNER_STATUS, topics.RELIABLE_QOS),
+                ]
+            )
+            probe.spin_until(
+                lambda: {topics.SIM_OBJECT_POSES, SIM_GOAL_POSES} <= set(probe.latest),
+                60,
+                "the scene",
+            )
             goal, _ = msg_to_poses(probe.latest[SIM_GOAL_POSES])
-            # the bridge's first scene, reproduced here: the planner may already have pushed by the time
+            # the bridge's first scene, reproduced here: the planner may already have pushed by the
+            # time
             # this probe hears the first /sim/object_poses
             cell.reset(seed=3, n_objects=2)
             start = cell.poses()
 
             def finished():
                 s = probe.latest.get(topics.PLANNER_STATUS)
-                return s is not None and {kv.key: kv.value for kv in s.values}.get("state") in ("done", "failed")
+                return s is not None and {kv.key: kv.value for kv in s.values}.get("state") in (
+                    "done",
+                    "failed",
+                )
 
             logs = lambda: "\n".join(f"--- {n}\n{g.log(n)[-1500:]}" for n in g.procs)  # noqa: E731
             try:
@@ -44,8 +59,13 @@ def test_closed_loop_through_the_graph(tmp_path, cell):
             before = np.linalg.norm(start[:, :2] - goal[:, :2], axis=1)
             after = np.linalg.norm(end[:, :2] - goal[:, :2], axis=1)
             steps = len([s for s in probe.history[topics.PLANNER_STATUS]])
-            print(f"distance to goal per object {before.round(3)} -> {after.round(3)} m in {steps - 1} pushes")
-            assert (before - after).max() > 0.02, f"no object got 2 cm closer: {before} -> {after}\n{logs()}"
+            print(
+                f"distance to goal per object {before.round(3)} -> {after.round(3)} m in "
+                f"{steps - 1} pushes"
+            )
+            assert (before - after).max() > 0.02, (
+                f"no object got 2 cm closer: {before} -> {after}\n{logs()}"
+            )
         finally:
             probe.close()
         codes = g.stop_all()

@@ -1,20 +1,30 @@
-"""The MPC loop core with the shipped models on the simulated cell, in-process (images only after the start)."""
+"""The MPC loop core with the shipped models on the simulated cell, in-process (images only after
+the start)."""
+
 import numpy as np
 import pytest
+
 from ocmpc_perception.correction_model import CorrectionModel
 from ocmpc_planner.forward_model import ForwardModel
 from ocmpc_planner.mpc import ObjectCentricMPC
 
 
-@pytest.mark.parametrize("n_objects, offsets", [(1, [[0.10, -0.06]]), (2, [[0.08, 0.0], [-0.04, 0.05]])])
+@pytest.mark.parametrize(
+    "n_objects, offsets", [(1, [[0.10, -0.06]]), (2, [[0.08, 0.0], [-0.04, 0.05]])]
+)
 def test_closed_loop_brings_objects_closer_to_the_goal(cell, n_objects, offsets):
-    model, correction = ForwardModel.load("models/forward_in"), CorrectionModel.load("models/correction")
+    model, correction = (
+        ForwardModel.load("models/forward_in"),
+        CorrectionModel.load("models/correction"),
+    )
     states = cell.reset(seed=5, n_objects=n_objects)
     goal = cell.poses()
     goal[:, :2] = np.clip(goal[:, :2] + np.array(offsets), [0.48, -0.17], [0.82, 0.17])
     goal_px = cell.camera.project(np.column_stack([goal[:, :2], [o.height for o in cell.objects]]))
     mpc = ObjectCentricMPC(model, cell.camera, cell.config.envelope, correction, seed=0)
-    mpc.start(cell.render().rgb, np.array([s.pixel for s in states]), cell.goal_image(goal), goal_px)
+    mpc.start(
+        cell.render().rgb, np.array([s.pixel for s in states]), cell.goal_image(goal), goal_px
+    )
     start = np.linalg.norm(cell.poses()[:, :2] - goal[:, :2], axis=1).mean()
     for _ in range(15):
         push, predicted, record = mpc.plan()
@@ -23,7 +33,12 @@ def test_closed_loop_brings_objects_closer_to_the_goal(cell, n_objects, offsets)
         cell.push(*push)
         mpc.observe(cell.render().rgb, predicted)
     end = np.linalg.norm(cell.poses()[:, :2] - goal[:, :2], axis=1).mean()
-    tracked = np.linalg.norm(mpc.pixels_to_metres(mpc.tracker.b) - cell.poses()[:, :2], axis=1).max()
-    print(f"{n_objects} object(s): mean distance to goal {start:.3f} -> {end:.3f} m, tracking error {tracked:.3f} m")
+    tracked = np.linalg.norm(
+        mpc.pixels_to_metres(mpc.tracker.b) - cell.poses()[:, :2], axis=1
+    ).max()
+    print(
+        f"{n_objects} object(s): mean distance to goal {start:.3f} -> {end:.3f} m, tracking error "
+        f"{tracked:.3f} m"
+    )
     assert end < 0.8 * start  # measurably closer; success rates are the benchmark's job (issue 6)
     assert tracked < 0.01

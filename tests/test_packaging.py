@@ -1,5 +1,6 @@
 """Packaging and layering: real ament_python packages, installed executables, one-way dependencies,
 pure cores without rclpy, no private imports across modules and no import cycles."""
+
 from __future__ import annotations
 
 import ast
@@ -12,7 +13,8 @@ import pytest
 from catkin_pkg.package import parse_package
 
 ROOT = Path(__file__).resolve().parents[1]
-# Each package and the ocmpc packages it may import: evaluation / bringup -> sim_bridge / planner ->
+# Each package and the ocmpc packages it may import: evaluation / bringup -> sim_bridge / planner
+# ->
 # perception -> core (the design's DAG; nothing imports evaluation or bringup).
 ALLOWED = {
     "ocmpc_core": set(),
@@ -23,21 +25,27 @@ ALLOWED = {
     "ocmpc_bringup": {"ocmpc_core", "ocmpc_perception", "ocmpc_planner", "ocmpc_sim_bridge"},
 }
 PACKAGES = tuple(ALLOWED)
-# Modules that talk to rclpy by design: nodes, the topic/QoS table, the node runtime, parameter helpers.
+# Modules that talk to rclpy by design: nodes, the topic/QoS table, the node runtime, parameter
+# helpers.
 ROS_MODULES = re.compile(r"(_node|\.topics|\.node_runtime|_parameters)$")
 
 
 def project_modules() -> dict[str, Path]:
     """'pkg.module' -> file, for every module of every package."""
-    return {f"{pkg}.{path.stem}": path for pkg in PACKAGES
-            for path in sorted((ROOT / "src" / pkg / pkg).glob("*.py")) if path.stem != "__init__"}
+    return {
+        f"{pkg}.{path.stem}": path
+        for pkg in PACKAGES
+        for path in sorted((ROOT / "src" / pkg / pkg).glob("*.py"))
+        if path.stem != "__init__"
+    }
 
 
 MODULES = project_modules()
 
 
 def imports_of(name: str, path: Path, top_level_only: bool = False) -> list[tuple[str, list[str]]]:
-    """(imported module, imported names) for every import in the file; relative imports resolved."""
+    """(imported module, imported names) for every import in the file; relative imports
+    resolved."""
     tree = ast.parse(path.read_text(), str(path))
     pkg = name.split(".")[0]
     nodes = tree.body if top_level_only else list(ast.walk(tree))
@@ -46,7 +54,9 @@ def imports_of(name: str, path: Path, top_level_only: bool = False) -> list[tupl
         if isinstance(node, ast.Import):
             found += [(a.name, []) for a in node.names]
         elif isinstance(node, ast.ImportFrom):
-            base = (pkg + ("." + node.module if node.module else "")) if node.level else node.module
+            base = (
+                (pkg + ("." + node.module if node.module else "")) if node.level else node.module
+            )
             names = [a.name for a in node.names]
             if f"{base}.{names[0]}" in MODULES:  # `from pkg import module`
                 found += [(f"{base}.{n}", []) for n in names]
@@ -56,7 +66,9 @@ def imports_of(name: str, path: Path, top_level_only: bool = False) -> list[tupl
 
 
 def test_there_are_six_packages_and_every_module_is_in_one():
-    assert {p.name for p in (ROOT / "src").iterdir() if (p / "package.xml").is_file()} == set(PACKAGES)
+    assert {p.name for p in (ROOT / "src").iterdir() if (p / "package.xml").is_file()} == set(
+        PACKAGES
+    )
     assert len(MODULES) > 40
 
 
@@ -67,15 +79,20 @@ def test_package_xml_is_format_3_ament_python_and_declares_what_it_imports(pkg):
     assert package.get_build_type() == "ament_python"
     assert (ROOT / "src" / pkg / "resource" / pkg).is_file()
     declared = {d.name for d in package.exec_depends}
-    used = {m.split(".")[0] for name, path in MODULES.items() if name.startswith(pkg + ".")
-            for m, _ in imports_of(name, path)} & set(PACKAGES) - {pkg}
+    used = {
+        m.split(".")[0]
+        for name, path in MODULES.items()
+        if name.startswith(pkg + ".")
+        for m, _ in imports_of(name, path)
+    } & set(PACKAGES) - {pkg}
     assert used <= declared, f"{pkg} imports {sorted(used - declared)} without an exec_depend"
 
 
 def test_colcon_sees_every_package_as_ament_python():
     colcon = Path(sys.executable).parent / "colcon"
-    out = subprocess.run([str(colcon), "list"], cwd=ROOT / "ros_ws", capture_output=True, text=True,
-                         check=True).stdout
+    out = subprocess.run(
+        [str(colcon), "list"], cwd=ROOT / "ros_ws", capture_output=True, text=True, check=True
+    ).stdout
     found = dict(re.findall(r"^(\S+)\s+\S+\s+\((\S+)\)$", out, re.M))
     assert found == {pkg: "ros.ament_python" for pkg in PACKAGES}, out
 
@@ -102,23 +119,32 @@ def test_no_module_imports_a_private_name_of_another():
     bad = []
     for name, path in files.items():
         tree = ast.parse(path.read_text())
-        aliases = {}  # local name -> project module, for `import pkg.mod as x` / `from pkg import mod`
+        # local name -> project module, for `import pkg.mod as x` / `from pkg import mod`
+        aliases = {}
         for module, names in imports_of(name, path):
             if module in MODULES:
                 bad += [f"{name}: from {module} import {n}" for n in names if n.startswith("_")]
                 aliases[module.split(".")[-1]] = module
         for node in ast.walk(tree):
-            if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) \
-                    and node.value.id in aliases and node.attr.startswith("_") \
-                    and not node.attr.startswith("__") and aliases[node.value.id] != name:
+            if (
+                isinstance(node, ast.Attribute)
+                and isinstance(node.value, ast.Name)
+                and node.value.id in aliases
+                and node.attr.startswith("_")
+                and not node.attr.startswith("__")
+                and aliases[node.value.id] != name
+            ):
                 bad.append(f"{name}: {aliases[node.value.id]}.{node.attr}")
     assert not bad, "\n".join(bad)
 
 
 def test_no_import_cycles_between_modules():
-    """Every import counts, also those inside functions (a lazy import hides a cycle, it does not remove it)."""
-    graph = {name: {m for m, _ in imports_of(name, path) if m in MODULES and m != name}
-             for name, path in MODULES.items()}
+    """Every import counts, also those inside functions (a lazy import hides a cycle, it does not
+    remove it)."""
+    graph = {
+        name: {m for m, _ in imports_of(name, path) if m in MODULES and m != name}
+        for name, path in MODULES.items()
+    }
     state: dict[str, int] = {}  # 1: on the current path, 2: done
     stack: list[str] = []
 
@@ -127,7 +153,7 @@ def test_no_import_cycles_between_modules():
         stack.append(node)
         for nxt in sorted(graph[node]):
             if state.get(nxt) == 1:
-                cycle = stack[stack.index(nxt):] + [nxt]
+                cycle = stack[stack.index(nxt) :] + [nxt]
                 raise AssertionError("import cycle: " + " -> ".join(cycle))
             if nxt not in state:
                 visit(nxt)
@@ -144,15 +170,20 @@ def pure_modules() -> list[str]:
 
 
 def test_pure_modules_do_not_reach_rclpy_through_module_level_imports():
-    """Static: follow top-level imports through the project; no chain from a pure module reaches rclpy."""
-    top = {name: [m for m, _ in imports_of(name, path, top_level_only=True)] for name, path in MODULES.items()}
+    """Static: follow top-level imports through the project; no chain from a pure module reaches
+    rclpy."""
+    top = {
+        name: [m for m, _ in imports_of(name, path, top_level_only=True)]
+        for name, path in MODULES.items()
+    }
     for start in pure_modules():
         seen, todo = {start: [start]}, [start]
         while todo:
             current = todo.pop()
             for m in top[current]:
-                assert not (m == "rclpy" or m.startswith("rclpy.")), \
+                assert not (m == "rclpy" or m.startswith("rclpy.")), (
                     "pure module reaches rclpy: " + " -> ".join(seen[current] + [m])
+                )
                 if m in MODULES and m not in seen:
                     seen[m] = seen[current] + [m]
                     todo.append(m)
@@ -160,9 +191,19 @@ def test_pure_modules_do_not_reach_rclpy_through_module_level_imports():
 
 def test_pure_modules_import_without_rclpy():
     """Dynamic: import every pure module in one fresh interpreter; rclpy must not be loaded."""
-    code = ("import sys\n" + "".join(f"import {m}\n" for m in pure_modules())
-            + "bad = [m for m in sys.modules if m == 'rclpy' or m.startswith('rclpy.')]\n"
-            + "assert not bad, bad\n")
-    subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT,
-                   env={"PYTHONPATH": ":".join(str(ROOT / "src" / p) for p in PACKAGES),
-                        "MUJOCO_GL": "egl", "PATH": "/usr/bin:/bin"})
+    code = (
+        "import sys\n"
+        + "".join(f"import {m}\n" for m in pure_modules())
+        + "bad = [m for m in sys.modules if m == 'rclpy' or m.startswith('rclpy.')]\n"
+        + "assert not bad, bad\n"
+    )
+    subprocess.run(
+        [sys.executable, "-c", code],
+        check=True,
+        cwd=ROOT,
+        env={
+            "PYTHONPATH": ":".join(str(ROOT / "src" / p) for p in PACKAGES),
+            "MUJOCO_GL": "egl",
+            "PATH": "/usr/bin:/bin",
+        },
+    )

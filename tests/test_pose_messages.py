@@ -1,9 +1,17 @@
 """Pose/push message conversions and the [start, end] in `base` contract."""
+
 import numpy as np
 import pytest
 from geometry_msgs.msg import Pose, PoseArray
-from ocmpc_core.pose_messages import PushMessageError, msg_to_poses, poses_to_msg, push_from_msg, push_to_msg
 from std_msgs.msg import Header
+
+from ocmpc_core.pose_messages import (
+    PushMessageError,
+    msg_to_poses,
+    poses_to_msg,
+    push_from_msg,
+    push_to_msg,
+)
 
 
 def test_poses_round_trip():

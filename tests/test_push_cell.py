@@ -1,6 +1,8 @@
 """The MuJoCo pushing cell core (no rclpy): physics of a push, camera geometry, envelope, seeds."""
+
 import numpy as np
 import pytest
+
 from ocmpc_core.push_envelope import PushRejected
 from ocmpc_sim_bridge.cell_scene import SHAPES
 
@@ -27,7 +29,9 @@ def test_true_centres_project_inside_their_masks(cell, seed):
     assert sorted(np.unique(seg).tolist()) == list(range(n + 1))
     for k, s in enumerate(states):
         u, v = np.rint(s.pixel).astype(int)
-        assert seg[v, u] == k + 1, f"object {k} ({cell.objects[k].shape}) centre pixel {s.pixel} not on its mask"
+        assert seg[v, u] == k + 1, (
+            f"object {k} ({cell.objects[k].shape}) centre pixel {s.pixel} not on its mask"
+        )
 
 
 def test_depth_at_each_centre_is_the_object_height_and_back_projects_to_it(cell):
@@ -42,12 +46,20 @@ def test_depth_at_each_centre_is_the_object_height_and_back_projects_to_it(cell)
         np.testing.assert_allclose(p[:2], s.xy, atol=0.004)  # within a pixel's footprint
     corner = cam.sample_depth(frame.depth, [[1, 1]])[0]
     ray = cam.pixel_to_plane([[1, 1]], cell.config.table_z)[0]
-    assert corner == pytest.approx(cam.position[2] - ray[2], abs=1e-3)  # REP 118: along the optical axis
+    assert corner == pytest.approx(
+        cam.position[2] - ray[2], abs=1e-3
+    )  # REP 118: along the optical axis
 
 
 def test_rendered_centre_matches_the_camera_model_to_a_fraction_of_a_pixel(cell):
-    """A cylinder under the camera: mask centroid == projection of its centre (principal point, axes)."""
-    cell.reset(seed=0, n_objects=1, shapes=("cylinder",), poses=np.array([[*cell.config.table_centre, 0.0]]))
+    """A cylinder under the camera: mask centroid == projection of its centre (principal point,
+    axes)."""
+    cell.reset(
+        seed=0,
+        n_objects=1,
+        shapes=("cylinder",),
+        poses=np.array([[*cell.config.table_centre, 0.0]]),
+    )
     offsets = [(0.0, 0.0), (0.05, 0.0), (0.0, -0.05)]
     for dx, dy in offsets:
         x, y = np.add(cell.config.table_centre, (dx, dy))
@@ -62,9 +74,11 @@ def test_envelope_rejections_move_nothing(cell):
     cell.reset(seed=5, n_objects=2)
     qpos = cell.data.qpos.copy()
     env = cell.config.envelope
-    for start, end, reason in [((env.x_min - 0.05, 0.0), (env.x_min, 0.0), "outside"),
-                               ((0.6, 0.0), (0.6 + env.max_length_m + 0.01, 0.0), "exceeds"),
-                               ((np.nan, 0.0), (0.6, 0.0), "not finite")]:
+    for start, end, reason in [
+        ((env.x_min - 0.05, 0.0), (env.x_min, 0.0), "outside"),
+        ((0.6, 0.0), (0.6 + env.max_length_m + 0.01, 0.0), "exceeds"),
+        ((np.nan, 0.0), (0.6, 0.0), "not finite"),
+    ]:
         with pytest.raises(PushRejected, match=reason):
             cell.push(start, end)
     np.testing.assert_array_equal(cell.data.qpos, qpos)
@@ -118,7 +132,9 @@ def test_objects_have_distinct_colours_and_sizes_in_range(cell):
         r = cell.config.ranges
         for o in cell.objects:
             assert r.height[0] <= o.height <= r.height[1]
-            assert r.mass[0] <= o.mass <= r.mass[1] and r.friction[0] <= o.friction <= r.friction[1]
+            assert (
+                r.mass[0] <= o.mass <= r.mass[1] and r.friction[0] <= o.friction <= r.friction[1]
+            )
 
 
 def test_bad_reset_arguments_are_named(cell):

@@ -1,6 +1,8 @@
 """Classical segmentation on real sim renders: every object found, centres close; goal matching."""
+
 import numpy as np
 import pytest
+
 from ocmpc_perception.segmentation import SegmentationConfig, detect_objects, match_by_appearance
 from ocmpc_sim_bridge.cell_scene import SHAPES
 
@@ -13,22 +15,38 @@ def test_every_object_found_with_centres_within_two_pixels(cell, method):
         states = cell.reset(seed=seed, n_objects=n, shapes=SHAPES)
         frame = cell.render()
         reference = cell.background_image() if method == "reference" else None
-        dets = detect_objects(frame.rgb, SegmentationConfig(method=method), frame.depth, cell.camera, reference)
+        dets = detect_objects(
+            frame.rgb, SegmentationConfig(method=method), frame.depth, cell.camera, reference
+        )
         assert len(dets) == n, f"seed {seed}: found {len(dets)} of {n} objects"
         for s in states:
             d = min(dets, key=lambda d: np.linalg.norm(d.pixel - s.pixel))
             px_errors.append(np.linalg.norm(d.pixel - s.pixel))
             cm_errors.append(100 * np.linalg.norm(d.point[:2] - s.xy))
-    print(f"{method}: centre error mean {np.mean(px_errors):.2f} px / {np.mean(cm_errors):.2f} cm, "
-          f"max {np.max(px_errors):.2f} px / {np.max(cm_errors):.2f} cm")
+    print(
+        f"{method}: centre error mean {np.mean(px_errors):.2f} px / {np.mean(cm_errors):.2f} cm, "
+        f"max {np.max(px_errors):.2f} px / {np.max(cm_errors):.2f} cm"
+    )
     assert np.max(px_errors) < 2.0 and np.mean(px_errors) < 1.0
     assert np.max(cm_errors) < 1.0
 
 
 def test_touching_objects_of_different_colours_are_split(cell):
-    cell.reset(seed=4, n_objects=2, shapes=("bar",), poses=np.array([[0.62, 0.0, 0.0], [0.68, 0.0, 0.0]]))
-    cell.set_poses(np.array([[0.62, 0.0, np.pi / 2], [0.62 + cell.objects[0].boxes[0][3] + cell.objects[1].boxes[0][3]
-                                                      + 0.001, 0.0, np.pi / 2]]))
+    cell.reset(
+        seed=4, n_objects=2, shapes=("bar",), poses=np.array([[0.62, 0.0, 0.0], [0.68, 0.0, 0.0]])
+    )
+    cell.set_poses(
+        np.array(
+            [
+                [0.62, 0.0, np.pi / 2],
+                [
+                    0.62 + cell.objects[0].boxes[0][3] + cell.objects[1].boxes[0][3] + 0.001,
+                    0.0,
+                    np.pi / 2,
+                ],
+            ]
+        )
+    )
     frame = cell.render()
     merged = detect_objects(frame.rgb, SegmentationConfig(split_hues=False))
     split = detect_objects(frame.rgb, SegmentationConfig())
@@ -57,13 +75,19 @@ def test_goal_objects_are_matched_when_permuted(cell):
         current = detect_objects(cell.render().rgb, SegmentationConfig())
         poses = cell.poses()
         goal_poses = poses.copy()
-        goal_poses[:, :2] = poses[rng.permutation(n), :2]  # every object goes where another one was
+        goal_poses[:, :2] = poses[
+            rng.permutation(n), :2
+        ]  # every object goes where another one was
         goal_poses[:, 2] = rng.uniform(-np.pi, np.pi, n)
         goal = detect_objects(cell.goal_image(goal_poses), SegmentationConfig())
         match = match_by_appearance(current, goal)
         for i, det in enumerate(current):
             k = int(np.argmin([np.linalg.norm(det.pixel - s.pixel) for s in cell.object_states()]))
-            cell_goal_px = cell.camera.project([[*goal_poses[k, :2], cell.config.table_z + cell.objects[k].height]])[0]
-            assert np.linalg.norm(goal[match[i]].pixel - cell_goal_px) < 2.0, f"seed {seed}: object {k} mismatched"
+            cell_goal_px = cell.camera.project(
+                [[*goal_poses[k, :2], cell.config.table_z + cell.objects[k].height]]
+            )[0]
+            assert np.linalg.norm(goal[match[i]].pixel - cell_goal_px) < 2.0, (
+                f"seed {seed}: object {k} mismatched"
+            )
     with pytest.raises(ValueError, match="goal shows 1 object"):
         match_by_appearance(current, goal[:1])

@@ -1,13 +1,16 @@
-"""The segmentation node with the sim bridge, as real processes over DDS: detections and goal objects."""
+"""The segmentation node with the sim bridge, as real processes over DDS: detections and goal
+objects."""
+
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseArray
-from ocmpc_core import image_codec, topics
-from ocmpc_core.pose_messages import msg_to_poses
-from ocmpc_bringup.process_graph import ProcessGraph
 from sensor_msgs.msg import Image
 from std_msgs.msg import Header
+
+from ocmpc_bringup.process_graph import ProcessGraph
+from ocmpc_core import image_codec, topics
+from ocmpc_core.pose_messages import msg_to_poses
 
 from ros_probe import Probe, isolated_test_env
 
@@ -19,19 +22,36 @@ SEED = 7
 def graph(tmp_path_factory):
     env = isolated_test_env()
     g = ProcessGraph(tmp_path_factory.mktemp("segmentation_logs"), env)
-    g.start("sim_bridge", "ocmpc_sim_bridge", "sim_bridge", ros_args=["-p", f"seed:={SEED}", "-p", "n_objects:=3",
-                                                                      "-p", "publish_rate_hz:=5.0"])
+    g.start(
+        "sim_bridge",
+        "ocmpc_sim_bridge",
+        "sim_bridge",
+        ros_args=["-p", f"seed:={SEED}", "-p", "n_objects:=3", "-p", "publish_rate_hz:=5.0"],
+    )
     g.start("segmentation", "ocmpc_perception", "segmentation", ros_args=["-p", "method:=depth"])
     probe = Probe(g.domain_id)
-    probe.watch_all([(PoseArray, topics.DETECTED_OBJECTS, topics.RELIABLE_QOS),
-                                 (PoseArray, topics.GOAL_OBJECTS, topics.LATCHED_QOS),
-                                 (PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS),
-                                 (DiagnosticStatus, topics.PERCEPTION_STATUS, topics.RELIABLE_QOS)])
+    probe.watch_all(
+        [
+            (PoseArray, topics.DETECTED_OBJECTS, topics.RELIABLE_QOS),
+            (PoseArray, topics.GOAL_OBJECTS, topics.LATCHED_QOS),
+            (PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS),
+            (DiagnosticStatus, topics.PERCEPTION_STATUS, topics.RELIABLE_QOS),
+        ]
+    )
     probe.goal_pub = probe.node.create_publisher(Image, topics.GOAL_IMAGE, topics.RELIABLE_QOS)
     try:
-        probe.spin_until(lambda: topics.DETECTED_OBJECTS in probe.latest and topics.SIM_OBJECT_POSES in probe.latest,
-                         60, "detections:\n" + g.log("segmentation"))
-        probe.spin_until(lambda: probe.goal_pub.get_subscription_count() > 0, 20, "segmentation to subscribe goals")
+        probe.spin_until(
+            lambda: (
+                topics.DETECTED_OBJECTS in probe.latest and topics.SIM_OBJECT_POSES in probe.latest
+            ),
+            60,
+            "detections:\n" + g.log("segmentation"),
+        )
+        probe.spin_until(
+            lambda: probe.goal_pub.get_subscription_count() > 0,
+            20,
+            "segmentation to subscribe goals",
+        )
         yield g, probe
     finally:
         probe.close()
@@ -55,14 +75,24 @@ def test_goal_image_in_goal_objects_out_in_the_current_order(graph, cell):
     cell.reset(seed=SEED, n_objects=3)  # the bridge's first scene, reproduced in this process
     np.testing.assert_allclose(cell.poses()[:, :2], truth[:, :2], atol=1e-6)
     goal_poses = cell.poses()
-    goal_poses[:, :2] = goal_poses[[2, 0, 1], :2]  # a permutation: each object goes where another one was
+    goal_poses[:, :2] = goal_poses[
+        [2, 0, 1], :2
+    ]  # a permutation: each object goes where another one was
     goal_poses[:, 2] += 0.7
-    probe.goal_pub.publish(image_codec.encode(cell.goal_image(goal_poses), "rgb8", Header(frame_id=topics.CAMERA_FRAME)))
+    probe.goal_pub.publish(
+        image_codec.encode(
+            cell.goal_image(goal_poses), "rgb8", Header(frame_id=topics.CAMERA_FRAME)
+        )
+    )
     probe.spin_until(lambda: topics.GOAL_OBJECTS in probe.latest, 20, "goal objects")
     goal, _ = msg_to_poses(probe.latest[topics.GOAL_OBJECTS])
     for i, d in enumerate(detected):
-        k = int(np.argmin(np.linalg.norm(truth[:, :2] - d[:2], axis=1)))  # detected id i is sim object k
-        assert np.linalg.norm(goal[i, :2] - goal_poses[k, :2]) < 0.015, f"goal of object {i} is {goal[i]}"
+        k = int(
+            np.argmin(np.linalg.norm(truth[:, :2] - d[:2], axis=1))
+        )  # detected id i is sim object k
+        assert np.linalg.norm(goal[i, :2] - goal_poses[k, :2]) < 0.015, (
+            f"goal of object {i} is {goal[i]}"
+        )
 
 
 def test_goal_with_the_wrong_object_count_is_refused(graph, cell):
@@ -71,6 +101,18 @@ def test_goal_with_the_wrong_object_count_is_refused(graph, cell):
     cell.reset(seed=SEED + 1, n_objects=1)
     probe.goal_pub.publish(image_codec.encode(cell.goal_image(cell.poses()), "rgb8", Header()))
     status = probe.spin_until(
-        lambda: next((s for s in probe.history.get(topics.PERCEPTION_STATUS, [])[n:] if "goal refused" in s.message),
-                     None), 20, "a goal refusal")
-    assert status.level == DiagnosticStatus.ERROR and "goal shows 1 object(s) but the scene has 3" in status.message
+        lambda: next(
+            (
+                s
+                for s in probe.history.get(topics.PERCEPTION_STATUS, [])[n:]
+                if "goal refused" in s.message
+            ),
+            None,
+        ),
+        20,
+        "a goal refusal",
+    )
+    assert (
+        status.level == DiagnosticStatus.ERROR
+        and "goal shows 1 object(s) but the scene has 3" in status.message
+    )

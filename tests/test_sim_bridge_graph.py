@@ -2,17 +2,19 @@
 
 Publishes pushes like a planner would and checks the camera stream answers them.
 """
+
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Pose, PoseArray, PoseStamped
-from ocmpc_core import image_codec, topics
-from ocmpc_core.pose_messages import camera_from_msgs, msg_to_poses, push_to_msg
-from ocmpc_core.stamps import seconds, status_stamp
-from ocmpc_bringup.process_graph import ProcessGraph, isolated_ros_env
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
+
+from ocmpc_bringup.process_graph import ProcessGraph, isolated_ros_env
+from ocmpc_core import image_codec, topics
+from ocmpc_core.pose_messages import camera_from_msgs, msg_to_poses, push_to_msg
+from ocmpc_core.stamps import seconds, status_stamp
 
 from ros_probe import Probe, isolated_test_env
 
@@ -23,47 +25,90 @@ pytestmark = pytest.mark.graph
 def graph(tmp_path_factory):
     env = isolated_test_env()
     g = ProcessGraph(tmp_path_factory.mktemp("sim_bridge_logs"), env)
-    g.start("sim_bridge", "ocmpc_sim_bridge", "sim_bridge",
-            ros_args=["-p", "seed:=4", "-p", "publish_rate_hz:=5.0"])
+    g.start(
+        "sim_bridge",
+        "ocmpc_sim_bridge",
+        "sim_bridge",
+        ros_args=["-p", "seed:=4", "-p", "publish_rate_hz:=5.0"],
+    )
     probe = Probe(g.domain_id)
-    probe.watch_all([(Image, topics.COLOR_IMAGE, topics.SENSOR_QOS),
-                                 (Image, topics.DEPTH_IMAGE, topics.SENSOR_QOS),
-                                 (CameraInfo, topics.COLOR_INFO, topics.SENSOR_QOS),
-                                 (PoseStamped, topics.CAMERA_POSE, topics.LATCHED_QOS),
-                                 (PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS),
-                                 (DiagnosticStatus, topics.PUSH_STATUS, topics.RELIABLE_QOS)])
+    probe.watch_all(
+        [
+            (Image, topics.COLOR_IMAGE, topics.SENSOR_QOS),
+            (Image, topics.DEPTH_IMAGE, topics.SENSOR_QOS),
+            (CameraInfo, topics.COLOR_INFO, topics.SENSOR_QOS),
+            (PoseStamped, topics.CAMERA_POSE, topics.LATCHED_QOS),
+            (PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS),
+            (DiagnosticStatus, topics.PUSH_STATUS, topics.RELIABLE_QOS),
+        ]
+    )
     probe.push_pub = probe.node.create_publisher(PoseArray, topics.PUSH, topics.RELIABLE_QOS)
     try:
-        probe.spin_until(lambda: all(t in probe.latest for t in (topics.COLOR_IMAGE, topics.DEPTH_IMAGE,
-                                                                  topics.COLOR_INFO, topics.CAMERA_POSE,
-                                                                  topics.SIM_OBJECT_POSES)),
-                         60, "the first frame from sim_bridge:\n" + g.log("sim_bridge"))
-        probe.spin_until(lambda: probe.push_pub.get_subscription_count() > 0, 20, "sim_bridge to subscribe /ocmpc/push")
+        probe.spin_until(
+            lambda: all(
+                t in probe.latest
+                for t in (
+                    topics.COLOR_IMAGE,
+                    topics.DEPTH_IMAGE,
+                    topics.COLOR_INFO,
+                    topics.CAMERA_POSE,
+                    topics.SIM_OBJECT_POSES,
+                )
+            ),
+            60,
+            "the first frame from sim_bridge:\n" + g.log("sim_bridge"),
+        )
+        probe.spin_until(
+            lambda: probe.push_pub.get_subscription_count() > 0,
+            20,
+            "sim_bridge to subscribe /ocmpc/push",
+        )
         yield g, probe
     finally:
         probe.close()
         codes = g.stop_all()
-        assert codes["sim_bridge"] == 0, f"sim_bridge did not exit cleanly ({codes}):\n{g.log('sim_bridge')}"
+        assert codes["sim_bridge"] == 0, (
+            f"sim_bridge did not exit cleanly ({codes}):\n{g.log('sim_bridge')}"
+        )
 
 
 def _send_push(probe, start, end) -> DiagnosticStatus:
     n = len(probe.history.get(topics.PUSH_STATUS, []))
-    probe.push_pub.publish(push_to_msg(start, end, 0.0, Header(frame_id=topics.BASE_FRAME,
-                                                                stamp=probe.node.get_clock().now().to_msg())))
-    probe.spin_until(lambda: len(probe.history.get(topics.PUSH_STATUS, [])) > n, 20, "a push status")
+    probe.push_pub.publish(
+        push_to_msg(
+            start,
+            end,
+            0.0,
+            Header(frame_id=topics.BASE_FRAME, stamp=probe.node.get_clock().now().to_msg()),
+        )
+    )
+    probe.spin_until(
+        lambda: len(probe.history.get(topics.PUSH_STATUS, [])) > n, 20, "a push status"
+    )
     return probe.history[topics.PUSH_STATUS][n]
 
 
 def _frame_after(probe, stamp_s: float) -> Image:
-    return probe.spin_until(lambda: (m := probe.latest[topics.COLOR_IMAGE]) and seconds(m.header.stamp) >= stamp_s - 1e-6 and m,
-                            20, "a frame after the push")
+    return probe.spin_until(
+        lambda: (
+            (m := probe.latest[topics.COLOR_IMAGE])
+            and seconds(m.header.stamp) >= stamp_s - 1e-6
+            and m
+        ),
+        20,
+        "a frame after the push",
+    )
 
 
 def test_camera_topics_are_consistent(graph):
     _, probe = graph
-    rgb, depth, info = (probe.latest[t] for t in (topics.COLOR_IMAGE, topics.DEPTH_IMAGE, topics.COLOR_INFO))
+    rgb, depth, info = (
+        probe.latest[t] for t in (topics.COLOR_IMAGE, topics.DEPTH_IMAGE, topics.COLOR_INFO)
+    )
     assert (rgb.encoding, depth.encoding) == ("rgb8", "32FC1")
-    assert rgb.header.frame_id == depth.header.frame_id == info.header.frame_id == topics.CAMERA_FRAME
+    assert (
+        rgb.header.frame_id == depth.header.frame_id == info.header.frame_id == topics.CAMERA_FRAME
+    )
     assert (info.width, info.height) == (rgb.width, rgb.height) == (depth.width, depth.height)
     assert probe.latest[topics.CAMERA_POSE].header.frame_id == topics.BASE_FRAME
     d = image_codec.decode_depth_m(depth)
@@ -85,12 +130,18 @@ def test_a_push_changes_the_image_where_the_object_was(graph):
     after = image_codec.decode_rgb(_frame_after(probe, frame_stamp)).astype(int)
     u, v = np.rint(cam.project(target)[0]).astype(int)
     r = 6
-    changed = np.abs(after - before)[v - r:v + r, u - r:u + r].mean()
+    changed = np.abs(after - before)[v - r : v + r, u - r : u + r].mean()
     assert changed > 10, f"object region barely changed (mean abs diff {changed:.1f})"
     others = [np.rint(cam.project(x)[0]).astype(int) for x in xyz[1:]]
-    far = [(uu, vv) for uu in range(8, 120, 16) for vv in range(8, 120, 16)
-           if all(np.hypot(uu - ou, vv - ov) > 30 for ou, ov in [(u, v), *others])]
-    assert far and all(np.abs(after - before)[vv - 3:vv + 3, uu - 3:uu + 3].max() == 0 for uu, vv in far)
+    far = [
+        (uu, vv)
+        for uu in range(8, 120, 16)
+        for vv in range(8, 120, 16)
+        if all(np.hypot(uu - ou, vv - ov) > 30 for ou, ov in [(u, v), *others])
+    ]
+    assert far and all(
+        np.abs(after - before)[vv - 3 : vv + 3, uu - 3 : uu + 3].max() == 0 for uu, vv in far
+    )
 
 
 def test_bad_pushes_are_answered_and_the_node_keeps_serving(graph):
@@ -101,11 +152,17 @@ def test_bad_pushes_are_answered_and_the_node_keeps_serving(graph):
     assert status.level == DiagnosticStatus.ERROR and "exceeds the maximum" in status.message
     before = msg_to_poses(probe.latest[topics.SIM_OBJECT_POSES])[0]
     status = _send_push(probe, [float("nan"), 0.0], [0.6, 0.0])
-    assert status.level == DiagnosticStatus.ERROR and "not finite" in status.message, status.message
-    np.testing.assert_array_equal(msg_to_poses(probe.latest[topics.SIM_OBJECT_POSES])[0], before)  # nothing moved
+    assert status.level == DiagnosticStatus.ERROR and "not finite" in status.message, (
+        status.message
+    )
+    np.testing.assert_array_equal(
+        msg_to_poses(probe.latest[topics.SIM_OBJECT_POSES])[0], before
+    )  # nothing moved
     n = len(probe.history[topics.PUSH_STATUS])
     probe.push_pub.publish(PoseArray(header=Header(frame_id="base"), poses=[Pose()] * 3))
-    probe.spin_until(lambda: len(probe.history[topics.PUSH_STATUS]) > n, 20, "an answer to a 3-pose push")
+    probe.spin_until(
+        lambda: len(probe.history[topics.PUSH_STATUS]) > n, 20, "an answer to a 3-pose push"
+    )
     assert "exactly 2 poses" in probe.history[topics.PUSH_STATUS][n].message
     status = _send_push(probe, [0.45, -0.2], [0.47, -0.2])  # empty corner: a valid, harmless push
     assert status.level == DiagnosticStatus.OK
@@ -119,12 +176,17 @@ def test_reset_service_draws_a_new_scene(graph):
     future = client.call_async(Trigger.Request())
     probe.spin_until(lambda: future.done(), 20, "the reset answer")
     assert future.result().success, future.result().message
-    probe.spin_until(lambda: not np.allclose(msg_to_poses(probe.latest[topics.SIM_OBJECT_POSES])[0], before),
-                     20, "new object poses after reset")
+    probe.spin_until(
+        lambda: not np.allclose(msg_to_poses(probe.latest[topics.SIM_OBJECT_POSES])[0], before),
+        20,
+        "new object poses after reset",
+    )
 
 
-@pytest.mark.parametrize("override, reason", [("n_objects:=9", "n_objects out of range"),
-                                              ("shapes:=sphere", "unknown shapes ['sphere']")])
+@pytest.mark.parametrize(
+    "override, reason",
+    [("n_objects:=9", "n_objects out of range"), ("shapes:=sphere", "unknown shapes ['sphere']")],
+)
 def test_bad_parameters_fail_at_start_with_a_clear_message(tmp_path, override, reason):
     with ProcessGraph(tmp_path, isolated_ros_env()) as g:
         g.start("sim_bridge", "ocmpc_sim_bridge", "sim_bridge", ros_args=["-p", override])

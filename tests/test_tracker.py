@@ -1,6 +1,9 @@
-"""The tracker core: prediction -> correction -> association, and its defined behaviour on odd input."""
+"""The tracker core: prediction -> correction -> association, and its defined behaviour on odd
+input."""
+
 import numpy as np
 import pytest
+
 from ocmpc_perception.tracker import ObjectTracker, TrackerConfig
 
 RGB = np.zeros((64, 64, 3), np.uint8)
@@ -9,7 +12,9 @@ RGB = np.zeros((64, 64, 3), np.uint8)
 def test_prediction_then_association_keeps_identities():
     t = ObjectTracker(None, TrackerConfig(gate_px=5.0))
     t.initialise(RGB, [[10.0, 10.0], [40.0, 40.0]])
-    state = t.update(RGB, predicted_px=[[13.0, 10.0], [40.0, 37.0]], detections_px=[[40.0, 36.0], [14.0, 10.5]])
+    state = t.update(
+        RGB, predicted_px=[[13.0, 10.0], [40.0, 37.0]], detections_px=[[40.0, 36.0], [14.0, 10.5]]
+    )
     np.testing.assert_allclose(state.b, [[14.0, 10.5], [40.0, 36.0]])
     assert state.status == ["detected", "detected"]
 
@@ -19,7 +24,10 @@ def test_missing_detection_keeps_the_prediction_and_says_so():
     t.initialise(RGB, [[10.0, 10.0], [40.0, 40.0]])
     state = t.update(RGB, predicted_px=[[12.0, 10.0], [40.0, 42.0]], detections_px=[[12.5, 10.0]])
     np.testing.assert_allclose(state.b, [[12.5, 10.0], [40.0, 42.0]])
-    assert state.status == ["detected", "unmatched"] and "object 1 has no detection" in state.warnings[0]
+    assert (
+        state.status == ["detected", "unmatched"]
+        and "object 1 has no detection" in state.warnings[0]
+    )
 
 
 def test_object_leaving_the_view_is_frozen_with_a_warning():
@@ -43,7 +51,9 @@ def test_bad_input_is_named():
     state = t.update(RGB, predicted_px=[[1.0, 1.0], [2.0, 2.0]])
     assert "prediction has 2 objects, tracking 1" in state.warnings[0]
     state = t.update(RGB, predicted_px=[[np.nan, np.nan]], detections_px=np.zeros((0, 2)))
-    np.testing.assert_allclose(state.b, [[10.0, 10.0]])  # NaN prediction: the last estimate is used
+    np.testing.assert_allclose(
+        state.b, [[10.0, 10.0]]
+    )  # NaN prediction: the last estimate is used
 
 
 def test_a_frame_without_any_detection_keeps_the_estimates_and_says_so():

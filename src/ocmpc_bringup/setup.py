@@ -17,7 +17,8 @@ setup(
     zip_safe=True,
     maintainer='ocmpc maintainers',
     maintainer_email='maintainers@ocmpc.invalid',
-    description='Bring-up of ocmpc: the demo graph (one list of nodes and parameters), its launch file, the process runner and the demo.',
+    description='Bring-up of ocmpc: the demo graph (one list of nodes and parameters), its launch '
+    'file, the process runner and the demo.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -14,11 +14,11 @@ setup(
     zip_safe=True,
     maintainer='ocmpc maintainers',
     maintainer_email='maintainers@ocmpc.invalid',
-    description='Contracts and foundations of ocmpc: topics and QoS, node runtime, image codec, pose and stamp messages, camera model, push envelope, weights file, dataset schema and loader, training log.',
+    description='Contracts and foundations of ocmpc: topics and QoS, node runtime, image codec, '
+    'pose and stamp messages, camera model, push envelope, weights file, dataset schema and '
+    'loader, training log.',
     license='Apache-2.0',
     entry_points={
-        'console_scripts': [
-
-        ],
+        'console_scripts': [],
     },
 )

@@ -14,7 +14,8 @@ setup(
     zip_safe=True,
     maintainer='ocmpc maintainers',
     maintainer_email='maintainers@ocmpc.invalid',
-    description='Evaluation of ocmpc: the closed-loop benchmark with its scenarios, metrics and report, model evaluations and speed benchmarks.',
+    description='Evaluation of ocmpc: the closed-loop benchmark with its scenarios, metrics and '
+    'report, model evaluations and speed benchmarks.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -12,13 +12,20 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         # shipped weights (top-level models/), so nodes find them by name from any directory
-        ('share/' + package_name + '/models', glob('../../models/correction*.safetensors') + glob('../../models/correction*.json') + glob('../../models/segmenter*.safetensors') + glob('../../models/segmenter*.json')),
+        (
+            'share/' + package_name + '/models',
+            glob('../../models/correction*.safetensors')
+            + glob('../../models/correction*.json')
+            + glob('../../models/segmenter*.safetensors')
+            + glob('../../models/segmenter*.json'),
+        ),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
     maintainer='ocmpc maintainers',
     maintainer_email='maintainers@ocmpc.invalid',
-    description='Seeing for ocmpc: segmentation, correction model and tracking, with their nodes and trainers.',
+    description='Seeing for ocmpc: segmentation, correction model and tracking, with their nodes '
+    'and trainers.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -12,13 +12,20 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         # shipped weights (top-level models/), so nodes find them by name from any directory
-        ('share/' + package_name + '/models', glob('../../models/forward*.safetensors') + glob('../../models/forward*.json') + glob('../../models/imp_plan*.safetensors') + glob('../../models/imp_plan*.json')),
+        (
+            'share/' + package_name + '/models',
+            glob('../../models/forward*.safetensors')
+            + glob('../../models/forward*.json')
+            + glob('../../models/imp_plan*.safetensors')
+            + glob('../../models/imp_plan*.json'),
+        ),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
     maintainer='ocmpc maintainers',
     maintainer_email='maintainers@ocmpc.invalid',
-    description='Deciding for ocmpc: the object-centric forward model, CEM planner, MPC loop, episode core and planner node.',
+    description='Deciding for ocmpc: the object-centric forward model, CEM planner, MPC loop, '
+    'episode core and planner node.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -14,7 +14,8 @@ setup(
     zip_safe=True,
     maintainer='ocmpc maintainers',
     maintainer_email='maintainers@ocmpc.invalid',
-    description='The stand-in world for ocmpc: the MuJoCo pushing cell, its ROS 2 bridge node, goal publisher, scripted pusher and sim-only data tools.',
+    description='The stand-in world for ocmpc: the MuJoCo pushing cell, its ROS 2 bridge node, '
+    'goal publisher, scripted pusher and sim-only data tools.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

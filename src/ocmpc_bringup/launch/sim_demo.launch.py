@@ -3,10 +3,12 @@
 For machines with ROS 2 launch (a full apt install). Without it, `ros2 run ocmpc_bringup demo`
 starts the same processes. Both take the node list from `ocmpc_bringup.demo_graph`.
 """
+
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+
 from ocmpc_bringup.demo_graph import demo_graph
 
 ARGUMENTS = {"seed": "0", "n_objects": "2", "goal_distance_m": "0.15", "max_steps": "40"}
@@ -16,5 +18,14 @@ def generate_launch_description() -> LaunchDescription:
     values = {name: LaunchConfiguration(name) for name in ARGUMENTS}
     return LaunchDescription(
         [DeclareLaunchArgument(name, default_value=default) for name, default in ARGUMENTS.items()]
-        + [Node(package=spec.package, executable=spec.executable, name=spec.name,
-                parameters=[spec.parameters], output="screen") for spec in demo_graph(**values)])
+        + [
+            Node(
+                package=spec.package,
+                executable=spec.executable,
+                name=spec.name,
+                parameters=[spec.parameters],
+                output="screen",
+            )
+            for spec in demo_graph(**values)
+        ]
+    )

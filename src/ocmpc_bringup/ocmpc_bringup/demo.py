@@ -1,11 +1,14 @@
 """`ros2 run ocmpc_bringup demo`: one closed-loop episode of the whole graph on the simulated cell.
 
 Starts sim_bridge, segmentation, tracker, planner and goal_publisher as separate processes in an
-isolated ROS domain (no ros2 launch needed), follows the episode from this process (a recorder node),
+isolated ROS domain (no ros2 launch needed), follows the episode from this process (a recorder
+node),
 prints the distance to the goal after every push (ground truth), and writes `summary.json`,
 `episode.gif` (frames with tracked centres, goal markers and the executed push) and `distance.png`
-to --out, with every node's log in `--out/logs`. `--scripted` runs the earlier scripted-push smoke demo.
+to --out, with every node's log in `--out/logs`. `--scripted` runs the earlier scripted-push smoke
+demo.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -15,6 +18,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+
 from ocmpc_core.stamps import seconds
 
 from .demo_graph import demo_graph
@@ -22,15 +26,16 @@ from .process_graph import ProcessGraph, isolated_ros_env
 
 
 class Recorder:
-    """Follows the episode over DDS: frames, tracked estimates, pushes, ground truth, planner status."""
+    """Follows the episode over DDS: frames, tracked estimates, pushes, ground truth, planner
+    status."""
 
     def __init__(self, domain_id: int) -> None:
         import rclpy
         from diagnostic_msgs.msg import DiagnosticStatus
         from geometry_msgs.msg import PoseArray
-        from ocmpc_core import topics
         from sensor_msgs.msg import Image
 
+        from ocmpc_core import topics
         from ocmpc_sim_bridge.goal_publisher_node import SIM_GOAL_POSES
 
         self.rclpy, self.topics = rclpy, topics
@@ -40,15 +45,24 @@ class Recorder:
         self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.history: dict[str, list] = {}
-        subs = [(Image, topics.COLOR_IMAGE, topics.SENSOR_QOS), (PoseArray, topics.TRACKED_OBJECTS, topics.RELIABLE_QOS),
-                (PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS), (PoseArray, SIM_GOAL_POSES, topics.LATCHED_QOS),
-                (PoseArray, topics.PUSH, topics.RELIABLE_QOS), (DiagnosticStatus, topics.PLANNER_STATUS, topics.RELIABLE_QOS)]
+        subs = [
+            (Image, topics.COLOR_IMAGE, topics.SENSOR_QOS),
+            (PoseArray, topics.TRACKED_OBJECTS, topics.RELIABLE_QOS),
+            (PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS),
+            (PoseArray, SIM_GOAL_POSES, topics.LATCHED_QOS),
+            (PoseArray, topics.PUSH, topics.RELIABLE_QOS),
+            (DiagnosticStatus, topics.PLANNER_STATUS, topics.RELIABLE_QOS),
+        ]
         for msg_type, topic, qos in subs:
-            self.node.create_subscription(msg_type, topic, lambda m, t=topic: self.history.setdefault(t, []).append(m), qos)
+            self.node.create_subscription(
+                msg_type, topic, lambda m, t=topic: self.history.setdefault(t, []).append(m), qos
+            )
 
     def after(self, topic: str, stamp_s: float):
         """The first message on `topic` stamped after `stamp_s` (None if there is none)."""
-        return next((m for m in self.history.get(topic, []) if seconds(m.header.stamp) > stamp_s), None)
+        return next(
+            (m for m in self.history.get(topic, []) if seconds(m.header.stamp) > stamp_s), None
+        )
 
     def spin(self, seconds: float) -> None:
         end = time.monotonic() + seconds
@@ -72,15 +86,22 @@ def _draw(rgb: np.ndarray, camera, tracked, goal, push, scale: int = 4) -> np.nd
     for t in tracked:
         cv2.circle(img, to_px(t), 7, (0, 170, 0), 2)
     if push is not None:
-        cv2.arrowedLine(img, to_px([*push[0], 0.0]), to_px([*push[1], 0.0]), (20, 20, 20), 2, tipLength=0.25)
+        cv2.arrowedLine(
+            img, to_px([*push[0], 0.0]), to_px([*push[1], 0.0]), (20, 20, 20), 2, tipLength=0.25
+        )
     return img
 
 
-def run_episode(out: Path, seed: int, goal_distance: float, max_steps: int, timeout: float,
-                tracker: dict | None = None) -> int:
+def run_episode(
+    out: Path,
+    seed: int,
+    goal_distance: float,
+    max_steps: int,
+    timeout: float,
+    tracker: dict | None = None,
+) -> int:
     from ocmpc_core.camera_model import CameraModel
     from ocmpc_core.pose_messages import msg_to_poses
-
     from ocmpc_sim_bridge.push_cell import CellConfig
 
     out.mkdir(parents=True, exist_ok=True)
@@ -89,7 +110,11 @@ def run_episode(out: Path, seed: int, goal_distance: float, max_steps: int, time
     camera: CameraModel = CellConfig().camera_model()
     frames, distances, push_log = [], [], []
     with ProcessGraph(out / "logs", env) as graph:
-        graph.start_all(demo_graph(seed=seed, goal_distance_m=goal_distance, max_steps=max_steps, tracker=tracker))
+        graph.start_all(
+            demo_graph(
+                seed=seed, goal_distance_m=goal_distance, max_steps=max_steps, tracker=tracker
+            )
+        )
         rec = Recorder(graph.domain_id)
         t = rec.topics
         state = "timeout"
@@ -106,11 +131,18 @@ def run_episode(out: Path, seed: int, goal_distance: float, max_steps: int, time
             rec.close()
     from ocmpc_core.image_codec import decode_rgb
 
-    goal_msgs, truth_msgs = rec.history.get("/sim/goal_poses", []), rec.history.get(t.SIM_OBJECT_POSES, [])
+    goal_msgs, truth_msgs = (
+        rec.history.get("/sim/goal_poses", []),
+        rec.history.get(t.SIM_OBJECT_POSES, []),
+    )
     if goal_msgs and truth_msgs:
         goal = msg_to_poses(goal_msgs[-1])[0]
         pushes = rec.history.get(t.PUSH, [])
-        distances.append(float(np.linalg.norm(msg_to_poses(truth_msgs[0])[0][:, :2] - goal[:, :2], axis=1).mean()))
+        distances.append(
+            float(
+                np.linalg.norm(msg_to_poses(truth_msgs[0])[0][:, :2] - goal[:, :2], axis=1).mean()
+            )
+        )
         print(f"step 0: mean distance to goal {distances[0]:.3f} m")
         for k, push_msg in enumerate(pushes, 1):
             stamp = seconds(push_msg.header.stamp)
@@ -124,7 +156,9 @@ def run_episode(out: Path, seed: int, goal_distance: float, max_steps: int, time
             print(f"step {k}: mean distance to goal {d:.3f} m")
             if image is not None:
                 tracked = rec.after(t.TRACKED_OBJECTS, seconds(image.header.stamp) - 1e-6)
-                centres = msg_to_poses(tracked)[0] if tracked is not None else msg_to_poses(truth)[0]
+                centres = (
+                    msg_to_poses(tracked)[0] if tracked is not None else msg_to_poses(truth)[0]
+                )
                 frames.append(_draw(decode_rgb(image), camera, centres, goal, push))
     goal_ok = bool(goal_msgs)
     per_step = {}  # the status after push k carries push k's camera-frame -> push latency
@@ -133,19 +167,29 @@ def run_episode(out: Path, seed: int, goal_distance: float, max_steps: int, time
         if "image_to_push_ms" in values:
             per_step[values["step"]] = float(values["image_to_push_ms"])
     latencies = list(per_step.values())
-    summary = {"success": state == "done", "state": state, "steps": len(push_log),
-               "image_to_push_ms_median": float(np.median(latencies)) if latencies else None,
-               "initial_distance_m": distances[0] if distances else None,
-               "final_distance_m": distances[-1] if distances else None, "distance_m": distances,
-               "pushes_m": push_log, "goal_distance_per_object_m": goal_distance, "seed": seed}
+    summary = {
+        "success": state == "done",
+        "state": state,
+        "steps": len(push_log),
+        "image_to_push_ms_median": float(np.median(latencies)) if latencies else None,
+        "initial_distance_m": distances[0] if distances else None,
+        "final_distance_m": distances[-1] if distances else None,
+        "distance_m": distances,
+        "pushes_m": push_log,
+        "goal_distance_per_object_m": goal_distance,
+        "seed": seed,
+    }
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     if frames:
         import imageio.v2 as imageio
+
         imageio.mimsave(out / "episode.gif", frames, duration=0.5, loop=0)
     if distances:
         import matplotlib
+
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
+
         fig, ax = plt.subplots(figsize=(5, 3.2))
         ax.plot(range(len(distances)), distances, "o-")
         ax.axhline(0.02, color="grey", ls="--", label="success (2 cm)")
@@ -156,17 +200,28 @@ def run_episode(out: Path, seed: int, goal_distance: float, max_steps: int, time
         fig.tight_layout()
         fig.savefig(out / "distance.png", dpi=90)
         plt.close(fig)
-    print(f"demo: {state} after {len(push_log)} pushes, distance {summary['initial_distance_m']:.3f} -> "
-          f"{summary['final_distance_m']:.3f} m, camera frame -> push median {summary['image_to_push_ms_median']} ms; wrote {out}/summary.json, episode.gif, distance.png")
+    print(
+        f"demo: {state} after {len(push_log)} pushes, distance "
+        f"{summary['initial_distance_m']:.3f} -> "
+        f"{summary['final_distance_m']:.3f} m, camera frame -> push median "
+        f"{summary['image_to_push_ms_median']} ms; wrote {out}/summary.json, episode.gif, "
+        "distance.png"
+    )
     return 0 if goal_ok and distances else 1
 
 
 def run_scripted(out: Path, pushes: int, seed: int, timeout: float) -> int:
     out.mkdir(parents=True, exist_ok=True)
     with ProcessGraph(out / "logs", isolated_ros_env()) as graph:
-        graph.start("sim_bridge", "ocmpc_sim_bridge", "sim_bridge", ros_args=["-p", f"seed:={seed}"])
-        graph.start("scripted_pusher", "ocmpc_sim_bridge", "scripted_pusher",
-                    ros_args=["-p", f"out_dir:={out}", "-p", f"n_pushes:={pushes}"])
+        graph.start(
+            "sim_bridge", "ocmpc_sim_bridge", "sim_bridge", ros_args=["-p", f"seed:={seed}"]
+        )
+        graph.start(
+            "scripted_pusher",
+            "ocmpc_sim_bridge",
+            "scripted_pusher",
+            ros_args=["-p", f"out_dir:={out}", "-p", f"n_pushes:={pushes}"],
+        )
         code = graph.wait("scripted_pusher", timeout)
     print(f"demo (scripted): exit {code}; wrote {out}/episode.gif and summary.json")
     return code
@@ -176,12 +231,25 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="out/demo", help="output folder (default: out/demo)")
     ap.add_argument("--seed", type=int, default=0, help="scene seed (default: 0)")
-    ap.add_argument("--goal-distance", type=float, default=0.15, help="each object's goal distance (m, default 0.15)")
+    ap.add_argument(
+        "--goal-distance",
+        type=float,
+        default=0.15,
+        help="each object's goal distance (m, default 0.15)",
+    )
     ap.add_argument("--max-steps", type=int, default=40, help="push budget (default 40)")
-    ap.add_argument("--timeout", type=float, default=300.0, help="seconds before giving up (default: 300)")
-    ap.add_argument("--associate", choices=("true", "false"), default=None,
-                    help="the tracker's 'associate' parameter (default: the node's default)")
-    ap.add_argument("--scripted", action="store_true", help="scripted pushes instead of the planner")
+    ap.add_argument(
+        "--timeout", type=float, default=300.0, help="seconds before giving up (default: 300)"
+    )
+    ap.add_argument(
+        "--associate",
+        choices=("true", "false"),
+        default=None,
+        help="the tracker's 'associate' parameter (default: the node's default)",
+    )
+    ap.add_argument(
+        "--scripted", action="store_true", help="scripted pushes instead of the planner"
+    )
     ap.add_argument("--pushes", type=int, default=6, help="with --scripted: pushes to execute")
     a = ap.parse_args(argv)
     out = Path(a.out).resolve()

@@ -4,6 +4,7 @@
 start exactly these nodes. On the real cell, drop `sim_bridge` and `goal_publisher`: the Kinect
 driver, the push executor and your goal image take their places. No rclpy here.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -18,22 +19,36 @@ class NodeSpec:
 
     def ros_args(self) -> list[str]:
         """The parameters as `--ros-args` items: ['-p', 'name:=value', ...]."""
-        return [item for k, v in self.parameters.items() for item in ("-p", f"{k}:={_ros_value(v)}")]
+        return [
+            item for k, v in self.parameters.items() for item in ("-p", f"{k}:={_ros_value(v)}")
+        ]
 
 
 def _ros_value(value: object) -> str:
     return str(value).lower() if isinstance(value, bool) else str(value)
 
 
-def demo_graph(seed: object = 0, n_objects: object = 2, goal_distance_m: object = 0.15,
-               max_steps: object = 40, tracker: dict[str, object] | None = None,
-               planner: dict[str, object] | None = None) -> list[NodeSpec]:
+def demo_graph(
+    seed: object = 0,
+    n_objects: object = 2,
+    goal_distance_m: object = 0.15,
+    max_steps: object = 40,
+    tracker: dict[str, object] | None = None,
+    planner: dict[str, object] | None = None,
+) -> list[NodeSpec]:
     """The simulated cell and the whole ocmpc graph. Values may be launch substitutions."""
     scene = {"seed": seed, "n_objects": n_objects}
     return [
         NodeSpec("sim_bridge", "ocmpc_sim_bridge", "sim_bridge", dict(scene)),
         NodeSpec("segmentation", "ocmpc_perception", "segmentation"),
         NodeSpec("tracker", "ocmpc_perception", "tracker", dict(tracker or {})),
-        NodeSpec("planner", "ocmpc_planner", "planner", {"max_steps": max_steps, **(planner or {})}),
-        NodeSpec("goal_publisher", "ocmpc_sim_bridge", "goal_publisher", {**scene, "goal_distance_m": goal_distance_m}),
+        NodeSpec(
+            "planner", "ocmpc_planner", "planner", {"max_steps": max_steps, **(planner or {})}
+        ),
+        NodeSpec(
+            "goal_publisher",
+            "ocmpc_sim_bridge",
+            "goal_publisher",
+            {**scene, "goal_distance_m": goal_distance_m},
+        ),
     ]

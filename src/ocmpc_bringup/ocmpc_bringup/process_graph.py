@@ -1,10 +1,12 @@
 """Run ROS 2 nodes as separate processes without ros2cli or launch, and always reap them.
 
 `resolve_executable` finds `<prefix>/lib/<pkg>/<exe>` through the ament index, as `ros2 run` does.
-`ProcessGraph` starts each node in its own process group with a log file, in one isolated ROS domain
+`ProcessGraph` starts each node in its own process group with a log file, in one isolated ROS
+domain
 (`ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`), and on exit sends SIGINT, then SIGTERM, then SIGKILL.
 No rclpy here: the demo, the graph tests and users' scripts share it.
 """
+
 from __future__ import annotations
 
 import os
@@ -25,25 +27,36 @@ def resolve_executable(package: str, executable: str) -> Path:
     try:
         prefix = Path(get_package_prefix(package))
     except (PackageNotFoundError, OSError) as exc:  # OSError: AMENT_PREFIX_PATH unset
-        raise ExecutableNotFound(f"package '{package}' is not in the ament index "
-                                 f"(AMENT_PREFIX_PATH={os.environ.get('AMENT_PREFIX_PATH', '')!r}); "
-                                 "build ros_ws and source install/setup.bash") from exc
+        raise ExecutableNotFound(
+            f"package '{package}' is not in the ament index "
+            f"(AMENT_PREFIX_PATH={os.environ.get('AMENT_PREFIX_PATH', '')!r}); "
+            "build ros_ws and source install/setup.bash"
+        ) from exc
     path = prefix / "lib" / package / executable
     if not (path.is_file() and os.access(path, os.X_OK)):
-        available = sorted(p.name for p in (prefix / "lib" / package).glob("*")) if (prefix / "lib" / package).is_dir() else []
-        raise ExecutableNotFound(f"no executable '{executable}' in package '{package}' "
-                                 f"(has: {', '.join(available) or 'none'})")
+        available = (
+            sorted(p.name for p in (prefix / "lib" / package).glob("*"))
+            if (prefix / "lib" / package).is_dir()
+            else []
+        )
+        raise ExecutableNotFound(
+            f"no executable '{executable}' in package '{package}' "
+            f"(has: {', '.join(available) or 'none'})"
+        )
     return path
 
 
 def isolated_ros_env(domain_id: int | None = None) -> dict[str, str]:
-    """This environment with a ROS domain of its own (random in [1, 101] unless given), localhost only."""
+    """This environment with a ROS domain of its own (random in [1, 101] unless given), localhost
+    only."""
     env = dict(os.environ)
     env["ROS_DOMAIN_ID"] = str(domain_id if domain_id is not None else random.randint(1, 101))
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env.setdefault("MUJOCO_GL", "egl")
     env["PYTHONUNBUFFERED"] = "1"
-    env.setdefault("RCUTILS_LOGGING_BUFFERED_STREAM", "0")  # node logs reach their files as they happen
+    env.setdefault(
+        "RCUTILS_LOGGING_BUFFERED_STREAM", "0"
+    )  # node logs reach their files as they happen
     return env
 
 
@@ -61,20 +74,33 @@ class ProcessGraph:
     def domain_id(self) -> int:
         return int(self.env["ROS_DOMAIN_ID"])
 
-    def start(self, name: str, package: str, executable: str, args: list[str] | None = None,
-              ros_args: list[str] | None = None) -> subprocess.Popen:
+    def start(
+        self,
+        name: str,
+        package: str,
+        executable: str,
+        args: list[str] | None = None,
+        ros_args: list[str] | None = None,
+    ) -> subprocess.Popen:
         cmd = [str(resolve_executable(package, executable)), *(args or [])]
         if ros_args:
             cmd += ["--ros-args", *ros_args]
         log = open(self.log_dir / f"{name}.log", "wb")
         self._logs[name] = log
-        proc = subprocess.Popen(cmd, env=self.env, stdout=log, stderr=subprocess.STDOUT,
-                                stdin=subprocess.DEVNULL, start_new_session=True)
+        proc = subprocess.Popen(
+            cmd,
+            env=self.env,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            start_new_session=True,
+        )
         self.procs[name] = proc
         return proc
 
     def start_all(self, specs) -> None:
-        """Start every node of a graph list (`demo_graph.NodeSpec`s: name, package, executable, parameters)."""
+        """Start every node of a graph list (`demo_graph.NodeSpec`s: name, package, executable,
+        parameters)."""
         for spec in specs:
             self.start(spec.name, spec.package, spec.executable, ros_args=spec.ros_args() or None)
 
@@ -87,13 +113,20 @@ class ProcessGraph:
         try:
             return self.procs[name].wait(timeout=timeout_s)
         except subprocess.TimeoutExpired as exc:
-            raise TimeoutError(f"{name} still running after {timeout_s:.0f} s; log tail:\n"
-                               f"{self.log(name)[-2000:]}") from exc
+            raise TimeoutError(
+                f"{name} still running after {timeout_s:.0f} s; log tail:\n"
+                f"{self.log(name)[-2000:]}"
+            ) from exc
 
     def stop(self, name: str, grace_s: float = 5.0) -> int:
-        """SIGINT (the node's clean shutdown path), then SIGTERM, then SIGKILL; returns the exit code."""
+        """SIGINT (the node's clean shutdown path), then SIGTERM, then SIGKILL; returns the exit
+        code."""
         proc = self.procs[name]
-        for sig, wait_s in ((signal.SIGINT, grace_s), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
+        for sig, wait_s in (
+            (signal.SIGINT, grace_s),
+            (signal.SIGTERM, 2.0),
+            (signal.SIGKILL, 2.0),
+        ):
             if proc.poll() is not None:
                 break
             try:
@@ -109,7 +142,8 @@ class ProcessGraph:
         return code
 
     def kill(self, name: str) -> int:
-        """SIGKILL `name` (a crash, as far as the rest of the graph can tell) and forget it; its exit code."""
+        """SIGKILL `name` (a crash, as far as the rest of the graph can tell) and forget it; its
+        exit code."""
         proc = self.procs.pop(name)
         try:
             os.killpg(proc.pid, signal.SIGKILL)

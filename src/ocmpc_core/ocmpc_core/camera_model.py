@@ -1,4 +1,5 @@
-"""The one pinhole camera model of the project: pixels <-> rays <-> points in the robot `base` frame.
+"""The one pinhole camera model of the project: pixels <-> rays <-> points in the robot `base`
+frame.
 
 Conventions (those of sensor_msgs/CameraInfo and OpenCV): pixel (u, v) has u to the right and
 v down, integer coordinates at pixel centres; the optical frame has z forward, x right, y down.
@@ -6,6 +7,7 @@ v down, integer coordinates at pixel centres; the optical frame has z forward, x
 optical-frame points to base-frame points. Depth follows REP 118: distance along the optical axis.
 No rclpy here; `from_camera_info` only reads attributes, so any CameraInfo-shaped object works.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -18,18 +20,22 @@ def _as_points(values: np.ndarray | list, width: int, name: str) -> np.ndarray:
     if arr.ndim == 1:
         arr = arr[None, :]
     if arr.ndim != 2 or arr.shape[1] != width:
-        raise ValueError(f"{name} must have shape (N, {width}) or ({width},), got {np.shape(values)}")
+        raise ValueError(
+            f"{name} must have shape (N, {width}) or ({width},), got {np.shape(values)}"
+        )
     return arr
 
 
 def rotation_from_quaternion(xyzw: np.ndarray | list) -> np.ndarray:
     """3x3 rotation matrix of a unit quaternion given as (x, y, z, w), the ROS order."""
     x, y, z, w = np.asarray(xyzw, dtype=np.float64) / np.linalg.norm(xyzw)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def quaternion_from_rotation(rot: np.ndarray) -> np.ndarray:
@@ -61,7 +67,8 @@ def pose_matrix(translation: np.ndarray | list, quaternion_xyzw: np.ndarray | li
 
 @dataclass(frozen=True)
 class CameraModel:
-    """Pinhole intrinsics K (3x3, no distortion), image size, and the optical frame's pose in `base`."""
+    """Pinhole intrinsics K (3x3, no distortion), image size, and the optical frame's pose in
+    `base`."""
 
     K: np.ndarray
     width: int
@@ -74,7 +81,9 @@ class CameraModel:
         if self.width <= 0 or self.height <= 0:
             raise ValueError(f"camera image size must be positive, got {self.width}x{self.height}")
         if K[0, 0] <= 0 or K[1, 1] <= 0:
-            raise ValueError(f"camera focal lengths must be positive, got fx={K[0, 0]}, fy={K[1, 1]}")
+            raise ValueError(
+                f"camera focal lengths must be positive, got fx={K[0, 0]}, fy={K[1, 1]}"
+            )
         if not np.allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-6):
             raise ValueError("T_base_camera's rotation part is not orthonormal")
         object.__setattr__(self, "K", K)
@@ -82,16 +91,19 @@ class CameraModel:
 
     # ---- construction -------------------------------------------------------------------------
     @classmethod
-    def from_vertical_fov(cls, width: int, height: int, fovy_deg: float,
-                          T_base_camera: np.ndarray) -> "CameraModel":
-        """Square pixels, centred principal point, vertical field of view `fovy_deg` (as MuJoCo's)."""
+    def from_vertical_fov(
+        cls, width: int, height: int, fovy_deg: float, T_base_camera: np.ndarray
+    ) -> "CameraModel":
+        """Square pixels, centred principal point, vertical field of view `fovy_deg` (as
+        MuJoCo's)."""
         f = 0.5 * height / np.tan(np.radians(fovy_deg) / 2.0)
         K = np.array([[f, 0.0, (width - 1) / 2.0], [0.0, f, (height - 1) / 2.0], [0.0, 0.0, 1.0]])
         return cls(K, int(width), int(height), T_base_camera)
 
     @classmethod
     def from_camera_info(cls, info, T_base_camera: np.ndarray) -> "CameraModel":
-        """From a sensor_msgs/CameraInfo (or anything with `k`, `width`, `height`) and the extrinsics."""
+        """From a sensor_msgs/CameraInfo (or anything with `k`, `width`, `height`) and the
+        extrinsics."""
         K = np.asarray(info.k, dtype=np.float64).reshape(3, 3)
         if not np.any(K):
             raise ValueError("CameraInfo.k is all zeros: the camera is not calibrated")
@@ -102,8 +114,12 @@ class CameraModel:
         P = np.zeros((3, 4))
         P[:, :3] = self.K
         return {
-            "width": self.width, "height": self.height, "distortion_model": "plumb_bob",
-            "d": [0.0] * 5, "k": self.K.ravel().tolist(), "r": np.eye(3).ravel().tolist(),
+            "width": self.width,
+            "height": self.height,
+            "distortion_model": "plumb_bob",
+            "d": [0.0] * 5,
+            "k": self.K.ravel().tolist(),
+            "r": np.eye(3).ravel().tolist(),
             "p": P.ravel().tolist(),
         }
 
@@ -128,7 +144,8 @@ class CameraModel:
         return self.T_base_camera[:3, 3].copy()
 
     def metres_per_pixel(self, plane_z: float) -> float:
-        """Approximate footprint of one pixel on the horizontal plane z = plane_z (for overhead views)."""
+        """Approximate footprint of one pixel on the horizontal plane z = plane_z (for overhead
+        views)."""
         depth = abs(self.position[2] - plane_z)
         return depth / np.sqrt(self.K[0, 0] * self.K[1, 1])
 
@@ -162,8 +179,11 @@ class CameraModel:
         t[~np.isfinite(t) | (t <= 0)] = np.nan
         return origin + rays * t[:, None]
 
-    def pixel_depth_to_base(self, pixels: np.ndarray | list, depth: np.ndarray | list) -> np.ndarray:
-        """(N, 2) pixels with (N,) REP 118 depths (metres along the optical axis) -> (N, 3) in `base`.
+    def pixel_depth_to_base(
+        self, pixels: np.ndarray | list, depth: np.ndarray | list
+    ) -> np.ndarray:
+        """(N, 2) pixels with (N,) REP 118 depths (metres along the optical axis) -> (N, 3) in
+        `base`.
 
         Invalid depths (NaN, inf, <= 0) give NaN rows instead of bogus points.
         """

@@ -1,10 +1,13 @@
 """Fixed-size crops around image locations and the ResNet-18-topology network that embeds them.
 
-Shared by the forward model's object encoder (f = E(I[b])) and the correction model (C(I0[b0], I[b])).
+Shared by the forward model's object encoder (f = E(I[b])) and the correction model (C(I0[b0],
+I[b])).
 Crops are bilinear samples, so b may be fractional and gradients reach the image. Pixel convention:
-integer (u, v) = pixel centre, as in the camera model. No pretrained weights exist here: trained from
+integer (u, v) = pixel centre, as in the camera model. No pretrained weights exist here: trained
+from
 scratch, with a configurable width so the weights stay small.
 """
+
 from __future__ import annotations
 
 import torch
@@ -13,7 +16,8 @@ from torch.nn import functional as F
 
 
 def crop_at(images: torch.Tensor, centres_px: torch.Tensor, size: int) -> torch.Tensor:
-    """(B, C, H, W) images, (B, N, 2) pixel centres (u, v) -> (B, N, C, size, size) crops (zeros outside)."""
+    """(B, C, H, W) images, (B, N, 2) pixel centres (u, v) -> (B, N, C, size, size) crops (zeros
+    outside)."""
     B, C, H, W = images.shape
     N = centres_px.shape[1]
     offsets = torch.arange(size, device=images.device, dtype=images.dtype) - (size - 1) / 2
@@ -21,10 +25,17 @@ def crop_at(images: torch.Tensor, centres_px: torch.Tensor, size: int) -> torch.
     v = centres_px[..., 1, None] + offsets
     gx = (u + 0.5) / W * 2 - 1
     gy = (v + 0.5) / H * 2 - 1
-    grid = torch.stack(torch.broadcast_tensors(gx[:, :, None, :], gy[:, :, :, None]), dim=-1)  # (B,N,s,s,2)
+    grid = torch.stack(
+        torch.broadcast_tensors(gx[:, :, None, :], gy[:, :, :, None]), dim=-1
+    )  # (B,N,s,s,2)
     src = images[:, None].expand(B, N, C, H, W).reshape(B * N, C, H, W)
-    out = F.grid_sample(src, grid.reshape(B * N, size, size, 2), mode="bilinear", padding_mode="zeros",
-                        align_corners=False)
+    out = F.grid_sample(
+        src,
+        grid.reshape(B * N, size, size, 2),
+        mode="bilinear",
+        padding_mode="zeros",
+        align_corners=False,
+    )
     return out.reshape(B, N, C, size, size)
 
 
@@ -37,7 +48,9 @@ class BasicBlock(nn.Module):
         self.bn2 = nn.BatchNorm2d(c_out)
         self.down = None
         if stride != 1 or c_in != c_out:
-            self.down = nn.Sequential(nn.Conv2d(c_in, c_out, 1, stride, bias=False), nn.BatchNorm2d(c_out))
+            self.down = nn.Sequential(
+                nn.Conv2d(c_in, c_out, 1, stride, bias=False), nn.BatchNorm2d(c_out)
+            )
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         y = F.relu(self.bn1(self.conv1(x)))
@@ -46,15 +59,19 @@ class BasicBlock(nn.Module):
 
 
 class CropEncoder(nn.Module):
-    """ResNet-18 topology (stem + 4 stages x 2 basic blocks, widths w, 2w, 4w, 8w) -> `out_dim` vector.
+    """ResNet-18 topology (stem + 4 stages x 2 basic blocks, widths w, 2w, 4w, 8w) -> `out_dim`
+    vector.
 
     The stem is a stride-2 5x5 conv without max-pool: crops are small (tens of pixels).
     """
 
     def __init__(self, in_channels: int = 3, width: int = 16, out_dim: int = 32) -> None:
         super().__init__()
-        self.stem = nn.Sequential(nn.Conv2d(in_channels, width, 5, 2, 2, bias=False), nn.BatchNorm2d(width),
-                                  nn.ReLU(inplace=True))
+        self.stem = nn.Sequential(
+            nn.Conv2d(in_channels, width, 5, 2, 2, bias=False),
+            nn.BatchNorm2d(width),
+            nn.ReLU(inplace=True),
+        )
         widths = [width, 2 * width, 4 * width, 8 * width]
         layers, c = [], width
         for i, w in enumerate(widths):

@@ -1,10 +1,12 @@
-"""The one sensor_msgs/Image <-> numpy codec of the project (cv_bridge is not available everywhere).
+"""The one sensor_msgs/Image <-> numpy codec of the project (cv_bridge is not available
+everywhere).
 
 Decoding reads only attributes (height, width, encoding, is_bigendian, step, data), so it works on
 real messages and on stand-ins alike; it honours row padding (`step`) and the big-endian flag and
 rejects malformed images with an `ImageDecodeError` that names what is wrong. Encoding builds
 `data` through `array.frombytes` (assigning an ndarray to `msg.data` costs ~50-100 ms at 640x480).
 """
+
 from __future__ import annotations
 
 import array
@@ -39,11 +41,14 @@ class ImageDecodeError(ValueError):
 
 
 def decode(msg) -> np.ndarray:
-    """Image message -> (H, W) or (H, W, C) array in the message's own encoding (native byte order)."""
+    """Image message -> (H, W) or (H, W, C) array in the message's own encoding (native byte
+    order)."""
     encoding = str(msg.encoding)
     fmt = ENCODINGS.get(encoding)
     if fmt is None:
-        raise ImageDecodeError(f"unsupported encoding '{encoding}' (supported: {', '.join(ENCODINGS)})")
+        raise ImageDecodeError(
+            f"unsupported encoding '{encoding}' (supported: {', '.join(ENCODINGS)})"
+        )
     height, width, step = int(msg.height), int(msg.width), int(msg.step)
     if height <= 0 or width <= 0:
         raise ImageDecodeError(f"zero-size image ({width}x{height})")
@@ -52,17 +57,21 @@ def decode(msg) -> np.ndarray:
     if step < row_bytes:
         raise ImageDecodeError(f"step {step} is smaller than width*channels*bytes = {row_bytes}")
     if step % itemsize:
-        raise ImageDecodeError(f"step {step} is not a multiple of the {itemsize}-byte pixel element")
+        raise ImageDecodeError(
+            f"step {step} is not a multiple of the {itemsize}-byte pixel element"
+        )
     buffer = np.frombuffer(msg.data, dtype=np.uint8)
     need = step * (height - 1) + row_bytes
     if len(buffer) < need:
-        raise ImageDecodeError(f"data has {len(buffer)} bytes, {need} needed for {width}x{height} "
-                               f"{encoding} with step {step} (truncated?)")
+        raise ImageDecodeError(
+            f"data has {len(buffer)} bytes, {need} needed for {width}x{height} "
+            f"{encoding} with step {step} (truncated?)"
+        )
     order = ">" if msg.is_bigendian and itemsize > 1 else "<"
     rows = buffer
     if len(rows) < step * height:  # padding of the last row may be left out: pad a copy
         rows = np.concatenate([rows[:need], np.zeros(step * height - need, np.uint8)])
-    rows = rows[:step * height]
+    rows = rows[: step * height]
     pixels = rows.reshape(height, step)[:, :row_bytes].view(np.dtype(order + fmt.dtype))
     pixels = pixels.reshape(height, width, fmt.channels)
     pixels = pixels.astype(np.dtype(fmt.dtype).newbyteorder("="), copy=order == ">")
@@ -74,7 +83,9 @@ def decode_rgb(msg) -> np.ndarray:
     img = decode(msg)
     enc = str(msg.encoding)
     if enc not in COLOR_ENCODINGS:
-        raise ImageDecodeError(f"expected a colour image ({', '.join(COLOR_ENCODINGS)}), got '{enc}'")
+        raise ImageDecodeError(
+            f"expected a colour image ({', '.join(COLOR_ENCODINGS)}), got '{enc}'"
+        )
     if enc == "mono8":
         return np.repeat(img[:, :, None], 3, axis=2)
     if enc.startswith("bgr"):
@@ -83,13 +94,16 @@ def decode_rgb(msg) -> np.ndarray:
 
 
 def decode_depth_m(msg) -> np.ndarray:
-    """Depth Image -> (H, W) float32 metres; invalid pixels (0 in 16UC1, NaN/inf/<=0 in 32FC1) are NaN.
+    """Depth Image -> (H, W) float32 metres; invalid pixels (0 in 16UC1, NaN/inf/<=0 in 32FC1) are
+    NaN.
 
     REP 118: 32FC1 is metres, 16UC1 is millimetres.
     """
     enc = str(msg.encoding)
     if enc not in DEPTH_ENCODINGS:
-        raise ImageDecodeError(f"expected a depth image ({', '.join(DEPTH_ENCODINGS)}), got '{enc}'")
+        raise ImageDecodeError(
+            f"expected a depth image ({', '.join(DEPTH_ENCODINGS)}), got '{enc}'"
+        )
     raw = decode(msg)
     depth = raw.astype(np.float32) * (1e-3 if enc != "32FC1" else 1.0)
     depth[~np.isfinite(depth) | (depth <= 0)] = np.nan
@@ -106,8 +120,10 @@ def encode(image: np.ndarray, encoding: str, header=None):
     arr = np.asarray(image)
     channels = 1 if arr.ndim == 2 else arr.shape[2]
     if arr.ndim not in (2, 3) or channels != fmt.channels or arr.dtype != np.dtype(fmt.dtype):
-        raise ValueError(f"array of shape {arr.shape} and dtype {arr.dtype} does not fit {encoding} "
-                         f"({fmt.channels} channel(s) of {np.dtype(fmt.dtype)})")
+        raise ValueError(
+            f"array of shape {arr.shape} and dtype {arr.dtype} does not fit {encoding} "
+            f"({fmt.channels} channel(s) of {np.dtype(fmt.dtype)})"
+        )
     if arr.shape[0] == 0 or arr.shape[1] == 0:
         raise ValueError(f"cannot encode a zero-size image {arr.shape}")
     msg = Image()
@@ -118,6 +134,8 @@ def encode(image: np.ndarray, encoding: str, header=None):
     msg.is_bigendian = 0
     msg.step = int(arr.shape[1] * fmt.channels * arr.dtype.itemsize)
     data = array.array("B")
-    data.frombytes(np.ascontiguousarray(arr, dtype=np.dtype(fmt.dtype).newbyteorder("<")).tobytes())
+    data.frombytes(
+        np.ascontiguousarray(arr, dtype=np.dtype(fmt.dtype).newbyteorder("<")).tobytes()
+    )
     msg.data = data
     return msg

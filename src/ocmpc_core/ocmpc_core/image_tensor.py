@@ -1,15 +1,19 @@
-"""The one conversion from camera pixels to network input: uint8 RGB (..., H, W, 3) -> float (..., 3, H, W).
+"""The one conversion from camera pixels to network input: uint8 RGB (..., H, W, 3) -> float (...,
+3, H, W).
 
 Every model (encoder, correction, U-Net, implicit baseline) and every trainer sees images through
 this, so their scale ([0, 1]) and channel order cannot drift apart.
 """
+
 from __future__ import annotations
 
 import numpy as np
 import torch
 
 
-def rgb_to_tensor(rgb: np.ndarray | torch.Tensor, device: torch.device | str | None = None) -> torch.Tensor:
+def rgb_to_tensor(
+    rgb: np.ndarray | torch.Tensor, device: torch.device | str | None = None
+) -> torch.Tensor:
     """uint8 RGB with channels last -> float in [0, 1], channels before H, W, on `device`.
 
     A single (H, W, 3) image gets a batch axis: (1, 3, H, W). Any leading axes are kept:
@@ -17,7 +21,9 @@ def rgb_to_tensor(rgb: np.ndarray | torch.Tensor, device: torch.device | str | N
     """
     x = rgb if isinstance(rgb, torch.Tensor) else torch.from_numpy(np.ascontiguousarray(rgb))
     if x.ndim < 3 or x.shape[-1] != 3:
-        raise ValueError(f"expected RGB images with channels last (..., H, W, 3), got shape {tuple(x.shape)}")
+        raise ValueError(
+            f"expected RGB images with channels last (..., H, W, 3), got shape {tuple(x.shape)}"
+        )
     if device is not None:
         x = x.to(device)
     if x.ndim == 3:

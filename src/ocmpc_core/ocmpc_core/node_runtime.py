@@ -1,8 +1,10 @@
 """How every ocmpc node starts, declares ranged parameters, and stops (the Jazzy `main()` idiom).
 
-`run_node` turns a bad parameter at start-up into one clear logged line and exit code 2 instead of a
+`run_node` turns a bad parameter at start-up into one clear logged line and exit code 2 instead of
+a
 traceback, and always destroys the node and shuts the context down on Ctrl-C / SIGINT.
 """
+
 from __future__ import annotations
 
 import sys
@@ -17,19 +19,30 @@ from rclpy.node import Node
 
 def int_range(description: str, lo: int, hi: int) -> ParameterDescriptor:
     """Descriptor of an integer parameter in [lo, hi]; out-of-range values are refused by rclpy."""
-    return ParameterDescriptor(description=description,
-                               integer_range=[IntegerRange(from_value=lo, to_value=hi, step=1)])
+    return ParameterDescriptor(
+        description=description, integer_range=[IntegerRange(from_value=lo, to_value=hi, step=1)]
+    )
 
 
-def float_range(description: str, lo: float, hi: float, read_only: bool = False) -> ParameterDescriptor:
+def float_range(
+    description: str, lo: float, hi: float, read_only: bool = False
+) -> ParameterDescriptor:
     """Descriptor of a float parameter in [lo, hi]; out-of-range values are refused by rclpy."""
-    return ParameterDescriptor(description=description, read_only=read_only,
-                               floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi)])
+    return ParameterDescriptor(
+        description=description,
+        read_only=read_only,
+        floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi)],
+    )
 
 
-def run_node(make_node: Callable[[], Node], name: str, args: list[str] | None = None,
-             until: Callable[[Node], bool] | None = None) -> int:
-    """Create the node and spin it (until `until(node)` is true, if given); return the exit code."""
+def run_node(
+    make_node: Callable[[], Node],
+    name: str,
+    args: list[str] | None = None,
+    until: Callable[[Node], bool] | None = None,
+) -> int:
+    """Create the node and spin it (until `until(node)` is true, if given); return the exit
+    code."""
     rclpy.init(args=args)
     node = None
     try:

@@ -4,6 +4,7 @@ Object poses: PoseArray in `base`, index = object id, position = centre (metres)
 about z. A push: PoseArray [start, end] in `base`, positions at table height. Message types only;
 no rclpy, so these are unit-testable.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -29,8 +30,10 @@ def poses_to_msg(xyz: np.ndarray, yaw: np.ndarray | None, header) -> PoseArray:
     xyz = np.asarray(xyz, dtype=np.float64).reshape(-1, 3)
     yaws = np.zeros(len(xyz)) if yaw is None else np.asarray(yaw, dtype=np.float64).reshape(-1)
     msg = PoseArray(header=header)
-    msg.poses = [Pose(position=Point(x=float(x), y=float(y), z=float(z)), orientation=yaw_quaternion(a))
-                 for (x, y, z), a in zip(xyz, yaws)]
+    msg.poses = [
+        Pose(position=Point(x=float(x), y=float(y), z=float(z)), orientation=yaw_quaternion(a))
+        for (x, y, z), a in zip(xyz, yaws)
+    ]
     return msg
 
 
@@ -51,16 +54,23 @@ def push_from_msg(msg: PoseArray, base_frame: str = "base") -> tuple[np.ndarray,
     An empty frame_id is taken as `base_frame` (many CLI tools leave it blank).
     """
     if msg.header.frame_id not in ("", base_frame):
-        raise PushMessageError(f"push is in frame '{msg.header.frame_id}', expected '{base_frame}'")
+        raise PushMessageError(
+            f"push is in frame '{msg.header.frame_id}', expected '{base_frame}'"
+        )
     if len(msg.poses) != 2:
-        raise PushMessageError(f"push must hold exactly 2 poses [start, end], got {len(msg.poses)}")
+        raise PushMessageError(
+            f"push must hold exactly 2 poses [start, end], got {len(msg.poses)}"
+        )
     xyz, _ = msg_to_poses(msg)
     return xyz[0, :2], xyz[1, :2]
 
 
 def camera_from_msgs(info, camera_pose) -> CameraModel:
-    """CameraModel from a sensor_msgs/CameraInfo and the optical frame's pose (PoseStamped in `base`)."""
+    """CameraModel from a sensor_msgs/CameraInfo and the optical frame's pose (PoseStamped in
+    `base`)."""
     p = camera_pose.pose
-    T = pose_matrix([p.position.x, p.position.y, p.position.z],
-                    [p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w])
+    T = pose_matrix(
+        [p.position.x, p.position.y, p.position.z],
+        [p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w],
+    )
     return CameraModel.from_camera_info(info, T)

@@ -1,8 +1,10 @@
 """The one dataset schema of the project: random-push videos in HDF5 shards, and their reader.
 
-A collection folder holds `meta.json` (what was asked for) and shards `shard-00000.h5`, each a fixed
+A collection folder holds `meta.json` (what was asked for) and shards `shard-00000.h5`, each a
+fixed
 range of video indices, written to `*.h5.partial` and renamed when complete: a killed run leaves at
-most partial files, which a resumed run deletes and redoes, so no record is ever broken or duplicated.
+most partial files, which a resumed run deletes and redoes, so no record is ever broken or
+duplicated.
 
 Per shard (V videos, T pushes each, N = most objects per video; absent objects are NaN):
 
@@ -21,8 +23,10 @@ Per shard (V videos, T pushes each, N = most objects per video; absent objects a
 | `objects_json` | V | str | object composition (shape, boxes, colour, mass, friction) |
 
 Shard attributes: `schema_version`, `camera_K` (3x3), `T_base_camera` (4x4), `image_width`,
-`image_height`, `table_z`, `envelope` (JSON), `protocol`. Reading needs h5py only (no rclpy, no torch).
+`image_height`, `table_z`, `envelope` (JSON), `protocol`. Reading needs h5py only (no rclpy, no
+torch).
 """
+
 from __future__ import annotations
 
 import json
@@ -63,8 +67,16 @@ def write_shard(path: Path, videos: list[dict], attrs: dict, with_depth: bool) -
     n_max = max(v["centres_m"].shape[1] for v in videos)
 
     def padded(key: str) -> np.ndarray:  # pad the object axis (axis 1 of a video's array) with NaN
-        return np.stack([np.pad(v[key], [(0, 0), (0, n_max - v[key].shape[1])] + [(0, 0)] * (v[key].ndim - 2),
-                                constant_values=np.nan) for v in videos])
+        return np.stack(
+            [
+                np.pad(
+                    v[key],
+                    [(0, 0), (0, n_max - v[key].shape[1])] + [(0, 0)] * (v[key].ndim - 2),
+                    constant_values=np.nan,
+                )
+                for v in videos
+            ]
+        )
 
     tmp = path.with_suffix(".h5.partial")
     with h5py.File(tmp, "w") as f:
@@ -78,12 +90,19 @@ def write_shard(path: Path, videos: list[dict], attrs: dict, with_depth: bool) -
         f.create_dataset("executed", data=np.stack([v["executed"] for v in videos]).astype(bool))
         for key in ("centres_m", "centres_px", "yaw"):
             f.create_dataset(key, data=padded(key).astype(np.float32))
-        f.create_dataset("ids", data=np.stack([np.pad(v["ids"], (0, n_max - len(v["ids"])), constant_values=-1)
-                                               for v in videos]).astype(np.int32))
+        f.create_dataset(
+            "ids",
+            data=np.stack(
+                [np.pad(v["ids"], (0, n_max - len(v["ids"])), constant_values=-1) for v in videos]
+            ).astype(np.int32),
+        )
         for key in ("n_objects", "video_index", "seed"):
             f.create_dataset(key, data=np.array([v[key] for v in videos], dtype=np.int64))
-        f.create_dataset("objects_json", data=np.array([v["objects_json"] for v in videos], dtype=object),
-                         dtype=h5py.string_dtype())
+        f.create_dataset(
+            "objects_json",
+            data=np.array([v["objects_json"] for v in videos], dtype=object),
+            dtype=h5py.string_dtype(),
+        )
         f.attrs["schema_version"] = SCHEMA_VERSION
         for key, value in attrs.items():
             f.attrs[key] = value
@@ -112,8 +131,19 @@ def open_shard(path: Path | str):
     if version != SCHEMA_VERSION:
         f.close()
         raise DatasetError(f"{path}: schema_version {version}, this code reads {SCHEMA_VERSION}")
-    missing = [k for k in ("images", "actions_m", "actions_px", "centres_px", "centres_m", "ids", "n_objects")
-               if k not in f]
+    missing = [
+        k
+        for k in (
+            "images",
+            "actions_m",
+            "actions_px",
+            "centres_px",
+            "centres_m",
+            "ids",
+            "n_objects",
+        )
+        if k not in f
+    ]
     if missing:
         f.close()
         raise DatasetError(f"{path}: missing datasets {missing}")
@@ -129,7 +159,12 @@ def shard_info(path: Path | str) -> ShardInfo:
 def camera_of(shard) -> tuple[np.ndarray, np.ndarray, int, int]:
     """(K, T_base_camera, width, height) recorded in an open shard."""
     a = shard.attrs
-    return np.asarray(a["camera_K"]), np.asarray(a["T_base_camera"]), int(a["image_width"]), int(a["image_height"])
+    return (
+        np.asarray(a["camera_K"]),
+        np.asarray(a["T_base_camera"]),
+        int(a["image_width"]),
+        int(a["image_height"]),
+    )
 
 
 # ---- the public Pushing-Dataset layout (real Sawyer recordings) --------------------------------
@@ -144,7 +179,8 @@ class PushRecord:
 
 
 def read_pushing_dataset(folder: Path | str) -> list[PushRecord]:
-    """Parse `data.txt` of the Pushing-Dataset layout: one push per line, `start_img end_img sx sy ex ey`.
+    """Parse `data.txt` of the Pushing-Dataset layout: one push per line, `start_img end_img sx sy
+    ex ey`.
 
     Image paths are relative to the folder. Blank lines and `#` comments are skipped; anything else
     malformed raises DatasetError with the line number.
@@ -152,7 +188,9 @@ def read_pushing_dataset(folder: Path | str) -> list[PushRecord]:
     folder = Path(folder)
     index = folder / "data.txt"
     if not index.is_file():
-        raise DatasetError(f"{index}: not found (expected one push per line: start_img end_img sx sy ex ey)")
+        raise DatasetError(
+            f"{index}: not found (expected one push per line: start_img end_img sx sy ex ey)"
+        )
     records = []
     for n, line in enumerate(index.read_text().splitlines(), 1):
         line = line.split("#", 1)[0].strip()
@@ -160,11 +198,16 @@ def read_pushing_dataset(folder: Path | str) -> list[PushRecord]:
             continue
         fields = line.split()
         if len(fields) != 6:
-            raise DatasetError(f"{index}:{n}: expected 6 fields 'start_img end_img sx sy ex ey', got {len(fields)}")
+            raise DatasetError(
+                f"{index}:{n}: expected 6 fields 'start_img end_img sx sy ex ey', got "
+                f"{len(fields)}"
+            )
         try:
             sx, sy, ex, ey = (float(v) for v in fields[2:])
         except ValueError as exc:
-            raise DatasetError(f"{index}:{n}: push coordinates are not numbers: {fields[2:]}") from exc
+            raise DatasetError(
+                f"{index}:{n}: push coordinates are not numbers: {fields[2:]}"
+            ) from exc
         if not np.all(np.isfinite([sx, sy, ex, ey])):
             raise DatasetError(f"{index}:{n}: push coordinates are not finite")
         start, end = folder / fields[0], folder / fields[1]
@@ -183,9 +226,15 @@ def write_meta(folder: Path, meta: dict) -> None:
     if path.exists():
         old = json.loads(path.read_text())
         if old != meta:
-            diff = {k: (old.get(k), meta.get(k)) for k in set(old) | set(meta) if old.get(k) != meta.get(k)}
-            raise DatasetError(f"{path}: this folder was collected with other settings {diff}; "
-                               "use another --out or the same settings to resume")
+            diff = {
+                k: (old.get(k), meta.get(k))
+                for k in set(old) | set(meta)
+                if old.get(k) != meta.get(k)
+            }
+            raise DatasetError(
+                f"{path}: this folder was collected with other settings {diff}; "
+                "use another --out or the same settings to resume"
+            )
         return
     tmp = path.with_suffix(".json.partial")
     tmp.write_text(json.dumps(meta, indent=2, sort_keys=True))

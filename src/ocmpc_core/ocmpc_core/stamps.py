@@ -1,10 +1,12 @@
-"""Message stamps: seconds, a stamp-keyed buffer, and the push status's `push_stamp` / `frame_stamp`.
+"""Message stamps: seconds, a stamp-keyed buffer, and the push status's `push_stamp` /
+`frame_stamp`.
 
 The graph never trusts arrival order: a tracked estimate is matched to the camera frame with its
 stamp, and an executor says which frame first shows the world after a push (`frame_stamp` in its
 /ocmpc/push/status), so consumers wait for that frame instead of using an older one. Message types
 only (builtin_interfaces, diagnostic_msgs); no rclpy.
 """
+
 from __future__ import annotations
 
 from collections import OrderedDict

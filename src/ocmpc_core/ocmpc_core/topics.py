@@ -2,10 +2,16 @@
 
 Positions on topics are metres in the robot `base` frame (REP 103); PoseArray index = object id.
 """
+
 from __future__ import annotations
 
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
-                       qos_profile_sensor_data)
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+    qos_profile_sensor_data,
+)
 
 BASE_FRAME = "base"
 CAMERA_FRAME = "camera_color_optical_frame"
@@ -14,14 +20,20 @@ COLOR_IMAGE = "/camera/color/image_raw"  # sensor_msgs/Image rgb8
 COLOR_INFO = "/camera/color/camera_info"  # sensor_msgs/CameraInfo
 DEPTH_IMAGE = "/camera/depth/image_raw"  # sensor_msgs/Image 32FC1 metres (registered to colour)
 DEPTH_INFO = "/camera/depth/camera_info"
-CAMERA_POSE = "/camera/extrinsics"  # geometry_msgs/PoseStamped: optical frame pose in `base`, latched
+CAMERA_POSE = (
+    "/camera/extrinsics"  # geometry_msgs/PoseStamped: optical frame pose in `base`, latched
+)
 
 PUSH = "/ocmpc/push"  # geometry_msgs/PoseArray [start, end] in `base`
 PUSH_STATUS = "/ocmpc/push/status"  # diagnostic_msgs/DiagnosticStatus: OK done / ERROR rejected
 GOAL_IMAGE = "/ocmpc/goal_image"  # sensor_msgs/Image: what the user wants the table to look like
 
-DETECTED_OBJECTS = "/ocmpc/objects/detected"  # geometry_msgs/PoseArray: centres by object id (NaN: unseen)
-GOAL_OBJECTS = "/ocmpc/goal/objects"  # geometry_msgs/PoseArray: goal centres in the same id order, latched
+DETECTED_OBJECTS = (
+    "/ocmpc/objects/detected"  # geometry_msgs/PoseArray: centres by object id (NaN: unseen)
+)
+GOAL_OBJECTS = (
+    "/ocmpc/goal/objects"  # geometry_msgs/PoseArray: goal centres in the same id order, latched
+)
 TRACKED_OBJECTS = "/ocmpc/objects/tracked"  # geometry_msgs/PoseArray: the tracker's estimate
 PREDICTED_OBJECTS = "/ocmpc/objects/predicted"  # geometry_msgs/PoseArray: the planner's prediction
 PLAN_MARKERS = "/ocmpc/plan/markers"  # visualization_msgs/MarkerArray for RViz
@@ -34,9 +46,17 @@ SIM_OBJECT_POSES = "/sim/object_poses"  # geometry_msgs/PoseArray ground truth, 
 SIM_RESET = "/sim/reset"  # std_srvs/Trigger
 
 SENSOR_QOS = qos_profile_sensor_data  # best effort, keep last 5: images never back up
-RELIABLE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                          history=HistoryPolicy.KEEP_LAST)
-# reliable, keep only the newest: a consumer slower than the stream takes the latest sample, never a queue
-LATEST_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
-LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL, history=HistoryPolicy.KEEP_LAST)
+RELIABLE_QOS = QoSProfile(
+    depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST
+)
+# reliable, keep only the newest: a consumer slower than the stream takes the latest sample, never
+# a queue
+LATEST_QOS = QoSProfile(
+    depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST
+)
+LATCHED_QOS = QoSProfile(
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    history=HistoryPolicy.KEEP_LAST,
+)

@@ -1,12 +1,15 @@
 """Loss curves of a training run as a PNG: what people look at before they read numbers."""
+
 from __future__ import annotations
 
 from pathlib import Path
 
 
 def plot_history(history: list[dict], path: Path, panels: list[tuple[str, str, bool]]) -> None:
-    """One subplot per (key, y label, log scale); rows are dicts with `split` ('train'/'val'), `step`, keys."""
+    """One subplot per (key, y label, log scale); rows are dicts with `split` ('train'/'val'),
+    `step`, keys."""
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
@@ -15,7 +18,12 @@ def plot_history(history: list[dict], path: Path, panels: list[tuple[str, str, b
         for split, style in (("train", "-"), ("val", "o-")):
             rows = [h for h in history if h["split"] == split and key in h]
             if rows:
-                ax.plot([h["step"] for h in rows], [h[key] for h in rows], style, label=f"{split} {key}")
+                ax.plot(
+                    [h["step"] for h in rows],
+                    [h[key] for h in rows],
+                    style,
+                    label=f"{split} {key}",
+                )
         if log:
             ax.set_yscale("log")
         ax.set_xlabel("step")

@@ -1,8 +1,11 @@
-"""Random-push videos (push_dataset shards) held in memory, sampled as batches of (I^t, a, I^t+1) windows.
+"""Random-push videos (push_dataset shards) held in memory, sampled as batches of (I^t, a, I^t+1)
+windows.
 
-Shared by forward-model training and evaluation (and by the correction model's training): one loader,
+Shared by forward-model training and evaluation (and by the correction model's training): one
+loader,
 one notion of "video", objects padded to the largest count with mask False.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -10,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from .push_dataset import DatasetError, camera_of, complete_shards, open_shard
-from .image_tensor import rgb_to_tensor
 
+from .image_tensor import rgb_to_tensor
+from .push_dataset import DatasetError, camera_of, complete_shards, open_shard
 
 VAL_EVERY_NTH_VIDEO = 20
 
@@ -46,17 +49,28 @@ class TransitionData:
         return self.images.shape[2]
 
     @classmethod
-    def load(cls, folder: Path | str, keep=lambda video_index: True, max_videos: int | None = None,
-             progress: bool = False) -> "TransitionData":
+    def load(
+        cls,
+        folder: Path | str,
+        keep=lambda video_index: True,
+        max_videos: int | None = None,
+        progress: bool = False,
+    ) -> "TransitionData":
         """Load every complete shard of `folder` (videos whose global index passes `keep`)."""
         shards = complete_shards(folder)
         if not shards:
-            raise DatasetError(f"{folder}: no complete shards (run `collect --out {folder}` first)")
-        parts: dict[str, list] = {k: [] for k in ("images", "centres_px", "centres_m", "actions_px", "ids", "video_index")}
+            raise DatasetError(
+                f"{folder}: no complete shards (run `collect --out {folder}` first)"
+            )
+        parts: dict[str, list] = {
+            k: []
+            for k in ("images", "centres_px", "centres_m", "actions_px", "ids", "video_index")
+        }
         K = T = None
         items = shards.values()
         if progress:
             from tqdm import tqdm
+
             items = tqdm(items, desc=f"load {Path(folder).name}", unit="shard")
         total = 0
         for path in items:
@@ -64,7 +78,7 @@ class TransitionData:
                 idx = f["video_index"][:]
                 sel = np.flatnonzero([keep(int(v)) for v in idx])
                 if max_videos is not None:
-                    sel = sel[:max(0, max_videos - total)]
+                    sel = sel[: max(0, max_videos - total)]
                 if len(sel) == 0:
                     continue
                 for key in parts:  # whole-dataset reads: h5py fancy indexing is ~10x slower
@@ -79,15 +93,32 @@ class TransitionData:
         if not total:
             raise DatasetError(f"{folder}: no videos selected")
         n_max = max(a.shape[2] for a in parts["centres_px"])
-        pad = lambda a: np.pad(a, [(0, 0), (0, 0), (0, n_max - a.shape[2]), (0, 0)], constant_values=np.nan)  # noqa: E731
-        ids = np.concatenate([np.pad(a, [(0, 0), (0, n_max - a.shape[1])], constant_values=-1) for a in parts["ids"]])
-        return cls(images=np.concatenate(parts["images"]),
-                   centres_px=np.concatenate([pad(a) for a in parts["centres_px"]]),
-                   centres_m=np.concatenate([pad(a) for a in parts["centres_m"]]),
-                   actions_px=np.concatenate(parts["actions_px"]), mask=ids >= 0,
-                   video_index=np.concatenate(parts["video_index"]), K=K, T_base_camera=T)
 
-    def windows(self, videos: np.ndarray, starts: np.ndarray, horizon: int, device: str = "cpu") -> dict:
+        def pad(a: np.ndarray) -> np.ndarray:
+            return np.pad(
+                a, [(0, 0), (0, 0), (0, n_max - a.shape[2]), (0, 0)], constant_values=np.nan
+            )
+
+        ids = np.concatenate(
+            [
+                np.pad(a, [(0, 0), (0, n_max - a.shape[1])], constant_values=-1)
+                for a in parts["ids"]
+            ]
+        )
+        return cls(
+            images=np.concatenate(parts["images"]),
+            centres_px=np.concatenate([pad(a) for a in parts["centres_px"]]),
+            centres_m=np.concatenate([pad(a) for a in parts["centres_m"]]),
+            actions_px=np.concatenate(parts["actions_px"]),
+            mask=ids >= 0,
+            video_index=np.concatenate(parts["video_index"]),
+            K=K,
+            T_base_camera=T,
+        )
+
+    def windows(
+        self, videos: np.ndarray, starts: np.ndarray, horizon: int, device: str = "cpu"
+    ) -> dict:
         """Batch of windows: images (B, horizon+1, 3, H, W) float, b (B, horizon+1, N, 2) px,
         actions (B, horizon, 2, 2) px, mask (B, N)."""
         t = starts[:, None] + np.arange(horizon + 1)[None]
@@ -100,16 +131,21 @@ class TransitionData:
         }
 
     def sample_pairs(self, rng: np.random.Generator, batch: int, device: str = "cpu") -> dict:
-        """First frame of a random video with a random later frame of it (for the correction model)."""
+        """First frame of a random video with a random later frame of it (for the correction
+        model)."""
         v = rng.integers(0, self.videos, batch)
         t = rng.integers(0, self.steps + 1, batch)
-        to_t = lambda a: torch.from_numpy(a).to(device).permute(0, 3, 1, 2).float() / 255.0  # noqa: E731
-        return {"first_images": to_t(self.images[v, 0]), "images": to_t(self.images[v, t]),
-                "first_b": torch.from_numpy(np.nan_to_num(self.centres_px[v, 0])).float().to(device),
-                "b": torch.from_numpy(np.nan_to_num(self.centres_px[v, t])).float().to(device),
-                "mask": torch.from_numpy(self.mask[v]).to(device)}
+        return {
+            "first_images": rgb_to_tensor(self.images[v, 0], device),
+            "images": rgb_to_tensor(self.images[v, t], device),
+            "first_b": torch.from_numpy(np.nan_to_num(self.centres_px[v, 0])).float().to(device),
+            "b": torch.from_numpy(np.nan_to_num(self.centres_px[v, t])).float().to(device),
+            "mask": torch.from_numpy(self.mask[v]).to(device),
+        }
 
-    def sample(self, rng: np.random.Generator, batch: int, horizon: int = 1, device: str = "cpu") -> dict:
+    def sample(
+        self, rng: np.random.Generator, batch: int, horizon: int = 1, device: str = "cpu"
+    ) -> dict:
         videos = rng.integers(0, self.videos, batch)
         starts = rng.integers(0, self.steps - horizon + 1, batch)
         return self.windows(videos, starts, horizon, device)

@@ -1,10 +1,12 @@
-"""The one weights-file format of the project: `<name>.safetensors` + `<name>.json` (config), never pickles.
+"""The one weights-file format of the project: `<name>.safetensors` + `<name>.json` (config), never
+pickles.
 
 `save_weights` writes both atomically. `load_weights` refuses — with a message naming the file — a
 missing or unreadable file, a config of another model kind or with other settings than the caller's
 expectation, and any tensor whose name or shape differs from the model's own. Nothing is unpickled:
 safetensors holds raw tensors and the config is plain JSON.
 """
+
 from __future__ import annotations
 
 import json
@@ -29,9 +31,15 @@ def save_weights(stem: Path | str, state_dict: dict, config: dict) -> Path:
 
     tensors_path, config_path = _paths(stem)
     tensors_path.parent.mkdir(parents=True, exist_ok=True)
-    tmp_t, tmp_c = tensors_path.with_suffix(".safetensors.partial"), config_path.with_suffix(".json.partial")
-    save_file({k: v.detach().cpu().contiguous() for k, v in state_dict.items()}, str(tmp_t),
-              metadata={"kind": str(config.get("kind", ""))})
+    tmp_t, tmp_c = (
+        tensors_path.with_suffix(".safetensors.partial"),
+        config_path.with_suffix(".json.partial"),
+    )
+    save_file(
+        {k: v.detach().cpu().contiguous() for k, v in state_dict.items()},
+        str(tmp_t),
+        metadata={"kind": str(config.get("kind", ""))},
+    )
     tmp_c.write_text(json.dumps(config, indent=2, sort_keys=True))
     os.replace(tmp_c, config_path)
     os.replace(tmp_t, tensors_path)
@@ -53,7 +61,8 @@ def read_config(stem: Path | str, kind: str) -> dict:
 
 
 def load_weights(stem: Path | str, expected_shapes: dict, device: str = "cpu") -> dict:
-    """Tensors of `<stem>.safetensors`, checked name-by-name and shape-by-shape against `expected_shapes`."""
+    """Tensors of `<stem>.safetensors`, checked name-by-name and shape-by-shape against
+    `expected_shapes`."""
     from safetensors import SafetensorError
     from safetensors.torch import load_file
 
@@ -62,9 +71,13 @@ def load_weights(stem: Path | str, expected_shapes: dict, device: str = "cpu") -
         raise WeightsError(f"{tensors_path}: weights file not found")
     with open(tensors_path, "rb") as f:
         head = f.read(9)  # safetensors: u64 header length, then the JSON header's "{"
-    if head[8:9] != b"{" and (head[:1] == b"\x80" or head[:2] == b"PK"):  # a pickle or a torch.save zip
-        raise WeightsError(f"{tensors_path}: looks like a pickle/torch.save file; refusing to load it "
-                           "(only safetensors weights are accepted)")
+    if head[8:9] != b"{" and (
+        head[:1] == b"\x80" or head[:2] == b"PK"
+    ):  # a pickle or a torch.save zip
+        raise WeightsError(
+            f"{tensors_path}: looks like a pickle/torch.save file; refusing to load it "
+            "(only safetensors weights are accepted)"
+        )
     try:
         tensors = load_file(str(tensors_path), device=device)
     except (SafetensorError, OSError, ValueError) as exc:
@@ -72,12 +85,19 @@ def load_weights(stem: Path | str, expected_shapes: dict, device: str = "cpu") -
     missing = sorted(set(expected_shapes) - set(tensors))
     extra = sorted(set(tensors) - set(expected_shapes))
     if missing or extra:
-        raise WeightsError(f"{tensors_path}: tensors do not match the model (missing {missing[:5]}, "
-                           f"unexpected {extra[:5]}); was it trained with another config?")
-    wrong = [f"{k}: file {tuple(tensors[k].shape)} vs model {tuple(s)}" for k, s in expected_shapes.items()
-             if tuple(tensors[k].shape) != tuple(s)]
+        raise WeightsError(
+            f"{tensors_path}: tensors do not match the model (missing {missing[:5]}, "
+            f"unexpected {extra[:5]}); was it trained with another config?"
+        )
+    wrong = [
+        f"{k}: file {tuple(tensors[k].shape)} vs model {tuple(s)}"
+        for k, s in expected_shapes.items()
+        if tuple(tensors[k].shape) != tuple(s)
+    ]
     if wrong:
-        raise WeightsError(f"{tensors_path}: tensor shapes do not match the model config: {'; '.join(wrong[:5])}")
+        raise WeightsError(
+            f"{tensors_path}: tensor shapes do not match the model config: {'; '.join(wrong[:5])}"
+        )
     return tensors
 
 
@@ -111,7 +131,8 @@ class WeightsFileModule:
 
     @classmethod
     def load(cls, stem: Path | str, device: str = "cpu"):
-        """Load `<stem>.safetensors` + `<stem>.json`; refuses mismatched or foreign files (WeightsError)."""
+        """Load `<stem>.safetensors` + `<stem>.json`; refuses mismatched or foreign files
+        (WeightsError)."""
         model = cls(config_from_dict(cls.CONFIG, read_config(stem, cls.KIND), cls.KIND))
         expected = {k: v.shape for k, v in model.state_dict().items()}
         model.load_state_dict(load_weights(stem, expected, device))
@@ -119,7 +140,8 @@ class WeightsFileModule:
 
 
 def resolve_weights(name_or_path: str, package: str) -> Path:
-    """A weights stem from a path (as given, relative to the working directory) or, failing that, a name
+    """A weights stem from a path (as given, relative to the working directory) or, failing that, a
+    name
     shipped in `<package share>/models/` by colcon; raises WeightsError listing where it looked."""
     given = Path(name_or_path)
     candidates = [given]
@@ -130,6 +152,11 @@ def resolve_weights(name_or_path: str, package: str) -> Path:
     except (LookupError, OSError, ValueError):
         pass
     for stem in candidates:
-        if stem.with_suffix(".safetensors").is_file() or Path(str(stem) + ".safetensors").is_file():
+        if (
+            stem.with_suffix(".safetensors").is_file()
+            or Path(str(stem) + ".safetensors").is_file()
+        ):
             return stem
-    raise WeightsError(f"weights '{name_or_path}' not found (looked at {', '.join(str(c) for c in candidates)})")
+    raise WeightsError(
+        f"weights '{name_or_path}' not found (looked at {', '.join(str(c) for c in candidates)})"
+    )

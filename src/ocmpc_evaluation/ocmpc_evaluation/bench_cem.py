@@ -1,9 +1,11 @@
 """`ros2 run ocmpc_evaluation bench_cem`: time of one CEM planning step at the paper's settings.
 
-S=200 samples, K=10 elites, tau=3 iterations, H=5 pushes, through the shipped forward model, from real
+S=200 samples, K=10 elites, tau=3 iterations, H=5 pushes, through the shipped forward model, from
+real
 frames of the simulated cell; median and p90 over --repeats plans, for 1 and 2 objects, against the
 same plan with each sample rolled out in a plain Python loop (same model, same run).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -17,26 +19,41 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", default="models/forward_in")
     ap.add_argument("--repeats", type=int, default=50, help="plans per measurement (default 50)")
-    ap.add_argument("--loop-repeats", type=int, default=3, help="plans of the per-sample loop baseline (default 3)")
+    ap.add_argument(
+        "--loop-repeats",
+        type=int,
+        default=3,
+        help="plans of the per-sample loop baseline (default 3)",
+    )
     a = ap.parse_args(argv)
     os.environ.setdefault("MUJOCO_GL", "egl")
     import torch
+
     from ocmpc_planner.forward_model import ForwardModel
     from ocmpc_planner.mpc import ObjectCentricMPC
-
     from ocmpc_sim_bridge.push_cell import PushCell
 
     cell = PushCell()
-    print(f"CEM step, S=200 K=10 tau=3 H=5: {os.cpu_count()} cores, torch {torch.__version__} "
-          f"({torch.get_num_threads()} threads)")
+    print(
+        f"CEM step, S=200 K=10 tau=3 H=5: {os.cpu_count()} cores, torch {torch.__version__} "
+        f"({torch.get_num_threads()} threads)"
+    )
     for device in ["cpu"]:
         model = ForwardModel.load(a.model, device=device)
         for n in (1, 2):
             states = cell.reset(1, n_objects=n)
             goal = cell.goal_poses(np.random.default_rng(0), 0.1)
-            goal_px = cell.camera.project(np.column_stack([goal[:, :2], [o.height for o in cell.objects]]))
+            goal_px = cell.camera.project(
+                np.column_stack([goal[:, :2], [o.height for o in cell.objects]])
+            )
             mpc = ObjectCentricMPC(model, cell.camera, cell.config.envelope, None, seed=0)
-            mpc.start(cell.render().rgb, np.array([s.pixel for s in states]), cell.goal_image(goal), goal_px)
+            mpc.start(
+                cell.render().rgb,
+                np.array([s.pixel for s in states]),
+                cell.goal_image(goal),
+                goal_px,
+            )
+
             def timed(batched: bool, repeats: int) -> list[float]:
                 out = []
                 for _ in range(repeats):
@@ -46,9 +63,12 @@ def main(argv: list[str] | None = None) -> None:
                 return out
 
             times, loop = timed(True, a.repeats), timed(False, a.loop_repeats)
-            print(f"  {device} {n} object(s): batched median {np.median(times):.1f} ms (p90 "
-                  f"{np.percentile(times, 90):.1f}) over {a.repeats}; per-sample loop median {np.median(loop):.0f} ms "
-                  f"over {a.loop_repeats} -> x{np.median(loop) / np.median(times):.0f}")
+            print(
+                f"  {device} {n} object(s): batched median {np.median(times):.1f} ms (p90 "
+                f"{np.percentile(times, 90):.1f}) over {a.repeats}; per-sample loop median "
+                f"{np.median(loop):.0f} ms "
+                f"over {a.loop_repeats} -> x{np.median(loop) / np.median(times):.0f}"
+            )
     cell.close()
 
 

@@ -1,9 +1,11 @@
 """`ros2 run ocmpc_evaluation bench_perception`: per-frame latency of segmentation and tracking.
 
-Frames come from the simulated cell (2 objects, random pushes between frames). Prints the median and
+Frames come from the simulated cell (2 objects, random pushes between frames). Prints the median
+and
 90th-percentile milliseconds per frame of each segmentation method, and of one tracker update
 (correction model on every object + association), at the given image sizes.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -27,17 +29,29 @@ def _ms(fn, n: int) -> tuple[float, float]:
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sizes", type=int, nargs="+", default=[128, 480], help="square image sizes (default 128 480)")
+    ap.add_argument(
+        "--sizes",
+        type=int,
+        nargs="+",
+        default=[128, 480],
+        help="square image sizes (default 128 480)",
+    )
     ap.add_argument("--frames", type=int, default=40)
-    ap.add_argument("--correction", default="models/correction", help="correction weights stem ('' for none)")
+    ap.add_argument(
+        "--correction", default="models/correction", help="correction weights stem ('' for none)"
+    )
     a = ap.parse_args(argv)
     os.environ.setdefault("MUJOCO_GL", "egl")
     import torch
+
     from ocmpc_perception.correction_model import CorrectionConfig, CorrectionModel
     from ocmpc_perception.segmentation import SegmentationConfig, detect_objects
     from ocmpc_perception.tracker import ObjectTracker
 
-    print(f"perception latency: {os.cpu_count()} cores, torch {torch.__version__} ({torch.get_num_threads()} threads)")
+    print(
+        f"perception latency: {os.cpu_count()} cores, torch {torch.__version__} "
+        f"({torch.get_num_threads()} threads)"
+    )
     for size in a.sizes:
         cell = PushCell(CellConfig(image_width=size, image_height=size))
         states = cell.reset(0, n_objects=2)
@@ -50,12 +64,21 @@ def main(argv: list[str] | None = None) -> None:
         for method in ("saturation", "depth", "reference"):
             cfg = SegmentationConfig(method=method, min_area_px=int(15 * (size / 128) ** 2))
             it = iter(frames * 2)
-            med, p90 = _ms(lambda: detect_objects((f := next(it)).rgb, cfg, f.depth, cell.camera, reference), a.frames)
-            print(f"  {size}x{size} segmentation ({method:10s}) median {med:6.2f} ms, p90 {p90:6.2f} ms")
+            med, p90 = _ms(
+                lambda: detect_objects((f := next(it)).rgb, cfg, f.depth, cell.camera, reference),
+                a.frames,
+            )
+            print(
+                f"  {size}x{size} segmentation ({method:10s}) median {med:6.2f} ms, p90 "
+                f"{p90:6.2f} ms"
+            )
         if a.correction and os.path.exists(a.correction + ".safetensors"):
             correction = CorrectionModel.load(a.correction)
             if correction.config.image_size != size:
-                print(f"  {size}x{size} tracking: skipped (correction model is for {correction.config.image_size} px)")
+                print(
+                    f"  {size}x{size} tracking: skipped (correction model is for "
+                    f"{correction.config.image_size} px)"
+                )
                 cell.close()
                 continue
         else:
@@ -64,7 +87,10 @@ def main(argv: list[str] | None = None) -> None:
         tracker.initialise(frames[0].rgb, np.array([s.pixel for s in states]))
         it = iter(frames * 2)
         med, p90 = _ms(lambda: tracker.update(next(it).rgb, None, None), a.frames)
-        print(f"  {size}x{size} tracker update (C on 2 objects) median {med:6.2f} ms, p90 {p90:6.2f} ms")
+        print(
+            f"  {size}x{size} tracker update (C on 2 objects) median {med:6.2f} ms, p90 "
+            f"{p90:6.2f} ms"
+        )
         cell.close()
 
 

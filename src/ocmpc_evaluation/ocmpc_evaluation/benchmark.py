@@ -1,12 +1,18 @@
-"""`ros2 run ocmpc_evaluation benchmark`: the paper's closed-loop evaluation (section 4.2-4.4), in process.
+"""`ros2 run ocmpc_evaluation benchmark`: the paper's closed-loop evaluation (section 4.2-4.4), in
+process.
 
-Each episode lays out a scenario (`scenarios.py`), hands the controller the start image with the known
+Each episode lays out a scenario (`scenarios.py`), hands the controller the start image with the
+known
 centres and the goal image with the goal centres, then only new camera images after each push (the
-`analytic_oracle` ceiling alone gets the true centres every step). It ends when the controller's own
-estimate has every object within --stop-m of its goal, or after --steps pushes. Metrics come from the
+`analytic_oracle` ceiling alone gets the true centres every step). It ends when the controller's
+own
+estimate has every object within --stop-m of its goal, or after --steps pushes. Metrics come from
+the
 simulator's ground truth (`episode_metrics.py`). The controllers are the same cores the nodes use.
-Episodes run in --workers processes (each its own MuJoCo cell and GL context), one torch thread each.
+Episodes run in --workers processes (each its own MuJoCo cell and GL context), one torch thread
+each.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -32,14 +38,19 @@ METHODS = ("ocmpc", "analytic", "analytic_oracle", "no_interaction", "no_correct
 @dataclass(frozen=True)
 class BenchmarkConfig:
     steps: int = 60
-    push_length_m: float = 0.05  # the longest single push (the envelope's, as in the training data)
-    # Goals 15 x 1.5 cm away: 1.5 cm is how far a push moves an object on average in the training data
-    # (moving pushes, data/sim_l12). 15 x the 5 cm maximum (0.75 m) does not fit the 0.44 m table; see
+    push_length_m: float = (
+        0.05  # the longest single push (the envelope's, as in the training data)
+    )
+    # Goals 15 x 1.5 cm away: 1.5 cm is how far a push moves an object on average in the training
+    # data
+    # (moving pushes, data/sim_l12). 15 x the 5 cm maximum (0.75 m) does not fit the 0.44 m table;
+    # see
     # docs/results.md for the literal protocol run with 1.5 cm pushes.
     distance_m: float = 0.225
     stop_m: float = 0.01  # a controller whose estimate has every object this close stops
     shapes: tuple[str, ...] = ("l",)
-    # weights: a path (relative to the working directory), else the same name shipped with the packages
+    # weights: a path (relative to the working directory), else the same name shipped with the
+    # packages
     forward_model: str = "models/forward_in"
     no_in_model: str = "models/forward_no_in"
     correction_model: str = "models/correction"
@@ -48,7 +59,9 @@ class BenchmarkConfig:
     horizon_cost: str = "all_steps"
     fresh_fraction: float = 0.5
     turn_goals: bool = False  # goal yaw drawn at random instead of kept
-    associate: bool = False  # the tracker also snaps estimates to segmentation detections (as the node can)
+    associate: bool = (
+        False  # the tracker also snaps estimates to segmentation detections (as the node can)
+    )
 
 
 @dataclass(frozen=True)
@@ -60,15 +73,16 @@ class Job:
 
 
 class ModelBank:
-    """The benchmark's weights, each loaded on first use (a worker running only baselines loads none)."""
+    """The benchmark's weights, each loaded on first use (a worker running only baselines loads
+    none)."""
 
     def __init__(self, config: BenchmarkConfig) -> None:
         self.config, self._loaded = config, {}
 
     def get(self, name: str):
         if name not in self._loaded:
-            from ocmpc_perception.correction_model import CorrectionModel
             from ocmpc_core.weights_file import resolve_weights
+            from ocmpc_perception.correction_model import CorrectionModel
             from ocmpc_planner.forward_model import ForwardModel
             from ocmpc_planner.implicit_model import ImplicitForwardModel
 
@@ -77,7 +91,8 @@ class ModelBank:
                 "forward_in": (ForwardModel, c.forward_model, "ocmpc_planner"),
                 "forward_no_in": (ForwardModel, c.no_in_model, "ocmpc_planner"),
                 "correction": (CorrectionModel, c.correction_model, "ocmpc_perception"),
-                "imp_plan": (ImplicitForwardModel, c.implicit_model, "ocmpc_planner")}[name]
+                "imp_plan": (ImplicitForwardModel, c.implicit_model, "ocmpc_planner"),
+            }[name]
             self._loaded[name] = cls.load(resolve_weights(stem, package))
         return self._loaded[name]
 
@@ -86,10 +101,13 @@ def make_cell(config: BenchmarkConfig):
     """A cell whose push envelope (the executor's check) has the benchmark's longest push."""
     from ocmpc_sim_bridge.push_cell import CellConfig, PushCell
 
-    return PushCell(CellConfig(envelope=replace(CellConfig().envelope, max_length_m=config.push_length_m)))
+    return PushCell(
+        CellConfig(envelope=replace(CellConfig().envelope, max_length_m=config.push_length_m))
+    )
 
 
-# ---- one worker process's state ----------------------------------------------------------------------
+# ---- one worker process's state
+# ----------------------------------------------------------------------
 _WORKER: dict = {}
 
 
@@ -110,13 +128,23 @@ def build_controller(method: str, cell, config: BenchmarkConfig, seed: int, bank
     from ocmpc_planner.mpc import MPCConfig, ObjectCentricMPC
 
     env, cam = cell.config.envelope, cell.camera
-    mpc_config = MPCConfig(CEMConfig(fresh_fraction=config.fresh_fraction), feature_weight=config.feature_weight,
-                           horizon_cost=config.horizon_cost)
+    mpc_config = MPCConfig(
+        CEMConfig(fresh_fraction=config.fresh_fraction),
+        feature_weight=config.feature_weight,
+        horizon_cost=config.horizon_cost,
+    )
     if method in ("ocmpc", "no_interaction", "no_correction"):
         model = bank.get("forward_no_in" if method == "no_interaction" else "forward_in")
         correction = None if method == "no_correction" else bank.get("correction")
-        return ObjectCentricMPC(model, cam, env, correction, mpc_config, seed,
-                                tracker_config=TrackerConfig(associate=config.associate))
+        return ObjectCentricMPC(
+            model,
+            cam,
+            env,
+            correction,
+            mpc_config,
+            seed,
+            tracker_config=TrackerConfig(associate=config.associate),
+        )
     if method in ("analytic", "analytic_oracle"):
         return GreedyPushPlanner(cam, env, bank.get("correction"))
     if method == "imp_plan":
@@ -124,11 +152,21 @@ def build_controller(method: str, cell, config: BenchmarkConfig, seed: int, bank
     raise ValueError(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
 
 
-def run_episode(cell, scenario: Scenario, method: str, controller, steps: int, stop_m: float,
-                keep_frames: bool = False, detect: bool = False) -> tuple[EpisodeRecord, dict]:
-    """One closed-loop episode from the cell's current (start) layout; returns its record and figure extras.
+def run_episode(
+    cell,
+    scenario: Scenario,
+    method: str,
+    controller,
+    steps: int,
+    stop_m: float,
+    keep_frames: bool = False,
+    detect: bool = False,
+) -> tuple[EpisodeRecord, dict]:
+    """One closed-loop episode from the cell's current (start) layout; returns its record and
+    figure extras.
 
-    `detect`: segment every new image (saturation) and hand the detections to the controller's tracker.
+    `detect`: segment every new image (saturation) and hand the detections to the controller's
+    tracker.
     """
     from ocmpc_perception.segmentation import SegmentationConfig, detect_objects
     from ocmpc_planner.episode import EpisodeConfig, PlannedPush, PushEpisode, Report
@@ -139,7 +177,9 @@ def run_episode(cell, scenario: Scenario, method: str, controller, steps: int, s
     def true_state() -> tuple[np.ndarray, np.ndarray]:
         states = cell.object_states()
         xy = np.array([s.xy for s in states])
-        return np.linalg.norm(xy - scenario.goal[:, :2], axis=1), np.array([s.pixel for s in states])
+        return np.linalg.norm(xy - scenario.goal[:, :2], axis=1), np.array(
+            [s.pixel for s in states]
+        )
 
     rgb = cell.render(depth=False, segmentation=False).rgb
     goal_rgb = cell.goal_image(scenario.goal)
@@ -172,11 +212,21 @@ def run_episode(cell, scenario: Scenario, method: str, controller, steps: int, s
         if keep_frames and planned is not None:
             cem = planned.record
             extras["frames"].append(rgb)
-            extras["pushes_px"].append(cell.camera.project(np.column_stack([planned.push, np.zeros(2)])))
+            extras["pushes_px"].append(
+                cell.camera.project(np.column_stack([planned.push, np.zeros(2)]))
+            )
             if cem is not None and "cem" not in extras:
-                extras["cem"] = [{"samples_px": cell.camera.project(np.column_stack(
-                    [h["samples"].reshape(-1, 2), np.zeros(h["samples"].size // 2)])).reshape(h["samples"].shape),
-                    "elites": h["elites"]} for h in cem.history]
+                extras["cem"] = [
+                    {
+                        "samples_px": cell.camera.project(
+                            np.column_stack(
+                                [h["samples"].reshape(-1, 2), np.zeros(h["samples"].size // 2)]
+                            )
+                        ).reshape(h["samples"].shape),
+                        "elites": h["elites"],
+                    }
+                    for h in cem.history
+                ]
                 extras["cem_frame"] = extras["frames"][-2]
     record.distances_m = np.array(record.distances_m)
     return record, extras
@@ -185,13 +235,27 @@ def run_episode(cell, scenario: Scenario, method: str, controller, steps: int, s
 def _run_job(job: Job) -> tuple[Job, EpisodeRecord | None, dict, str]:
     cell, config = _WORKER["cell"], _WORKER["config"]
     try:
-        scenario = make_scenario(cell, job.scenario, job.seed, config.distance_m, config.shapes,
-                                 turn_goals=config.turn_goals)
+        scenario = make_scenario(
+            cell,
+            job.scenario,
+            job.seed,
+            config.distance_m,
+            config.shapes,
+            turn_goals=config.turn_goals,
+        )
     except RuntimeError as e:
         return job, None, {}, str(e)
     controller = build_controller(job.method, cell, config, job.seed, _WORKER["bank"])
-    record, extras = run_episode(cell, scenario, job.method, controller, config.steps, config.stop_m, job.keep_frames,
-                                 detect=config.associate)
+    record, extras = run_episode(
+        cell,
+        scenario,
+        job.method,
+        controller,
+        config.steps,
+        config.stop_m,
+        job.keep_frames,
+        detect=config.associate,
+    )
     return job, record, extras, ""
 
 
@@ -199,8 +263,10 @@ def _choices(text: str, allowed: tuple[str, ...], what: str) -> list[str]:
     items = list(allowed) if text == "all" else [t.strip() for t in text.split(",") if t.strip()]
     bad = [t for t in items if t not in allowed]
     if bad or not items:
-        raise SystemExit(f"benchmark: unknown {what} {', '.join(bad) or repr(text)}; "
-                         f"choose from {', '.join(allowed)} (comma-separated) or all")
+        raise SystemExit(
+            f"benchmark: unknown {what} {', '.join(bad) or repr(text)}; "
+            f"choose from {', '.join(allowed)} (comma-separated) or all"
+        )
     return items
 
 
@@ -208,7 +274,13 @@ def run(jobs: list[Job], config: BenchmarkConfig, workers: int, progress: bool =
     """Run the jobs; yields (job, record or None, extras, error) in completion order."""
     from tqdm import tqdm
 
-    bar = tqdm(total=len(jobs), desc="benchmark episodes", unit="ep", disable=not progress, file=sys.stderr)
+    bar = tqdm(
+        total=len(jobs),
+        desc="benchmark episodes",
+        unit="ep",
+        disable=not progress,
+        file=sys.stderr,
+    )
     if workers <= 1:
         _init_worker(config)
         results = map(_run_job, jobs)
@@ -229,29 +301,72 @@ def run(jobs: list[Job], config: BenchmarkConfig, workers: int, progress: bool =
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scenario", default="one_object", help=f"{'|'.join(SCENARIOS)}, comma-separated, or all")
-    ap.add_argument("--method", default="ocmpc", help=f"{'|'.join(METHODS)}, comma-separated, or all")
+    ap.add_argument(
+        "--scenario", default="one_object", help=f"{'|'.join(SCENARIOS)}, comma-separated, or all"
+    )
+    ap.add_argument(
+        "--method", default="ocmpc", help=f"{'|'.join(METHODS)}, comma-separated, or all"
+    )
     ap.add_argument("--episodes", type=int, default=10, help="episodes per (scenario, method)")
-    ap.add_argument("--seed", type=int, default=0, help="episode i uses scenario seed S + i (same for every method)")
+    ap.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="episode i uses scenario seed S + i (same for every method)",
+    )
     ap.add_argument("--steps", type=int, default=60, help="push budget per episode")
-    ap.add_argument("--shapes", default="l", help=f"object shapes drawn from, comma-separated: {'|'.join(SHAPES)}")
-    ap.add_argument("--push-length", type=float, default=BenchmarkConfig.push_length_m,
-                    help="longest single push (m), default the envelope's")
-    ap.add_argument("--distance", type=float, default=BenchmarkConfig.distance_m,
-                    help="start-to-goal distance of every object (m)")
+    ap.add_argument(
+        "--shapes",
+        default="l",
+        help=f"object shapes drawn from, comma-separated: {'|'.join(SHAPES)}",
+    )
+    ap.add_argument(
+        "--push-length",
+        type=float,
+        default=BenchmarkConfig.push_length_m,
+        help="longest single push (m), default the envelope's",
+    )
+    ap.add_argument(
+        "--distance",
+        type=float,
+        default=BenchmarkConfig.distance_m,
+        help="start-to-goal distance of every object (m)",
+    )
     ap.add_argument("--stop-m", type=float, default=BenchmarkConfig.stop_m)
-    ap.add_argument("--feature-weight", type=float, default=BenchmarkConfig.feature_weight, help="lambda")
-    ap.add_argument("--horizon-cost", choices=("final", "all_steps"), default=BenchmarkConfig.horizon_cost)
-    ap.add_argument("--fresh-fraction", type=float, default=BenchmarkConfig.fresh_fraction,
-                    help="share of warm-started CEM samples drawn around the objects")
-    ap.add_argument("--associate", action="store_true",
-                    help="ocmpc-family trackers also snap to segmentation detections (the tracker node's option)")
-    ap.add_argument("--turn-goals", action="store_true", help="goal orientations at random (default: kept)")
+    ap.add_argument(
+        "--feature-weight", type=float, default=BenchmarkConfig.feature_weight, help="lambda"
+    )
+    ap.add_argument(
+        "--horizon-cost", choices=("final", "all_steps"), default=BenchmarkConfig.horizon_cost
+    )
+    ap.add_argument(
+        "--fresh-fraction",
+        type=float,
+        default=BenchmarkConfig.fresh_fraction,
+        help="share of warm-started CEM samples drawn around the objects",
+    )
+    ap.add_argument(
+        "--associate",
+        action="store_true",
+        help="ocmpc-family trackers also snap to segmentation detections (the tracker node's "
+        "option)",
+    )
+    ap.add_argument(
+        "--turn-goals", action="store_true", help="goal orientations at random (default: kept)"
+    )
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     ap.add_argument("--json", default=None, help="write rows (and every episode) to this file")
-    ap.add_argument("--figures", default=None, help="also write the figures and results.md into this folder")
-    ap.add_argument("--supplement", action="append", default=[], metavar="TITLE=JSON",
-                    help="with --figures: add the table of an earlier run's --json under this title (repeatable)")
+    ap.add_argument(
+        "--figures", default=None, help="also write the figures and results.md into this folder"
+    )
+    ap.add_argument(
+        "--supplement",
+        action="append",
+        default=[],
+        metavar="TITLE=JSON",
+        help="with --figures: add the table of an earlier run's --json under this title "
+        "(repeatable)",
+    )
     ap.add_argument("--no-progress", action="store_true")
     a = ap.parse_args(argv)
 
@@ -260,16 +375,35 @@ def main(argv: list[str] | None = None) -> None:
     methods = _choices(a.method, METHODS, "method")
     shapes = tuple(_choices(a.shapes, SHAPES, "shape"))
     if min(a.episodes, a.steps, a.workers) < 1 or a.push_length <= 0 or a.distance <= 0:
-        raise SystemExit("benchmark: --episodes, --steps, --workers, --push-length and --distance must be positive")
-    config = BenchmarkConfig(steps=a.steps, push_length_m=a.push_length, distance_m=a.distance,
-                             stop_m=a.stop_m, shapes=shapes, feature_weight=a.feature_weight,
-                             horizon_cost=a.horizon_cost, fresh_fraction=a.fresh_fraction,
-                             turn_goals=a.turn_goals, associate=a.associate)
-    jobs = [Job(s, m, a.seed + i, keep_frames=a.figures is not None and i == 0)
-            for s in scenarios for m in methods for i in range(a.episodes)]
-    print(f"benchmark: {len(scenarios)} scenario(s) x {len(methods)} method(s) x {a.episodes} episode(s), "
-          f"goals {config.distance_m:.3f} m away, pushes up to {a.push_length:.3f} m, "
-          f"{a.steps} steps, {a.workers} worker(s)", file=sys.stderr)
+        raise SystemExit(
+            "benchmark: --episodes, --steps, --workers, --push-length and --distance must be "
+            "positive"
+        )
+    config = BenchmarkConfig(
+        steps=a.steps,
+        push_length_m=a.push_length,
+        distance_m=a.distance,
+        stop_m=a.stop_m,
+        shapes=shapes,
+        feature_weight=a.feature_weight,
+        horizon_cost=a.horizon_cost,
+        fresh_fraction=a.fresh_fraction,
+        turn_goals=a.turn_goals,
+        associate=a.associate,
+    )
+    jobs = [
+        Job(s, m, a.seed + i, keep_frames=a.figures is not None and i == 0)
+        for s in scenarios
+        for m in methods
+        for i in range(a.episodes)
+    ]
+    print(
+        f"benchmark: {len(scenarios)} scenario(s) x {len(methods)} method(s) x {a.episodes} "
+        "episode(s), "
+        f"goals {config.distance_m:.3f} m away, pushes up to {a.push_length:.3f} m, "
+        f"{a.steps} steps, {a.workers} worker(s)",
+        file=sys.stderr,
+    )
     t0 = time.perf_counter()
     records: dict[tuple[str, str], list[EpisodeRecord]] = {}
     extras: dict[tuple[str, str], dict] = {}
@@ -281,16 +415,37 @@ def main(argv: list[str] | None = None) -> None:
         records.setdefault((job.scenario, job.method), []).append(record)
         if extra:
             extras[(job.scenario, job.method)] = extra
-    rows = [summarise(sorted(records[(s, m)], key=lambda r: r.seed), a.steps, a.seed)
-            for s in scenarios for m in methods if (s, m) in records]
+    rows = [
+        summarise(sorted(records[(s, m)], key=lambda r: r.seed), a.steps, a.seed)
+        for s in scenarios
+        for m in methods
+        if (s, m) in records
+    ]
     wall = time.perf_counter() - t0
     print(format_table(rows))
-    print(f"wall time {wall / 60:.1f} min; {len(errors)} scenario(s) skipped" + "".join(f"\n  {e}" for e in errors))
-    result = {"config": {**config.__dict__, "shapes": list(shapes),
-                         "episodes": a.episodes, "seed": a.seed, "workers": a.workers, "wall_time_s": round(wall, 1),
-                         "cpu_count": os.cpu_count(), "command": shlex.join(["benchmark", *(argv if argv is not None else sys.argv[1:])])},
-              "rows": rows, "skipped": errors,
-              "episodes": [r.to_json() for key in sorted(records) for r in sorted(records[key], key=lambda r: r.seed)]}
+    print(
+        f"wall time {wall / 60:.1f} min; {len(errors)} scenario(s) skipped"
+        + "".join(f"\n  {e}" for e in errors)
+    )
+    result = {
+        "config": {
+            **config.__dict__,
+            "shapes": list(shapes),
+            "episodes": a.episodes,
+            "seed": a.seed,
+            "workers": a.workers,
+            "wall_time_s": round(wall, 1),
+            "cpu_count": os.cpu_count(),
+            "command": shlex.join(["benchmark", *(argv if argv is not None else sys.argv[1:])]),
+        },
+        "rows": rows,
+        "skipped": errors,
+        "episodes": [
+            r.to_json()
+            for key in sorted(records)
+            for r in sorted(records[key], key=lambda r: r.seed)
+        ],
+    }
     if a.json:
         Path(a.json).parent.mkdir(parents=True, exist_ok=True)
         Path(a.json).write_text(json.dumps(result, indent=1))

@@ -1,10 +1,14 @@
-"""Benchmark metrics (paper section 4.2, Figs. 5 and 7), computed from ground-truth object positions.
+"""Benchmark metrics (paper section 4.2, Figs. 5 and 7), computed from ground-truth object
+positions.
 
-An episode's record is the true distance of every object to its goal after each push (row 0: before the
-first push). An episode that ended early (the controller's own estimate said done) holds its last row
+An episode's record is the true distance of every object to its goal after each push (row 0: before
+the
+first push). An episode that ended early (the controller's own estimate said done) holds its last
+row
 for the rest of the curve, since the objects stay where they are. Success = every object within the
 threshold at the end of the episode.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -31,7 +35,9 @@ class EpisodeRecord:
         """(steps + 1,) mean-over-objects distance, the last value held after an early stop."""
         d = np.asarray(self.distances_m, dtype=np.float64)
         if len(d) > steps + 1:
-            raise ValueError(f"episode has {len(d) - 1} pushes, more than the {steps} steps asked for")
+            raise ValueError(
+                f"episode has {len(d) - 1} pushes, more than the {steps} steps asked for"
+            )
         held = np.concatenate([d, np.repeat(d[-1:], steps + 1 - len(d), axis=0)])
         return held.mean(axis=1)
 
@@ -39,13 +45,19 @@ class EpisodeRecord:
         return bool((np.asarray(self.distances_m)[-1] < threshold_m).all())
 
     def to_json(self) -> dict:
-        return {"scenario": self.scenario, "method": self.method, "seed": self.seed,
-                "distances_m": np.round(np.asarray(self.distances_m), 5).tolist(),
-                "plan_ms": [round(t, 2) for t in self.plan_ms], "refused_pushes": self.refused_pushes}
+        return {
+            "scenario": self.scenario,
+            "method": self.method,
+            "seed": self.seed,
+            "distances_m": np.round(np.asarray(self.distances_m), 5).tolist(),
+            "plan_ms": [round(t, 2) for t in self.plan_ms],
+            "refused_pushes": self.refused_pushes,
+        }
 
 
 def summarise(records: list[EpisodeRecord], steps: int, seed: int) -> dict:
-    """One results row for a (scenario, method) cell of the table; the JSON keys the issue fixes."""
+    """One results row for a (scenario, method) cell of the table; the JSON keys the issue
+    fixes."""
     if not records:
         raise ValueError("no episodes to summarise")
     if len({(r.scenario, r.method) for r in records}) != 1:
@@ -61,7 +73,9 @@ def summarise(records: list[EpisodeRecord], steps: int, seed: int) -> dict:
         "steps": steps,
         "mean_initial_distance_m": float(first.mean()),
         "mean_final_distance_m": float(last.mean()),
-        "distance_curve_m": np.round(np.mean([r.curve(steps) for r in records], axis=0), 5).tolist(),
+        "distance_curve_m": np.round(
+            np.mean([r.curve(steps) for r in records], axis=0), 5
+        ).tolist(),
         "pushes_mean": float(np.mean([r.pushes for r in records])),
         "plan_ms_median": float(np.median(plan_ms)) if plan_ms else float("nan"),
         "refused_pushes_mean": float(np.mean([r.refused_pushes for r in records])),

@@ -1,12 +1,15 @@
 """`ros2 run ocmpc_evaluation eval_forward`: how well forward models predict object locations.
 
 From every window of held-out videos: the true state at t (locations and the image), then k pushes
-unrolled without looking at any later image; the error of the predicted centre at steps 1, 5 and 10,
+unrolled without looking at any later image; the error of the predicted centre at steps 1, 5 and
+10,
 in pixels and in cm on the table (through the recorded camera). Models: the learned model (IN), the
 "w/o IN" ablation, the paper's analytic baseline, and "no motion" for scale. Windows are split into
-"collided" (at some step of the window two or more objects moved > 2 mm, i.e. the push was passed on)
+"collided" (at some step of the window two or more objects moved > 2 mm, i.e. the push was passed
+on)
 and "not collided". Writes a JSON table and a figure of unrolled predictions next to the truth.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -16,22 +19,26 @@ from pathlib import Path
 
 import numpy as np
 import torch
+
 from ocmpc_core.camera_model import CameraModel
 from ocmpc_core.push_dataset import DatasetError
+from ocmpc_core.transition_data import TransitionData
 from ocmpc_core.weights_file import WeightsError
-
 from ocmpc_planner.analytic_model import AnalyticModel
 from ocmpc_planner.forward_model import ForwardModel
-from ocmpc_core.transition_data import TransitionData
 
 HORIZONS = (1, 5, 10)
 MOVED_M = 0.002
 OBJECT_TOP_Z = 0.035  # centres are top-face projections: convert px -> metres on this plane
 
 
-def collided_windows(data: TransitionData, starts: np.ndarray, videos: np.ndarray, horizon: int) -> np.ndarray:
+def collided_windows(
+    data: TransitionData, starts: np.ndarray, videos: np.ndarray, horizon: int
+) -> np.ndarray:
     """Whether, within [t, t + horizon), a step moved two or more objects by more than MOVED_M."""
-    step_moves = np.linalg.norm(np.diff(data.centres_m, axis=1), axis=-1) > MOVED_M  # (V, T, N); NaN -> False
+    step_moves = (
+        np.linalg.norm(np.diff(data.centres_m, axis=1), axis=-1) > MOVED_M
+    )  # (V, T, N); NaN -> False
     multi = step_moves.sum(-1) >= 2  # (V, T)
     t = starts[:, None] + np.arange(horizon)[None]
     return multi[videos[:, None], t].any(1)
@@ -39,28 +46,38 @@ def collided_windows(data: TransitionData, starts: np.ndarray, videos: np.ndarra
 
 @torch.no_grad()
 def unroll_errors(data: TransitionData, predictors: dict, horizon: int, batch: int = 256) -> dict:
-    """Per predictor: (W, horizon, N) pixel errors over all windows; plus the windows themselves."""
-    videos, starts = np.meshgrid(np.arange(data.videos), np.arange(data.steps - horizon + 1), indexing="ij")
+    """Per predictor: (W, horizon, N) pixel errors over all windows; plus the windows
+    themselves."""
+    videos, starts = np.meshgrid(
+        np.arange(data.videos), np.arange(data.steps - horizon + 1), indexing="ij"
+    )
     videos, starts = videos.ravel(), starts.ravel()
     errors = {name: [] for name in predictors}
     predictions = {name: [] for name in predictors}
     for i in range(0, len(videos), batch):
-        w = data.windows(videos[i:i + batch], starts[i:i + batch], horizon)
+        w = data.windows(videos[i : i + batch], starts[i : i + batch], horizon)
         truth = w["b"][:, 1:]  # (B, H, N, 2)
         for name, predict in predictors.items():
             pred = predict(w)  # (B, H, N, 2)
             errors[name].append(torch.linalg.norm(pred - truth, dim=-1).numpy())
             predictions[name].append(pred.numpy())
     mask = data.mask[videos]
-    out = {name: np.where(mask[:, None, :], np.concatenate(e), np.nan) for name, e in errors.items()}
-    return {"errors": out, "predictions": {k: np.concatenate(v) for k, v in predictions.items()},
-            "videos": videos, "starts": starts}
+    out = {
+        name: np.where(mask[:, None, :], np.concatenate(e), np.nan) for name, e in errors.items()
+    }
+    return {
+        "errors": out,
+        "predictions": {k: np.concatenate(v) for k, v in predictions.items()},
+        "videos": videos,
+        "starts": starts,
+    }
 
 
 def learned_predictor(model: ForwardModel):
     def predict(w: dict) -> torch.Tensor:
         state = model.encode(w["images"][:, 0], w["b"][:, 0], w["mask"])
         return torch.stack([s.b for s in model.predict(state, w["actions"])], 1)
+
     return predict
 
 
@@ -80,20 +97,40 @@ def summarise(data: TransitionData, result: dict, camera: CameraModel) -> list[d
             e_px = err[:, h - 1]
             pred = result["predictions"][name][:, h - 1]
             truth = data.centres_px[result["videos"], result["starts"] + h]
-            pm = camera.pixel_to_plane(pred.reshape(-1, 2), OBJECT_TOP_Z).reshape(*pred.shape[:2], 3)
-            tm = camera.pixel_to_plane(np.nan_to_num(truth).reshape(-1, 2), OBJECT_TOP_Z).reshape(*pred.shape[:2], 3)
-            e_cm = np.where(np.isnan(e_px), np.nan, 100 * np.linalg.norm((pm - tm)[..., :2], axis=-1))
-            for split, sel in (("all", np.ones_like(collided)), ("collided", collided), ("not_collided", ~collided)):
-                rows.append({"model": name, "steps": h, "split": split, "windows": int(sel.sum()),
-                             "error_px": float(np.nanmean(e_px[sel])) if sel.any() else None,
-                             "error_cm": float(np.nanmean(e_cm[sel])) if sel.any() else None})
+            pm = camera.pixel_to_plane(pred.reshape(-1, 2), OBJECT_TOP_Z).reshape(
+                *pred.shape[:2], 3
+            )
+            tm = camera.pixel_to_plane(np.nan_to_num(truth).reshape(-1, 2), OBJECT_TOP_Z).reshape(
+                *pred.shape[:2], 3
+            )
+            e_cm = np.where(
+                np.isnan(e_px), np.nan, 100 * np.linalg.norm((pm - tm)[..., :2], axis=-1)
+            )
+            for split, sel in (
+                ("all", np.ones_like(collided)),
+                ("collided", collided),
+                ("not_collided", ~collided),
+            ):
+                rows.append(
+                    {
+                        "model": name,
+                        "steps": h,
+                        "split": split,
+                        "windows": int(sel.sum()),
+                        "error_px": float(np.nanmean(e_px[sel])) if sel.any() else None,
+                        "error_cm": float(np.nanmean(e_cm[sel])) if sel.any() else None,
+                    }
+                )
     return rows
 
 
-def plot_unrolls(data: TransitionData, result: dict, path: Path, horizon: int, examples: int = 3) -> None:
+def plot_unrolls(
+    data: TransitionData, result: dict, path: Path, horizon: int, examples: int = 3
+) -> None:
     """Paper Fig. 9: frames t..t+k with the true centre (green) and each model's prediction."""
     import cv2
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
@@ -101,25 +138,35 @@ def plot_unrolls(data: TransitionData, result: dict, path: Path, horizon: int, e
     collided = collided_windows(data, result["starts"], result["videos"], horizon)
     picks = np.flatnonzero(collided)[:: max(1, int(collided.sum()) // examples)][:examples]
     steps = [0, 1, 3, 5, 7, horizon]
-    fig, axes = plt.subplots(len(picks), len(steps), figsize=(2.2 * len(steps), 2.3 * len(picks)), squeeze=False)
+    fig, axes = plt.subplots(
+        len(picks), len(steps), figsize=(2.2 * len(steps), 2.3 * len(picks)), squeeze=False
+    )
     for row, w in enumerate(picks):
         v, t0 = result["videos"][w], result["starts"][w]
         # zoom on the objects of this window: a square around every true centre, 18 px margin
-        pts = data.centres_px[v, t0:t0 + horizon + 1][:, data.mask[v]].reshape(-1, 2)
+        pts = data.centres_px[v, t0 : t0 + horizon + 1][:, data.mask[v]].reshape(-1, 2)
         lo = np.floor(pts.min(0) - 18).clip(0, data.image_size - 1).astype(int)
         side = int(min(data.image_size - lo.max(), max(np.ceil(pts.max(0) + 18 - lo).max(), 32)))
         zoom = 240 / side
         to_px = lambda p: tuple(int(x) for x in ((np.asarray(p) - lo + 0.5) * zoom))  # noqa: E731
         for col, k in enumerate(steps):
-            crop = data.images[v, t0 + k][lo[1]:lo[1] + side, lo[0]:lo[0] + side]
-            img = np.ascontiguousarray(cv2.resize(crop, (240, 240), interpolation=cv2.INTER_NEAREST))
+            crop = data.images[v, t0 + k][lo[1] : lo[1] + side, lo[0] : lo[0] + side]
+            img = np.ascontiguousarray(
+                cv2.resize(crop, (240, 240), interpolation=cv2.INTER_NEAREST)
+            )
             for n in np.flatnonzero(data.mask[v]):
                 cv2.circle(img, to_px(data.centres_px[v, t0 + k, n]), 7, (0, 200, 0), 2)
                 if k:
                     for name, col_rgb in colours.items():
                         if name in result["predictions"]:
-                            cv2.drawMarker(img, to_px(result["predictions"][name][w, k - 1, n]), col_rgb,
-                                           cv2.MARKER_CROSS, 12, 2)
+                            cv2.drawMarker(
+                                img,
+                                to_px(result["predictions"][name][w, k - 1, n]),
+                                col_rgb,
+                                cv2.MARKER_CROSS,
+                                12,
+                                2,
+                            )
                 if k < horizon:
                     s, e = data.actions_px[v, t0 + k]
                     cv2.arrowedLine(img, to_px(s), to_px(e), (30, 30, 30), 2, tipLength=0.3)
@@ -127,32 +174,59 @@ def plot_unrolls(data: TransitionData, result: dict, path: Path, horizon: int, e
             axes[row, col].set_axis_off()
             if row == 0:
                 axes[row, col].set_title(f"t+{k}" + (" (next push)" if k == 0 else ""), fontsize=8)
-    fig.suptitle("truth: green circles;  predictions: IN red, w/o IN blue, analytic orange (+)", fontsize=9)
+    fig.suptitle(
+        "truth: green circles;  predictions: IN red, w/o IN blue, analytic orange (+)", fontsize=9
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=80)
     plt.close(fig)
 
 
 def markdown_table(rows: list[dict], models: list[str]) -> str:
-    head = "| model | split | windows | " + " | ".join(f"{h}-step error px / cm" for h in HORIZONS) + " |"
+    head = (
+        "| model | split | windows | "
+        + " | ".join(f"{h}-step error px / cm" for h in HORIZONS)
+        + " |"
+    )
     lines = [head, "|" + "---|" * (3 + len(HORIZONS))]
     for split in ("all", "collided", "not_collided"):
         for name in models:
-            cells = [next(r for r in rows if r["model"] == name and r["split"] == split and r["steps"] == h)
-                     for h in HORIZONS]
-            lines.append(f"| {name} | {split} | {cells[-1]['windows']} | " + " | ".join(
-                f"{c['error_px']:.2f} / {c['error_cm']:.2f}" if c["error_px"] is not None else "n/a" for c in cells) + " |")
+            cells = [
+                next(
+                    r
+                    for r in rows
+                    if r["model"] == name and r["split"] == split and r["steps"] == h
+                )
+                for h in HORIZONS
+            ]
+            lines.append(
+                f"| {name} | {split} | {cells[-1]['windows']} | "
+                + " | ".join(
+                    f"{c['error_px']:.2f} / {c['error_cm']:.2f}"
+                    if c["error_px"] is not None
+                    else "n/a"
+                    for c in cells
+                )
+                + " |"
+            )
     return "\n".join(lines)
 
 
-def write_card_section(card: Path, table: str, a: argparse.Namespace, data: TransitionData, figure: Path) -> None:
+def write_card_section(
+    card: Path, table: str, a: argparse.Namespace, data: TransitionData, figure: Path
+) -> None:
     marker = "## Evaluation (eval_forward)"
     text = card.read_text() if card.exists() else f"# Model card: `{card.stem}`\n"
     text = text.split(marker)[0].rstrip() + "\n\n"
-    text += (f"{marker}\n\n`ros2 run ocmpc_evaluation eval_forward {' '.join(sys.argv[1:])}` on `{a.data}` "
-             f"({data.videos} held-out videos x {data.steps} pushes): mean error of the predicted centre after "
-             f"k pushes unrolled from the true state, over all objects; collided = a window in which some push "
-             f"moved two or more objects.\n\n{table}\n\nFigure: `{figure}`\n")
+    text += (
+        f"{marker}\n\n`ros2 run ocmpc_evaluation eval_forward {' '.join(sys.argv[1:])}` on "
+        f"`{a.data}` "
+        f"({data.videos} held-out videos x {data.steps} pushes): mean error of the predicted "
+        "centre after "
+        "k pushes unrolled from the true state, over all objects; collided = a window in which "
+        "some push "
+        f"moved two or more objects.\n\n{table}\n\nFigure: `{figure}`\n"
+    )
     card.write_text(text)
 
 
@@ -162,10 +236,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--model", required=True, help="learned model weights stem (IN)")
     ap.add_argument("--no-in", default=None, help="weights stem of the w/o IN ablation")
     ap.add_argument("--json", default="out/eval_forward/eval_forward.json")
-    ap.add_argument("--figure", default=None, help="unrolled-prediction figure (default: beside --json)")
+    ap.add_argument(
+        "--figure", default=None, help="unrolled-prediction figure (default: beside --json)"
+    )
     ap.add_argument("--max-videos", type=int, default=None)
-    ap.add_argument("--card", action="append", default=[], help="model card(s) to (re)write the evaluation section of")
-    ap.add_argument("--contact-radius-px", type=float, default=8.0, help="analytic baseline contact radius")
+    ap.add_argument(
+        "--card",
+        action="append",
+        default=[],
+        help="model card(s) to (re)write the evaluation section of",
+    )
+    ap.add_argument(
+        "--contact-radius-px", type=float, default=8.0, help="analytic baseline contact radius"
+    )
     a = ap.parse_args(argv)
     try:
         data = TransitionData.load(a.data, max_videos=a.max_videos)

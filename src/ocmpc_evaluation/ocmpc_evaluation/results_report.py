@@ -1,8 +1,11 @@
 """docs/results.md and its figures from one benchmark run (paper Figs. 5-8).
 
-Everything numeric in results.md is written from the run's rows, including whether each of the issue's
-goals was met; the hand-written discussion lives in `results_notes.md` next to it and is included as is.
+Everything numeric in results.md is written from the run's rows, including whether each of the
+issue's
+goals was met; the hand-written discussion lives in `results_notes.md` next to it and is included
+as is.
 """
+
 from __future__ import annotations
 
 import json
@@ -16,8 +19,14 @@ GOALS = [  # (scenario, method, minimum 2 cm success rate)
     ("obstacle", "ocmpc", 0.70),
 ]
 STRIP_COLUMNS = 6
-COLOURS = {"ocmpc": "C0", "analytic": "C1", "analytic_oracle": "C7", "no_interaction": "C2",
-           "no_correction": "C3", "imp_plan": "C4"}
+COLOURS = {
+    "ocmpc": "C0",
+    "analytic": "C1",
+    "analytic_oracle": "C7",
+    "no_interaction": "C2",
+    "no_correction": "C3",
+    "imp_plan": "C4",
+}
 
 
 def _plt():
@@ -30,7 +39,8 @@ def _plt():
 
 
 def goal_lines(rows: list[dict]) -> list[str]:
-    """One line per goal: measured value and met / MISSED; a goal whose rows were not run says so."""
+    """One line per goal: measured value and met / MISSED; a goal whose rows were not run says
+    so."""
     by = {(r["scenario"], r["method"]): r for r in rows}
     out = []
     for scenario, method, minimum in GOALS:
@@ -39,20 +49,31 @@ def goal_lines(rows: list[dict]) -> list[str]:
             out.append(f"- {scenario}, {method} >= {100 * minimum:.0f} %: not run")
             continue
         rate = r["success_rate_2cm"]
-        out.append(f"- {scenario}, {method} >= {100 * minimum:.0f} %: measured {100 * rate:.0f} % "
-                   f"({r['episodes']} episodes) -> {'met' if rate >= minimum else 'MISSED'}")
-    ours, no_in, analytic = by.get(("obstacle", "ocmpc")), by.get(("obstacle", "no_interaction")), \
-        by.get(("obstacle", "analytic"))
+        out.append(
+            f"- {scenario}, {method} >= {100 * minimum:.0f} %: measured {100 * rate:.0f} % "
+            f"({r['episodes']} episodes) -> {'met' if rate >= minimum else 'MISSED'}"
+        )
+    ours, no_in, analytic = (
+        by.get(("obstacle", "ocmpc")),
+        by.get(("obstacle", "no_interaction")),
+        by.get(("obstacle", "analytic")),
+    )
     if ours and no_in:
         gap = 100 * (ours["success_rate_2cm"] - no_in["success_rate_2cm"])
-        out.append(f"- obstacle, ocmpc >= 15 points above w/o IN: {gap:+.0f} points "
-                   f"({100 * ours['success_rate_2cm']:.0f} vs {100 * no_in['success_rate_2cm']:.0f} %) -> "
-                   f"{'met' if gap >= 15 else 'MISSED'}")
+        out.append(
+            f"- obstacle, ocmpc >= 15 points above w/o IN: {gap:+.0f} points "
+            f"({100 * ours['success_rate_2cm']:.0f} vs {100 * no_in['success_rate_2cm']:.0f} %) "
+            "-> "
+            f"{'met' if gap >= 15 else 'MISSED'}"
+        )
     if ours and analytic:
         o, a = ours["success_rate_2cm"], analytic["success_rate_2cm"]
         od, ad = ours["mean_final_distance_m"], analytic["mean_final_distance_m"]
-        out.append(f"- obstacle, ocmpc above analytic (no oracle): {100 * o:.0f} vs {100 * a:.0f} % at 2 cm, "
-                   f"final distance {od:.3f} vs {ad:.3f} m -> {'met' if o > a else 'MISSED'}")
+        out.append(
+            f"- obstacle, ocmpc above analytic (no oracle): {100 * o:.0f} vs {100 * a:.0f} % at 2 "
+            "cm, "
+            f"final distance {od:.3f} vs {ad:.3f} m -> {'met' if o > a else 'MISSED'}"
+        )
     return out
 
 
@@ -73,7 +94,8 @@ def plot_curves(rows: list[dict], path: Path) -> None:
 
 
 def plot_cem(extra: dict, path: Path) -> None:
-    """Fig. 8: every iteration's sampled push sequences (blue) and the elites (green) on the image."""
+    """Fig. 8: every iteration's sampled push sequences (blue) and the elites (green) on the
+    image."""
     plt = _plt()
     cem = extra["cem"]
     fig, axes = plt.subplots(1, len(cem), figsize=(3.6 * len(cem), 3.8), squeeze=False)
@@ -83,13 +105,19 @@ def plot_cem(extra: dict, path: Path) -> None:
         elite = np.zeros(len(samples), bool)
         elite[np.asarray(h["elites"], int)] = True
 
-        def strokes(seqs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # one segment per push, NaN between
-            pts = np.concatenate([seqs.reshape(-1, 2, 2), np.full((seqs.shape[0] * seqs.shape[1], 1, 2), np.nan)], 1)
+        def strokes(
+            seqs: np.ndarray,
+        ) -> tuple[np.ndarray, np.ndarray]:  # one segment per push, NaN between
+            pts = np.concatenate(
+                [seqs.reshape(-1, 2, 2), np.full((seqs.shape[0] * seqs.shape[1], 1, 2), np.nan)], 1
+            )
             return pts[..., 0].ravel(), pts[..., 1].ravel()
 
         ax.plot(*strokes(samples[~elite]), color="tab:blue", lw=0.4, alpha=0.3)
         ax.plot(*strokes(samples[elite]), color="lime", lw=1.2)
-        ax.plot(*samples[elite][:, 0, 0].T, "o", color="lime", ms=3)  # where the first pushes start
+        ax.plot(
+            *samples[elite][:, 0, 0].T, "o", color="lime", ms=3
+        )  # where the first pushes start
         ax.set(title=f"CEM iteration {it + 1}", xticks=[], yticks=[])
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -97,18 +125,22 @@ def plot_cem(extra: dict, path: Path) -> None:
 
 
 def plot_strip(extras: dict[str, dict], path: Path, columns: int = STRIP_COLUMNS) -> None:
-    """Fig. 6: frames of one episode per method, evenly spaced from the start to its last push, goal last."""
+    """Fig. 6: frames of one episode per method, evenly spaced from the start to its last push,
+    goal last."""
     plt = _plt()
     methods = list(extras)
-    fig, axes = plt.subplots(len(methods), columns + 1, figsize=(1.6 * (columns + 1), 1.7 * len(methods)),
-                             squeeze=False)
+    fig, axes = plt.subplots(
+        len(methods), columns + 1, figsize=(1.6 * (columns + 1), 1.7 * len(methods)), squeeze=False
+    )
     for row, m in zip(axes, methods):
         frames, pushes = extras[m]["frames"], extras[m]["pushes_px"]
         for ax, k in zip(row, np.linspace(0, len(frames) - 1, columns).round().astype(int)):
             ax.imshow(frames[k])
             if 0 < k <= len(pushes):
                 (u0, v0), (u1, v1) = pushes[k - 1]
-                ax.annotate("", (u1, v1), (u0, v0), arrowprops=dict(arrowstyle="->", color="w", lw=1))
+                ax.annotate(
+                    "", (u1, v1), (u0, v0), arrowprops=dict(arrowstyle="->", color="w", lw=1)
+                )
             ax.set(xticks=[], yticks=[], title=f"push {k}")
         row[-1].imshow(extras[m]["goal"])
         row[-1].set(xticks=[], yticks=[], title="goal")
@@ -119,12 +151,19 @@ def plot_strip(extras: dict[str, dict], path: Path, columns: int = STRIP_COLUMNS
 
 
 def format_table(rows: list[dict]) -> str:
-    head = "| scenario | method | episodes | success 2 cm | success 5 cm | initial m | final m | pushes | plan ms |"
+    head = (
+        "| scenario | method | episodes | success 2 cm | success 5 cm | initial m | final m "
+        "| pushes | plan ms |"
+    )
     lines = [head, "|" + "---|" * 9]
     for r in rows:
-        lines.append(f"| {r['scenario']} | {r['method']} | {r['episodes']} | {100 * r['success_rate_2cm']:.0f} % | "
-                     f"{100 * r['success_rate_5cm']:.0f} % | {r['mean_initial_distance_m']:.3f} | "
-                     f"{r['mean_final_distance_m']:.3f} | {r['pushes_mean']:.1f} | {r['plan_ms_median']:.1f} |")
+        lines.append(
+            f"| {r['scenario']} | {r['method']} | {r['episodes']} | "
+            f"{100 * r['success_rate_2cm']:.0f} % | "
+            f"{100 * r['success_rate_5cm']:.0f} % | {r['mean_initial_distance_m']:.3f} | "
+            f"{r['mean_final_distance_m']:.3f} | {r['pushes_mean']:.1f} | "
+            f"{r['plan_ms_median']:.1f} |"
+        )
     return "\n".join(lines)
 
 
@@ -133,11 +172,17 @@ def _command(cfg: dict) -> str:
     return f"ros2 run ocmpc_evaluation {c}" if c.startswith("benchmark") else c
 
 
-def write_report(result: dict, extras: dict[tuple[str, str], dict] | None, folder: Path,
-                 supplements: list[tuple[str, dict]] = ()) -> Path:
-    """Figures + results.md in `folder` (with the tables of `supplements` runs); returns results.md's path.
+def write_report(
+    result: dict,
+    extras: dict[tuple[str, str], dict] | None,
+    folder: Path,
+    supplements: list[tuple[str, dict]] = (),
+) -> Path:
+    """Figures + results.md in `folder` (with the tables of `supplements` runs); returns
+    results.md's path.
 
-    `extras` None: rewrite the text (and the curves, which need only the rows) and keep the CEM and strip
+    `extras` None: rewrite the text (and the curves, which need only the rows) and keep the CEM and
+    strip
     figures already in `folder` from the run that made them.
     """
 
@@ -145,11 +190,21 @@ def write_report(result: dict, extras: dict[tuple[str, str], dict] | None, folde
     rows, cfg = result["rows"], result["config"]
     first = cfg["seed"]
     plot_curves(rows, folder / "results_distance.png")
-    figures = ["![distance to goal per push](results_distance.png)\n\nMean distance to goal over objects and "
-               "episodes after each push (paper Figs. 5 and 7); an episode that stopped early holds its last value."]
+    figures = [
+        "![distance to goal per push](results_distance.png)\n\nMean distance to goal over objects "
+        "and "
+        "episodes after each push (paper Figs. 5 and 7); an episode that stopped early holds its "
+        "last value."
+    ]
     if extras is not None:
-        cem_key = next((k for k in (("obstacle", "ocmpc"), ("two_objects", "ocmpc"), ("one_object", "ocmpc"))
-                        if "cem" in extras.get(k, {})), None)
+        cem_key = next(
+            (
+                k
+                for k in (("obstacle", "ocmpc"), ("two_objects", "ocmpc"), ("one_object", "ocmpc"))
+                if "cem" in extras.get(k, {})
+            ),
+            None,
+        )
         if cem_key:
             plot_cem(extras[cem_key], folder / "results_cem_samples.png")
         for s in dict.fromkeys(k[0] for k in extras):
@@ -157,27 +212,41 @@ def write_report(result: dict, extras: dict[tuple[str, str], dict] | None, folde
             if strip:
                 plot_strip(strip, folder / f"results_strip_{s}.png")
     if (folder / "results_cem_samples.png").is_file():
-        figures.append(f"![CEM samples](results_cem_samples.png)\n\nPaper Fig. 8: the S = 200 sampled push sequences "
-                       f"(blue, one segment per push) and the K = 10 elites (green, dots at the first push's start) "
-                       f"of each CEM iteration of ocmpc's first plan in the first obstacle episode (seed {first}).")
+        figures.append(
+            "![CEM samples](results_cem_samples.png)\n\nPaper Fig. 8: the S = 200 sampled push "
+            "sequences "
+            "(blue, one segment per push) and the K = 10 elites (green, dots at the first push's "
+            "start) "
+            "of each CEM iteration of ocmpc's first plan in the first obstacle episode (seed "
+            f"{first})."
+        )
     for s in ("one_object", "two_objects", "obstacle"):
         if (folder / f"results_strip_{s}.png").is_file():
-            figures.append(f"![executed sequences, {s}](results_strip_{s}.png)\n\nPaper Fig. 6: episode seed {first} "
-                           f"of `{s}` for each method, frames evenly spaced to its last push, the goal image last.")
+            figures.append(
+                f"![executed sequences, {s}](results_strip_{s}.png)\n\nPaper Fig. 6: episode seed "
+                f"{first} "
+                f"of `{s}` for each method, frames evenly spaced to its last push, the goal image "
+                "last."
+            )
     notes = folder / "results_notes.md"
     text = [
         "# Closed-loop benchmark results",
         "",
-        "Generated by `make bench` (`ocmpc_sim_bridge/results_report.py`); do not edit by hand — the",
+        "Generated by `make bench` (`ocmpc_sim_bridge/results_report.py`); do not edit by hand — "
+        "the",
         "discussion below the figures comes from `docs/results_notes.md`.",
         "",
         f"Command: `{_command(cfg)}`",
         "",
         f"Protocol: goals {cfg['distance_m']:.3f} m from the start for every object, pushes up to "
-        f"{cfg['push_length_m']:.3f} m, {cfg['steps']} pushes at most, an episode stops when the controller's own "
-        f"estimate has every object within {cfg['stop_m']:.3f} m; shapes {', '.join(cfg['shapes'])}; "
-        f"{cfg['episodes']} episodes per cell (scenario seeds {cfg['seed']}..{cfg['seed'] + cfg['episodes'] - 1}, "
-        f"the same for every method); success = every object within 2 / 5 cm of its goal at the end (ground "
+        f"{cfg['push_length_m']:.3f} m, {cfg['steps']} pushes at most, an episode stops when the "
+        "controller's own "
+        f"estimate has every object within {cfg['stop_m']:.3f} m; shapes "
+        f"{', '.join(cfg['shapes'])}; "
+        f"{cfg['episodes']} episodes per cell (scenario seeds "
+        f"{cfg['seed']}..{cfg['seed'] + cfg['episodes'] - 1}, "
+        "the same for every method); success = every object within 2 / 5 cm of its goal at the "
+        "end (ground "
         f"truth). Wall time {cfg['wall_time_s'] / 60:.1f} min with {cfg['workers']} worker(s) on "
         f"{cfg['cpu_count']} CPU cores.",
         "",
@@ -195,18 +264,28 @@ def write_report(result: dict, extras: dict[tuple[str, str], dict] | None, folde
     ]
     for title, sup in supplements:
         c = sup["config"]
-        text += [f"## {title}", "", f"Command: `{_command(c)}` (goals {c['distance_m']:.3f} m, pushes up to "
-                 f"{c['push_length_m']:.3f} m, horizon cost {c.get('horizon_cost', 'final')}, lambda {c['feature_weight']:g}, "
-                 f"goal yaw {'random' if c.get('turn_goals') else 'kept'}, "
-                 f"association {'on' if c.get('associate') else 'off'}, {c['episodes']} episodes, "
-                 f"seeds from {c['seed']}; wall time {c['wall_time_s'] / 60:.1f} min)", "", format_table(sup["rows"]), ""]
+        text += [
+            f"## {title}",
+            "",
+            f"Command: `{_command(c)}` (goals {c['distance_m']:.3f} m, pushes up to "
+            f"{c['push_length_m']:.3f} m, horizon cost {c.get('horizon_cost', 'final')}, lambda "
+            f"{c['feature_weight']:g}, "
+            f"goal yaw {'random' if c.get('turn_goals') else 'kept'}, "
+            f"association {'on' if c.get('associate') else 'off'}, {c['episodes']} episodes, "
+            f"seeds from {c['seed']}; wall time {c['wall_time_s'] / 60:.1f} min)",
+            "",
+            format_table(sup["rows"]),
+            "",
+        ]
     if result.get("skipped"):
         text += ["## Skipped scenarios", "", *[f"- {e}" for e in result["skipped"]], ""]
     if notes.is_file():
         text += [notes.read_text().rstrip(), ""]
     out = folder / "results.md"
     out.write_text("\n".join(text))
-    (folder / "results.json").write_text(json.dumps({k: v for k, v in result.items() if k != "episodes"}, indent=1))
+    (folder / "results.json").write_text(
+        json.dumps({k: v for k, v in result.items() if k != "episodes"}, indent=1)
+    )
     print(f"wrote {out} and {len(figures)} figure(s)")
     return out
 
@@ -223,7 +302,8 @@ def load_supplements(items: list[str]) -> list[tuple[str, dict]]:
 
 
 def main(argv: list[str] | None = None) -> None:
-    """`ros2 run ocmpc_evaluation results_report`: rewrite results.md from a run's --json (no episodes run)."""
+    """`ros2 run ocmpc_evaluation results_report`: rewrite results.md from a run's --json (no
+    episodes run)."""
     import argparse
 
     ap = argparse.ArgumentParser(description=main.__doc__)
@@ -231,7 +311,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--folder", default="docs")
     ap.add_argument("--supplement", action="append", default=[], metavar="TITLE=JSON")
     a = ap.parse_args(argv)
-    write_report(json.loads(Path(a.json).read_text()), None, Path(a.folder), load_supplements(a.supplement))
+    write_report(
+        json.loads(Path(a.json).read_text()), None, Path(a.folder), load_supplements(a.supplement)
+    )
 
 
 __all__ = ["goal_lines", "load_supplements", "main", "write_report"]

@@ -1,11 +1,16 @@
 """Benchmark scenarios (paper section 4.2): start and goal configurations ~15 push lengths apart.
 
-`one_object` and `two_objects` move every object `distance_m` (= ratio x the longest push) in a random
-direction; `obstacle` is the harder subset of two-object scenarios in which the other object lies on
-the straight path of the first to its goal, so a greedy straight push would shove it. Goals keep each
+`one_object` and `two_objects` move every object `distance_m` (= ratio x the longest push) in a
+random
+direction; `obstacle` is the harder subset of two-object scenarios in which the other object lies
+on
+the straight path of the first to its goal, so a greedy straight push would shove it. Goals keep
+each
 object's yaw (the task is position; the success metric measures position only). Every scenario is a
-pure function of (kind, seed, distance, shapes): the same seed gives the same episode for every method.
+pure function of (kind, seed, distance, shapes): the same seed gives the same episode for every
+method.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -34,9 +39,15 @@ class Scenario:
         return np.linalg.norm(self.goal[:, :2] - self.start[:, :2], axis=1)
 
 
-def blocks_path(mover_start: np.ndarray, mover_goal: np.ndarray, other: np.ndarray, reach_m: float,
-                middle: tuple[float, float] = (0.2, 0.8)) -> bool:
-    """Whether `other` (xy) lies on the straight path of the mover: within `reach_m` of the segment,
+def blocks_path(
+    mover_start: np.ndarray,
+    mover_goal: np.ndarray,
+    other: np.ndarray,
+    reach_m: float,
+    middle: tuple[float, float] = (0.2, 0.8),
+) -> bool:
+    """Whether `other` (xy) lies on the straight path of the mover: within `reach_m` of the
+    segment,
     projecting onto its `middle` part (fractions of the way)."""
     a, b, p = (np.asarray(v, dtype=np.float64)[:2] for v in (mover_start, mover_goal, other))
     d = b - a
@@ -44,11 +55,20 @@ def blocks_path(mover_start: np.ndarray, mover_goal: np.ndarray, other: np.ndarr
     return middle[0] <= s <= middle[1] and float(np.linalg.norm(a + s * d - p)) < reach_m
 
 
-def make_scenario(cell: PushCell, kind: str, seed: int, distance_m: float,
-                  shapes: tuple[str, ...] = ("l",), tries: int = 20000, turn_goals: bool = False) -> Scenario:
-    """Lay out the cell for this scenario (objects from `seed`) and return it; the cell is left at the start.
+def make_scenario(
+    cell: PushCell,
+    kind: str,
+    seed: int,
+    distance_m: float,
+    shapes: tuple[str, ...] = ("l",),
+    tries: int = 20000,
+    turn_goals: bool = False,
+) -> Scenario:
+    """Lay out the cell for this scenario (objects from `seed`) and return it; the cell is left at
+    the start.
 
-    `turn_goals`: the goal yaw of every object is drawn at random instead of kept (what a user arranging
+    `turn_goals`: the goal yaw of every object is drawn at random instead of kept (what a user
+    arranging
     the goal by hand would give; the goal image then also asks for orientations).
 
     Raises ValueError for an unknown kind and RuntimeError when no layout fits the workspace.
@@ -69,7 +89,9 @@ def make_scenario(cell: PushCell, kind: str, seed: int, distance_m: float,
         inside = (goal >= lo).all() and (goal <= hi).all()
         if not (inside and circles_apart(start, radii) and circles_apart(goal, radii)):
             continue
-        if kind == "obstacle" and not blocks_path(start[0], goal[0], start[1], radii[0] + radii[1]):
+        if kind == "obstacle" and not blocks_path(
+            start[0], goal[0], start[1], radii[0] + radii[1]
+        ):
             continue
         yaw = rng.uniform(-np.pi, np.pi, n)
         goal_yaw = rng.uniform(-np.pi, np.pi, n) if turn_goals else yaw
@@ -77,5 +99,7 @@ def make_scenario(cell: PushCell, kind: str, seed: int, distance_m: float,
         cell.reset(seed, n_objects=n, shapes=shapes, poses=start_poses)
         settled = cell.poses()  # objects come to rest a hair away from where they were placed
         return Scenario(kind, seed, tuple(shapes), settled, goal_poses, radii)
-    raise RuntimeError(f"no {kind} layout with goals {distance_m:.3f} m away fits the workspace "
-                       f"(seed {seed}, bounding radii {np.round(radii, 3).tolist()} m)")
+    raise RuntimeError(
+        f"no {kind} layout with goals {distance_m:.3f} m away fits the workspace "
+        f"(seed {seed}, bounding radii {np.round(radii, 3).tolist()} m)"
+    )

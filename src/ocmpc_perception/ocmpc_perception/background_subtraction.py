@@ -1,12 +1,17 @@
-"""Objects = what differs from the empty-table reference image (appendix A's background subtraction)."""
+"""Objects = what differs from the empty-table reference image (appendix A's background
+subtraction)."""
+
 from __future__ import annotations
 
 import cv2
 import numpy as np
 
 
-def foreground_mask(rgb: np.ndarray, reference: np.ndarray, threshold: int = 40, open_px: int = 1) -> np.ndarray:
-    """Boolean (H, W) mask of pixels whose largest channel difference to `reference` exceeds `threshold`,
+def foreground_mask(
+    rgb: np.ndarray, reference: np.ndarray, threshold: int = 40, open_px: int = 1
+) -> np.ndarray:
+    """Boolean (H, W) mask of pixels whose largest channel difference to `reference` exceeds
+    `threshold`,
     cleaned by a morphological opening of radius `open_px` (0: none)."""
     if rgb.shape != reference.shape:
         raise ValueError(f"image {rgb.shape} and reference {reference.shape} differ in shape")

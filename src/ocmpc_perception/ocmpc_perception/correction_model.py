@@ -1,10 +1,12 @@
-"""The correction model C (paper section 3.4): re-centre a predicted object location on a new image.
+"""The correction model C (paper section 3.4): re-centre a predicted object location on a new
+image.
 
 C sees the object's crop in the first image, I^0[b^0] (what the object looks like), and the crop of
 the new image at the predicted location, I^t[b]; it regresses the offset db so that b + db lands on
 the object's centre. Trained with random jitters around true centres of collected videos; applied
 `iterations` times at inference (each pass starts from the previous estimate).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -39,22 +41,36 @@ class CorrectionModel(WeightsFileModule, nn.Module):
         """(B, 3, H, W) in [0, 1] and (B, N, 2) px -> (B, N, 3, s, s) appearance crops."""
         return crop_at((first_images - 0.5) / 0.25, first_b, self.config.crop_size)
 
-    def offset(self, templates: torch.Tensor, images: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    def offset(
+        self, templates: torch.Tensor, images: torch.Tensor, b: torch.Tensor
+    ) -> torch.Tensor:
         """Predicted db (B, N, 2) px for locations b in images (B, 3, H, W)."""
         crops = crop_at((images - 0.5) / 0.25, b, self.config.crop_size)
         return self.net(torch.cat([templates, crops], dim=2)) * self.config.max_jitter_px
 
-    def correct(self, templates: torch.Tensor, images: torch.Tensor, b: torch.Tensor,
-                mask: torch.Tensor | None = None, iterations: int | None = None) -> torch.Tensor:
-        """b re-centred on the objects of `images`; absent objects (mask False) are left as they are."""
+    def correct(
+        self,
+        templates: torch.Tensor,
+        images: torch.Tensor,
+        b: torch.Tensor,
+        mask: torch.Tensor | None = None,
+        iterations: int | None = None,
+    ) -> torch.Tensor:
+        """b re-centred on the objects of `images`; absent objects (mask False) are left as they
+        are."""
         for _ in range(self.config.iterations if iterations is None else iterations):
             db = self.offset(templates, images, b)
             b = b + (db if mask is None else db * mask[..., None].to(b.dtype))
         return b
 
-    def loss(self, first_images, first_b, images, true_b, mask, generator: torch.Generator) -> torch.Tensor:
-        """Mean squared error (px^2) of the regressed offset for random jitters around true centres."""
-        r = self.config.max_jitter_px * torch.sqrt(torch.rand(true_b.shape[:2], generator=generator))
+    def loss(
+        self, first_images, first_b, images, true_b, mask, generator: torch.Generator
+    ) -> torch.Tensor:
+        """Mean squared error (px^2) of the regressed offset for random jitters around true
+        centres."""
+        r = self.config.max_jitter_px * torch.sqrt(
+            torch.rand(true_b.shape[:2], generator=generator)
+        )
         angle = 2 * np.pi * torch.rand(true_b.shape[:2], generator=generator)
         jitter = torch.stack([r * torch.cos(angle), r * torch.sin(angle)], -1).to(true_b)
         db = self.offset(self.templates(first_images, first_b), images, true_b + jitter)

@@ -1,4 +1,5 @@
-"""Classical segmentation of table-top objects into centres, and goal <-> scene matching by appearance.
+"""Classical segmentation of table-top objects into centres, and goal <-> scene matching by
+appearance.
 
 Three ways to tell object pixels from table pixels, chosen by `SegmentationConfig.method`:
 - "saturation": objects are coloured, the table is grey (needs nothing; works on goal images too);
@@ -9,6 +10,7 @@ The mask is cleaned (opening), split into connected components, and components t
 clearly different hues (touching objects of distinct colours) are split again. Each object's centre
 is its mask centroid (the paper's labels); with depth it is also lifted to 3D in `base`.
 """
+
 from __future__ import annotations
 
 import itertools
@@ -41,16 +43,25 @@ class SegmentationConfig:
 @dataclass(frozen=True)
 class Detection:
     pixel: np.ndarray  # (u, v) mask centroid
-    point: np.ndarray  # (3,) centre in `base` (from depth, else on the assumed-height plane); NaN if unknown
+    point: (
+        np.ndarray
+    )  # (3,) centre in `base` (from depth, else on the assumed-height plane); NaN if unknown
     area_px: int
     colour: np.ndarray  # mean RGB of the object's pixels
     hue: float  # circular mean hue, OpenCV scale [0, 180)
 
 
-def object_mask(rgb: np.ndarray, config: SegmentationConfig, depth: np.ndarray | None = None,
-                camera: CameraModel | None = None, reference: np.ndarray | None = None,
-                table_z: float = 0.0, learned=None) -> np.ndarray:
-    """Boolean (H, W) mask of object pixels; raises ValueError if the chosen method lacks its input."""
+def object_mask(
+    rgb: np.ndarray,
+    config: SegmentationConfig,
+    depth: np.ndarray | None = None,
+    camera: CameraModel | None = None,
+    reference: np.ndarray | None = None,
+    table_z: float = 0.0,
+    learned=None,
+) -> np.ndarray:
+    """Boolean (H, W) mask of object pixels; raises ValueError if the chosen method lacks its
+    input."""
     if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
         raise ValueError(f"expected an (H, W, 3) uint8 RGB image, got {rgb.shape} {rgb.dtype}")
     if config.method == "saturation":
@@ -61,21 +72,32 @@ def object_mask(rgb: np.ndarray, config: SegmentationConfig, depth: np.ndarray |
         mask = learned.mask(rgb)
     elif config.method == "reference":
         if reference is None or reference.shape != rgb.shape:
-            raise ValueError("method 'reference' needs an empty-table image of the same size as the frame")
-        mask = np.abs(rgb.astype(np.int16) - reference.astype(np.int16)).max(axis=2) > config.reference_threshold
+            raise ValueError(
+                "method 'reference' needs an empty-table image of the same size as the frame"
+            )
+        mask = (
+            np.abs(rgb.astype(np.int16) - reference.astype(np.int16)).max(axis=2)
+            > config.reference_threshold
+        )
     else:
         if depth is None or camera is None or depth.shape != rgb.shape[:2]:
-            raise ValueError("method 'depth' needs a depth image of the frame's size and the camera model")
+            raise ValueError(
+                "method 'depth' needs a depth image of the frame's size and the camera model"
+            )
         mask = _fill_invalid(height_above_table(depth, camera, table_z), config.height_min_m)
     if config.open_px > 0:
-        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * config.open_px + 1, 2 * config.open_px + 1))
+        k = cv2.getStructuringElement(
+            cv2.MORPH_ELLIPSE, (2 * config.open_px + 1, 2 * config.open_px + 1)
+        )
         mask = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_OPEN, k).astype(bool)
     return mask
 
 
 def _fill_invalid(height: np.ndarray, threshold: float) -> np.ndarray:
-    """height > threshold, where pixels without a depth reading (NaN: REP 117's 0 / NaN / inf) take the
-    majority label of the valid pixels around them (3x3), so dropouts neither punch holes in objects
+    """height > threshold, where pixels without a depth reading (NaN: REP 117's 0 / NaN / inf) take
+    the
+    majority label of the valid pixels around them (3x3), so dropouts neither punch holes in
+    objects
     nor grow them."""
     valid = np.isfinite(height)
     above = np.where(valid, height, -np.inf) > threshold
@@ -88,7 +110,8 @@ def _fill_invalid(height: np.ndarray, threshold: float) -> np.ndarray:
 
 
 def height_above_table(depth: np.ndarray, camera: CameraModel, table_z: float) -> np.ndarray:
-    """Per-pixel height (m) of what the camera sees above the plane z = table_z; NaN where depth is invalid.
+    """Per-pixel height (m) of what the camera sees above the plane z = table_z; NaN where depth is
+    invalid.
 
     z_base = (row 3 of R K^-1 [u, v, 1]) * depth + t_z: one multiply-add per pixel.
     """
@@ -102,7 +125,8 @@ def height_above_table(depth: np.ndarray, camera: CameraModel, table_z: float) -
 
 
 def _hue_clusters(hues: np.ndarray, min_count: int) -> list[float]:
-    """Centres of the well-populated hue clusters (10-degree bins merged when adjacent, circularly)."""
+    """Centres of the well-populated hue clusters (10-degree bins merged when adjacent,
+    circularly)."""
     counts = np.bincount((hues // 10).astype(int) % 18, minlength=18)
     full = counts >= max(3, min_count // 3)
     if full.all():
@@ -131,9 +155,15 @@ def _circular_hue(hues: np.ndarray) -> float:
     return float(np.degrees(np.arctan2(np.sin(angle).mean(), np.cos(angle).mean())) / 2 % 180)
 
 
-def detect_objects(rgb: np.ndarray, config: SegmentationConfig, depth: np.ndarray | None = None,
-                   camera: CameraModel | None = None, reference: np.ndarray | None = None,
-                   table_z: float = 0.0, learned=None) -> list[Detection]:
+def detect_objects(
+    rgb: np.ndarray,
+    config: SegmentationConfig,
+    depth: np.ndarray | None = None,
+    camera: CameraModel | None = None,
+    reference: np.ndarray | None = None,
+    table_z: float = 0.0,
+    learned=None,
+) -> list[Detection]:
     """Objects in a frame, sorted left to right (by centroid u). `learned`: a UNetSegmenter."""
     mask = object_mask(rgb, config, depth, camera, reference, table_z, learned)
     n, labels = cv2.connectedComponents(mask.astype(np.uint8), connectivity=8)
@@ -169,34 +199,60 @@ def detect_objects(rgb: np.ndarray, config: SegmentationConfig, depth: np.ndarra
                     point = camera.pixel_depth_to_base(pixel, [np.median(d)])[0]
             if not np.isfinite(point).all():
                 point = camera.pixel_to_plane(pixel, table_z + config.assumed_height_m)[0]
-        detections.append(Detection(pixel, point, int(region.sum()), rgb[region].mean(axis=0),
-                                    _circular_hue(hue[region])))
+        detections.append(
+            Detection(
+                pixel,
+                point,
+                int(region.sum()),
+                rgb[region].mean(axis=0),
+                _circular_hue(hue[region]),
+            )
+        )
     return sorted(detections, key=lambda d: d.pixel[0])
 
 
 def _appearance_cost(a: list[Detection], b: list[Detection]) -> np.ndarray:
     """Distance of mean colours in CIE Lab plus a small relative-area term."""
+
     def lab(d: Detection) -> np.ndarray:
-        return cv2.cvtColor(d.colour.reshape(1, 1, 3).astype(np.float32) / 255, cv2.COLOR_RGB2LAB).ravel()
+        return cv2.cvtColor(
+            d.colour.reshape(1, 1, 3).astype(np.float32) / 255, cv2.COLOR_RGB2LAB
+        ).ravel()
 
-    return np.array([[np.linalg.norm(lab(x) - lab(y)) + 10 * abs(x.area_px - y.area_px) / max(x.area_px, y.area_px)
-                      for y in b] for x in a])
+    return np.array(
+        [
+            [
+                np.linalg.norm(lab(x) - lab(y))
+                + 10 * abs(x.area_px - y.area_px) / max(x.area_px, y.area_px)
+                for y in b
+            ]
+            for x in a
+        ]
+    )
 
 
-def assign_by_appearance(reference: list[Detection], observed: list[Detection]) -> list[int | None]:
+def assign_by_appearance(
+    reference: list[Detection], observed: list[Detection]
+) -> list[int | None]:
     """For each reference object, the observed object that looks most like it (optimal assignment);
     None where fewer objects were observed than referenced."""
     if max(len(reference), len(observed)) > 8:
-        raise ValueError(f"matching supports at most 8 objects, got {len(reference)} and {len(observed)}")
+        raise ValueError(
+            f"matching supports at most 8 objects, got {len(reference)} and {len(observed)}"
+        )
     if not reference or not observed:
         return [None] * len(reference)
     cost = _appearance_cost(reference, observed)
     if len(observed) >= len(reference):
-        best = min(itertools.permutations(range(len(observed)), len(reference)),
-                   key=lambda p: cost[np.arange(len(reference)), list(p)].sum())
+        best = min(
+            itertools.permutations(range(len(observed)), len(reference)),
+            key=lambda p: cost[np.arange(len(reference)), list(p)].sum(),
+        )
         return list(best)
-    best = min(itertools.permutations(range(len(reference)), len(observed)),
-               key=lambda p: cost[list(p), np.arange(len(observed))].sum())
+    best = min(
+        itertools.permutations(range(len(reference)), len(observed)),
+        key=lambda p: cost[list(p), np.arange(len(observed))].sum(),
+    )
     out: list[int | None] = [None] * len(reference)
     for obs, ref in enumerate(best):
         out[ref] = obs
@@ -206,7 +262,8 @@ def assign_by_appearance(reference: list[Detection], observed: list[Detection]) 
 def match_by_appearance(current: list[Detection], goal: list[Detection]) -> list[int]:
     """For each current object, the index of the goal object that looks the same.
 
-    Raises ValueError when the counts differ: a goal needs exactly the objects that are on the table.
+    Raises ValueError when the counts differ: a goal needs exactly the objects that are on the
+    table.
     """
     if len(current) != len(goal):
         raise ValueError(f"the goal shows {len(goal)} object(s) but the scene has {len(current)}")

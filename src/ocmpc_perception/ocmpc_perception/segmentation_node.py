@@ -1,12 +1,17 @@
-"""`ros2 run ocmpc_perception segmentation`: camera frames -> object centres; a goal image -> goal objects.
+"""`ros2 run ocmpc_perception segmentation`: camera frames -> object centres; a goal image -> goal
+objects.
 
 Every colour frame is segmented together with the depth frame of the same stamp; the detections are
-put in a stable order by appearance (ids fixed by the first non-empty frame; /ocmpc/perception/reset
+put in a stable order by appearance (ids fixed by the first non-empty frame;
+/ocmpc/perception/reset
 forgets them) and published on /ocmpc/objects/detected, one pose per object id (NaN position: that
-object was not seen). A goal image on /ocmpc/goal_image is segmented by colour only and published on
-/ocmpc/goal/objects in the same id order; a goal with another object count is refused with a status.
+object was not seen). A goal image on /ocmpc/goal_image is segmented by colour only and published
+on
+/ocmpc/goal/objects in the same id order; a goal with another object count is refused with a
+status.
 Bad frames are logged and skipped; the node keeps serving.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -19,52 +24,104 @@ from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
 from ocmpc_core import image_codec, topics
-from ocmpc_core.stamps import seconds
 from ocmpc_core.camera_model import CameraModel
 from ocmpc_core.image_codec import ImageDecodeError
 from ocmpc_core.node_runtime import float_range, int_range, run_node
 from ocmpc_core.pose_messages import camera_from_msgs, poses_to_msg
-from .segmentation import (METHODS, AppearanceRegistry, Detection, SegmentationConfig, detect_objects,
-                           match_by_appearance)
+from ocmpc_core.stamps import seconds
+
+from .segmentation import (
+    METHODS,
+    AppearanceRegistry,
+    Detection,
+    SegmentationConfig,
+    detect_objects,
+    match_by_appearance,
+)
 
 
 class SegmentationNode(Node):
     def __init__(self) -> None:
         super().__init__("segmentation")
         d = SegmentationConfig()
-        self.declare_parameter("method", d.method, ParameterDescriptor(
-            description=f"how object pixels are found in camera frames: {', '.join(METHODS)}"))
-        self.declare_parameter("goal_method", "saturation", ParameterDescriptor(
-            description="how object pixels are found in goal images (no depth there): saturation, reference, learned"))
-        self.declare_parameter("segmentation_model", "segmenter", ParameterDescriptor(
-            description="U-Net weights for method 'learned': a path stem or a name in share/ocmpc_perception/models"))
-        self.declare_parameter("reference_image", "", ParameterDescriptor(
-            description="PNG of the empty table (methods 'reference'); empty: none"))
-        self.declare_parameter("saturation_min", d.saturation_min, int_range("HSV saturation threshold", 0, 255))
-        self.declare_parameter("height_min_m", d.height_min_m, float_range("height above the table (m)", 0.0, 0.5))
-        self.declare_parameter("min_area_px", d.min_area_px, int_range("smallest object (px)", 1, 100000))
-        self.declare_parameter("table_z", 0.0, float_range("table plane height in base (m)", -2.0, 2.0))
-        self.declare_parameter("sync_tolerance_s", 0.005,
-                               float_range("colour and depth frames this close in time are one frame", 0.0, 1.0))
+        self.declare_parameter(
+            "method",
+            d.method,
+            ParameterDescriptor(
+                description=f"how object pixels are found in camera frames: {', '.join(METHODS)}"
+            ),
+        )
+        self.declare_parameter(
+            "goal_method",
+            "saturation",
+            ParameterDescriptor(
+                description="how object pixels are found in goal images (no depth there): "
+                "saturation, reference, learned"
+            ),
+        )
+        self.declare_parameter(
+            "segmentation_model",
+            "segmenter",
+            ParameterDescriptor(
+                description="U-Net weights for method 'learned': a path stem or a name in "
+                "share/ocmpc_perception/models"
+            ),
+        )
+        self.declare_parameter(
+            "reference_image",
+            "",
+            ParameterDescriptor(
+                description="PNG of the empty table (methods 'reference'); empty: none"
+            ),
+        )
+        self.declare_parameter(
+            "saturation_min", d.saturation_min, int_range("HSV saturation threshold", 0, 255)
+        )
+        self.declare_parameter(
+            "height_min_m", d.height_min_m, float_range("height above the table (m)", 0.0, 0.5)
+        )
+        self.declare_parameter(
+            "min_area_px", d.min_area_px, int_range("smallest object (px)", 1, 100000)
+        )
+        self.declare_parameter(
+            "table_z", 0.0, float_range("table plane height in base (m)", -2.0, 2.0)
+        )
+        self.declare_parameter(
+            "sync_tolerance_s",
+            0.005,
+            float_range("colour and depth frames this close in time are one frame", 0.0, 1.0),
+        )
         p = lambda n: self.get_parameter(n).value  # noqa: E731
-        self.config = SegmentationConfig(method=p("method"), saturation_min=p("saturation_min"),
-                                         height_min_m=p("height_min_m"), min_area_px=p("min_area_px"))
-        self.goal_config = SegmentationConfig(method=p("goal_method"), saturation_min=p("saturation_min"),
-                                              min_area_px=p("min_area_px"))
+        self.config = SegmentationConfig(
+            method=p("method"),
+            saturation_min=p("saturation_min"),
+            height_min_m=p("height_min_m"),
+            min_area_px=p("min_area_px"),
+        )
+        self.goal_config = SegmentationConfig(
+            method=p("goal_method"),
+            saturation_min=p("saturation_min"),
+            min_area_px=p("min_area_px"),
+        )
         if self.goal_config.method == "depth":
             raise ValueError("goal_method cannot be 'depth': goal images carry no depth")
         self.reference = None
         if p("reference_image"):
             import cv2
+
             img = cv2.imread(str(p("reference_image")), cv2.IMREAD_COLOR)
             if img is None:
                 raise ValueError(f"reference_image '{p('reference_image')}' cannot be read")
             self.reference = img[:, :, ::-1].copy()
         self.learned = None
         if "learned" in (self.config.method, self.goal_config.method):
-            from .unet_segmenter import UNetSegmenter
             from ocmpc_core.weights_file import resolve_weights
-            self.learned = UNetSegmenter.load(resolve_weights(str(p("segmentation_model")), "ocmpc_perception"))
+
+            from .unet_segmenter import UNetSegmenter
+
+            self.learned = UNetSegmenter.load(
+                resolve_weights(str(p("segmentation_model")), "ocmpc_perception")
+            )
         self.table_z = float(p("table_z"))
         self.sync_tol = float(p("sync_tolerance_s"))
         self.registry = AppearanceRegistry()
@@ -73,18 +130,33 @@ class SegmentationNode(Node):
         self.depths: list[Image] = []  # recent depth frames, waiting for their colour frame
         self.colours: list[Image] = []  # recent colour frames, waiting for their depth frame
         self.pending_goal: Image | None = None
-        self.last_count: int | None = None  # objects in the previous frame: a change is reported once
-        self.pub_detected = self.create_publisher(PoseArray, topics.DETECTED_OBJECTS, topics.RELIABLE_QOS)
+        self.last_count: int | None = (
+            None  # objects in the previous frame: a change is reported once
+        )
+        self.pub_detected = self.create_publisher(
+            PoseArray, topics.DETECTED_OBJECTS, topics.RELIABLE_QOS
+        )
         self.pub_goal = self.create_publisher(PoseArray, topics.GOAL_OBJECTS, topics.LATCHED_QOS)
-        self.pub_status = self.create_publisher(DiagnosticStatus, topics.PERCEPTION_STATUS, topics.RELIABLE_QOS)
+        self.pub_status = self.create_publisher(
+            DiagnosticStatus, topics.PERCEPTION_STATUS, topics.RELIABLE_QOS
+        )
         self.create_subscription(Image, topics.COLOR_IMAGE, self._on_color, topics.SENSOR_QOS)
         self.create_subscription(Image, topics.DEPTH_IMAGE, self._on_depth, topics.SENSOR_QOS)
-        self.create_subscription(CameraInfo, topics.COLOR_INFO, lambda m: setattr(self, "info", m), topics.SENSOR_QOS)
-        self.create_subscription(PoseStamped, topics.CAMERA_POSE, lambda m: setattr(self, "camera_pose", m),
-                                 topics.LATCHED_QOS)
+        self.create_subscription(
+            CameraInfo, topics.COLOR_INFO, lambda m: setattr(self, "info", m), topics.SENSOR_QOS
+        )
+        self.create_subscription(
+            PoseStamped,
+            topics.CAMERA_POSE,
+            lambda m: setattr(self, "camera_pose", m),
+            topics.LATCHED_QOS,
+        )
         self.create_subscription(Image, topics.GOAL_IMAGE, self._on_goal, topics.RELIABLE_QOS)
         self.create_service(Trigger, topics.PERCEPTION_RESET, self._on_reset)
-        self.get_logger().info(f"segmentation ready: method {self.config.method}, goal method {self.goal_config.method}")
+        self.get_logger().info(
+            f"segmentation ready: method {self.config.method}, goal method "
+            f"{self.goal_config.method}"
+        )
 
     # ---- helpers -------------------------------------------------------------------------------
     def _status(self, level: bytes, message: str) -> None:
@@ -95,7 +167,9 @@ class SegmentationNode(Node):
             log.warning(message)
         else:
             log.info(message)
-        self.pub_status.publish(DiagnosticStatus(level=level, name="segmentation", message=message))
+        self.pub_status.publish(
+            DiagnosticStatus(level=level, name="segmentation", message=message)
+        )
 
     def _camera(self, width: int, height: int) -> CameraModel | None:
         if self.info is None or self.camera_pose is None:
@@ -104,13 +178,18 @@ class SegmentationNode(Node):
         return cam if (cam.width, cam.height) == (width, height) else cam.resized(width, height)
 
     def _publish(self, pub, dets: list[Detection | None], stamp) -> None:
-        xyz = np.array([d.point if d is not None else np.full(3, np.nan) for d in dets]).reshape(-1, 3)
+        xyz = np.array([d.point if d is not None else np.full(3, np.nan) for d in dets]).reshape(
+            -1, 3
+        )
         pub.publish(poses_to_msg(xyz, None, Header(stamp=stamp, frame_id=topics.BASE_FRAME)))
 
     # ---- callbacks -----------------------------------------------------------------------------
     def _on_reset(self, request, response):
         self.registry.reset()
-        response.success, response.message = True, "object ids forgotten; the next frame defines them"
+        response.success, response.message = (
+            True,
+            "object ids forgotten; the next frame defines them",
+        )
         return response
 
     def _take(self, queue: list[Image], stamp) -> Image | None:
@@ -132,7 +211,9 @@ class SegmentationNode(Node):
             self._process(msg, depth)
             return
         newest_depth = max((seconds(d.header.stamp) for d in self.depths), default=None)
-        if self.config.method != "depth" and (newest_depth is None or newest_depth < seconds(msg.header.stamp) - 1.0):
+        if self.config.method != "depth" and (
+            newest_depth is None or newest_depth < seconds(msg.header.stamp) - 1.0
+        ):
             self._process(msg, None)  # no depth stream: colour alone will do
         else:
             self.colours = (self.colours + [msg])[-5:]  # its depth frame is probably on the way
@@ -150,19 +231,26 @@ class SegmentationNode(Node):
             return
         cam = self._camera(rgb.shape[1], rgb.shape[0])
         if cam is None:
-            self.get_logger().warning("waiting for camera_info and /camera/extrinsics", throttle_duration_sec=5.0)
+            self.get_logger().warning(
+                "waiting for camera_info and /camera/extrinsics", throttle_duration_sec=5.0
+            )
             return
         depth = None
         if depth_msg is not None:
             try:
                 depth = image_codec.decode_depth_m(depth_msg)
                 if depth.shape != rgb.shape[:2]:
-                    self._status(DiagnosticStatus.WARN, f"depth {depth.shape} does not match colour {rgb.shape[:2]}; ignored")
+                    self._status(
+                        DiagnosticStatus.WARN,
+                        f"depth {depth.shape} does not match colour {rgb.shape[:2]}; ignored",
+                    )
                     depth = None
             except ImageDecodeError as exc:
                 self._status(DiagnosticStatus.ERROR, f"depth frame rejected: {exc}")
         try:
-            dets = detect_objects(rgb, self.config, depth, cam, self.reference, self.table_z, self.learned)
+            dets = detect_objects(
+                rgb, self.config, depth, cam, self.reference, self.table_z, self.learned
+            )
         except ValueError as exc:  # e.g. method 'depth' before depth or extrinsics arrived
             self._status(DiagnosticStatus.WARN, f"frame skipped: {exc}")
             return
@@ -170,10 +258,16 @@ class SegmentationNode(Node):
         if len(dets) != self.last_count:
             known = self.registry.reference
             if not dets:
-                self._status(DiagnosticStatus.WARN, "no objects on the table: every known object published as not seen (NaN)")
+                self._status(
+                    DiagnosticStatus.WARN,
+                    "no objects on the table: every known object published as not seen (NaN)",
+                )
             elif known is not None and len(dets) != len(known):
-                self._status(DiagnosticStatus.WARN, f"{len(dets)} object(s) detected, {len(known)} known "
-                                                    "(touching, occluded or out of view?)")
+                self._status(
+                    DiagnosticStatus.WARN,
+                    f"{len(dets)} object(s) detected, {len(known)} known "
+                    "(touching, occluded or out of view?)",
+                )
             else:
                 self._status(DiagnosticStatus.OK, f"{len(dets)} object(s) detected")
             self.last_count = len(dets)
@@ -189,10 +283,15 @@ class SegmentationNode(Node):
         cam = self._camera(rgb.shape[1], rgb.shape[0])
         if self.registry.reference is None or cam is None:
             self.pending_goal = msg
-            self._status(DiagnosticStatus.WARN, "goal image received before any objects were seen; kept until then")
+            self._status(
+                DiagnosticStatus.WARN,
+                "goal image received before any objects were seen; kept until then",
+            )
             return
         try:
-            goal = detect_objects(rgb, self.goal_config, None, cam, self.reference, self.table_z, self.learned)
+            goal = detect_objects(
+                rgb, self.goal_config, None, cam, self.reference, self.table_z, self.learned
+            )
             match = match_by_appearance(self.registry.reference, goal)
         except ValueError as exc:
             self._status(DiagnosticStatus.ERROR, f"goal refused: {exc}")

@@ -1,12 +1,14 @@
 """`ros2 run ocmpc_perception tracker`: object identities and centres across pushes, closed loop.
 
-Initialises from the first detection in which every object is seen, then, for every detection message,
-takes the matching colour frame, the planner's latest prediction (/ocmpc/objects/predicted, used once),
+Initialises from the first detection in which every object is seen, then, for every detection
+message,
+takes the matching colour frame, the planner's latest prediction (/ocmpc/objects/predicted, used
+once),
 applies the correction model and associates with the detections; publishes /ocmpc/objects/tracked
 (PoseArray in `base`, index = object id) and explains unusual objects on /ocmpc/perception/status.
 """
-from __future__ import annotations
 
+from __future__ import annotations
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
@@ -18,27 +20,49 @@ from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
 from ocmpc_core import image_codec, topics
-from .correction_model import CorrectionModel
 from ocmpc_core.image_codec import ImageDecodeError
 from ocmpc_core.node_runtime import float_range, run_node
-from ocmpc_core.stamps import StampBuffer, seconds
 from ocmpc_core.pose_messages import camera_from_msgs, msg_to_poses, poses_to_msg
-from .tracker import ObjectTracker, TrackerConfig
+from ocmpc_core.stamps import StampBuffer, seconds
 from ocmpc_core.weights_file import WeightsError, resolve_weights
+
+from .correction_model import CorrectionModel
+from .tracker import ObjectTracker, TrackerConfig
 
 
 class TrackerNode(Node):
     def __init__(self) -> None:
         super().__init__("tracker")
-        self.declare_parameter("correction_model", "correction", ParameterDescriptor(
-            description="correction weights: a path stem, or a name shipped in share/ocmpc_perception/models; "
-                        "empty: no correction"))
-        self.declare_parameter("gate_px", 10.0, float_range("snap to a detection this close (px)", 0.0, 100.0))
-        self.declare_parameter("associate", False, ParameterDescriptor(
-            description="also snap estimates to segmentation detections (off: prediction -> correction only, as "
-                        "benchmarked; on: needed when nobody publishes predictions, e.g. the scripted pusher)"))
-        self.declare_parameter("object_height_m", 0.035, float_range("centres lie this high above the table", 0.0, 0.5))
-        self.declare_parameter("table_z", 0.0, float_range("table plane height in base (m)", -2.0, 2.0))
+        self.declare_parameter(
+            "correction_model",
+            "correction",
+            ParameterDescriptor(
+                description="correction weights: a path stem, or a name shipped in "
+                "share/ocmpc_perception/models; "
+                "empty: no correction"
+            ),
+        )
+        self.declare_parameter(
+            "gate_px", 10.0, float_range("snap to a detection this close (px)", 0.0, 100.0)
+        )
+        self.declare_parameter(
+            "associate",
+            False,
+            ParameterDescriptor(
+                description="also snap estimates to segmentation detections (off: prediction -> "
+                "correction only, as "
+                "benchmarked; on: needed when nobody publishes predictions, e.g. the scripted "
+                "pusher)"
+            ),
+        )
+        self.declare_parameter(
+            "object_height_m",
+            0.035,
+            float_range("centres lie this high above the table", 0.0, 0.5),
+        )
+        self.declare_parameter(
+            "table_z", 0.0, float_range("table plane height in base (m)", -2.0, 2.0)
+        )
         p = lambda n: self.get_parameter(n).value  # noqa: E731
         correction = None
         if p("correction_model"):
@@ -48,27 +72,48 @@ class TrackerNode(Node):
                 self.get_logger().info(f"correction model {stem}")
             except WeightsError as exc:
                 self.get_logger().warning(f"running without correction: {exc}")
-        self.tracker = ObjectTracker(correction, TrackerConfig(gate_px=p("gate_px"), associate=p("associate")))
+        self.tracker = ObjectTracker(
+            correction, TrackerConfig(gate_px=p("gate_px"), associate=p("associate"))
+        )
         self.plane_z = float(p("table_z")) + float(p("object_height_m"))
         self.frames: StampBuffer[Image] = StampBuffer(10)
-        self.early: StampBuffer[PoseArray] = StampBuffer(5)  # detections that arrived before their frame
+        self.early: StampBuffer[PoseArray] = StampBuffer(
+            5
+        )  # detections that arrived before their frame
         self.prediction: PoseArray | None = None
         self.info: CameraInfo | None = None
         self.camera_pose: PoseStamped | None = None
         self.pub = self.create_publisher(PoseArray, topics.TRACKED_OBJECTS, topics.RELIABLE_QOS)
-        self.pub_status = self.create_publisher(DiagnosticStatus, topics.PERCEPTION_STATUS, topics.RELIABLE_QOS)
+        self.pub_status = self.create_publisher(
+            DiagnosticStatus, topics.PERCEPTION_STATUS, topics.RELIABLE_QOS
+        )
         self.create_subscription(Image, topics.COLOR_IMAGE, self._on_image, topics.SENSOR_QOS)
-        self.create_subscription(PoseArray, topics.DETECTED_OBJECTS, self._on_detected, topics.LATEST_QOS)
-        self.create_subscription(PoseArray, topics.PREDICTED_OBJECTS, lambda m: setattr(self, "prediction", m),
-                                 topics.RELIABLE_QOS)
-        self.create_subscription(CameraInfo, topics.COLOR_INFO, lambda m: setattr(self, "info", m), topics.SENSOR_QOS)
-        self.create_subscription(PoseStamped, topics.CAMERA_POSE, lambda m: setattr(self, "camera_pose", m),
-                                 topics.LATCHED_QOS)
+        self.create_subscription(
+            PoseArray, topics.DETECTED_OBJECTS, self._on_detected, topics.LATEST_QOS
+        )
+        self.create_subscription(
+            PoseArray,
+            topics.PREDICTED_OBJECTS,
+            lambda m: setattr(self, "prediction", m),
+            topics.RELIABLE_QOS,
+        )
+        self.create_subscription(
+            CameraInfo, topics.COLOR_INFO, lambda m: setattr(self, "info", m), topics.SENSOR_QOS
+        )
+        self.create_subscription(
+            PoseStamped,
+            topics.CAMERA_POSE,
+            lambda m: setattr(self, "camera_pose", m),
+            topics.LATCHED_QOS,
+        )
         self.create_service(Trigger, topics.TRACKER_RESET, self._on_reset)
 
     def _on_reset(self, request, response):
         self.tracker = ObjectTracker(self.tracker.correction, self.tracker.config)
-        response.success, response.message = True, "tracker will start again from the next full detection"
+        response.success, response.message = (
+            True,
+            "tracker will start again from the next full detection",
+        )
         return response
 
     def _on_image(self, msg: Image) -> None:
@@ -102,8 +147,11 @@ class TrackerNode(Node):
                 return
         else:
             predicted_px = None
-            # a prediction is for the scene after its push: apply it to the first frame taken after that
-            if self.prediction is not None and seconds(msg.header.stamp) >= seconds(self.prediction.header.stamp):
+            # a prediction is for the scene after its push: apply it to the first frame taken after
+            # that
+            if self.prediction is not None and seconds(msg.header.stamp) >= seconds(
+                self.prediction.header.stamp
+            ):
                 pxyz, _ = msg_to_poses(self.prediction)
                 predicted_px = cam.project(pxyz)
                 self.prediction = None
@@ -115,11 +163,20 @@ class TrackerNode(Node):
             if state.warnings:
                 self.get_logger().warning("; ".join(state.warnings), throttle_duration_sec=2.0)
         points = cam.pixel_to_plane(state.b, self.plane_z)
-        self.pub.publish(poses_to_msg(points, None, Header(stamp=msg.header.stamp, frame_id=topics.BASE_FRAME)))
+        self.pub.publish(
+            poses_to_msg(points, None, Header(stamp=msg.header.stamp, frame_id=topics.BASE_FRAME))
+        )
         if any(s in ("unmatched", "out_of_view") for s in state.status):
-            self.pub_status.publish(DiagnosticStatus(
-                level=DiagnosticStatus.WARN, name="tracker", message="; ".join(state.warnings),
-                values=[KeyValue(key=f"object_{i}", value=s) for i, s in enumerate(state.status)]))
+            self.pub_status.publish(
+                DiagnosticStatus(
+                    level=DiagnosticStatus.WARN,
+                    name="tracker",
+                    message="; ".join(state.warnings),
+                    values=[
+                        KeyValue(key=f"object_{i}", value=s) for i, s in enumerate(state.status)
+                    ],
+                )
+            )
 
 
 def main(args=None) -> int:

@@ -1,10 +1,12 @@
 """`ros2 run ocmpc_perception train_correction`: train the correction model C on collected videos.
 
-Pairs (first frame of a video, a later frame of it) with the true centres; each step jitters the true
+Pairs (first frame of a video, a later frame of it) with the true centres; each step jitters the
+true
 centres of the later frame and regresses the way back. Progress bar, validation on held-out videos
 (every 20th video index, or --val-data) reporting the jittered error before and after correction,
 a loss-curve plot, the weights at --out (.safetensors + .json) and a model card (.md).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -18,15 +20,21 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .correction_model import CorrectionConfig, CorrectionModel
 from ocmpc_core.push_dataset import DatasetError
 from ocmpc_core.training_log import plot_history
 from ocmpc_core.transition_data import TransitionData, is_validation_video
 
+from .correction_model import CorrectionConfig, CorrectionModel
+
 
 @torch.no_grad()
-def jitter_errors(model: CorrectionModel, data: TransitionData, batches: int = 8, batch: int = 64,
-                  seed: int = 123) -> tuple[float, float]:
+def jitter_errors(
+    model: CorrectionModel,
+    data: TransitionData,
+    batches: int = 8,
+    batch: int = 64,
+    seed: int = 123,
+) -> tuple[float, float]:
     """Mean centre error (px) of jittered locations before and after correction, on `data`."""
     model.eval()
     rng, gen = np.random.default_rng(seed), torch.Generator().manual_seed(seed)
@@ -36,16 +44,28 @@ def jitter_errors(model: CorrectionModel, data: TransitionData, batches: int = 8
         r = model.config.max_jitter_px * torch.sqrt(torch.rand(p["b"].shape[:2], generator=gen))
         a = 2 * np.pi * torch.rand(p["b"].shape[:2], generator=gen)
         start = p["b"] + torch.stack([r * torch.cos(a), r * torch.sin(a)], -1)
-        fixed = model.correct(model.templates(p["first_images"], p["first_b"]), p["images"], start, p["mask"])
+        fixed = model.correct(
+            model.templates(p["first_images"], p["first_b"]), p["images"], start, p["mask"]
+        )
         m = p["mask"]
         before.append(torch.linalg.norm(start - p["b"], dim=-1)[m].numpy())
         after.append(torch.linalg.norm(fixed - p["b"], dim=-1)[m].numpy())
     return float(np.concatenate(before).mean()), float(np.concatenate(after).mean())
 
 
-def train(config: CorrectionConfig, train_data: TransitionData, val_data: TransitionData, *, steps: int,
-          batch: int, lr: float, seed: int, val_every: int, device: str = "cpu",
-          progress: bool = True) -> tuple[CorrectionModel, list[dict]]:
+def train(
+    config: CorrectionConfig,
+    train_data: TransitionData,
+    val_data: TransitionData,
+    *,
+    steps: int,
+    batch: int,
+    lr: float,
+    seed: int,
+    val_every: int,
+    device: str = "cpu",
+    progress: bool = True,
+) -> tuple[CorrectionModel, list[dict]]:
     torch.manual_seed(seed)
     rng, gen = np.random.default_rng(seed), torch.Generator().manual_seed(seed)
     model = CorrectionModel(config).to(device)
@@ -53,7 +73,13 @@ def train(config: CorrectionConfig, train_data: TransitionData, val_data: Transi
     history: list[dict] = []
     from tqdm import tqdm
 
-    bar = tqdm(range(1, steps + 1), desc="train_correction", unit="step", disable=not progress, file=sys.stderr)
+    bar = tqdm(
+        range(1, steps + 1),
+        desc="train_correction",
+        unit="step",
+        disable=not progress,
+        file=sys.stderr,
+    )
     running = 0.0
     for step in bar:
         model.train()
@@ -64,12 +90,16 @@ def train(config: CorrectionConfig, train_data: TransitionData, val_data: Transi
         opt.step()
         running += float(loss.detach())
         if step % 50 == 0:
-            history.append({"split": "train", "step": step, "rmse_px": float(np.sqrt(running / 50))})
+            history.append(
+                {"split": "train", "step": step, "rmse_px": float(np.sqrt(running / 50))}
+            )
             bar.set_postfix(rmse_px=f"{history[-1]['rmse_px']:.2f}")
             running = 0.0
         if step % val_every == 0 or step == steps:
             before, after = jitter_errors(model, val_data)
-            history.append({"split": "val", "step": step, "error_before_px": before, "error_after_px": after})
+            history.append(
+                {"split": "val", "step": step, "error_before_px": before, "error_after_px": after}
+            )
     return model.eval(), history
 
 
@@ -95,41 +125,86 @@ def main(argv: list[str] | None = None) -> int:
             train_data = TransitionData.load(a.data, max_videos=a.max_videos)
             val_data = TransitionData.load(a.val_data)
         else:
-            train_data = TransitionData.load(a.data, keep=lambda v: not is_validation_video(v), max_videos=a.max_videos)
+            train_data = TransitionData.load(
+                a.data, keep=lambda v: not is_validation_video(v), max_videos=a.max_videos
+            )
             val_data = TransitionData.load(a.data, keep=is_validation_video)
     except DatasetError as exc:
         print(f"train_correction: {exc}", file=sys.stderr)
         return 2
     config = replace(CorrectionConfig(), image_size=train_data.image_size, width=a.width)
     t0 = time.perf_counter()
-    model, history = train(config, train_data, val_data, steps=a.steps, batch=a.batch, lr=a.lr, seed=a.seed,
-                           val_every=a.val_every, device=a.device)
+    model, history = train(
+        config,
+        train_data,
+        val_data,
+        steps=a.steps,
+        batch=a.batch,
+        lr=a.lr,
+        seed=a.seed,
+        val_every=a.val_every,
+        device=a.device,
+    )
     wall = time.perf_counter() - t0
     out = Path(a.out)
     val = [h for h in history if h["split"] == "val"][-1]
-    model.save(out, training={"data": a.data, "train_videos": train_data.videos, "steps": a.steps, "batch": a.batch,
-                              "lr": a.lr, "seed": a.seed, "wall_time_s": round(wall, 1),
-                              "val_error_before_px": round(val["error_before_px"], 3),
-                              "val_error_after_px": round(val["error_after_px"], 3)})
-    plot_history(history, out.with_name(out.name + "_loss.png"),
-                 [("rmse_px", "offset RMSE (px)", True), ("error_after_px", "val error after C (px)", False)])
+    model.save(
+        out,
+        training={
+            "data": a.data,
+            "train_videos": train_data.videos,
+            "steps": a.steps,
+            "batch": a.batch,
+            "lr": a.lr,
+            "seed": a.seed,
+            "wall_time_s": round(wall, 1),
+            "val_error_before_px": round(val["error_before_px"], 3),
+            "val_error_after_px": round(val["error_after_px"], 3),
+        },
+    )
+    plot_history(
+        history,
+        out.with_name(out.name + "_loss.png"),
+        [
+            ("rmse_px", "offset RMSE (px)", True),
+            ("error_after_px", "val error after C (px)", False),
+        ],
+    )
     n_params = sum(p.numel() for p in model.parameters())
-    out.with_suffix(".md").write_text("\n".join([
-        f"# Model card: `{out.name}`", "",
-        f"Correction model C (ResNet-18-topology over [first-frame crop, current crop], width {a.width}); "
-        f"{n_params / 1e6:.2f} M parameters, safetensors + JSON config.", "",
-        "## How it was made", "",
-        f"- Command: `ros2 run ocmpc_perception train_correction {' '.join(sys.argv[1:])}`",
-        f"- Data: `{a.data}`: {train_data.videos} training videos x {train_data.steps + 1} frames, "
-        f"{val_data.videos} validation videos; jitters uniform in a {config.max_jitter_px:.0f} px disc",
-        f"- Training: {a.steps} steps, batch {a.batch}, Adam lr {a.lr}, seed {a.seed}",
-        f"- Wall time: {wall / 60:.1f} min on {a.device} ({platform.machine()}, {os.cpu_count()} CPU cores, "
-        f"torch {torch.__version__}, {torch.get_num_threads()} threads)",
-        f"- Held-out jittered centres: mean error {val['error_before_px']:.2f} px before, "
-        f"{val['error_after_px']:.2f} px after correction ({config.iterations} passes)",
-        f"- Curves: `{out.name}_loss.png`", ""]) + "\n")
-    print(f"train_correction: wrote {out}.safetensors/.json/.md in {wall:.0f} s; held-out jitter error "
-          f"{val['error_before_px']:.2f} -> {val['error_after_px']:.2f} px")
+    out.with_suffix(".md").write_text(
+        "\n".join(
+            [
+                f"# Model card: `{out.name}`",
+                "",
+                "Correction model C (ResNet-18-topology over [first-frame crop, current crop], "
+                f"width {a.width}); "
+                f"{n_params / 1e6:.2f} M parameters, safetensors + JSON config.",
+                "",
+                "## How it was made",
+                "",
+                "- Command: `ros2 run ocmpc_perception train_correction "
+                f"{' '.join(sys.argv[1:])}`",
+                f"- Data: `{a.data}`: {train_data.videos} training videos x "
+                f"{train_data.steps + 1} frames, "
+                f"{val_data.videos} validation videos; jitters uniform in a "
+                f"{config.max_jitter_px:.0f} px disc",
+                f"- Training: {a.steps} steps, batch {a.batch}, Adam lr {a.lr}, seed {a.seed}",
+                f"- Wall time: {wall / 60:.1f} min on {a.device} ({platform.machine()}, "
+                f"{os.cpu_count()} CPU cores, "
+                f"torch {torch.__version__}, {torch.get_num_threads()} threads)",
+                f"- Held-out jittered centres: mean error {val['error_before_px']:.2f} px before, "
+                f"{val['error_after_px']:.2f} px after correction ({config.iterations} passes)",
+                f"- Curves: `{out.name}_loss.png`",
+                "",
+            ]
+        )
+        + "\n"
+    )
+    print(
+        f"train_correction: wrote {out}.safetensors/.json/.md in {wall:.0f} s; held-out jitter "
+        "error "
+        f"{val['error_before_px']:.2f} -> {val['error_after_px']:.2f} px"
+    )
     return 0
 
 

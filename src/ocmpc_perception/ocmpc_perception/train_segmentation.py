@@ -1,9 +1,11 @@
 """`ros2 run ocmpc_perception train_segmentation --images DIR --masks DIR --out models/segmenter`.
 
-Pairs are PNG files of the same name in the two folders (mask: non-zero = object). Every 5th pair is
+Pairs are PNG files of the same name in the two folders (mask: non-zero = object). Every 5th pair
+is
 held out; the rest is augmented with flips and 90-degree turns. Reports held-out IoU, writes the
 weights (.safetensors + .json) and a model card (.md).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -14,8 +16,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 import torch
-from ocmpc_core.image_tensor import rgb_to_tensor
 from torch.nn import functional as F
+
+from ocmpc_core.image_tensor import rgb_to_tensor
 
 from .unet_segmenter import UNetConfig, UNetSegmenter
 
@@ -48,8 +51,16 @@ def iou(model: UNetSegmenter, rgbs: np.ndarray, masks: np.ndarray) -> float:
     return float(inter / max(union, 1))
 
 
-def train(rgbs: np.ndarray, masks: np.ndarray, config: UNetConfig, steps: int, batch: int, lr: float,
-          seed: int, progress: bool = True) -> UNetSegmenter:
+def train(
+    rgbs: np.ndarray,
+    masks: np.ndarray,
+    config: UNetConfig,
+    steps: int,
+    batch: int,
+    lr: float,
+    seed: int,
+    progress: bool = True,
+) -> UNetSegmenter:
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     model = UNetSegmenter(config)
@@ -58,7 +69,9 @@ def train(rgbs: np.ndarray, masks: np.ndarray, config: UNetConfig, steps: int, b
     y_all = torch.from_numpy(masks).float()[:, None]
     from tqdm import tqdm
 
-    for _ in tqdm(range(steps), desc="train_segmentation", unit="step", disable=not progress, file=sys.stderr):
+    for _ in tqdm(
+        range(steps), desc="train_segmentation", unit="step", disable=not progress, file=sys.stderr
+    ):
         idx = rng.integers(0, len(x_all), batch)
         x, y = x_all[idx], y_all[idx]
         k = int(rng.integers(4))
@@ -96,17 +109,34 @@ def main(argv: list[str] | None = None) -> int:
         held = np.zeros(len(names), bool)
         held[-1] = True
     t0 = time.perf_counter()
-    model = train(rgbs[~held], masks[~held], UNetConfig(width=a.width), a.steps, a.batch, a.lr, a.seed)
+    model = train(
+        rgbs[~held], masks[~held], UNetConfig(width=a.width), a.steps, a.batch, a.lr, a.seed
+    )
     wall = time.perf_counter() - t0
     score = iou(model, rgbs[held], masks[held])
     out = Path(a.out)
-    model.save(out, training={"images": a.images, "pairs": len(names), "held_out": int(held.sum()),
-                              "steps": a.steps, "held_out_iou": round(score, 4), "wall_time_s": round(wall, 1)})
+    model.save(
+        out,
+        training={
+            "images": a.images,
+            "pairs": len(names),
+            "held_out": int(held.sum()),
+            "steps": a.steps,
+            "held_out_iou": round(score, 4),
+            "wall_time_s": round(wall, 1),
+        },
+    )
     out.with_suffix(".md").write_text(
         f"# Model card: `{out.name}`\n\nU-Net segmenter (width {a.width}) trained by "
-        f"`ros2 run ocmpc_perception train_segmentation {' '.join(sys.argv[1:])}` on {int((~held).sum())} "
-        f"annotated images ({int(held.sum())} held out) in {wall:.0f} s; held-out IoU {score:.3f}.\n")
-    print(f"train_segmentation: {len(names)} pairs, held-out IoU {score:.3f}, {wall:.0f} s; wrote {out}.safetensors")
+        f"`ros2 run ocmpc_perception train_segmentation {' '.join(sys.argv[1:])}` on "
+        f"{int((~held).sum())} "
+        f"annotated images ({int(held.sum())} held out) in {wall:.0f} s; held-out IoU "
+        f"{score:.3f}.\n"
+    )
+    print(
+        f"train_segmentation: {len(names)} pairs, held-out IoU {score:.3f}, {wall:.0f} s; wrote "
+        f"{out}.safetensors"
+    )
     return 0
 
 

@@ -1,1 +1,2 @@
-"""ocmpc_planner: predicting and deciding. Importing the package pulls in neither rclpy nor torch."""
+"""ocmpc_planner: predicting and deciding. Importing the package pulls in neither rclpy nor
+torch."""

@@ -1,12 +1,17 @@
-"""Cross-entropy-method planning over push sequences (paper section 3.3), model-agnostic and pure torch.
+"""Cross-entropy-method planning over push sequences (paper section 3.3), model-agnostic and pure
+torch.
 
-An action is a push: start (x, y) on the table plus a displacement (dx, dy) with |d| <= the envelope's
-maximum length — the same parametrisation the training data uses. S sequences of H actions are drawn
+An action is a push: start (x, y) on the table plus a displacement (dx, dy) with |d| <= the
+envelope's
+maximum length — the same parametrisation the training data uses. S sequences of H actions are
+drawn
 from a per-step Gaussian, clipped into the push envelope, scored in one batch by `cost_fn`, and the
-Gaussian is refit on the K best, tau times. The first iteration centres starts near the objects when
+Gaussian is refit on the K best, tau times. The first iteration centres starts near the objects
+when
 `anchors` are given. `warm_start` shifts the previous solution by one step for the next replan.
 Every iteration's samples, costs and elites are kept for plotting (paper Fig. 8).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -26,7 +31,9 @@ class CEMConfig:
     horizon: int = 5
     start_std_m: float = 0.04  # first-iteration spread of starts around the anchors
     min_std: float = 1e-3  # keeps the refit Gaussian from collapsing to a point
-    fresh_fraction: float = 0.5  # on a warm start, this share of the first samples is drawn around the anchors
+    fresh_fraction: float = (
+        0.5  # on a warm start, this share of the first samples is drawn around the anchors
+    )
 
     def __post_init__(self) -> None:
         if not 1 <= self.elites <= self.samples:
@@ -40,7 +47,9 @@ class CEMResult:
     actions: np.ndarray  # (H, 2, 2) metres [start, end] per push, best sequence found
     cost: float
     mean: np.ndarray  # (H, 4) final Gaussian mean (start xy, displacement) for warm starts
-    history: list[dict] = field(default_factory=list)  # per iteration: samples (S,H,2,2), costs (S,), elites (K,)
+    history: list[dict] = field(
+        default_factory=list
+    )  # per iteration: samples (S,H,2,2), costs (S,), elites (K,)
 
 
 def to_pushes(params: torch.Tensor, envelope: PushEnvelope) -> torch.Tensor:
@@ -58,14 +67,20 @@ def to_pushes(params: torch.Tensor, envelope: PushEnvelope) -> torch.Tensor:
 class CrossEntropyPlanner:
     """`cost_fn((S, H, 2, 2) pushes in metres) -> (S,)` scores sequences; lower is better."""
 
-    def __init__(self, envelope: PushEnvelope, config: CEMConfig | None = None, seed: int = 0) -> None:
+    def __init__(
+        self, envelope: PushEnvelope, config: CEMConfig | None = None, seed: int = 0
+    ) -> None:
         self.envelope = envelope
         self.config = config or CEMConfig()
         self.generator = torch.Generator().manual_seed(seed)
 
     def initial_mean(self, anchors: np.ndarray | None = None) -> np.ndarray:
         H = self.config.horizon
-        centre = self.envelope.centre if anchors is None or len(anchors) == 0 else np.mean(anchors, axis=0)
+        centre = (
+            self.envelope.centre
+            if anchors is None or len(anchors) == 0
+            else np.mean(anchors, axis=0)
+        )
         return np.tile(np.array([*centre, 0.0, 0.0]), (H, 1))
 
     def warm_start(self, previous: CEMResult) -> np.ndarray:
@@ -73,34 +88,49 @@ class CrossEntropyPlanner:
         return np.concatenate([previous.mean[1:], previous.mean[-1:]], axis=0)
 
     @torch.no_grad()
-    def plan(self, cost_fn: Callable[[torch.Tensor], torch.Tensor], anchors: np.ndarray | None = None,
-             mean: np.ndarray | None = None) -> CEMResult:
+    def plan(
+        self,
+        cost_fn: Callable[[torch.Tensor], torch.Tensor],
+        anchors: np.ndarray | None = None,
+        mean: np.ndarray | None = None,
+    ) -> CEMResult:
         c, env = self.config, self.envelope
         g = self.generator
         H, S, K = c.horizon, c.samples, c.elites
-        mu = torch.as_tensor(self.initial_mean(anchors) if mean is None else mean, dtype=torch.float64)
+        mu = torch.as_tensor(
+            self.initial_mean(anchors) if mean is None else mean, dtype=torch.float64
+        )
         if mu.shape != (H, 4):
             raise ValueError(f"mean must be ({H}, 4), got {tuple(mu.shape)}")
         half = env.max_length_m / 2
         std = torch.tensor([[c.start_std_m, c.start_std_m, half, half]] * H, dtype=torch.float64)
         if mean is None:  # wide over the table if nothing is known
-            std[:, :2] = c.start_std_m if anchors is not None and len(anchors) else max(
-                env.x_max - env.x_min, env.y_max - env.y_min) / 4
+            std[:, :2] = (
+                c.start_std_m
+                if anchors is not None and len(anchors)
+                else max(env.x_max - env.x_min, env.y_max - env.y_min) / 4
+            )
         history: list[dict] = []
         best_cost, best = float("inf"), None
         for it in range(c.iterations):
             params = mu + std * torch.randn(S, H, 4, generator=g, dtype=torch.float64)
             if it == 0 and anchors is not None and len(anchors):
-                # cold: every sample around the objects; warm: a share, so a poor previous plan can be left
+                # cold: every sample around the objects; warm: a share, so a poor previous plan can
+                # be left
                 fresh = S if mean is None else int(round(c.fresh_fraction * S))
                 pick = torch.randint(len(anchors), (fresh, H), generator=g)
                 anchor = torch.as_tensor(np.asarray(anchors, dtype=np.float64))[pick]
-                params[S - fresh:, :, :2] = anchor + c.start_std_m * torch.randn(fresh, H, 2, generator=g,
-                                                                                dtype=torch.float64)
+                params[S - fresh :, :, :2] = anchor + c.start_std_m * torch.randn(
+                    fresh, H, 2, generator=g, dtype=torch.float64
+                )
                 if mean is not None:
-                    params[S - fresh:, :, 2:] = half * torch.randn(fresh, H, 2, generator=g, dtype=torch.float64)
+                    params[S - fresh :, :, 2:] = half * torch.randn(
+                        fresh, H, 2, generator=g, dtype=torch.float64
+                    )
             pushes = to_pushes(params, env)
-            params = torch.cat([pushes[..., 0, :], pushes[..., 1, :] - pushes[..., 0, :]], -1)  # what was executed
+            params = torch.cat(
+                [pushes[..., 0, :], pushes[..., 1, :] - pushes[..., 0, :]], -1
+            )  # what was executed
             costs = torch.as_tensor(cost_fn(pushes.float()), dtype=torch.float64).reshape(S)
             costs = torch.where(torch.isfinite(costs), costs, torch.full_like(costs, float("inf")))
             elite = torch.topk(-costs, K).indices
@@ -108,7 +138,9 @@ class CrossEntropyPlanner:
                 best_cost, best = float(costs[elite[0]]), pushes[elite[0]].clone()
             mu = params[elite].mean(0)
             std = params[elite].std(0, unbiased=False).clamp(min=c.min_std)
-            history.append({"samples": pushes.numpy(), "costs": costs.numpy(), "elites": elite.numpy()})
+            history.append(
+                {"samples": pushes.numpy(), "costs": costs.numpy(), "elites": elite.numpy()}
+            )
         if best is None:
             raise RuntimeError("every sampled push sequence had a non-finite cost")
         return CEMResult(best.numpy(), best_cost, mu.numpy(), history)

@@ -1,4 +1,5 @@
-"""One closed-loop pushing episode as a ROS-free state machine: plan -> push -> observe -> done / failed.
+"""One closed-loop pushing episode as a ROS-free state machine: plan -> push -> observe -> done /
+failed.
 
 The planner node and the in-process benchmark both drive a `PushEpisode`; the decisions live here
 once: when the episode is done (the controller's own estimate, never the simulator's truth), when
@@ -6,10 +7,12 @@ the push budget is spent, how many non-finite plans in a row end it, which frame
 after a push (one taken after the executor answered, or after the push if no answer came in time).
 Times are plain seconds given by the caller (message stamps in the node, none in the benchmark).
 
-    planning --plan()--> executing --push_answered() / timed_out()--> observing --observe()--> planning
+    planning --plan()--> executing --push_answered() / timed_out()--> observing --observe()-->
+    planning
         |                                                                             |
         +--(non-finite plan: step skipped)--> observing                done / failed <+
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -17,20 +20,31 @@ from typing import Protocol
 
 import numpy as np
 
-PLANNING, EXECUTING, OBSERVING, DONE, FAILED = "planning", "executing", "observing", "done", "failed"
+PLANNING, EXECUTING, OBSERVING, DONE, FAILED = (
+    "planning",
+    "executing",
+    "observing",
+    "done",
+    "failed",
+)
 OK, WARN, ERROR = "ok", "warn", "error"
 
 
 class PushController(Protocol):
     """What the episode drives: ObjectCentricMPC, GreedyPushPlanner, ImplicitMPC."""
 
-    def start(self, rgb: np.ndarray, centres_px: np.ndarray, goal_rgb: np.ndarray,
-              goal_px: np.ndarray) -> None: ...
+    def start(
+        self, rgb: np.ndarray, centres_px: np.ndarray, goal_rgb: np.ndarray, goal_px: np.ndarray
+    ) -> None: ...
 
     def plan(self) -> tuple[np.ndarray, np.ndarray | None, object]: ...
 
-    def observe(self, rgb: np.ndarray, predicted_px: np.ndarray | None,
-                detections_px: np.ndarray | None = None) -> object: ...
+    def observe(
+        self,
+        rgb: np.ndarray,
+        predicted_px: np.ndarray | None,
+        detections_px: np.ndarray | None = None,
+    ) -> object: ...
 
     def set_observation(self, rgb: np.ndarray, centres_px: np.ndarray) -> None: ...
 
@@ -45,7 +59,12 @@ class EpisodeConfig:
     push_timeout_s: float = 30.0  # no answer from the executor within this: observe anyway
 
     def __post_init__(self) -> None:
-        if self.success_m < 0 or self.max_steps < 1 or self.max_plan_failures < 1 or self.push_timeout_s <= 0:
+        if (
+            self.success_m < 0
+            or self.max_steps < 1
+            or self.max_plan_failures < 1
+            or self.push_timeout_s <= 0
+        ):
             raise ValueError(f"invalid episode config {self}")
 
 
@@ -63,7 +82,9 @@ class Report:
 @dataclass(frozen=True)
 class PlannedPush:
     push: np.ndarray  # (2, 2) metres [start, end], finite, inside the envelope
-    predicted_px: np.ndarray | None  # the model's centres after it (None: a model without locations)
+    predicted_px: (
+        np.ndarray | None
+    )  # the model's centres after it (None: a model without locations)
     record: object  # the planner's record (CEMResult) or None
 
 
@@ -83,24 +104,37 @@ class PushEpisode:
         return self.phase in (DONE, FAILED)
 
     # ---- events --------------------------------------------------------------------------------
-    def start(self, rgb: np.ndarray, centres_px: np.ndarray, goal_rgb: np.ndarray,
-              goal_px: np.ndarray) -> Report:
-        """The known locations now and in the goal (same object order); refuses a mismatched goal."""
+    def start(
+        self, rgb: np.ndarray, centres_px: np.ndarray, goal_rgb: np.ndarray, goal_px: np.ndarray
+    ) -> Report:
+        """The known locations now and in the goal (same object order); refuses a mismatched
+        goal."""
         centres_px, goal_px = np.asarray(centres_px, float), np.asarray(goal_px, float)
-        if centres_px.shape != goal_px.shape or not (np.isfinite(centres_px).all() and np.isfinite(goal_px).all()):
+        if centres_px.shape != goal_px.shape or not (
+            np.isfinite(centres_px).all() and np.isfinite(goal_px).all()
+        ):
             self.phase = FAILED
-            return Report(FAILED, ERROR, f"goal has {len(goal_px)} object(s), the scene {len(centres_px)}; "
-                          "not starting", 0)
+            return Report(
+                FAILED,
+                ERROR,
+                f"goal has {len(goal_px)} object(s), the scene {len(centres_px)}; not starting",
+                0,
+            )
         self.controller.start(rgb, centres_px, goal_rgb, goal_px)
         return self._judge()
 
     def plan(self, now_s: float = 0.0) -> PlannedPush | Report:
         """The next push to send (phase -> executing), or a Report: a skipped step or the end."""
         if self.phase != PLANNING:
-            raise RuntimeError(f"plan() in phase {self.phase!r}; the episode plans only in {PLANNING!r}")
+            raise RuntimeError(
+                f"plan() in phase {self.phase!r}; the episode plans only in {PLANNING!r}"
+            )
         try:
             push, predicted_px, record = self.controller.plan()
-            finite = bool(np.isfinite(push).all() and (predicted_px is None or np.isfinite(predicted_px).all()))
+            finite = bool(
+                np.isfinite(push).all()
+                and (predicted_px is None or np.isfinite(predicted_px).all())
+            )
             reason = "plan or prediction not finite"
         except RuntimeError as exc:  # CEM: every sampled sequence had a non-finite cost
             finite, reason = False, str(exc)
@@ -108,11 +142,21 @@ class PushEpisode:
             self.plan_failures += 1
             if self.plan_failures >= self.config.max_plan_failures:
                 self.phase = FAILED
-                return Report(FAILED, ERROR, f"model output not finite in {self.plan_failures} plans in a row "
-                              f"({reason}); nothing published, episode ended", self.step)
+                return Report(
+                    FAILED,
+                    ERROR,
+                    f"model output not finite in {self.plan_failures} plans in a row "
+                    f"({reason}); nothing published, episode ended",
+                    self.step,
+                )
             self.phase, self.observe_after_s = OBSERVING, now_s
-            return Report(PLANNING, ERROR, f"{reason}; step skipped, nothing published, replanning from the "
-                          f"next estimate ({self.plan_failures}/{self.config.max_plan_failures})", self.step)
+            return Report(
+                PLANNING,
+                ERROR,
+                f"{reason}; step skipped, nothing published, replanning from the "
+                f"next estimate ({self.plan_failures}/{self.config.max_plan_failures})",
+                self.step,
+            )
         self.plan_failures = 0
         self.step += 1
         self.phase, self.sent_at_s = EXECUTING, now_s
@@ -129,7 +173,11 @@ class PushEpisode:
 
     def timed_out(self, now_s: float) -> bool:
         """No answer within the timeout: observe any frame taken after the push was sent."""
-        if self.phase != EXECUTING or self.sent_at_s is None or now_s - self.sent_at_s <= self.config.push_timeout_s:
+        if (
+            self.phase != EXECUTING
+            or self.sent_at_s is None
+            or now_s - self.sent_at_s <= self.config.push_timeout_s
+        ):
             return False
         self.phase, self.observe_after_s = OBSERVING, self.sent_at_s
         return True
@@ -138,8 +186,12 @@ class PushEpisode:
         """Whether an estimate of the frame stamped `stamp_s` is the one to observe now."""
         return self.phase == OBSERVING and stamp_s + 1e-6 >= (self.observe_after_s or 0.0)
 
-    def observe(self, rgb: np.ndarray, predicted_px: np.ndarray | None,
-                detections_px: np.ndarray | None = None) -> Report:
+    def observe(
+        self,
+        rgb: np.ndarray,
+        predicted_px: np.ndarray | None,
+        detections_px: np.ndarray | None = None,
+    ) -> Report:
         """The image after the push, through the controller's own tracker."""
         self._expect_observation()
         self.controller.observe(rgb, predicted_px, detections_px)
@@ -164,7 +216,9 @@ class PushEpisode:
         c = self.config
         if d is not None and float(d.max()) < c.success_m:
             self.phase = DONE
-            return Report(DONE, OK, f"every object within {c.success_m} m of its goal", self.step, d)
+            return Report(
+                DONE, OK, f"every object within {c.success_m} m of its goal", self.step, d
+            )
         if self.step >= c.max_steps:
             self.phase = FAILED
             return Report(FAILED, WARN, f"push budget of {c.max_steps} used", self.step, d)

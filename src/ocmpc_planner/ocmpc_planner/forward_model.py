@@ -1,20 +1,25 @@
-"""The object-centric forward model of the paper (section 3.1-3.2): encoder E, dynamics P, decoder D.
+"""The object-centric forward model of the paper (section 3.1-3.2): encoder E, dynamics P, decoder
+D.
 
-State x_n = (b_n, f_n): b = image-space centre (pixels of the camera image the model was trained at),
-f = E(crop of the image around b). `predict(state, actions)` unrolls P over H actions, batched, so a
+State x_n = (b_n, f_n): b = image-space centre (pixels of the camera image the model was trained
+at),
+f = E(crop of the image around b). `predict(state, actions)` unrolls P over H actions, batched, so
+a
 planner rolls out S x H in one call. Losses follow section 3.2:
   L_recon = |D(x^t) - I^t|_1,   L_pred = |D(P(x^t, a)) - I^{t+1}|_1 + ||P(x^t, a) - x^{t+1}||^2
 with the location and feature parts of the last term weighted separately.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import torch
-from ocmpc_core.crop_encoder import CropEncoder, crop_at
-from ocmpc_core.weights_file import WeightsFileModule
 from torch import nn
 from torch.nn import functional as F
+
+from ocmpc_core.crop_encoder import CropEncoder, crop_at
+from ocmpc_core.weights_file import WeightsFileModule
 
 from .interaction_network import InteractionNetwork
 from .object_decoder import ObjectDecoder
@@ -40,7 +45,8 @@ class ForwardModelConfig:
 
 
 def unroll(step, state, actions: torch.Tensor) -> list:
-    """Apply `step(state, action)` for each of the H actions (B, H, 2, 2) -> the H successive states."""
+    """Apply `step(state, action)` for each of the H actions (B, H, 2, 2) -> the H successive
+    states."""
     out = []
     for h in range(actions.shape[1]):
         state = step(state, actions[:, h])
@@ -50,7 +56,8 @@ def unroll(step, state, actions: torch.Tensor) -> list:
 
 @dataclass
 class ObjectStates:
-    """A batch of scenes: b (B, N, 2) px, f (B, N, D), mask (B, N) bool (False = no object there)."""
+    """A batch of scenes: b (B, N, 2) px, f (B, N, D), mask (B, N) bool (False = no object
+    there)."""
 
     b: torch.Tensor
     f: torch.Tensor
@@ -58,8 +65,11 @@ class ObjectStates:
 
     def expand(self, samples: int) -> "ObjectStates":
         """Repeat a single scene (B = 1) `samples` times (for CEM rollouts)."""
-        return ObjectStates(self.b.expand(samples, -1, -1), self.f.expand(samples, -1, -1),
-                            self.mask.expand(samples, -1))
+        return ObjectStates(
+            self.b.expand(samples, -1, -1),
+            self.f.expand(samples, -1, -1),
+            self.mask.expand(samples, -1),
+        )
 
 
 class ForwardModel(WeightsFileModule, nn.Module):
@@ -70,10 +80,12 @@ class ForwardModel(WeightsFileModule, nn.Module):
         super().__init__()
         self.config = c = config or ForwardModelConfig()
         self.encoder = CropEncoder(3, c.encoder_width, c.feature_dim)
-        self.dynamics = InteractionNetwork(c.feature_dim, c.hidden, c.action_dim, c.rounds, c.length_scale_px,
-                                           c.image_size)
-        self.decoder = ObjectDecoder(c.feature_dim, c.decoder_size, c.decoder_patch, c.decoder_width,
-                                     c.image_size)
+        self.dynamics = InteractionNetwork(
+            c.feature_dim, c.hidden, c.action_dim, c.rounds, c.length_scale_px, c.image_size
+        )
+        self.decoder = ObjectDecoder(
+            c.feature_dim, c.decoder_size, c.decoder_patch, c.decoder_width, c.image_size
+        )
 
     # ---- the three parts ------------------------------------------------------------------------
     def encode(self, images: torch.Tensor, b: torch.Tensor, mask: torch.Tensor) -> ObjectStates:
@@ -96,15 +108,24 @@ class ForwardModel(WeightsFileModule, nn.Module):
         return self.decoder(state.b, state.f, state.mask)
 
     # ---- training -------------------------------------------------------------------------------
-    def losses(self, image_t: torch.Tensor, image_t1: torch.Tensor, b_t: torch.Tensor, b_t1: torch.Tensor,
-               mask: torch.Tensor, action: torch.Tensor) -> dict[str, torch.Tensor]:
-        """Section 3.2 losses on a batch of transitions (images (B, 3, H, W) in [0, 1], b in px)."""
+    def losses(
+        self,
+        image_t: torch.Tensor,
+        image_t1: torch.Tensor,
+        b_t: torch.Tensor,
+        b_t1: torch.Tensor,
+        mask: torch.Tensor,
+        action: torch.Tensor,
+    ) -> dict[str, torch.Tensor]:
+        """Section 3.2 losses on a batch of transitions (images (B, 3, H, W) in [0, 1], b in
+        px)."""
         c = self.config
         x_t = self.encode(image_t, b_t, mask)
         x_t1 = self.encode(image_t1, b_t1, mask)
         pred = self.step(x_t, action)
-        small = lambda img: F.interpolate(img, size=(c.decoder_size, c.decoder_size), mode="area")  # noqa: E731
-        target_t, target_t1 = small(image_t), small(image_t1)
+        size = (c.decoder_size, c.decoder_size)
+        target_t = F.interpolate(image_t, size=size, mode="area")
+        target_t1 = F.interpolate(image_t1, size=size, mode="area")
         m = mask.to(image_t.dtype)
         n = m.sum().clamp(min=1)
         b_true = torch.where(mask[..., None], b_t1, torch.zeros_like(b_t1))
@@ -112,9 +133,19 @@ class ForwardModel(WeightsFileModule, nn.Module):
         feat = (((pred.f - x_t1.f) ** 2).sum(-1) * m).sum() / n
         recon = (self.decode(x_t) - target_t).abs().mean()
         pred_img = (self.decode(pred) - target_t1).abs().mean()
-        total = (c.weight_recon * recon + c.weight_pred_image * pred_img + c.weight_location * loc
-                 + c.weight_feature * feat)
-        return {"total": total, "recon": recon, "pred_image": pred_img, "location_px2": loc, "feature": feat}
+        total = (
+            c.weight_recon * recon
+            + c.weight_pred_image * pred_img
+            + c.weight_location * loc
+            + c.weight_feature * feat
+        )
+        return {
+            "total": total,
+            "recon": recon,
+            "pred_image": pred_img,
+            "location_px2": loc,
+            "feature": feat,
+        }
 
     def forward(self, *batch: torch.Tensor) -> dict[str, torch.Tensor]:
         """`losses` (so DistributedDataParallel can wrap the model)."""

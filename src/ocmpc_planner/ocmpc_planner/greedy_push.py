@@ -1,26 +1,32 @@
-"""The paper's Analytic baseline as a controller: greedily push the farthest object straight toward its
+"""The paper's Analytic baseline as a controller: greedily push the farthest object straight toward
+its
 goal, through its centre, assuming the naive dynamics (the pushed object moves with the gripper).
 
-Same interface as `ObjectCentricMPC` (start / plan / observe / set_observation), so the benchmark and
-the graph can swap it in. Without an oracle its state is the naive prediction re-centred on each new
-image by the same tracker (correction model C) as ocmpc; with `set_observation` it gets true centres.
+Same interface as `ObjectCentricMPC` (start / plan / observe / set_observation), so the benchmark
+and
+the graph can swap it in. Without an oracle its state is the naive prediction re-centred on each
+new
+image by the same tracker (correction model C) as ocmpc; with `set_observation` it gets true
+centres.
 The push starts just off the object (the first pixel behind the centre that the dilated object mask
 leaves free), so the finger can be lowered, and is as long as the remaining distance plus that
 stand-off, up to the envelope's maximum.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
 import numpy as np
 import torch
+
 from ocmpc_core.camera_model import CameraModel
+from ocmpc_core.push_envelope import PushEnvelope
 from ocmpc_perception.correction_model import CorrectionModel
 from ocmpc_perception.segmentation import SegmentationConfig
 from ocmpc_perception.tracker import ObjectTracker, TrackerConfig
 
 from .analytic_model import AnalyticModel
-from ocmpc_core.push_envelope import PushEnvelope
 from .table_plane import TablePlane, occupancy
 from .tracked_state import TrackedState
 
@@ -29,17 +35,27 @@ from .tracked_state import TrackedState
 class GreedyPushConfig:
     centre_height_m: float = 0.035
     table_z: float = 0.0
-    finger_clearance_px: int = 3  # one more than the MPC's: a greedy start has no cost to fall back on
+    finger_clearance_px: int = (
+        3  # one more than the MPC's: a greedy start has no cost to fall back on
+    )
     standoff_step_m: float = 0.002  # resolution of the search for a free start behind the object
     max_standoff_m: float = 0.15
-    backoff_m: float = 0.005  # a push that left its object in place starts this much farther back next time
+    backoff_m: float = (
+        0.005  # a push that left its object in place starts this much farther back next time
+    )
     max_backoff_m: float = 0.03
     segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
 
 
 class GreedyPushPlanner(TrackedState):
-    def __init__(self, camera: CameraModel, envelope: PushEnvelope, correction: CorrectionModel | None = None,
-                 config: GreedyPushConfig | None = None, image_size: int = 128) -> None:
+    def __init__(
+        self,
+        camera: CameraModel,
+        envelope: PushEnvelope,
+        correction: CorrectionModel | None = None,
+        config: GreedyPushConfig | None = None,
+        image_size: int = 128,
+    ) -> None:
         if (camera.width, camera.height) != (image_size, image_size):
             camera = camera.resized(image_size, image_size)
         self.camera, self.envelope = camera, envelope
@@ -49,9 +65,13 @@ class GreedyPushPlanner(TrackedState):
         self.tracker = ObjectTracker(correction, TrackerConfig(associate=False))
         self.goal_px: np.ndarray | None = None
         self.image: np.ndarray | None = None
-        self._last: tuple[int, np.ndarray] | None = None  # (pushed object, its estimate before the push)
+        self._last: tuple[int, np.ndarray] | None = (
+            None  # (pushed object, its estimate before the push)
+        )
 
-    def start(self, rgb: np.ndarray, centres_px: np.ndarray, goal_rgb: np.ndarray, goal_px: np.ndarray) -> None:
+    def start(
+        self, rgb: np.ndarray, centres_px: np.ndarray, goal_rgb: np.ndarray, goal_px: np.ndarray
+    ) -> None:
         centres_px, goal_px = np.asarray(centres_px, float), np.asarray(goal_px, float)
         if centres_px.shape != goal_px.shape:
             raise ValueError(f"goal has {len(goal_px)} object(s), the scene {len(centres_px)}")
@@ -62,19 +82,27 @@ class GreedyPushPlanner(TrackedState):
 
     def estimated_distances_m(self) -> np.ndarray:
         p = self.plane
-        return np.linalg.norm(p.pixels_to_metres(self.tracker.b) - p.pixels_to_metres(self.goal_px), axis=1)
+        return np.linalg.norm(
+            p.pixels_to_metres(self.tracker.b) - p.pixels_to_metres(self.goal_px), axis=1
+        )
 
     def plan(self) -> tuple[np.ndarray, np.ndarray, None]:
-        """Next push ((2, 2) metres [start, end]) and the naive prediction of the centres after it (px)."""
+        """Next push ((2, 2) metres [start, end]) and the naive prediction of the centres after it
+        (px)."""
         if self.goal_px is None:
             raise RuntimeError("GreedyPushPlanner.plan called before start")
         c, p = self.config, self.plane
         xy, goal = p.pixels_to_metres(self.tracker.b), p.pixels_to_metres(self.goal_px)
         gap = goal - xy
         order = list(np.argsort(-np.linalg.norm(gap, axis=1)))
-        if self._last is not None and np.linalg.norm(self.tracker.b[self._last[0]] - self._last[1]) < 0.5:
-            # the last push left its object in place: the finger was refused (start on the object) or the
-            # object is blocked. Start farther back next time, and try another object first if there is one.
+        if (
+            self._last is not None
+            and np.linalg.norm(self.tracker.b[self._last[0]] - self._last[1]) < 0.5
+        ):
+            # the last push left its object in place: the finger was refused (start on the object)
+            # or the
+            # object is blocked. Start farther back next time, and try another object first if
+            # there is one.
             j = self._last[0]
             self._backoff[j] = min(self._backoff[j] + c.backoff_m, c.max_backoff_m)
             if len(order) > 1:
@@ -88,7 +116,9 @@ class GreedyPushPlanner(TrackedState):
         occupied = occupancy(self.image, c.segmentation, c.finger_clearance_px).numpy()
         standoff = c.max_standoff_m
         for s in np.arange(0.0, c.max_standoff_m, c.standoff_step_m):
-            u, v = np.round(self.camera.project(np.array([[*(xy[k] - s * direction), c.table_z]]))[0]).astype(int)
+            u, v = np.round(
+                self.camera.project(np.array([[*(xy[k] - s * direction), c.table_z]]))[0]
+            ).astype(int)
             inside = 0 <= u < occupied.shape[1] and 0 <= v < occupied.shape[0]
             if not inside or not occupied[v, u]:
                 standoff = s + c.standoff_step_m
@@ -100,5 +130,7 @@ class GreedyPushPlanner(TrackedState):
         push = np.stack([start, end])
         push_px = p.pushes_to_pixels(torch.from_numpy(push)[None])[0]
         b = torch.from_numpy(self.tracker.b).float()[None]
-        predicted = self.dynamics.step_b(b, torch.ones(1, len(xy), dtype=torch.bool), push_px[None])[0].numpy()
+        predicted = self.dynamics.step_b(
+            b, torch.ones(1, len(xy), dtype=torch.bool), push_px[None]
+        )[0].numpy()
         return push, predicted, None

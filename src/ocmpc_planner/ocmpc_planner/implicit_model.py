@@ -3,17 +3,20 @@
 g = E(I) from a ResNet-18-topology encoder over the downscaled frame; P(g, a) = g + MLP(g, emb(a));
 a pixel decoder D(g) -> frame regularises the feature space. Same training losses as the object
 model, minus locations: |D(g^t) - I^t|_1 + |D(P(g^t, a)) - I^{t+1}|_1 + ||P(g^t, a) - g^{t+1}||^2.
-A planner then minimises ||g^H - g^goal||^2. `forward` takes the object model's batch (b is ignored).
+A planner then minimises ||g^H - g^goal||^2. `forward` takes the object model's batch (b is
+ignored).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import torch
-from ocmpc_core.crop_encoder import CropEncoder
-from ocmpc_core.weights_file import WeightsFileModule
 from torch import nn
 from torch.nn import functional as F
+
+from ocmpc_core.crop_encoder import CropEncoder
+from ocmpc_core.weights_file import WeightsFileModule
 
 from .forward_model import unroll
 from .interaction_network import mlp
@@ -45,11 +48,16 @@ class ImplicitForwardModel(WeightsFileModule, nn.Module):
         self.action_embedding = mlp([6, c.hidden, 64])
         self.dynamics = mlp([c.feature_dim + 64, c.hidden, c.hidden, c.feature_dim])
         self.seed_hw = c.input_size // 16
-        self.fc = nn.Linear(c.feature_dim, c.decoder_width * self.seed_hw ** 2)
+        self.fc = nn.Linear(c.feature_dim, c.decoder_width * self.seed_hw**2)
         layers: list[nn.Module] = []
         for _ in range(4):
-            layers += [nn.ReLU(inplace=True), nn.ConvTranspose2d(c.decoder_width, c.decoder_width, 4, 2, 1)]
-        self.up = nn.Sequential(*layers, nn.ReLU(inplace=True), nn.Conv2d(c.decoder_width, 3, 3, 1, 1))
+            layers += [
+                nn.ReLU(inplace=True),
+                nn.ConvTranspose2d(c.decoder_width, c.decoder_width, 4, 2, 1),
+            ]
+        self.up = nn.Sequential(
+            *layers, nn.ReLU(inplace=True), nn.Conv2d(c.decoder_width, 3, 3, 1, 1)
+        )
 
     def _small(self, images: torch.Tensor) -> torch.Tensor:
         s = self.config.input_size
@@ -63,7 +71,9 @@ class ImplicitForwardModel(WeightsFileModule, nn.Module):
         """action (B, 2, 2) px [start, end] of the camera image."""
         half = self.config.image_size / 2
         start, end = action[:, 0], action[:, 1]
-        emb = self.action_embedding(torch.cat([start / half - 1, end / half - 1, (end - start) / 16], -1))
+        emb = self.action_embedding(
+            torch.cat([start / half - 1, end / half - 1, (end - start) / 16], -1)
+        )
         return g + self.dynamics(torch.cat([g, emb], -1))
 
     def predict(self, g: torch.Tensor, actions: torch.Tensor) -> list[torch.Tensor]:
@@ -82,7 +92,13 @@ class ImplicitForwardModel(WeightsFileModule, nn.Module):
         feat = ((pred - g_t1) ** 2).sum(-1).mean()
         total = c.weight_recon * recon + c.weight_pred_image * pred_img + c.weight_feature * feat
         zero = torch.zeros((), device=image_t.device)
-        return {"total": total, "recon": recon, "pred_image": pred_img, "location_px2": zero, "feature": feat}
+        return {
+            "total": total,
+            "recon": recon,
+            "pred_image": pred_img,
+            "location_px2": zero,
+            "feature": feat,
+        }
 
     def forward(self, *batch: torch.Tensor) -> dict[str, torch.Tensor]:
         return self.losses(*batch)

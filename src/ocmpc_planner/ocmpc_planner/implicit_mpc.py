@@ -1,27 +1,40 @@
 """The Imp-Plan baseline's controller: CEM over push sequences in the implicit frame-feature space.
 
-Cost = ||g^H - g^goal||^2 with g = E(frame) and g^H the feature after H predicted pushes. There are no
-object locations in this model: the state is the latest image's feature (it is re-encoded after every
-push, so the loop is closed by construction), CEM samples starts over the whole table (no anchors), and
-it cannot say when it is done. First pushes that would start on an object are excluded as for ocmpc.
+Cost = ||g^H - g^goal||^2 with g = E(frame) and g^H the feature after H predicted pushes. There are
+no
+object locations in this model: the state is the latest image's feature (it is re-encoded after
+every
+push, so the loop is closed by construction), CEM samples starts over the whole table (no anchors),
+and
+it cannot say when it is done. First pushes that would start on an object are excluded as for
+ocmpc.
 """
+
 from __future__ import annotations
 
 import numpy as np
 import torch
+
 from ocmpc_core.camera_model import CameraModel
+from ocmpc_core.image_tensor import rgb_to_tensor
+from ocmpc_core.push_envelope import PushEnvelope
 
 from .cem import CEMConfig, CEMResult, CrossEntropyPlanner
 from .implicit_model import ImplicitForwardModel
 from .mpc import MPCConfig
-from ocmpc_core.push_envelope import PushEnvelope
-from ocmpc_core.image_tensor import rgb_to_tensor
 from .table_plane import TablePlane, occupancy, starts_on_objects
 
 
 class ImplicitMPC:
-    def __init__(self, model: ImplicitForwardModel, camera: CameraModel, envelope: PushEnvelope,
-                 config: MPCConfig | None = None, seed: int = 0, device: str = "cpu") -> None:
+    def __init__(
+        self,
+        model: ImplicitForwardModel,
+        camera: CameraModel,
+        envelope: PushEnvelope,
+        config: MPCConfig | None = None,
+        seed: int = 0,
+        device: str = "cpu",
+    ) -> None:
         self.device = torch.device(device)
         size = model.config.image_size
         if (camera.width, camera.height) != (size, size):
@@ -35,7 +48,9 @@ class ImplicitMPC:
         self.last: CEMResult | None = None
 
     @torch.no_grad()
-    def start(self, rgb: np.ndarray, centres_px: np.ndarray, goal_rgb: np.ndarray, goal_px: np.ndarray) -> None:
+    def start(
+        self, rgb: np.ndarray, centres_px: np.ndarray, goal_rgb: np.ndarray, goal_px: np.ndarray
+    ) -> None:
         """Locations are accepted for interface parity and not used: this model has none."""
         self.goal = self.model.encode(rgb_to_tensor(goal_rgb, self.device))
         self.image, self.last = rgb, None
@@ -57,11 +72,17 @@ class ImplicitMPC:
             blocked = starts_on_objects(occupied, pushes_px).to(self.device)
             return torch.where(blocked, torch.full_like(c, float("inf")), c).cpu()
 
-        mean = self.cem.warm_start(self.last) if (self.last is not None and self.config.warm_start) else None
+        mean = (
+            self.cem.warm_start(self.last)
+            if (self.last is not None and self.config.warm_start)
+            else None
+        )
         self.last = self.cem.plan(cost, anchors=None, mean=mean)
         return self.last.actions[0], None, self.last
 
-    def observe(self, rgb: np.ndarray, predicted_px: None = None, detections_px: None = None) -> None:
+    def observe(
+        self, rgb: np.ndarray, predicted_px: None = None, detections_px: None = None
+    ) -> None:
         self.image = rgb
 
 

@@ -1,25 +1,29 @@
 """The MPC loop core (paper Fig. 2): plan with CEM over the forward model, execute the first push,
 observe, re-estimate the state with the tracker (prediction -> correction), replan.
 
-No rclpy and no simulator here: `ObjectCentricMPC` takes images and returns pushes, so the same object
-runs inside the planner node and in in-process benchmarks. Locations are given only at the start and
+No rclpy and no simulator here: `ObjectCentricMPC` takes images and returns pushes, so the same
+object
+runs inside the planner node and in in-process benchmarks. Locations are given only at the start
+and
 for the goal (`start`); afterwards only images (`observe`).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
 import numpy as np
 import torch
+
 from ocmpc_core.camera_model import CameraModel
+from ocmpc_core.image_tensor import rgb_to_tensor
+from ocmpc_core.push_envelope import PushEnvelope
 from ocmpc_perception.correction_model import CorrectionModel
 from ocmpc_perception.segmentation import SegmentationConfig
 from ocmpc_perception.tracker import ObjectTracker, TrackerConfig
 
 from .cem import CEMConfig, CEMResult, CrossEntropyPlanner
 from .forward_model import ForwardModel, ObjectStates
-from ocmpc_core.push_envelope import PushEnvelope
-from ocmpc_core.image_tensor import rgb_to_tensor
 from .table_plane import TablePlane, occupancy, starts_on_objects
 from .tracked_state import TrackedState
 
@@ -29,7 +33,8 @@ class MPCConfig:
     cem: CEMConfig = field(default_factory=CEMConfig)
     feature_weight: float = 100.0  # the paper's lambda
     # "final": the paper's cost on the H-th predicted state; "all_steps" (default): summed over the
-    # horizon, which prefers plans whose first (executed) push already makes progress (docs/results.md)
+    # horizon, which prefers plans whose first (executed) push already makes progress
+    # (docs/results.md)
     horizon_cost: str = "all_steps"
     centre_height_m: float = 0.035  # image centres are lifted to this plane above the table
     table_z: float = 0.0
@@ -39,13 +44,23 @@ class MPCConfig:
 
     def __post_init__(self) -> None:
         if self.horizon_cost not in ("final", "all_steps"):
-            raise ValueError(f"horizon_cost must be 'final' or 'all_steps', got {self.horizon_cost!r}")
+            raise ValueError(
+                f"horizon_cost must be 'final' or 'all_steps', got {self.horizon_cost!r}"
+            )
 
 
 class ObjectCentricMPC(TrackedState):
-    def __init__(self, model: ForwardModel, camera: CameraModel, envelope: PushEnvelope,
-                 correction: CorrectionModel | None = None, config: MPCConfig | None = None, seed: int = 0,
-                 tracker_config: TrackerConfig | None = None, device: str = "cpu") -> None:
+    def __init__(
+        self,
+        model: ForwardModel,
+        camera: CameraModel,
+        envelope: PushEnvelope,
+        correction: CorrectionModel | None = None,
+        config: MPCConfig | None = None,
+        seed: int = 0,
+        tracker_config: TrackerConfig | None = None,
+        device: str = "cpu",
+    ) -> None:
         self.device = torch.device(device)
         model = model.to(self.device)
         if (camera.width, camera.height) != (model.config.image_size, model.config.image_size):
@@ -70,60 +85,92 @@ class ObjectCentricMPC(TrackedState):
         return self.plane.pushes_to_pixels(pushes_m, self.device)
 
     def estimated_distances_m(self) -> np.ndarray:
-        """Per object: the current estimate's distance to its goal (metres): what decides "done"."""
-        return np.linalg.norm(self.pixels_to_metres(self.tracker.b) - self.pixels_to_metres(self.goal_pixels()), axis=1)
+        """Per object: the current estimate's distance to its goal (metres): what decides
+        "done"."""
+        return np.linalg.norm(
+            self.pixels_to_metres(self.tracker.b) - self.pixels_to_metres(self.goal_pixels()),
+            axis=1,
+        )
 
     # ---- the loop ------------------------------------------------------------------------------
     @torch.no_grad()
-    def start(self, rgb: np.ndarray, centres_px: np.ndarray, goal_rgb: np.ndarray, goal_px: np.ndarray) -> None:
-        """The known locations: the objects' centres now and in the goal image (same object order)."""
+    def start(
+        self, rgb: np.ndarray, centres_px: np.ndarray, goal_rgb: np.ndarray, goal_px: np.ndarray
+    ) -> None:
+        """The known locations: the objects' centres now and in the goal image (same object
+        order)."""
         centres_px, goal_px = np.asarray(centres_px, float), np.asarray(goal_px, float)
         if centres_px.shape != goal_px.shape:
             raise ValueError(f"goal has {len(goal_px)} object(s), the scene {len(centres_px)}")
         mask = torch.ones(1, len(goal_px), dtype=torch.bool, device=self.device)
-        self.goal = self.model.encode(rgb_to_tensor(goal_rgb, self.device),
-                                      torch.from_numpy(goal_px).float()[None].to(self.device), mask)
+        self.goal = self.model.encode(
+            rgb_to_tensor(goal_rgb, self.device),
+            torch.from_numpy(goal_px).float()[None].to(self.device),
+            mask,
+        )
         self.tracker.initialise(rgb, centres_px)
         self.image, self.last = rgb, None
 
     @torch.no_grad()
     def plan(self, batched: bool = True) -> tuple[np.ndarray, np.ndarray, CEMResult]:
-        """Best next push ((2, 2) metres [start, end]), the predicted centres after it (px), the CEM record.
+        """Best next push ((2, 2) metres [start, end]), the predicted centres after it (px), the
+        CEM record.
 
-        `batched=False` rolls each sample out on its own (a plain Python loop): the benchmark's baseline.
+        `batched=False` rolls each sample out on its own (a plain Python loop): the benchmark's
+        baseline.
         """
         if self.goal is None:
             raise RuntimeError("MPC.plan called before start")
         b = torch.from_numpy(self.tracker.b).float()[None].to(self.device)
-        state = self.model.encode(rgb_to_tensor(self.image, self.device), b,
-                                  torch.ones(1, b.shape[1], dtype=torch.bool, device=self.device))
+        state = self.model.encode(
+            rgb_to_tensor(self.image, self.device),
+            b,
+            torch.ones(1, b.shape[1], dtype=torch.bool, device=self.device),
+        )
         goal, lam = self.goal, self.config.feature_weight
         occupied = occupancy(self.image, self.config.segmentation, self.config.finger_clearance_px)
 
         def cost(pushes_m: torch.Tensor) -> torch.Tensor:
             pushes_px = self.pushes_to_pixels(pushes_m)
+
             def distance(s: ObjectStates) -> torch.Tensor:
                 return ((s.b - goal.b) ** 2).sum((1, 2)) + lam * ((s.f - goal.f) ** 2).sum((1, 2))
 
             def rollout_cost(states: list[ObjectStates]) -> torch.Tensor:
-                return sum(distance(s) for s in states) if self.config.horizon_cost == "all_steps" \
+                return (
+                    sum(distance(s) for s in states)
+                    if self.config.horizon_cost == "all_steps"
                     else distance(states[-1])
+                )
 
             if batched:
                 c = rollout_cost(self.model.predict(state.expand(len(pushes_m)), pushes_px))
             else:
-                c = torch.cat([rollout_cost(self.model.predict(state, pushes_px[i:i + 1]))
-                               for i in range(len(pushes_m))])
+                c = torch.cat(
+                    [
+                        rollout_cost(self.model.predict(state, pushes_px[i : i + 1]))
+                        for i in range(len(pushes_m))
+                    ]
+                )
             # the executor cannot lower the finger onto an object: such first pushes do nothing
             blocked = starts_on_objects(occupied, pushes_px).to(self.device)
             return torch.where(blocked, torch.full_like(c, float("inf")), c).cpu()
 
-        mean = self.cem.warm_start(self.last) if (self.last is not None and self.config.warm_start) else None
+        mean = (
+            self.cem.warm_start(self.last)
+            if (self.last is not None and self.config.warm_start)
+            else None
+        )
         anchors = self.pixels_to_metres(self.tracker.b)
         result = self.cem.plan(cost, anchors=anchors, mean=mean)
         self.last = result
         push = result.actions[0]
-        predicted = self.model.step(state, self.pushes_to_pixels(torch.from_numpy(push).float())[None]).b[0].cpu().numpy()
+        predicted = (
+            self.model.step(state, self.pushes_to_pixels(torch.from_numpy(push).float())[None])
+            .b[0]
+            .cpu()
+            .numpy()
+        )
         return push, predicted, result
 
     def goal_pixels(self) -> np.ndarray:

@@ -2,6 +2,7 @@
 
 Message types only (diagnostic_msgs, visualization_msgs); no rclpy, so they are unit-testable.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -15,36 +16,51 @@ from .episode import ERROR, OK, WARN, Report
 LEVELS = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN, ERROR: DiagnosticStatus.ERROR}
 
 
-def status_message(report: Report, image_to_push_ms: float | None = None,
-                   frames_behind: int | None = None) -> DiagnosticStatus:
+def status_message(
+    report: Report, image_to_push_ms: float | None = None, frames_behind: int | None = None
+) -> DiagnosticStatus:
     """/ocmpc/planner/status: state, step, distances (if known), the last push's latency."""
-    values = [KeyValue(key="state", value=report.state), KeyValue(key="step", value=str(report.step))]
+    values = [
+        KeyValue(key="state", value=report.state),
+        KeyValue(key="step", value=str(report.step)),
+    ]
     if image_to_push_ms is not None:
         values.append(KeyValue(key="image_to_push_ms", value=f"{image_to_push_ms:.1f}"))
         values.append(KeyValue(key="frames_behind", value=str(frames_behind)))
     if report.distances_m is not None:
-        values += [KeyValue(key="mean_distance_m", value=f"{float(np.mean(report.distances_m)):.4f}"),
-                   KeyValue(key="max_distance_m", value=f"{float(np.max(report.distances_m)):.4f}")]
-    return DiagnosticStatus(level=LEVELS[report.level], name="planner", message=report.message, values=values)
+        values += [
+            KeyValue(key="mean_distance_m", value=f"{float(np.mean(report.distances_m)):.4f}"),
+            KeyValue(key="max_distance_m", value=f"{float(np.max(report.distances_m)):.4f}"),
+        ]
+    return DiagnosticStatus(
+        level=LEVELS[report.level], name="planner", message=report.message, values=values
+    )
 
 
 def _arrow(header: Header, i: int, ns: str, start, end, rgba, width: float) -> Marker:
     m = Marker(header=header, ns=ns, id=i, type=Marker.ARROW, action=Marker.ADD)
-    m.points = [Point(x=float(start[0]), y=float(start[1]), z=0.01), Point(x=float(end[0]), y=float(end[1]), z=0.01)]
+    m.points = [
+        Point(x=float(start[0]), y=float(start[1]), z=0.01),
+        Point(x=float(end[0]), y=float(end[1]), z=0.01),
+    ]
     m.scale.x, m.scale.y, m.scale.z = width, 2 * width, 2 * width
     m.color = ColorRGBA(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3])
     return m
 
 
-def plan_markers(push: np.ndarray, record, goal_xy: np.ndarray, header: Header,
-                 max_samples: int = 50) -> MarkerArray:
-    """DELETEALL, then the last CEM iteration's sampled first pushes (blue), its elites (green), the
+def plan_markers(
+    push: np.ndarray, record, goal_xy: np.ndarray, header: Header, max_samples: int = 50
+) -> MarkerArray:
+    """DELETEALL, then the last CEM iteration's sampled first pushes (blue), its elites (green),
+    the
     chosen push (red) and the goals (yellow spheres)."""
     markers = [Marker(header=header, action=Marker.DELETEALL)]
     if record is not None:
         last = record.history[-1]
         for i, k in enumerate(last["elites"]):
-            markers.append(_arrow(header, i, "elites", *last["samples"][k][0], (0.1, 0.8, 0.1, 0.6), 0.002))
+            markers.append(
+                _arrow(header, i, "elites", *last["samples"][k][0], (0.1, 0.8, 0.1, 0.6), 0.002)
+            )
         for i, seq in enumerate(last["samples"][:max_samples]):
             markers.append(_arrow(header, i, "samples", *seq[0], (0.2, 0.3, 0.9, 0.25), 0.001))
     markers.append(_arrow(header, 0, "chosen_push", push[0], push[1], (0.9, 0.1, 0.1, 1.0), 0.005))

@@ -1,17 +1,21 @@
-"""The planner node's ROS parameters in one table: declared with ranges, read into the cores' configs.
+"""The planner node's ROS parameters in one table: declared with ranges, read into the cores'
+configs.
 
-A parameter helper like `envelope_parameters`: it needs a Node (rclpy), so it is kept apart from the
+A parameter helper like `envelope_parameters`: it needs a Node (rclpy), so it is kept apart from
+the
 pure cores; the parameter table in docs/interfaces.md lists the same names and defaults.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+
 from ocmpc_core.envelope_parameters import declare_push_envelope
 from ocmpc_core.node_runtime import float_range, int_range
 from ocmpc_core.push_envelope import PushEnvelope
-from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.node import Node
 
 from .cem import CEMConfig
 from .episode import EpisodeConfig
@@ -32,22 +36,53 @@ def declare_planner_parameters(node: Node) -> PlannerSettings:
     """Declare every planner parameter (refusing out-of-range values) and return their values."""
     cem, ep = CEMConfig(), EpisodeConfig()
     declare = node.declare_parameter
-    declare("forward_model", "forward_in", ParameterDescriptor(
-        description="forward-model weights: a path stem or a name shipped in share/ocmpc_planner/models"))
+    declare(
+        "forward_model",
+        "forward_in",
+        ParameterDescriptor(
+            description="forward-model weights: a path stem or a name shipped in "
+            "share/ocmpc_planner/models"
+        ),
+    )
     declare("samples", cem.samples, int_range("CEM samples S", 2, 100000))
     declare("elites", cem.elites, int_range("CEM elites K", 1, 10000))
     declare("iterations", cem.iterations, int_range("CEM iterations tau", 1, 100))
     declare("horizon", cem.horizon, int_range("planning horizon H", 1, 50))
-    declare("feature_weight", MPCConfig.feature_weight, float_range("cost weight lambda of features", 0.0, 1e6))
-    declare("horizon_cost", MPCConfig.horizon_cost, ParameterDescriptor(
-        description="'all_steps' (distance summed over the horizon) or 'final' (the paper's H-th state only)"))
-    declare("success_m", ep.success_m, float_range("every object this close to its goal = done", 0.001, 1.0))
+    declare(
+        "feature_weight",
+        MPCConfig.feature_weight,
+        float_range("cost weight lambda of features", 0.0, 1e6),
+    )
+    declare(
+        "horizon_cost",
+        MPCConfig.horizon_cost,
+        ParameterDescriptor(
+            description="'all_steps' (distance summed over the horizon) or 'final' (the paper's "
+            "H-th state only)"
+        ),
+    )
+    declare(
+        "success_m",
+        ep.success_m,
+        float_range("every object this close to its goal = done", 0.001, 1.0),
+    )
     declare("max_steps", ep.max_steps, int_range("push budget", 1, 10000))
     declare("seed", 0, int_range("CEM seed", 0, 2**31 - 1))
     declare("device", "cpu", ParameterDescriptor(description="torch device: cpu or cuda[:k]"))
-    declare("push_timeout_s", ep.push_timeout_s, float_range("replan if no push status arrives", 1.0, 600.0))
-    declare("max_plan_failures", ep.max_plan_failures, int_range(
-        "consecutive plans with non-finite model output before the episode ends as failed", 1, 1000))
+    declare(
+        "push_timeout_s",
+        ep.push_timeout_s,
+        float_range("replan if no push status arrives", 1.0, 600.0),
+    )
+    declare(
+        "max_plan_failures",
+        ep.max_plan_failures,
+        int_range(
+            "consecutive plans with non-finite model output before the episode ends as failed",
+            1,
+            1000,
+        ),
+    )
     envelope = declare_push_envelope(node)
     p = lambda n: node.get_parameter(n).value  # noqa: E731
     device = str(p("device"))
@@ -56,8 +91,17 @@ def declare_planner_parameters(node: Node) -> PlannerSettings:
 
         if not torch.cuda.is_available():
             raise ValueError(f"device '{device}' asked for but torch sees no CUDA device")
-    mpc = MPCConfig(cem=CEMConfig(samples=p("samples"), elites=p("elites"), iterations=p("iterations"),
-                                  horizon=p("horizon")),
-                    feature_weight=p("feature_weight"), horizon_cost=str(p("horizon_cost")))
-    episode = EpisodeConfig(p("success_m"), p("max_steps"), p("max_plan_failures"), p("push_timeout_s"))
+    mpc = MPCConfig(
+        cem=CEMConfig(
+            samples=p("samples"),
+            elites=p("elites"),
+            iterations=p("iterations"),
+            horizon=p("horizon"),
+        ),
+        feature_weight=p("feature_weight"),
+        horizon_cost=str(p("horizon_cost")),
+    )
+    episode = EpisodeConfig(
+        p("success_m"), p("max_steps"), p("max_plan_failures"), p("push_timeout_s")
+    )
     return PlannerSettings(str(p("forward_model")), mpc, episode, envelope, int(p("seed")), device)

@@ -5,6 +5,7 @@ Object centres live in pixels (the models' space) and are lifted to a plane `cen
 the table; pushes are strokes on the table plane (z = table_z). `occupancy` marks pixels covered by
 an object (grown by the finger's clearance): a push may not start there, the executor refuses it.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -12,6 +13,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 import torch
+
 from ocmpc_core.camera_model import CameraModel
 from ocmpc_perception.segmentation import SegmentationConfig, object_mask
 
@@ -24,19 +26,27 @@ class TablePlane:
 
     def pixels_to_metres(self, b_px: np.ndarray) -> np.ndarray:
         """(N, 2) centre pixels -> (N, 2) x, y metres (base)."""
-        return self.camera.pixel_to_plane(np.asarray(b_px, dtype=np.float64).reshape(-1, 2),
-                                          self.table_z + self.centre_height_m)[:, :2]
+        return self.camera.pixel_to_plane(
+            np.asarray(b_px, dtype=np.float64).reshape(-1, 2), self.table_z + self.centre_height_m
+        )[:, :2]
 
     def metres_to_pixels(self, xy: np.ndarray) -> np.ndarray:
         """(N, 2) centres in metres -> pixels (the inverse of `pixels_to_metres`)."""
         xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-        return self.camera.project(np.column_stack([xy, np.full(len(xy), self.table_z + self.centre_height_m)]))
+        return self.camera.project(
+            np.column_stack([xy, np.full(len(xy), self.table_z + self.centre_height_m)])
+        )
 
-    def pushes_to_pixels(self, pushes_m: torch.Tensor, device: torch.device | str = "cpu") -> torch.Tensor:
-        """(..., 2, 2) metres on the table -> pixels (the action space the models were trained in)."""
+    def pushes_to_pixels(
+        self, pushes_m: torch.Tensor, device: torch.device | str = "cpu"
+    ) -> torch.Tensor:
+        """(..., 2, 2) metres on the table -> pixels (the action space the models were trained
+        in)."""
         flat = pushes_m.reshape(-1, 2).double().cpu().numpy()
         pts = np.column_stack([flat, np.full(len(flat), self.table_z)])
-        return torch.from_numpy(self.camera.project(pts)).float().reshape(pushes_m.shape).to(device)
+        return (
+            torch.from_numpy(self.camera.project(pts)).float().reshape(pushes_m.shape).to(device)
+        )
 
 
 def occupancy(rgb: np.ndarray, config: SegmentationConfig, clearance_px: int) -> torch.Tensor:
@@ -44,12 +54,15 @@ def occupancy(rgb: np.ndarray, config: SegmentationConfig, clearance_px: int) ->
     mask = object_mask(rgb, config).astype(np.uint8)
     if clearance_px > 0:
         r = clearance_px
-        mask = cv2.dilate(mask, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
+        mask = cv2.dilate(
+            mask, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+        )
     return torch.from_numpy(mask.astype(bool))
 
 
 def starts_on_objects(occupied: torch.Tensor, pushes_px: torch.Tensor) -> torch.Tensor:
-    """(S,) bool: whether the first push of each (S, H, 2, 2) pixel sequence starts on an occupied pixel."""
+    """(S,) bool: whether the first push of each (S, H, 2, 2) pixel sequence starts on an occupied
+    pixel."""
     u = pushes_px[:, 0, 0, 0].round().long().clamp(0, occupied.shape[1] - 1).cpu()
     v = pushes_px[:, 0, 0, 1].round().long().clamp(0, occupied.shape[0] - 1).cpu()
     return occupied[v, u]

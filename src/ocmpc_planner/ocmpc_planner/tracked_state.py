@@ -1,7 +1,10 @@
-"""The closed-loop state every location-based controller keeps: a tracker's estimate and the latest image."""
+"""The closed-loop state every location-based controller keeps: a tracker's estimate and the latest
+image."""
+
 from __future__ import annotations
 
 import numpy as np
+
 from ocmpc_perception.tracker import ObjectTracker, TrackState
 
 
@@ -11,16 +14,23 @@ class TrackedState:
     tracker: ObjectTracker
     image: np.ndarray | None
 
-    def observe(self, rgb: np.ndarray, predicted_px: np.ndarray | None,
-                detections_px: np.ndarray | None = None) -> TrackState:
+    def observe(
+        self,
+        rgb: np.ndarray,
+        predicted_px: np.ndarray | None,
+        detections_px: np.ndarray | None = None,
+    ) -> TrackState:
         """The image after the executed push: the state is the corrected prediction."""
         state = self.tracker.update(rgb, predicted_px, detections_px)
         self.image = rgb
         return state
 
     def set_observation(self, rgb: np.ndarray, centres_px: np.ndarray) -> None:
-        """Use an external estimate (the tracker node, or true centres for an oracle) instead of the tracker's."""
+        """Use an external estimate (the tracker node, or true centres for an oracle) instead of
+        the tracker's."""
         centres_px = np.asarray(centres_px, dtype=np.float64).reshape(-1, 2)
         if self.tracker.b is not None and centres_px.shape != self.tracker.b.shape:
-            raise ValueError(f"observation has {len(centres_px)} object(s), the plan {len(self.tracker.b)}")
+            raise ValueError(
+                f"observation has {len(centres_px)} object(s), the plan {len(self.tracker.b)}"
+            )
         self.tracker.b, self.image = centres_px.copy(), rgb

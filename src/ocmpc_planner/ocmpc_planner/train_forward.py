@@ -1,10 +1,14 @@
 """`ros2 run ocmpc_planner train_forward`: train the forward model on collected random-push videos.
 
-Seeded, with a progress bar, periodic validation on held-out videos (every 20th video index), atomic
-checkpoints (`<work>/checkpoint.*`, safetensors + JSON, `--resume` continues from them), a loss-curve
+Seeded, with a progress bar, periodic validation on held-out videos (every 20th video index),
+atomic
+checkpoints (`<work>/checkpoint.*`, safetensors + JSON, `--resume` continues from them), a
+loss-curve
 plot, and the final weights at `--out` (`<out>.safetensors` + `<out>.json`). CPU or CUDA; under
-`torchrun --nproc_per_node K` each process trains on its own batches and gradients are averaged (DDP).
+`torchrun --nproc_per_node K` each process trains on its own batches and gradients are averaged
+(DDP).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -17,13 +21,15 @@ from pathlib import Path
 
 import numpy as np
 import torch
+
 from ocmpc_core.push_dataset import DatasetError
 from ocmpc_core.training_log import plot_history
+from ocmpc_core.transition_data import VAL_EVERY_NTH_VIDEO, TransitionData, is_validation_video
 from ocmpc_core.weights_file import WeightsError, load_weights, save_weights
 
 from .forward_model import ForwardModel, ForwardModelConfig
 from .implicit_model import ImplicitForwardModel, ImplicitModelConfig
-from ocmpc_core.transition_data import VAL_EVERY_NTH_VIDEO, TransitionData, is_validation_video
+
 
 def _batch_losses(model, batch: dict) -> dict:
     im, b = batch["images"], batch["b"]
@@ -32,8 +38,12 @@ def _batch_losses(model, batch: dict) -> dict:
 
 def _optimizer_tensors(opt: torch.optim.Optimizer) -> tuple[dict, dict]:
     sd = opt.state_dict()
-    tensors = {f"state.{i}.{k}": v for i, st in sd["state"].items() for k, v in st.items()
-               if isinstance(v, torch.Tensor)}
+    tensors = {
+        f"state.{i}.{k}": v
+        for i, st in sd["state"].items()
+        for k, v in st.items()
+        if isinstance(v, torch.Tensor)
+    }
     return tensors, {"param_groups": sd["param_groups"]}
 
 
@@ -47,11 +57,16 @@ def _restore_optimizer(opt: torch.optim.Optimizer, stem: Path) -> None:
     opt.load_state_dict({"state": state, "param_groups": meta["param_groups"]})
 
 
-def save_checkpoint(work: Path, model: torch.nn.Module, opt, step: int, history: list, rng_state: dict) -> None:
+def save_checkpoint(
+    work: Path, model: torch.nn.Module, opt, step: int, history: list, rng_state: dict
+) -> None:
     model.save(work / "checkpoint_model", training={"step": step})
     tensors, groups = _optimizer_tensors(opt)
-    save_weights(work / "checkpoint_optim", tensors, {"kind": "adam_state", **groups,
-                                                      "shapes": {k: list(v.shape) for k, v in tensors.items()}})
+    save_weights(
+        work / "checkpoint_optim",
+        tensors,
+        {"kind": "adam_state", **groups, "shapes": {k: list(v.shape) for k, v in tensors.items()}},
+    )
     tmp = work / "checkpoint_state.json.partial"
     tmp.write_text(json.dumps({"step": step, "history": history, "rng": rng_state}))
     os.replace(tmp, work / "checkpoint_state.json")
@@ -64,9 +79,23 @@ def model_class(config: ForwardModelConfig | ImplicitModelConfig):
     return ImplicitForwardModel if isinstance(config, ImplicitModelConfig) else ForwardModel
 
 
-def train(config: ForwardModelConfig | ImplicitModelConfig, train_data: TransitionData, val_data: TransitionData, *, steps: int,
-          batch: int, lr: float, device: str, work: Path, seed: int, resume: bool, val_every: int,
-          progress: bool = True, rank: int = 0, world: int = 1) -> tuple[torch.nn.Module, list[dict]]:
+def train(
+    config: ForwardModelConfig | ImplicitModelConfig,
+    train_data: TransitionData,
+    val_data: TransitionData,
+    *,
+    steps: int,
+    batch: int,
+    lr: float,
+    device: str,
+    work: Path,
+    seed: int,
+    resume: bool,
+    val_every: int,
+    progress: bool = True,
+    rank: int = 0,
+    world: int = 1,
+) -> tuple[torch.nn.Module, list[dict]]:
     """The training loop; returns the trained model and the loss history (train and val rows)."""
     torch.manual_seed(seed)
     rng = np.random.default_rng([seed, rank])
@@ -83,14 +112,21 @@ def train(config: ForwardModelConfig | ImplicitModelConfig, train_data: Transiti
         rng.bit_generator.state = state["rng"]
     net = model
     if world > 1:
-        net = torch.nn.parallel.DistributedDataParallel(model, device_ids=[torch.device(device).index]
-                                                        if device.startswith("cuda") else None)
+        net = torch.nn.parallel.DistributedDataParallel(
+            model, device_ids=[torch.device(device).index] if device.startswith("cuda") else None
+        )
     val_rng = np.random.default_rng(12345)
     val_batches = [val_data.sample(val_rng, batch, 1, device) for _ in range(4)]
     from tqdm import tqdm
 
-    bar = tqdm(total=steps, initial=start, desc="train_forward", unit="step", disable=not progress or rank != 0,
-               file=sys.stderr)
+    bar = tqdm(
+        total=steps,
+        initial=start,
+        desc="train_forward",
+        unit="step",
+        disable=not progress or rank != 0,
+        file=sys.stderr,
+    )
     running: dict[str, float] = {}
     for step in range(start + 1, steps + 1):
         model.train()
@@ -103,16 +139,26 @@ def train(config: ForwardModelConfig | ImplicitModelConfig, train_data: Transiti
         bar.update(1)
         if step % 50 == 0 or step == steps:
             n = 50 if step % 50 == 0 else step % 50
-            history.append({"split": "train", "step": step, **{k: v / n for k, v in running.items()}})
+            history.append(
+                {"split": "train", "step": step, **{k: v / n for k, v in running.items()}}
+            )
             history[-1]["location_rmse_px"] = float(np.sqrt(history[-1]["location_px2"]))
-            bar.set_postfix(loss=f"{history[-1]['total']:.3f}", loc_px=f"{np.sqrt(history[-1]['location_px2']):.2f}")
+            bar.set_postfix(
+                loss=f"{history[-1]['total']:.3f}",
+                loc_px=f"{np.sqrt(history[-1]['location_px2']):.2f}",
+            )
             running = {}
         if step % val_every == 0 or step == steps:
             model.eval()
             with torch.no_grad():
                 rows = [_batch_losses(model, vb) for vb in val_batches]
-            history.append({"split": "val", "step": step,
-                            **{k: float(np.mean([float(r[k]) for r in rows])) for k in rows[0]}})
+            history.append(
+                {
+                    "split": "val",
+                    "step": step,
+                    **{k: float(np.mean([float(r[k]) for r in rows])) for k in rows[0]},
+                }
+            )
             history[-1]["location_rmse_px"] = float(np.sqrt(history[-1]["location_px2"]))
             if rank == 0:
                 save_checkpoint(work, model, opt, step, history, rng.bit_generator.state)
@@ -121,36 +167,66 @@ def train(config: ForwardModelConfig | ImplicitModelConfig, train_data: Transiti
     return model.eval(), history
 
 
-def write_model_card(out: Path, model: torch.nn.Module, history: list, train_data: TransitionData,
-                     val_data: TransitionData, a: argparse.Namespace, wall_s: float, device: str, world: int) -> None:
-    """`<out>.md`: how these weights were made (the evaluation section is added by eval_forward --card)."""
+def write_model_card(
+    out: Path,
+    model: torch.nn.Module,
+    history: list,
+    train_data: TransitionData,
+    val_data: TransitionData,
+    a: argparse.Namespace,
+    wall_s: float,
+    device: str,
+    world: int,
+) -> None:
+    """`<out>.md`: how these weights were made (the evaluation section is added by eval_forward
+    --card)."""
     import platform
     import shutil
 
     val = [h for h in history if h["split"] == "val"][-1]
     n_params = sum(p.numel() for p in model.parameters())
-    shutil.copyfile(Path(a.work or Path("out/train") / out.name) / "loss.png", out.with_name(out.name + "_loss.png"))
+    shutil.copyfile(
+        Path(a.work or Path("out/train") / out.name) / "loss.png",
+        out.with_name(out.name + "_loss.png"),
+    )
     if isinstance(model, ImplicitForwardModel):
         what = "Imp-Plan baseline: one implicit feature for the whole frame"
     elif model.config.rounds:
-        what = f"object-centric forward model, Interaction Network with {model.config.rounds} message-passing round(s)"
+        what = (
+            "object-centric forward model, Interaction Network with "
+            f"{model.config.rounds} message-passing round(s)"
+        )
     else:
         what = "object-centric forward model, w/o IN ablation (no object-object edges)"
     lines = [
-        f"# Model card: `{out.name}`", "",
-        f"{what[0].upper() + what[1:]}; {n_params / 1e6:.2f} M parameters, safetensors + JSON config.", "",
-        "## How it was made", "",
-        f"- Command: `ros2 run ocmpc_planner train_forward {' '.join(sys.argv[1:])}` (part of `make train`)",
+        f"# Model card: `{out.name}`",
+        "",
+        f"{what[0].upper() + what[1:]}; {n_params / 1e6:.2f} M parameters, safetensors + JSON "
+        "config.",
+        "",
+        "## How it was made",
+        "",
+        f"- Command: `ros2 run ocmpc_planner train_forward {' '.join(sys.argv[1:])}` (part of "
+        "`make train`)",
         f"- Data: `{a.data}`: {train_data.videos} training videos x {train_data.steps} pushes "
-        f"({train_data.videos * train_data.steps} transitions), {val_data.videos} validation videos; "
+        f"({train_data.videos * train_data.steps} transitions), {val_data.videos} validation "
+        "videos; "
         f"{train_data.image_size} px images, up to {train_data.mask.shape[1]} objects",
         f"- Training: {a.steps} steps, batch {a.batch}, Adam lr {a.lr}, seed {a.seed}",
-        f"- Wall time: {wall_s / 60:.1f} min on {device} x{world} ({platform.machine()}, {os.cpu_count()} CPU cores, "
+        f"- Wall time: {wall_s / 60:.1f} min on {device} x{world} ({platform.machine()}, "
+        f"{os.cpu_count()} CPU cores, "
         f"torch {torch.__version__}, {torch.get_num_threads()} threads)",
-        "- Final validation: " + ("" if a.model == "implicit" else  # the implicit model has no locations
-                                  f"location RMSE {np.sqrt(val['location_px2']):.2f} px (1 step), ") +
-        f"recon L1 {val['recon']:.4f}, predicted-image L1 {val['pred_image']:.4f}, feature MSE {val['feature']:.4g}",
-        f"- Loss curves: `{out.name}_loss.png`", "",
+        "- Final validation: "
+        + (
+            ""
+            if a.model == "implicit"
+            # the implicit model has no locations
+            else f"location RMSE {np.sqrt(val['location_px2']):.2f} px (1 step), "
+        )
+        + f"recon L1 {val['recon']:.4f}, predicted-image L1 {val['pred_image']:.4f}, feature MSE "
+        f"{val['feature']:.4g}",
+        f"- Loss curves: `{out.name}_loss.png`",
+        "",
     ]
     out.with_suffix(".md").write_text("\n".join(lines) + "\n")
 
@@ -158,30 +234,51 @@ def write_model_card(out: Path, model: torch.nn.Module, history: list, train_dat
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", required=True, help="collection folder (push_dataset shards)")
-    ap.add_argument("--val-data", default=None,
-                    help=f"validation collection (default: every {VAL_EVERY_NTH_VIDEO}th video of --data)")
-    ap.add_argument("--out", required=True, help="weights stem, e.g. models/forward_l12 -> .safetensors + .json")
-    ap.add_argument("--work", default=None, help="checkpoints and plots (default: out/train/<name of --out>)")
+    ap.add_argument(
+        "--val-data",
+        default=None,
+        help=f"validation collection (default: every {VAL_EVERY_NTH_VIDEO}th video of --data)",
+    )
+    ap.add_argument(
+        "--out",
+        required=True,
+        help="weights stem, e.g. models/forward_l12 -> .safetensors + .json",
+    )
+    ap.add_argument(
+        "--work", default=None, help="checkpoints and plots (default: out/train/<name of --out>)"
+    )
     ap.add_argument("--steps", type=int, default=6000)
     ap.add_argument("--batch", type=int, default=64)
     ap.add_argument("--lr", type=float, default=1e-3)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--device", default="cpu", help="cpu or cuda[:k]")
     ap.add_argument("--val-every", type=int, default=500)
-    ap.add_argument("--max-videos", type=int, default=None, help="use at most this many training videos")
+    ap.add_argument(
+        "--max-videos", type=int, default=None, help="use at most this many training videos"
+    )
     ap.add_argument("--resume", action="store_true", help="continue from the checkpoint in --work")
-    ap.add_argument("--model", choices=("object", "implicit"), default="object",
-                    help="object: the paper's model; implicit: the Imp-Plan baseline")
-    ap.add_argument("--rounds", type=int, default=1, help="object-object message passing rounds (0 = w/o IN)")
+    ap.add_argument(
+        "--model",
+        choices=("object", "implicit"),
+        default="object",
+        help="object: the paper's model; implicit: the Imp-Plan baseline",
+    )
+    ap.add_argument(
+        "--rounds", type=int, default=1, help="object-object message passing rounds (0 = w/o IN)"
+    )
     ap.add_argument("--encoder-width", type=int, default=16)
     ap.add_argument("--feature-dim", type=int, default=32)
-    ap.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
+    ap.add_argument(
+        "--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)"
+    )
     a = ap.parse_args(argv)
     world = int(os.environ.get("WORLD_SIZE", "1"))
     rank = int(os.environ.get("RANK", "0"))
     device = a.device
     if device.startswith("cuda") and not torch.cuda.is_available():
-        print("train_forward: --device cuda asked for but torch sees no CUDA device", file=sys.stderr)
+        print(
+            "train_forward: --device cuda asked for but torch sees no CUDA device", file=sys.stderr
+        )
         return 2
     if world > 1:
         local = int(os.environ.get("LOCAL_RANK", "0"))
@@ -194,8 +291,12 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(a.out)
     work = Path(a.work) if a.work else Path("out/train") / out.name
     if a.model == "object":
-        config = replace(ForwardModelConfig(), rounds=a.rounds, encoder_width=a.encoder_width,
-                         feature_dim=a.feature_dim)
+        config = replace(
+            ForwardModelConfig(),
+            rounds=a.rounds,
+            encoder_width=a.encoder_width,
+            feature_dim=a.feature_dim,
+        )
     else:
         config = replace(ImplicitModelConfig(), encoder_width=a.encoder_width)
     try:
@@ -204,35 +305,73 @@ def main(argv: list[str] | None = None) -> int:
             train_data = TransitionData.load(a.data, max_videos=a.max_videos, progress=rank == 0)
             val_data = TransitionData.load(a.val_data)
         else:
-            train_data = TransitionData.load(a.data, keep=lambda v: not is_validation_video(v),
-                                             max_videos=a.max_videos, progress=rank == 0)
+            train_data = TransitionData.load(
+                a.data,
+                keep=lambda v: not is_validation_video(v),
+                max_videos=a.max_videos,
+                progress=rank == 0,
+            )
             try:
                 val_data = TransitionData.load(a.data, keep=is_validation_video)
             except DatasetError as exc:
-                raise DatasetError(f"{a.data}: no validation videos (every {VAL_EVERY_NTH_VIDEO}th index); "
-                                   "collect more videos or pass --val-data") from exc
+                raise DatasetError(
+                    f"{a.data}: no validation videos (every {VAL_EVERY_NTH_VIDEO}th index); "
+                    "collect more videos or pass --val-data"
+                ) from exc
         config = replace(config, image_size=train_data.image_size)
         if rank == 0:
-            print(f"train_forward: {train_data.videos} train / {val_data.videos} val videos x {train_data.steps} "
-                  f"pushes, loaded in {time.perf_counter() - t0:.0f} s; config {asdict(config)}", file=sys.stderr)
+            print(
+                f"train_forward: {train_data.videos} train / {val_data.videos} val videos x "
+                f"{train_data.steps} "
+                f"pushes, loaded in {time.perf_counter() - t0:.0f} s; config {asdict(config)}",
+                file=sys.stderr,
+            )
         t0 = time.perf_counter()
-        model, history = train(config, train_data, val_data, steps=a.steps, batch=a.batch, lr=a.lr, device=device,
-                               work=work, seed=a.seed, resume=a.resume, val_every=a.val_every, rank=rank, world=world)
+        model, history = train(
+            config,
+            train_data,
+            val_data,
+            steps=a.steps,
+            batch=a.batch,
+            lr=a.lr,
+            device=device,
+            work=work,
+            seed=a.seed,
+            resume=a.resume,
+            val_every=a.val_every,
+            rank=rank,
+            world=world,
+        )
     except (DatasetError, WeightsError) as exc:
         print(f"train_forward: {exc}", file=sys.stderr)
         return 2
     wall = time.perf_counter() - t0
     if rank == 0:
         val = [h for h in history if h["split"] == "val"][-1]
-        model.save(out, training={"data": str(a.data), "train_videos": train_data.videos,
-                                  "val_videos": val_data.videos, "pushes_per_video": train_data.steps,
-                                  "steps": a.steps, "batch": a.batch, "lr": a.lr, "seed": a.seed,
-                                  "device": device, "world_size": world, "wall_time_s": round(wall, 1),
-                                  "final_val": {k: round(v, 5) for k, v in val.items() if k not in ("split",)}})
+        model.save(
+            out,
+            training={
+                "data": str(a.data),
+                "train_videos": train_data.videos,
+                "val_videos": val_data.videos,
+                "pushes_per_video": train_data.steps,
+                "steps": a.steps,
+                "batch": a.batch,
+                "lr": a.lr,
+                "seed": a.seed,
+                "device": device,
+                "world_size": world,
+                "wall_time_s": round(wall, 1),
+                "final_val": {k: round(v, 5) for k, v in val.items() if k not in ("split",)},
+            },
+        )
         plot_history(history, work / "loss.png", LOSS_PANELS)
         write_model_card(out, model, history, train_data, val_data, a, wall, device, world)
-        print(f"train_forward: wrote {out}.safetensors/.json/.md in {wall:.0f} s; val loss {val['total']:.4f}, "
-              f"location RMSE {np.sqrt(val['location_px2']):.2f} px; curve {work / 'loss.png'}")
+        print(
+            f"train_forward: wrote {out}.safetensors/.json/.md in {wall:.0f} s; val loss "
+            f"{val['total']:.4f}, "
+            f"location RMSE {np.sqrt(val['location_px2']):.2f} px; curve {work / 'loss.png'}"
+        )
     if world > 1:
         torch.distributed.destroy_process_group()
     return 0

@@ -2,9 +2,12 @@
 
 The paper collects 10k videos x 60 pushes of two random L-shapes (600k pushes). The defaults here,
 1000 videos x 30 pushes of 1-2 objects (30k pushes, ~2 min on 2 cores at ~400 pushes/s), fit this
-2-core CPU machine; pass --videos/--steps for more. Video v is fully determined by (--seed, v), so an
-interrupted run resumes (same command) by redoing only incomplete shards; see push_dataset for the schema.
+2-core CPU machine; pass --videos/--steps for more. Video v is fully determined by (--seed, v), so
+an
+interrupted run resumes (same command) by redoing only incomplete shards; see push_dataset for the
+schema.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -17,7 +20,14 @@ from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
-from ocmpc_core.push_dataset import DatasetError, complete_shards, shard_path, write_meta, write_shard
+
+from ocmpc_core.push_dataset import (
+    DatasetError,
+    complete_shards,
+    shard_path,
+    write_meta,
+    write_shard,
+)
 
 from .cell_scene import SHAPES
 from .push_cell import CellConfig, PushCell
@@ -64,13 +74,23 @@ def collect_video(cell: PushCell, video: int, args: dict) -> dict:
         executed.append(outcome.executed)
         frame = observe()
     actions_m = np.array(actions_m)
-    flat = np.column_stack([actions_m.reshape(-1, 2), np.full(actions_m.size // 2, cell.config.table_z)])
+    flat = np.column_stack(
+        [actions_m.reshape(-1, 2), np.full(actions_m.size // 2, cell.config.table_z)]
+    )
     actions_px = cam.project(flat).reshape(actions_m.shape)
     video_data = {
-        "images": np.stack(images), "actions_m": actions_m, "actions_px": actions_px,
-        "executed": np.array(executed), "centres_m": np.array(centres_m), "centres_px": np.array(centres_px),
-        "yaw": np.array(yaws), "ids": np.arange(objects), "n_objects": objects, "video_index": video,
-        "seed": scene_seed, "objects_json": json.dumps([asdict(o) for o in cell.objects]),
+        "images": np.stack(images),
+        "actions_m": actions_m,
+        "actions_px": actions_px,
+        "executed": np.array(executed),
+        "centres_m": np.array(centres_m),
+        "centres_px": np.array(centres_px),
+        "yaw": np.array(yaws),
+        "ids": np.arange(objects),
+        "n_objects": objects,
+        "video_index": video,
+        "seed": scene_seed,
+        "objects_json": json.dumps([asdict(o) for o in cell.objects]),
     }
     if args["depth"]:
         video_data["depth"] = np.stack(depths)
@@ -90,24 +110,44 @@ def _collect_shard(job: tuple[int, str, dict]) -> tuple[int, int]:
     data = [collect_video(_cell, v, args) for v in videos]
     cam = _cell.camera
     cfg = _cell.config
-    attrs = {"camera_K": cam.K, "T_base_camera": cam.T_base_camera, "image_width": cam.width,
-             "image_height": cam.height, "table_z": cfg.table_z, "envelope": json.dumps(asdict(cfg.envelope)),
-             "protocol": args["protocol"]}
+    attrs = {
+        "camera_K": cam.K,
+        "T_base_camera": cam.T_base_camera,
+        "image_width": cam.width,
+        "image_height": cam.height,
+        "table_z": cfg.table_z,
+        "envelope": json.dumps(asdict(cfg.envelope)),
+        "protocol": args["protocol"],
+    }
     write_shard(shard_path(out, shard), data, attrs, with_depth=args["depth"])
     return shard, len(videos)
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", required=True, help="collection folder (created; resumed if it exists)")
+    ap.add_argument(
+        "--out", required=True, help="collection folder (created; resumed if it exists)"
+    )
     ap.add_argument("--videos", type=int, default=1000, help="videos (default 1000; paper: 10k)")
-    ap.add_argument("--steps", type=int, default=30, help="pushes per video (default 30; paper: 60)")
-    ap.add_argument("--objects", default="1,2", help="object counts, cycled over videos (default 1,2)")
-    ap.add_argument("--shapes", default="l", help=f"comma-separated shapes from {','.join(SHAPES)} (default l)")
-    ap.add_argument("--protocol", choices=("synthetic", "appendix_a"), default="synthetic",
-                    help="synthetic: pushes through random objects (paper's sim); appendix_a: the real "
-                         "cell's background-subtraction procedure")
-    ap.add_argument("--size", type=int, nargs=2, default=(128, 128), metavar=("W", "H"), help="image size")
+    ap.add_argument(
+        "--steps", type=int, default=30, help="pushes per video (default 30; paper: 60)"
+    )
+    ap.add_argument(
+        "--objects", default="1,2", help="object counts, cycled over videos (default 1,2)"
+    )
+    ap.add_argument(
+        "--shapes", default="l", help=f"comma-separated shapes from {','.join(SHAPES)} (default l)"
+    )
+    ap.add_argument(
+        "--protocol",
+        choices=("synthetic", "appendix_a"),
+        default="synthetic",
+        help="synthetic: pushes through random objects (paper's sim); appendix_a: the real "
+        "cell's background-subtraction procedure",
+    )
+    ap.add_argument(
+        "--size", type=int, nargs=2, default=(128, 128), metavar=("W", "H"), help="image size"
+    )
     ap.add_argument("--depth", action="store_true", help="also store depth (float16 metres)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
@@ -127,9 +167,18 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    args = {"videos": a.videos, "steps": a.steps, "objects": objects, "shapes": shapes, "protocol": a.protocol,
-            "size": list(a.size), "depth": a.depth, "seed": a.seed, "videos_per_shard": a.videos_per_shard,
-            "schema_version": 1}
+    args = {
+        "videos": a.videos,
+        "steps": a.steps,
+        "objects": objects,
+        "shapes": shapes,
+        "protocol": a.protocol,
+        "size": list(a.size),
+        "depth": a.depth,
+        "seed": a.seed,
+        "videos_per_shard": a.videos_per_shard,
+        "schema_version": 1,
+    }
     try:
         write_meta(out, args)
     except DatasetError as exc:
@@ -140,7 +189,9 @@ def main(argv: list[str] | None = None) -> int:
     n_shards = -(-a.videos // a.videos_per_shard)
     done = complete_shards(out)
     todo = [s for s in range(n_shards) if s not in done]
-    done_videos = sum(min(a.videos_per_shard, a.videos - s * a.videos_per_shard) for s in done if s < n_shards)
+    done_videos = sum(
+        min(a.videos_per_shard, a.videos - s * a.videos_per_shard) for s in done if s < n_shards
+    )
     from tqdm import tqdm
 
     bar = tqdm(total=a.videos, initial=done_videos, unit="video", desc="collect", file=sys.stderr)
@@ -148,7 +199,9 @@ def main(argv: list[str] | None = None) -> int:
     new_videos = 0
     if todo:
         ctx = mp.get_context("spawn")
-        with ctx.Pool(min(a.workers, len(todo)), initializer=_init_worker, initargs=tuple(a.size)) as pool:
+        with ctx.Pool(
+            min(a.workers, len(todo)), initializer=_init_worker, initargs=tuple(a.size)
+        ) as pool:
             for _, n in pool.imap_unordered(_collect_shard, [(s, str(out), args) for s in todo]):
                 new_videos += n
                 bar.update(n)
@@ -156,8 +209,10 @@ def main(argv: list[str] | None = None) -> int:
     elapsed = time.perf_counter() - t0
     pushes = new_videos * a.steps
     rate = f", {pushes / elapsed:.0f} pushes/s" if pushes else ""
-    print(f"collect: {out}: {n_shards} shards, {a.videos} videos x {a.steps} pushes "
-          f"({new_videos} new videos in {elapsed:.1f} s{rate})")
+    print(
+        f"collect: {out}: {n_shards} shards, {a.videos} videos x {a.steps} pushes "
+        f"({new_videos} new videos in {elapsed:.1f} s{rate})"
+    )
     return 0
 
 

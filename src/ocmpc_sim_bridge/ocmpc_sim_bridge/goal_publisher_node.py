@@ -1,21 +1,25 @@
 """`ros2 run ocmpc_sim_bridge goal_publisher`: publish a goal image the simulated cell renders.
 
 Rebuilds the bridge's first scene from the same `seed`, `n_objects` and `shapes` (the cell is
-deterministic), draws a goal configuration with each object `goal_distance_m` away, and publishes what
+deterministic), draws a goal configuration with each object `goal_distance_m` away, and publishes
+what
 the camera would see there on /ocmpc/goal_image every `period_s` (late subscribers get it too). The
-goal poses go to /sim/goal_poses for evaluation. A real user publishes a photo of the arranged table instead.
+goal poses go to /sim/goal_poses for evaluation. A real user publishes a photo of the arranged
+table instead.
 """
+
 from __future__ import annotations
 
 import numpy as np
 from geometry_msgs.msg import PoseArray
-from ocmpc_core import image_codec, topics
-from ocmpc_core.node_runtime import float_range, int_range, run_node
-from ocmpc_core.pose_messages import poses_to_msg
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import Image
 from std_msgs.msg import Header
+
+from ocmpc_core import image_codec, topics
+from ocmpc_core.node_runtime import float_range, int_range, run_node
+from ocmpc_core.pose_messages import poses_to_msg
 
 from .cell_scene import SHAPES
 from .push_cell import CellConfig, PushCell
@@ -28,10 +32,16 @@ class GoalPublisherNode(Node):
         super().__init__("goal_publisher")
         self.declare_parameter("seed", 0, int_range("the bridge's scene seed", 0, 2**31 - 1))
         self.declare_parameter("n_objects", 2, int_range("objects on the table", 1, 4))
-        self.declare_parameter("shapes", "l", ParameterDescriptor(description=f"as the bridge's ({', '.join(SHAPES)})"))
+        self.declare_parameter(
+            "shapes",
+            "l",
+            ParameterDescriptor(description=f"as the bridge's ({', '.join(SHAPES)})"),
+        )
         self.declare_parameter("image_width", 128, int_range("as the bridge's", 16, 1920))
         self.declare_parameter("image_height", 128, int_range("as the bridge's", 16, 1080))
-        self.declare_parameter("goal_distance_m", 0.1, float_range("how far each object's goal is", 0.0, 1.0))
+        self.declare_parameter(
+            "goal_distance_m", 0.1, float_range("how far each object's goal is", 0.0, 1.0)
+        )
         self.declare_parameter("goal_seed", 0, int_range("seed of the goal draw", 0, 2**31 - 1))
         self.declare_parameter("period_s", 1.0, float_range("re-publish period", 0.05, 60.0))
         p = lambda n: self.get_parameter(n).value  # noqa: E731
@@ -39,18 +49,24 @@ class GoalPublisherNode(Node):
         cell = PushCell(CellConfig(image_width=p("image_width"), image_height=p("image_height")))
         try:
             cell.reset(int(p("seed")), int(p("n_objects")), shapes)
-            goal = cell.goal_poses(np.random.default_rng(int(p("goal_seed"))), float(p("goal_distance_m")))
+            goal = cell.goal_poses(
+                np.random.default_rng(int(p("goal_seed"))), float(p("goal_distance_m"))
+            )
             rgb = cell.goal_image(goal)
             z = [cell.config.table_z + o.height / 2 for o in cell.objects]
         finally:
             cell.close()
         self.image = image_codec.encode(rgb, "rgb8", Header(frame_id=topics.CAMERA_FRAME))
-        self.poses = poses_to_msg(np.column_stack([goal[:, :2], z]), goal[:, 2], Header(frame_id=topics.BASE_FRAME))
+        self.poses = poses_to_msg(
+            np.column_stack([goal[:, :2], z]), goal[:, 2], Header(frame_id=topics.BASE_FRAME)
+        )
         self.pub = self.create_publisher(Image, topics.GOAL_IMAGE, topics.LATCHED_QOS)
         self.pub_poses = self.create_publisher(PoseArray, SIM_GOAL_POSES, topics.LATCHED_QOS)
         self.create_timer(float(p("period_s")), self._publish)
         self._publish()
-        self.get_logger().info(f"goal image published: {len(goal)} object(s), {p('goal_distance_m')} m away each")
+        self.get_logger().info(
+            f"goal image published: {len(goal)} object(s), {p('goal_distance_m')} m away each"
+        )
 
     def _publish(self) -> None:
         stamp = self.get_clock().now().to_msg()

@@ -1,8 +1,11 @@
-"""`ros2 run ocmpc_sim_bridge make_segmentation_set --out DIR`: annotated images for the U-Net path.
+"""`ros2 run ocmpc_sim_bridge make_segmentation_set --out DIR`: annotated images for the U-Net
+path.
 
 Renders random scenes of the simulated cell (1-4 objects of the given shapes) and writes
-`DIR/images/NNNN.png` with `DIR/masks/NNNN.png` (255 = object), the layout train_segmentation reads.
+`DIR/images/NNNN.png` with `DIR/masks/NNNN.png` (255 = object), the layout train_segmentation
+reads.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -34,7 +37,10 @@ def main(argv: list[str] | None = None) -> int:
         cell.reset(a.seed * 100_003 + i, n_objects=1 + i % 4, shapes=shapes)
         frame = cell.render()
         cv2.imwrite(str(out / "images" / f"{i:04d}.png"), frame.rgb[:, :, ::-1])
-        cv2.imwrite(str(out / "masks" / f"{i:04d}.png"), np.where(frame.segmentation > 0, 255, 0).astype(np.uint8))
+        cv2.imwrite(
+            str(out / "masks" / f"{i:04d}.png"),
+            np.where(frame.segmentation > 0, 255, 0).astype(np.uint8),
+        )
     cell.close()
     print(f"make_segmentation_set: wrote {a.images} image/mask pairs to {out}")
     return 0

@@ -1,9 +1,12 @@
 """Headless RGB-D + segmentation rendering of one MuJoCo camera, fast enough for data collection.
 
-Unlike `mujoco.Renderer`, the EGL context (~30 ms to create) lives as long as this object and only the
-per-model MjrContext is rebuilt on `set_model` (a new scene every reset); colour and depth come from
+Unlike `mujoco.Renderer`, the EGL context (~30 ms to create) lives as long as this object and only
+the
+per-model MjrContext is rebuilt on `set_model` (a new scene every reset); colour and depth come
+from
 one render pass, and shadows, reflections and skybox are switched off. Set MUJOCO_GL=egl headless.
 """
+
 from __future__ import annotations
 
 import mujoco
@@ -25,8 +28,10 @@ class OffscreenRenderer:
 
     def set_model(self, model: mujoco.MjModel, camera: str) -> None:
         if model.vis.global_.offwidth < self.width or model.vis.global_.offheight < self.height:
-            raise ValueError(f"model offscreen buffer {model.vis.global_.offwidth}x"
-                             f"{model.vis.global_.offheight} is smaller than {self.width}x{self.height}")
+            raise ValueError(
+                f"model offscreen buffer {model.vis.global_.offwidth}x"
+                f"{model.vis.global_.offheight} is smaller than {self.width}x{self.height}"
+            )
         cam_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
         if cam_id < 0:
             raise ValueError(f"model has no camera named '{camera}'")
@@ -35,8 +40,11 @@ class OffscreenRenderer:
             self._ctx.free()
         self._model = model
         self._scene = mujoco.MjvScene(model, maxgeom=max(100, 4 * model.ngeom))
-        for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION,
-                     mujoco.mjtRndFlag.mjRND_SKYBOX):
+        for flag in (
+            mujoco.mjtRndFlag.mjRND_SHADOW,
+            mujoco.mjtRndFlag.mjRND_REFLECTION,
+            mujoco.mjtRndFlag.mjRND_SKYBOX,
+        ):
             self._scene.flags[flag] = 0
         self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_50.value)
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._ctx)
@@ -47,17 +55,26 @@ class OffscreenRenderer:
         self._near = np.float32(model.vis.map.znear * extent)
         self._far = np.float32(model.vis.map.zfar * extent)
 
-    def render(self, data: mujoco.MjData, depth: bool = True,
-               segmentation: bool = False) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+    def render(
+        self, data: mujoco.MjData, depth: bool = True, segmentation: bool = False
+    ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
         """Return (rgb uint8 HxWx3, depth float32 HxW metres or None, geom-id int32 HxW or None).
 
-        Depth is REP 118 (along the optical axis); segmentation is the geom id per pixel, -1 for none.
+        Depth is REP 118 (along the optical axis); segmentation is the geom id per pixel, -1 for
+        none.
         """
         if self._ctx is None:
             raise RuntimeError("OffscreenRenderer.render called before set_model")
         self._gl.make_current()
-        mujoco.mjv_updateScene(self._model, data, self._option, None, self._camera,
-                               mujoco.mjtCatBit.mjCAT_ALL.value, self._scene)
+        mujoco.mjv_updateScene(
+            self._model,
+            data,
+            self._option,
+            None,
+            self._camera,
+            mujoco.mjtCatBit.mjCAT_ALL.value,
+            self._scene,
+        )
         mujoco.mjr_render(self._rect, self._scene, self._ctx)
         rgb = np.empty((self.height, self.width, 3), np.uint8)
         zbuf = np.empty((self.height, self.width), np.float32) if depth else None
@@ -68,7 +85,8 @@ class OffscreenRenderer:
         return np.ascontiguousarray(rgb), depth_m, seg
 
     def _linearise(self, zbuf: np.ndarray) -> np.ndarray:
-        """Reverse-Z window depth -> metric depth (the inverse of MuJoCo's perspective projection)."""
+        """Reverse-Z window depth -> metric depth (the inverse of MuJoCo's perspective
+        projection)."""
         far, near = self._far, self._near
         c = np.float32(-0.5) * (-(far + near) / (far - near)) - np.float32(0.5)
         d = np.float32(-0.5) * (-(np.float32(2) * far * near) / (far - near))
@@ -85,10 +103,13 @@ class OffscreenRenderer:
         finally:
             flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = 0
             flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = 0
-        segid = ids[..., 0].astype(np.int32) + (ids[..., 1].astype(np.int32) << 8) + \
-            (ids[..., 2].astype(np.int32) << 16)
+        segid = (
+            ids[..., 0].astype(np.int32)
+            + (ids[..., 1].astype(np.int32) << 8)
+            + (ids[..., 2].astype(np.int32) << 16)
+        )
         lookup = np.full(self._scene.ngeom + 1, -1, np.int32)
-        for g in self._scene.geoms[:self._scene.ngeom]:
+        for g in self._scene.geoms[: self._scene.ngeom]:
             if g.segid != -1 and g.objtype == mujoco.mjtObj.mjOBJ_GEOM:
                 lookup[g.segid + 1] = g.objid
         return lookup[np.clip(segid, 0, len(lookup) - 1)]

@@ -3,33 +3,44 @@
 `PushCell` stands in for the real cell: `reset` lays out randomly composed objects, `push` runs one
 straight stroke of the finger exactly as the real robot does (appendix A of the paper: go above the
 start, lower to table height, push in a line to the end, lift and retract out of view), `render`
-gives what the overhead RGB-D camera sees, `object_states` the ground truth for training/evaluation.
+gives what the overhead RGB-D camera sees, `object_states` the ground truth for
+training/evaluation.
 Frames: metres in the robot `base` frame (x forward, y left, z up); the table top is z = table_z.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
+
 from ocmpc_core.camera_model import CameraModel
 from ocmpc_core.push_envelope import PushEnvelope, PushRejected
 
 from .cell_scene import ObjectRanges, ObjectSpec, build_mjcf, sample_objects
 from .offscreen_renderer import OffscreenRenderer
 
-# Optical frame of an overhead camera looking straight down with image-up = +x (away from the robot):
+# Optical frame of an overhead camera looking straight down with image-up = +x (away from the
+# robot):
 # optical x = -y_base, optical y = -x_base, optical z = -z_base.
 _R_BASE_OPTICAL_DOWN = np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 
 
-LAYOUT_CLEARANCE_M = 0.01  # bounding circles of different objects stay this far apart in generated layouts
+LAYOUT_CLEARANCE_M = (
+    0.01  # bounding circles of different objects stay this far apart in generated layouts
+)
 
 
-def circles_apart(xy: np.ndarray, radii: np.ndarray, clearance: float = LAYOUT_CLEARANCE_M) -> bool:
+def circles_apart(
+    xy: np.ndarray, radii: np.ndarray, clearance: float = LAYOUT_CLEARANCE_M
+) -> bool:
     """Whether objects at `xy` (N, 2) with bounding `radii` are pairwise `clearance` apart."""
-    return all(np.linalg.norm(xy[i] - xy[j]) > radii[i] + radii[j] + clearance
-               for i in range(len(xy)) for j in range(i))
+    return all(
+        np.linalg.norm(xy[i] - xy[j]) > radii[i] + radii[j] + clearance
+        for i in range(len(xy))
+        for j in range(i)
+    )
 
 
 def _mujoco_xyaxes(camera: CameraModel) -> tuple[float, ...]:
@@ -107,8 +118,13 @@ class PushCell:
         self.seed: int | None = None
 
     # ---- episode ------------------------------------------------------------------------------
-    def reset(self, seed: int, n_objects: int = 2, shapes: tuple[str, ...] = ("l",),
-              poses: np.ndarray | None = None) -> list[ObjectState]:
+    def reset(
+        self,
+        seed: int,
+        n_objects: int = 2,
+        shapes: tuple[str, ...] = ("l",),
+        poses: np.ndarray | None = None,
+    ) -> list[ObjectState]:
         """New random objects (composition and layout drawn from `seed`), at rest on the table.
 
         `poses` (N, 3) of (x, y, yaw) places them instead of the random layout.
@@ -117,10 +133,18 @@ class PushCell:
         objects = sample_objects(rng, n_objects, tuple(shapes), self.config.ranges)
         cfg = self.config
         cam = self.camera.position
-        xml = build_mjcf(objects, table_z=cfg.table_z, table_centre=cfg.table_centre,
-                         camera_pos=tuple(cam), camera_xyaxes=_mujoco_xyaxes(self.camera), fovy_deg=cfg.fovy_deg,
-                         image_size=(cfg.image_width, cfg.image_height), finger_radius=cfg.finger_radius_m,
-                         park_pos=cfg.park_xyz, timestep=cfg.timestep_s)
+        xml = build_mjcf(
+            objects,
+            table_z=cfg.table_z,
+            table_centre=cfg.table_centre,
+            camera_pos=tuple(cam),
+            camera_xyaxes=_mujoco_xyaxes(self.camera),
+            fovy_deg=cfg.fovy_deg,
+            image_size=(cfg.image_width, cfg.image_height),
+            finger_radius=cfg.finger_radius_m,
+            park_pos=cfg.park_xyz,
+            timestep=cfg.timestep_s,
+        )
         self.model = mujoco.MjModel.from_xml_string(xml)
         self.data = mujoco.MjData(self.model)
         self.objects, self.seed = objects, seed
@@ -151,13 +175,18 @@ class PushCell:
                 lo = np.array([env.x_min, env.y_min]) + margin + r
                 hi = np.array([env.x_max, env.y_max]) - margin - r
                 xy = rng.uniform(lo, hi)
-                if all(np.linalg.norm(xy - p[:2]) > r + rq + LAYOUT_CLEARANCE_M for p, rq in zip(placed, radii)):
+                if all(
+                    np.linalg.norm(xy - p[:2]) > r + rq + LAYOUT_CLEARANCE_M
+                    for p, rq in zip(placed, radii)
+                ):
                     placed.append(np.array([*xy, rng.uniform(-np.pi, np.pi)]))
                 else:
                     break
             if len(placed) == len(radii):
                 return np.array(placed)
-        raise RuntimeError(f"could not lay out {len(radii)} objects without overlap in the workspace")
+        raise RuntimeError(
+            f"could not lay out {len(radii)} objects without overlap in the workspace"
+        )
 
     def goal_poses(self, rng: np.random.Generator, distance_m: float) -> np.ndarray:
         """A goal configuration: each object moved `distance_m` in a random direction (and turned),
@@ -170,8 +199,11 @@ class PushCell:
             goal = current.copy()
             goal[:, :2] += distance_m * np.column_stack([np.cos(angles), np.sin(angles)])
             goal[:, 2] = rng.uniform(-np.pi, np.pi, len(radii))
-            inside = all(env.x_min + margin + r <= x <= env.x_max - margin - r and
-                         env.y_min + margin + r <= y <= env.y_max - margin - r for (x, y, _), r in zip(goal, radii))
+            inside = all(
+                env.x_min + margin + r <= x <= env.x_max - margin - r
+                and env.y_min + margin + r <= y <= env.y_max - margin - r
+                for (x, y, _), r in zip(goal, radii)
+            )
             apart = circles_apart(goal[:, :2], radii)
             if inside and apart:
                 return goal
@@ -185,8 +217,8 @@ class PushCell:
         d = self.data
         for k, (x, y, yaw) in enumerate(poses):
             a = self._qadr[k]
-            d.qpos[a:a + 3] = [x, y, self.config.table_z + self.objects[k].height / 2 + 1e-4]
-            d.qpos[a + 3:a + 7] = [np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
+            d.qpos[a : a + 3] = [x, y, self.config.table_z + self.objects[k].height / 2 + 1e-4]
+            d.qpos[a + 3 : a + 7] = [np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
         d.qvel[:] = 0.0
         d.mocap_pos[0] = self.config.park_xyz
         mujoco.mj_forward(self.model, d)
@@ -208,8 +240,11 @@ class PushCell:
         blocked = self._finger_contacts()
         if blocked:
             self._park()
-            return PushOutcome(False, f"push start ({start[0]:.3f}, {start[1]:.3f}) lies on object "
-                                      f"{blocked[0]}; finger not lowered")
+            return PushOutcome(
+                False,
+                f"push start ({start[0]:.3f}, {start[1]:.3f}) lies on object "
+                f"{blocked[0]}; finger not lowered",
+            )
         length = float(np.linalg.norm(end - start))
         n_steps = max(1, int(np.ceil(length / (cfg.push_speed_mps * m.opt.timestep))))
         for i in range(1, n_steps + 1):
@@ -223,7 +258,7 @@ class PushCell:
     def _finger_contacts(self) -> list[int]:
         d = self.data
         hits = []
-        for c in d.contact[:d.ncon]:
+        for c in d.contact[: d.ncon]:
             if c.dist < 0 and self._finger_geom in (c.geom1, c.geom2):
                 other = c.geom2 if c.geom1 == self._finger_geom else c.geom1
                 if self._object_of_geom[other] >= 0:
@@ -245,7 +280,9 @@ class PushCell:
     # ---- sensing ------------------------------------------------------------------------------
     def render(self, depth: bool = True, segmentation: bool = True) -> Frame:
         self._require_reset()
-        rgb, depth_m, geom_ids = self._renderer.render(self.data, depth=depth, segmentation=segmentation)
+        rgb, depth_m, geom_ids = self._renderer.render(
+            self.data, depth=depth, segmentation=segmentation
+        )
         seg = self._label_of_geom[geom_ids + 1] if segmentation else None
         return Frame(rgb, depth_m, seg)
 
@@ -254,15 +291,18 @@ class PushCell:
         states = []
         for k, spec in enumerate(self.objects):
             a = self._qadr[k]
-            x, y, z = self.data.qpos[a:a + 3]
-            w, qx, qy, qz = self.data.qpos[a + 3:a + 7]
+            x, y, z = self.data.qpos[a : a + 3]
+            w, qx, qy, qz = self.data.qpos[a + 3 : a + 7]
             yaw = float(np.arctan2(2 * (w * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz)))
             top = [x, y, self.config.table_z + spec.height]
-            states.append(ObjectState(np.array([x, y]), float(z), yaw, self.camera.project(top)[0]))
+            states.append(
+                ObjectState(np.array([x, y]), float(z), yaw, self.camera.project(top)[0])
+            )
         return states
 
     def occupied(self, xy: np.ndarray | list, clearance: float | None = None) -> bool:
-        """Whether the finger placed at `xy` would touch an object (footprints grown by `clearance`,
+        """Whether the finger placed at `xy` would touch an object (footprints grown by
+        `clearance`,
         default the finger radius): what data collection avoids when choosing push starts."""
         r = self.config.finger_radius_m if clearance is None else clearance
         for spec, (x, y, yaw) in zip(self.objects, self.poses()):
@@ -293,7 +333,8 @@ class PushCell:
         return self.render_configuration(away).rgb
 
     def goal_image(self, poses: np.ndarray) -> np.ndarray:
-        """The RGB goal image a user would publish for a goal configuration (x, y, yaw) per object."""
+        """The RGB goal image a user would publish for a goal configuration (x, y, yaw) per
+        object."""
         return self.render_configuration(poses).rgb
 
     def _require_reset(self) -> None:

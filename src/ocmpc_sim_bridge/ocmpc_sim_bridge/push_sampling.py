@@ -1,27 +1,35 @@
-"""Random pushes for data collection: the paper's synthetic protocol and the real cell's (appendix A).
+"""Random pushes for data collection: the paper's synthetic protocol and the real cell's (appendix
+A).
 
 Both return a push (start, end) in `base` metres that passes the envelope check.
 """
+
 from __future__ import annotations
 
 from typing import Callable
 
 import numpy as np
-from ocmpc_perception.background_subtraction import foreground_mask
+
 from ocmpc_core.camera_model import CameraModel
 from ocmpc_core.push_envelope import PushEnvelope
+from ocmpc_perception.background_subtraction import foreground_mask
 
 EDGE_M = 0.06  # an object closer than this to the workspace edge is pushed back inwards
 TOWARD_OTHER_P = 0.5  # with several objects, this share of pushes heads at another object
 
 
-def random_push(centres_xy: np.ndarray, envelope: PushEnvelope, rng: np.random.Generator,
-                occupied: Callable[[np.ndarray], bool] | None = None) -> tuple[np.ndarray, np.ndarray]:
+def random_push(
+    centres_xy: np.ndarray,
+    envelope: PushEnvelope,
+    rng: np.random.Generator,
+    occupied: Callable[[np.ndarray], bool] | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """Synthetic protocol: pick an object, start 2-8 cm from its centre, stroke roughly through it.
 
     Objects near the workspace edge are pushed inwards, so random videos keep objects in view. With
     several objects, a share `TOWARD_OTHER_P` of pushes heads (noisily) at another object: with
-    uniform headings only ~2 % of moving pushes made two objects move, too few to learn interaction.
+    uniform headings only ~2 % of moving pushes made two objects move, too few to learn
+    interaction.
     With `occupied` (xy -> bool), starts on an object are redrawn (up to 40 times).
     """
     centres_xy = np.asarray(centres_xy)
@@ -47,17 +55,27 @@ def random_push(centres_xy: np.ndarray, envelope: PushEnvelope, rng: np.random.G
         if occupied is None or not occupied(start):
             break
     wobble = heading + rng.normal(0.0, 0.2)
-    end = start + rng.uniform(0.3, 1.0) * envelope.max_length_m * np.array([np.cos(wobble), np.sin(wobble)])
+    end = start + rng.uniform(0.3, 1.0) * envelope.max_length_m * np.array(
+        [np.cos(wobble), np.sin(wobble)]
+    )
     return envelope.clip(start, end)
 
 
-def appendix_a_push(rgb: np.ndarray, depth: np.ndarray, background: np.ndarray, camera: CameraModel,
-                    envelope: PushEnvelope, rng: np.random.Generator,
-                    square_px: int | None = None) -> tuple[np.ndarray, np.ndarray] | None:
+def appendix_a_push(
+    rgb: np.ndarray,
+    depth: np.ndarray,
+    background: np.ndarray,
+    camera: CameraModel,
+    envelope: PushEnvelope,
+    rng: np.random.Generator,
+    square_px: int | None = None,
+) -> tuple[np.ndarray, np.ndarray] | None:
     """The real cell's procedure, on any RGB-D frame.
 
-    Mask by background subtraction; sample a pixel on an object as the push mid-point P_m; sample the
-    start P_s in a square around P_m, off the objects; the end is P_e = 2 P_m - P_s (a stroke through
+    Mask by background subtraction; sample a pixel on an object as the push mid-point P_m; sample
+    the
+    start P_s in a square around P_m, off the objects; the end is P_e = 2 P_m - P_s (a stroke
+    through
     P_m); pixels -> 3D via depth and the camera matrix. Returns None if no object is visible.
     """
     mask = foreground_mask(rgb, background)
@@ -69,7 +87,10 @@ def appendix_a_push(rgb: np.ndarray, depth: np.ndarray, background: np.ndarray, 
     h, w = mask.shape
     for _ in range(50):
         vm, um = on[int(rng.integers(len(on)))]
-        us, vs = um + rng.integers(-square_px, square_px + 1), vm + rng.integers(-square_px, square_px + 1)
+        us, vs = (
+            um + rng.integers(-square_px, square_px + 1),
+            vm + rng.integers(-square_px, square_px + 1),
+        )
         if not (0 <= us < w and 0 <= vs < h) or mask[vs, us] or (us, vs) == (um, vm):
             continue
         ue, ve = np.clip(2 * um - us, 0, w - 1), np.clip(2 * vm - vs, 0, h - 1)

@@ -1,11 +1,15 @@
-"""`ros2 run ocmpc_sim_bridge scripted_pusher`: drive the cell with a fixed, hand-written push policy.
+"""`ros2 run ocmpc_sim_bridge scripted_pusher`: drive the cell with a fixed, hand-written push
+policy.
 
 The stand-in for the planner until it exists, and a smoke test of the bridge contract: for each of
-`n_pushes` steps it pushes one object (round robin) towards the workspace centre, starting behind it,
+`n_pushes` steps it pushes one object (round robin) towards the workspace centre, starting behind
+it,
 waits for the push status and the fresh frame, and records it. At the end it writes
-`<out_dir>/episode.gif` (frames with the executed pushes drawn) and `<out_dir>/summary.json`, then exits.
+`<out_dir>/episode.gif` (frames with the executed pushes drawn) and `<out_dir>/summary.json`, then
+exits.
 It reads ground truth from /sim/object_poses, so it only works against the simulated cell.
 """
+
 from __future__ import annotations
 
 import json
@@ -15,15 +19,16 @@ import cv2
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseArray, PoseStamped
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from sensor_msgs.msg import CameraInfo, Image
+from std_msgs.msg import Header
+
 from ocmpc_core import image_codec, topics
 from ocmpc_core.node_runtime import int_range, run_node
 from ocmpc_core.pose_messages import camera_from_msgs, msg_to_poses, push_to_msg
 from ocmpc_core.push_envelope import PushEnvelope
 from ocmpc_core.stamps import seconds, status_stamp
-from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.node import Node
-from sensor_msgs.msg import CameraInfo, Image
-from std_msgs.msg import Header
 
 START_BEHIND_M = 0.065  # start this far behind the object's centre: off any object of default size
 
@@ -32,7 +37,9 @@ class ScriptedPusherNode(Node):
     def __init__(self) -> None:
         super().__init__("scripted_pusher")
         self.declare_parameter("n_pushes", 6, int_range("pushes to execute", 1, 1000))
-        self.declare_parameter("out_dir", "out/demo", ParameterDescriptor(description="where outputs go"))
+        self.declare_parameter(
+            "out_dir", "out/demo", ParameterDescriptor(description="where outputs go")
+        )
         self.n_pushes = int(self.get_parameter("n_pushes").value)
         self.out_dir = Path(str(self.get_parameter("out_dir").value))
         self.envelope = PushEnvelope()
@@ -46,13 +53,24 @@ class ScriptedPusherNode(Node):
         self.records: list[dict] = []
         self.done = False
         self.create_subscription(Image, topics.COLOR_IMAGE, self._on_image, topics.SENSOR_QOS)
-        self.create_subscription(CameraInfo, topics.COLOR_INFO, lambda m: setattr(self, "info", m),
-                                 topics.SENSOR_QOS)
-        self.create_subscription(PoseStamped, topics.CAMERA_POSE, lambda m: setattr(self, "camera_pose", m),
-                                 topics.LATCHED_QOS)
-        self.create_subscription(PoseArray, topics.SIM_OBJECT_POSES, lambda m: setattr(self, "truth", m),
-                                 topics.RELIABLE_QOS)
-        self.create_subscription(DiagnosticStatus, topics.PUSH_STATUS, self._on_status, topics.RELIABLE_QOS)
+        self.create_subscription(
+            CameraInfo, topics.COLOR_INFO, lambda m: setattr(self, "info", m), topics.SENSOR_QOS
+        )
+        self.create_subscription(
+            PoseStamped,
+            topics.CAMERA_POSE,
+            lambda m: setattr(self, "camera_pose", m),
+            topics.LATCHED_QOS,
+        )
+        self.create_subscription(
+            PoseArray,
+            topics.SIM_OBJECT_POSES,
+            lambda m: setattr(self, "truth", m),
+            topics.RELIABLE_QOS,
+        )
+        self.create_subscription(
+            DiagnosticStatus, topics.PUSH_STATUS, self._on_status, topics.RELIABLE_QOS
+        )
         self.pub_push = self.create_publisher(PoseArray, topics.PUSH, topics.RELIABLE_QOS)
         self.create_timer(0.1, self._step)
 
@@ -71,8 +89,11 @@ class ScriptedPusherNode(Node):
             return
         if self.records and self.status is None:
             return  # push in flight
-        if self.waiting_since is not None and min(seconds(self.image.header.stamp),
-                                                  seconds(self.truth.header.stamp)) + 1e-6 < self.waiting_since:
+        if (
+            self.waiting_since is not None
+            and min(seconds(self.image.header.stamp), seconds(self.truth.header.stamp)) + 1e-6
+            < self.waiting_since
+        ):
             return  # the frame after the push has not arrived yet
         self._record_frame()
         if len(self.records) >= self.n_pushes:
@@ -101,28 +122,52 @@ class ScriptedPusherNode(Node):
         direction = self.envelope.centre - centre
         norm = np.linalg.norm(direction)
         direction = direction / norm if norm > 1e-6 else np.array([1.0, 0.0])
-        start, end = self.envelope.clip(centre - START_BEHIND_M * direction,
-                                        centre - START_BEHIND_M * direction + self.envelope.max_length_m * direction)
-        self.records.append({"object": int(k), "start": start.tolist(), "end": end.tolist(),
-                             "poses_before": xyz[:, :2].tolist(), "status": None})
+        start, end = self.envelope.clip(
+            centre - START_BEHIND_M * direction,
+            centre - START_BEHIND_M * direction + self.envelope.max_length_m * direction,
+        )
+        self.records.append(
+            {
+                "object": int(k),
+                "start": start.tolist(),
+                "end": end.tolist(),
+                "poses_before": xyz[:, :2].tolist(),
+                "status": None,
+            }
+        )
         self.status = None
-        self.pub_push.publish(push_to_msg(start, end, 0.0, Header(stamp=self.get_clock().now().to_msg(),
-                                                                   frame_id=topics.BASE_FRAME)))
-        self.get_logger().info(f"push {len(self.records)}/{self.n_pushes}: object {k} "
-                               f"({start[0]:.3f}, {start[1]:.3f}) -> ({end[0]:.3f}, {end[1]:.3f})")
+        self.pub_push.publish(
+            push_to_msg(
+                start,
+                end,
+                0.0,
+                Header(stamp=self.get_clock().now().to_msg(), frame_id=topics.BASE_FRAME),
+            )
+        )
+        self.get_logger().info(
+            f"push {len(self.records)}/{self.n_pushes}: object {k} "
+            f"({start[0]:.3f}, {start[1]:.3f}) -> ({end[0]:.3f}, {end[1]:.3f})"
+        )
 
     def _finish(self) -> None:
         import imageio.v2 as imageio
 
         self.out_dir.mkdir(parents=True, exist_ok=True)
         xyz, _ = msg_to_poses(self.truth)
-        for rec, nxt in zip(self.records, [r["poses_before"] for r in self.records[1:]] + [xyz[:, :2].tolist()]):
+        for rec, nxt in zip(
+            self.records, [r["poses_before"] for r in self.records[1:]] + [xyz[:, :2].tolist()]
+        ):
             rec["poses_after"] = nxt
         imageio.mimsave(self.out_dir / "episode.gif", self.frames, duration=0.6, loop=0)
-        summary = {"pushes": self.records, "executed": sum(r["status"] == "done" for r in self.records)}
+        summary = {
+            "pushes": self.records,
+            "executed": sum(r["status"] == "done" for r in self.records),
+        }
         (self.out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
-        self.get_logger().info(f"wrote {self.out_dir}/episode.gif and summary.json "
-                               f"({summary['executed']}/{len(self.records)} pushes executed)")
+        self.get_logger().info(
+            f"wrote {self.out_dir}/episode.gif and summary.json "
+            f"({summary['executed']}/{len(self.records)} pushes executed)"
+        )
         self.done = True
 
 

@@ -1,27 +1,30 @@
-"""`ros2 run ocmpc_sim_bridge sim_bridge`: the MuJoCo cell behind the same topics as Kinect + Sawyer.
+"""`ros2 run ocmpc_sim_bridge sim_bridge`: the MuJoCo cell behind the same topics as Kinect +
+Sawyer.
 
 Publishes colour, depth and camera info (sensor-data QoS) after every reset and push and at
 `publish_rate_hz` in between; executes pushes from /ocmpc/push through the shared push envelope and
 answers each one on /ocmpc/push/status (a rejected push is logged and answered, nothing moves);
 /sim/object_poses carries the ground truth for evaluation only; /sim/reset draws a new scene.
 """
+
 from __future__ import annotations
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, Quaternion
-from ocmpc_core import image_codec, topics
-from ocmpc_core.camera_model import quaternion_from_rotation
-from ocmpc_core.node_runtime import float_range, int_range, run_node
-from ocmpc_core.pose_messages import PushMessageError, poses_to_msg, push_from_msg
-from ocmpc_core.envelope_parameters import declare_push_envelope
-from ocmpc_core.stamps import FRAME_STAMP, PUSH_STAMP, stamp_value
-from ocmpc_core.push_envelope import PushRejected
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
+
+from ocmpc_core import image_codec, topics
+from ocmpc_core.camera_model import quaternion_from_rotation
+from ocmpc_core.envelope_parameters import declare_push_envelope
+from ocmpc_core.node_runtime import float_range, int_range, run_node
+from ocmpc_core.pose_messages import PushMessageError, poses_to_msg, push_from_msg
+from ocmpc_core.push_envelope import PushRejected
+from ocmpc_core.stamps import FRAME_STAMP, PUSH_STAMP, stamp_value
 
 from .cell_scene import SHAPES
 from .push_cell import CellConfig, PushCell
@@ -30,33 +33,56 @@ from .push_cell import CellConfig, PushCell
 class SimBridgeNode(Node):
     def __init__(self) -> None:
         super().__init__("sim_bridge")
-        self.declare_parameter("seed", 0, int_range("scene seed; reset k uses seed + k", 0, 2**31 - 1))
+        self.declare_parameter(
+            "seed", 0, int_range("scene seed; reset k uses seed + k", 0, 2**31 - 1)
+        )
         self.declare_parameter("n_objects", 2, int_range("objects on the table", 1, 4))
-        self.declare_parameter("shapes", "l", ParameterDescriptor(
-            description=f"comma-separated shapes drawn per object, from {', '.join(SHAPES)}"))
+        self.declare_parameter(
+            "shapes",
+            "l",
+            ParameterDescriptor(
+                description=f"comma-separated shapes drawn per object, from {', '.join(SHAPES)}"
+            ),
+        )
         self.declare_parameter("image_width", 128, int_range("camera image width (px)", 16, 1920))
-        self.declare_parameter("image_height", 128, int_range("camera image height (px)", 16, 1080))
-        self.declare_parameter("publish_rate_hz", 2.0,
-                               float_range("re-publish the latest frame this often (0: only on change)", 0.0, 30.0))
+        self.declare_parameter(
+            "image_height", 128, int_range("camera image height (px)", 16, 1080)
+        )
+        self.declare_parameter(
+            "publish_rate_hz",
+            2.0,
+            float_range("re-publish the latest frame this often (0: only on change)", 0.0, 30.0),
+        )
         envelope = declare_push_envelope(self)
 
         p = lambda name: self.get_parameter(name).value  # noqa: E731 - local accessor
         shapes = tuple(s.strip() for s in str(p("shapes")).split(",") if s.strip())
         unknown = [s for s in shapes if s not in SHAPES]
         if unknown or not shapes:
-            raise ValueError(f"parameter 'shapes' has unknown shapes {unknown} (known: {', '.join(SHAPES)})")
+            raise ValueError(
+                f"parameter 'shapes' has unknown shapes {unknown} (known: {', '.join(SHAPES)})"
+            )
         self._shapes = shapes
-        self._cell = PushCell(CellConfig(image_width=p("image_width"), image_height=p("image_height"),
-                                         envelope=envelope))
+        self._cell = PushCell(
+            CellConfig(
+                image_width=p("image_width"), image_height=p("image_height"), envelope=envelope
+            )
+        )
         self._resets = 0
 
         self._pub_rgb = self.create_publisher(Image, topics.COLOR_IMAGE, topics.SENSOR_QOS)
         self._pub_depth = self.create_publisher(Image, topics.DEPTH_IMAGE, topics.SENSOR_QOS)
         self._pub_info = self.create_publisher(CameraInfo, topics.COLOR_INFO, topics.SENSOR_QOS)
-        self._pub_depth_info = self.create_publisher(CameraInfo, topics.DEPTH_INFO, topics.SENSOR_QOS)
+        self._pub_depth_info = self.create_publisher(
+            CameraInfo, topics.DEPTH_INFO, topics.SENSOR_QOS
+        )
         self._pub_pose = self.create_publisher(PoseStamped, topics.CAMERA_POSE, topics.LATCHED_QOS)
-        self._pub_truth = self.create_publisher(PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS)
-        self._pub_status = self.create_publisher(DiagnosticStatus, topics.PUSH_STATUS, topics.RELIABLE_QOS)
+        self._pub_truth = self.create_publisher(
+            PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS
+        )
+        self._pub_status = self.create_publisher(
+            DiagnosticStatus, topics.PUSH_STATUS, topics.RELIABLE_QOS
+        )
         self.create_subscription(PoseArray, topics.PUSH, self._on_push, topics.RELIABLE_QOS)
         self.create_service(Trigger, topics.SIM_RESET, self._on_reset)
         self._frame_msgs: tuple = ()
@@ -65,8 +91,10 @@ class SimBridgeNode(Node):
         rate = float(p("publish_rate_hz"))
         if rate > 0:
             self.create_timer(1.0 / rate, self._republish)
-        self.get_logger().info(f"sim cell ready: {len(self._cell.objects)} object(s) {self._shapes}, "
-                               f"{self._cell.camera.width}x{self._cell.camera.height} px, seed {self._cell.seed}")
+        self.get_logger().info(
+            f"sim cell ready: {len(self._cell.objects)} object(s) {self._shapes}, "
+            f"{self._cell.camera.width}x{self._cell.camera.height} px, seed {self._cell.seed}"
+        )
 
     # ---- world events -------------------------------------------------------------------------
     def _reset_scene(self) -> None:
@@ -105,8 +133,15 @@ class SimBridgeNode(Node):
         values = [stamp_value(PUSH_STAMP, push.header.stamp)]
         if frame_stamp is not None:
             values.append(stamp_value(FRAME_STAMP, frame_stamp))
-        self._pub_status.publish(DiagnosticStatus(level=level, name="sim_bridge/push", message=message,
-                                                  hardware_id="mujoco_push_cell", values=values))
+        self._pub_status.publish(
+            DiagnosticStatus(
+                level=level,
+                name="sim_bridge/push",
+                message=message,
+                hardware_id="mujoco_push_cell",
+                values=values,
+            )
+        )
 
     # ---- publishing ---------------------------------------------------------------------------
     def _render_and_publish(self):
@@ -115,10 +150,17 @@ class SimBridgeNode(Node):
         info = CameraInfo(header=header, **self._cell.camera.camera_info_fields())
         states = self._cell.object_states()
         xyz = np.array([[*s.xy, s.z] for s in states])
-        truth = poses_to_msg(xyz, np.array([s.yaw for s in states]),
-                             Header(stamp=header.stamp, frame_id=topics.BASE_FRAME))
-        self._frame_msgs = (image_codec.encode(frame.rgb, "rgb8", header),
-                            image_codec.encode(frame.depth, "32FC1", header), info, truth)
+        truth = poses_to_msg(
+            xyz,
+            np.array([s.yaw for s in states]),
+            Header(stamp=header.stamp, frame_id=topics.BASE_FRAME),
+        )
+        self._frame_msgs = (
+            image_codec.encode(frame.rgb, "rgb8", header),
+            image_codec.encode(frame.depth, "32FC1", header),
+            info,
+            truth,
+        )
         self._publish_frame()
         return header.stamp
 
@@ -140,10 +182,15 @@ class SimBridgeNode(Node):
     def _publish_camera_pose(self) -> None:
         T = self._cell.camera.T_base_camera
         q = quaternion_from_rotation(T[:3, :3])
-        self._pub_pose.publish(PoseStamped(
-            header=Header(stamp=self.get_clock().now().to_msg(), frame_id=topics.BASE_FRAME),
-            pose=Pose(position=Point(x=T[0, 3], y=T[1, 3], z=T[2, 3]),
-                      orientation=Quaternion(x=q[0], y=q[1], z=q[2], w=q[3]))))
+        self._pub_pose.publish(
+            PoseStamped(
+                header=Header(stamp=self.get_clock().now().to_msg(), frame_id=topics.BASE_FRAME),
+                pose=Pose(
+                    position=Point(x=T[0, 3], y=T[1, 3], z=T[2, 3]),
+                    orientation=Quaternion(x=q[0], y=q[1], z=q[2], w=q[3]),
+                ),
+            )
+        )
 
     def destroy_node(self) -> None:
         self._cell.close()
