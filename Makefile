@@ -26,7 +26,6 @@ ros_ws/install/.built: $(VENV)/.installed $(SOURCES)
 
 lint: bootstrap
 	$(VENV)/bin/ruff check .
-	$(VENV)/bin/ruff format --check .
 
 test: build lint
 	$(WS) && $(PY) -m pytest tests

@@ -1,5 +1,6 @@
 """Shared fixtures. MuJoCo renders headless through EGL; every test module sees the same
-setting."""
+setting.
+"""
 
 import os
 
@@ -21,7 +22,8 @@ def cell():
 @pytest.fixture(scope="session")
 def tiny_folder(tmp_path_factory):
     """Two tiny collections, `train` and `val`, from the real cell at 64 px (the real collect
-    command)."""
+    command).
+    """
     import subprocess
     import sys
 

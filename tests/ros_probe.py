@@ -21,7 +21,8 @@ def isolated_test_env() -> dict[str, str]:
 
 class Probe:
     """Owns an rclpy context on the given domain; `spin_until` drives it until a condition
-    holds."""
+    holds.
+    """
 
     def __init__(self, domain_id: int, name: str = "test_probe") -> None:
         self.context = rclpy.Context()

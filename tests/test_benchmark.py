@@ -1,5 +1,6 @@
 """The closed-loop benchmark (issue 6): scenarios, metrics on a hand-made trajectory, every
-method's episode."""
+method's episode.
+"""
 
 import json
 

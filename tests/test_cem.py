@@ -1,5 +1,6 @@
 """CEM on known analytic costs: it finds a quadratic's optimum, stays in the envelope,
-warm-starts."""
+warm-starts.
+"""
 
 import numpy as np
 import torch
@@ -60,8 +61,8 @@ def test_starts_are_drawn_near_the_objects_first():
 
 def test_a_non_greedy_plan_appears_where_the_greedy_push_collides():
     """Disc world: object A must reach a goal behind object B without moving B. Pushing A straight
-    at
-    its goal shoves B away; CEM over a 5-push horizon must find a plan that goes around."""
+    at its goal shoves B away; CEM over a 5-push horizon must find a plan that goes around.
+    """
     from ocmpc_planner.analytic_model import AnalyticModel
 
     radius, finger = 0.02, 0.01

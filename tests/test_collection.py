@@ -1,5 +1,6 @@
 """Random-push data collection: schema round trip, resumable shards, the two push protocols,
-real-data reader."""
+real-data reader.
+"""
 
 import json
 import os

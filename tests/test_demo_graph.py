@@ -1,5 +1,6 @@
 """One list of the demo graph: the demo, the launch file and the full-graph test start the same
-nodes."""
+nodes.
+"""
 
 import sys
 import types

@@ -1,5 +1,6 @@
 """The episode core (plan -> push -> observe -> done / failed) without DDS, a model or a
-simulator."""
+simulator.
+"""
 
 import numpy as np
 import pytest

@@ -1,7 +1,7 @@
 """Issue 7's fault rows, with real processes over DDS: a model that outputs NaN, bad model files at
-start,
-a 30 Hz camera while planning, a node killed and restarted mid-episode, and a sim reset during a
-push."""
+start, a 30 Hz camera while planning, a node killed and restarted mid-episode, and a sim reset
+during a push.
+"""
 
 import json
 import os

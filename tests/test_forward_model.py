@@ -1,5 +1,6 @@
 """The forward model: crops, unroll shapes and batching, interaction structure, files, baselines,
-training."""
+training.
+"""
 
 import pytest
 import torch

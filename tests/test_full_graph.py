@@ -1,6 +1,7 @@
 """The whole graph as separate processes over real DDS: sim_bridge, segmentation, tracker, planner,
 and a goal image from the goal publisher. At least one object must get measurably closer to its
-goal."""
+goal.
+"""
 
 import numpy as np
 import pytest

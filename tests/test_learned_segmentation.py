@@ -1,5 +1,6 @@
 """The learned segmentation path: sim-annotated images -> U-Net -> masks good enough to find
-objects."""
+objects.
+"""
 
 import subprocess
 import sys

@@ -1,5 +1,6 @@
 """The MPC loop core with the shipped models on the simulated cell, in-process (images only after
-the start)."""
+the start).
+"""
 
 import numpy as np
 import pytest

@@ -1,5 +1,6 @@
 """Packaging and layering: real ament_python packages, installed executables, one-way dependencies,
-pure cores without rclpy, no private imports across modules and no import cycles."""
+pure cores without rclpy, no private imports across modules and no import cycles.
+"""
 
 from __future__ import annotations
 
@@ -45,7 +46,8 @@ MODULES = project_modules()
 
 def imports_of(name: str, path: Path, top_level_only: bool = False) -> list[tuple[str, list[str]]]:
     """(imported module, imported names) for every import in the file; relative imports
-    resolved."""
+    resolved.
+    """
     tree = ast.parse(path.read_text(), str(path))
     pkg = name.split(".")[0]
     nodes = tree.body if top_level_only else list(ast.walk(tree))
@@ -140,7 +142,8 @@ def test_no_module_imports_a_private_name_of_another():
 
 def test_no_import_cycles_between_modules():
     """Every import counts, also those inside functions (a lazy import hides a cycle, it does not
-    remove it)."""
+    remove it).
+    """
     graph = {
         name: {m for m, _ in imports_of(name, path) if m in MODULES and m != name}
         for name, path in MODULES.items()
@@ -171,7 +174,8 @@ def pure_modules() -> list[str]:
 
 def test_pure_modules_do_not_reach_rclpy_through_module_level_imports():
     """Static: follow top-level imports through the project; no chain from a pure module reaches
-    rclpy."""
+    rclpy.
+    """
     top = {
         name: [m for m, _ in imports_of(name, path, top_level_only=True)]
         for name, path in MODULES.items()

@@ -53,7 +53,8 @@ def test_depth_at_each_centre_is_the_object_height_and_back_projects_to_it(cell)
 
 def test_rendered_centre_matches_the_camera_model_to_a_fraction_of_a_pixel(cell):
     """A cylinder under the camera: mask centroid == projection of its centre (principal point,
-    axes)."""
+    axes).
+    """
     cell.reset(
         seed=0,
         n_objects=1,

@@ -1,7 +1,8 @@
 """Issue 7's fuzz table, over real DDS against the running nodes: bad images, invalid depth, an
-empty
-table, a goal that does not match the scene, and parameter ranges. Each case asserts the node says
-why (status or log), and that it keeps serving (the bridge's own frames keep being processed)."""
+empty table, a goal that does not match the scene, and parameter ranges. Each case asserts the node
+says why (status or log), and that it keeps serving (the bridge's own frames keep being
+processed).
+"""
 
 import numpy as np
 import pytest
@@ -178,7 +179,8 @@ def test_bad_depth_frame_is_rejected_and_the_colour_frame_skipped(graph):
 @pytest.mark.parametrize("encoding", ["32FC1", "16UC1"])
 def test_invalid_depth_pixels_are_ignored_and_centres_stay_finite(graph, encoding):
     """REP 117: NaN / 0 (and +-inf for float) mean no reading; 30 % of the pixels are made
-    invalid."""
+    invalid.
+    """
     g, probe, logs = graph
     depth = probe.frame.depth.copy()
     rng = np.random.default_rng(0)

@@ -1,5 +1,6 @@
 """The segmentation node with the sim bridge, as real processes over DDS: detections and goal
-objects."""
+objects.
+"""
 
 import numpy as np
 import pytest

@@ -1,5 +1,6 @@
 """The tracker core: prediction -> correction -> association, and its defined behaviour on odd
-input."""
+input.
+"""
 
 import numpy as np
 import pytest

@@ -2,11 +2,10 @@
 
 Starts sim_bridge, segmentation, tracker, planner and goal_publisher as separate processes in an
 isolated ROS domain (no ros2 launch needed), follows the episode from this process (a recorder
-node),
-prints the distance to the goal after every push (ground truth), and writes `summary.json`,
-`episode.gif` (frames with tracked centres, goal markers and the executed push) and `distance.png`
-to --out, with every node's log in `--out/logs`. `--scripted` runs the earlier scripted-push smoke
-demo.
+node), prints the distance to the goal after every push (ground truth), and writes
+`summary.json`, `episode.gif` (frames with tracked centres, goal markers and the executed push)
+and `distance.png` to --out, with every node's log in `--out/logs`. `--scripted` runs the
+earlier scripted-push smoke demo.
 """
 
 from __future__ import annotations
@@ -27,7 +26,8 @@ from .process_graph import ProcessGraph, isolated_ros_env
 
 class Recorder:
     """Follows the episode over DDS: frames, tracked estimates, pushes, ground truth, planner
-    status."""
+    status.
+    """
 
     def __init__(self, domain_id: int) -> None:
         import rclpy

@@ -2,9 +2,8 @@
 
 `resolve_executable` finds `<prefix>/lib/<pkg>/<exe>` through the ament index, as `ros2 run` does.
 `ProcessGraph` starts each node in its own process group with a log file, in one isolated ROS
-domain
-(`ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`), and on exit sends SIGINT, then SIGTERM, then SIGKILL.
-No rclpy here: the demo, the graph tests and users' scripts share it.
+domain (`ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`), and on exit sends SIGINT, then SIGTERM, then
+SIGKILL. No rclpy here: the demo, the graph tests and users' scripts share it.
 """
 
 from __future__ import annotations
@@ -48,7 +47,8 @@ def resolve_executable(package: str, executable: str) -> Path:
 
 def isolated_ros_env(domain_id: int | None = None) -> dict[str, str]:
     """This environment with a ROS domain of its own (random in [1, 101] unless given), localhost
-    only."""
+    only.
+    """
     env = dict(os.environ)
     env["ROS_DOMAIN_ID"] = str(domain_id if domain_id is not None else random.randint(1, 101))
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
@@ -100,7 +100,8 @@ class ProcessGraph:
 
     def start_all(self, specs) -> None:
         """Start every node of a graph list (`demo_graph.NodeSpec`s: name, package, executable,
-        parameters)."""
+        parameters).
+        """
         for spec in specs:
             self.start(spec.name, spec.package, spec.executable, ros_args=spec.ros_args() or None)
 
@@ -120,7 +121,8 @@ class ProcessGraph:
 
     def stop(self, name: str, grace_s: float = 5.0) -> int:
         """SIGINT (the node's clean shutdown path), then SIGTERM, then SIGKILL; returns the exit
-        code."""
+        code.
+        """
         proc = self.procs[name]
         for sig, wait_s in (
             (signal.SIGINT, grace_s),
@@ -143,7 +145,8 @@ class ProcessGraph:
 
     def kill(self, name: str) -> int:
         """SIGKILL `name` (a crash, as far as the rest of the graph can tell) and forget it; its
-        exit code."""
+        exit code.
+        """
         proc = self.procs.pop(name)
         try:
             os.killpg(proc.pid, signal.SIGKILL)

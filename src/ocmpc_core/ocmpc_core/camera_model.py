@@ -68,7 +68,8 @@ def pose_matrix(translation: np.ndarray | list, quaternion_xyzw: np.ndarray | li
 @dataclass(frozen=True)
 class CameraModel:
     """Pinhole intrinsics K (3x3, no distortion), image size, and the optical frame's pose in
-    `base`."""
+    `base`.
+    """
 
     K: np.ndarray
     width: int
@@ -95,7 +96,8 @@ class CameraModel:
         cls, width: int, height: int, fovy_deg: float, T_base_camera: np.ndarray
     ) -> "CameraModel":
         """Square pixels, centred principal point, vertical field of view `fovy_deg` (as
-        MuJoCo's)."""
+        MuJoCo's).
+        """
         f = 0.5 * height / np.tan(np.radians(fovy_deg) / 2.0)
         K = np.array([[f, 0.0, (width - 1) / 2.0], [0.0, f, (height - 1) / 2.0], [0.0, 0.0, 1.0]])
         return cls(K, int(width), int(height), T_base_camera)
@@ -103,7 +105,8 @@ class CameraModel:
     @classmethod
     def from_camera_info(cls, info, T_base_camera: np.ndarray) -> "CameraModel":
         """From a sensor_msgs/CameraInfo (or anything with `k`, `width`, `height`) and the
-        extrinsics."""
+        extrinsics.
+        """
         K = np.asarray(info.k, dtype=np.float64).reshape(3, 3)
         if not np.any(K):
             raise ValueError("CameraInfo.k is all zeros: the camera is not calibrated")
@@ -145,7 +148,8 @@ class CameraModel:
 
     def metres_per_pixel(self, plane_z: float) -> float:
         """Approximate footprint of one pixel on the horizontal plane z = plane_z (for overhead
-        views)."""
+        views).
+        """
         depth = abs(self.position[2] - plane_z)
         return depth / np.sqrt(self.K[0, 0] * self.K[1, 1])
 

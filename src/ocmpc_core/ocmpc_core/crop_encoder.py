@@ -1,11 +1,9 @@
 """Fixed-size crops around image locations and the ResNet-18-topology network that embeds them.
 
 Shared by the forward model's object encoder (f = E(I[b])) and the correction model (C(I0[b0],
-I[b])).
-Crops are bilinear samples, so b may be fractional and gradients reach the image. Pixel convention:
-integer (u, v) = pixel centre, as in the camera model. No pretrained weights exist here: trained
-from
-scratch, with a configurable width so the weights stay small.
+I[b])). Crops are bilinear samples, so b may be fractional and gradients reach the image. Pixel
+convention: integer (u, v) = pixel centre, as in the camera model. No pretrained weights exist
+here: trained from scratch, with a configurable width so the weights stay small.
 """
 
 from __future__ import annotations
@@ -17,7 +15,8 @@ from torch.nn import functional as F
 
 def crop_at(images: torch.Tensor, centres_px: torch.Tensor, size: int) -> torch.Tensor:
     """(B, C, H, W) images, (B, N, 2) pixel centres (u, v) -> (B, N, C, size, size) crops (zeros
-    outside)."""
+    outside).
+    """
     B, C, H, W = images.shape
     N = centres_px.shape[1]
     offsets = torch.arange(size, device=images.device, dtype=images.dtype) - (size - 1) / 2

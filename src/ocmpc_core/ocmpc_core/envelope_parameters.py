@@ -1,10 +1,9 @@
 """The push envelope as ROS parameters, declared the same way by the planner and by any executor
 node.
 
-Read-only: the envelope is read once at start-up, so a runtime `set` would be accepted by rclpy and
-then
-silently ignored; refusing it says the truth. Set it in a parameters file shared by planner and
-executor.
+Read-only: the envelope is read once at start-up, so a runtime `set` would be accepted by rclpy
+and then silently ignored; refusing it says the truth. Set it in a parameters file shared by
+planner and executor.
 """
 
 from __future__ import annotations
@@ -25,7 +24,8 @@ NAMES = (
 
 def declare_push_envelope(node: Node, default: PushEnvelope | None = None) -> PushEnvelope:
     """Declare the five envelope parameters on `node` and return the envelope they give (ValueError
-    if empty)."""
+    if empty).
+    """
     d = default or PushEnvelope()
     for name, value in zip(NAMES[:4], (d.x_min, d.x_max, d.y_min, d.y_max)):
         node.declare_parameter(

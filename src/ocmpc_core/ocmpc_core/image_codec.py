@@ -42,7 +42,8 @@ class ImageDecodeError(ValueError):
 
 def decode(msg) -> np.ndarray:
     """Image message -> (H, W) or (H, W, C) array in the message's own encoding (native byte
-    order)."""
+    order).
+    """
     encoding = str(msg.encoding)
     fmt = ENCODINGS.get(encoding)
     if fmt is None:

@@ -1,8 +1,7 @@
 """How every ocmpc node starts, declares ranged parameters, and stops (the Jazzy `main()` idiom).
 
 `run_node` turns a bad parameter at start-up into one clear logged line and exit code 2 instead of
-a
-traceback, and always destroys the node and shuts the context down on Ctrl-C / SIGINT.
+a traceback, and always destroys the node and shuts the context down on Ctrl-C / SIGINT.
 """
 
 from __future__ import annotations
@@ -11,10 +10,16 @@ import sys
 from typing import Callable
 
 import rclpy
+from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from sensor_msgs.msg import CameraInfo
+
+from . import topics
+from .camera_model import CameraModel
+from .pose_messages import camera_from_msgs
 
 
 def int_range(description: str, lo: int, hi: int) -> ParameterDescriptor:
@@ -42,7 +47,8 @@ def run_node(
     until: Callable[[Node], bool] | None = None,
 ) -> int:
     """Create the node and spin it (until `until(node)` is true, if given); return the exit
-    code."""
+    code.
+    """
     rclpy.init(args=args)
     node = None
     try:
@@ -64,3 +70,31 @@ def run_node(
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+class CameraSubscription:
+    """The colour camera's CameraInfo and its extrinsics (latched), as every node needs them.
+
+    `model()` is the camera model of the newest pair, None until both have arrived.
+    """
+
+    def __init__(self, node: Node) -> None:
+        self.info: CameraInfo | None = None
+        self.pose: PoseStamped | None = None
+        node.create_subscription(CameraInfo, topics.COLOR_INFO, self._on_info, topics.SENSOR_QOS)
+        node.create_subscription(
+            PoseStamped, topics.CAMERA_POSE, self._on_pose, topics.LATCHED_QOS
+        )
+
+    def _on_info(self, msg: CameraInfo) -> None:
+        self.info = msg
+
+    def _on_pose(self, msg: PoseStamped) -> None:
+        self.pose = msg
+
+    @property
+    def ready(self) -> bool:
+        return self.info is not None and self.pose is not None
+
+    def model(self) -> CameraModel | None:
+        return camera_from_msgs(self.info, self.pose) if self.ready else None

@@ -1,8 +1,8 @@
 """geometry_msgs conversions for the graph's two pose contracts: object poses and pushes.
 
-Object poses: PoseArray in `base`, index = object id, position = centre (metres), orientation = yaw
-about z. A push: PoseArray [start, end] in `base`, positions at table height. Message types only;
-no rclpy, so these are unit-testable.
+Object poses: PoseArray in `base`, index = object id, position = centre (metres), orientation =
+yaw about z. A push: PoseArray [start, end] in `base`, positions at table height. Message types
+only; no rclpy, so these are unit-testable.
 """
 
 from __future__ import annotations
@@ -67,7 +67,8 @@ def push_from_msg(msg: PoseArray, base_frame: str = "base") -> tuple[np.ndarray,
 
 def camera_from_msgs(info, camera_pose) -> CameraModel:
     """CameraModel from a sensor_msgs/CameraInfo and the optical frame's pose (PoseStamped in
-    `base`)."""
+    `base`).
+    """
     p = camera_pose.pose
     T = pose_matrix(
         [p.position.x, p.position.y, p.position.z],

@@ -1,10 +1,9 @@
 """The one dataset schema of the project: random-push videos in HDF5 shards, and their reader.
 
 A collection folder holds `meta.json` (what was asked for) and shards `shard-00000.h5`, each a
-fixed
-range of video indices, written to `*.h5.partial` and renamed when complete: a killed run leaves at
-most partial files, which a resumed run deletes and redoes, so no record is ever broken or
-duplicated.
+fixed range of video indices, written to `*.h5.partial` and renamed when complete: a killed run
+leaves at most partial files, which a resumed run deletes and redoes, so no record is ever broken
+or duplicated.
 
 Per shard (V videos, T pushes each, N = most objects per video; absent objects are NaN):
 

@@ -1,10 +1,10 @@
 """The one push-envelope check: what any executor (sim or a real Sawyer) may be asked to do.
 
 A push is a straight finger stroke at table height from `start` to `end` (x, y in metres, `base`
-frame). It is allowed only if both ends are finite, lie inside the table workspace rectangle, and
-the
-stroke is no longer than `max_length_m`. The planner samples inside the same envelope, so a planned
-push is never refused; anything else (a typo, a NaN, a stale config) is refused before it moves.
+frame). It is allowed only if both ends are finite, lie inside the table workspace rectangle,
+and the stroke is no longer than `max_length_m`. The planner samples inside the same envelope,
+so a planned push is never refused; anything else (a typo, a NaN, a stale config) is refused
+before it moves.
 """
 
 from __future__ import annotations
@@ -21,7 +21,8 @@ class PushRejected(ValueError):
 @dataclass(frozen=True)
 class PushEnvelope:
     """Workspace rectangle [x_min, x_max] x [y_min, y_max] (metres, `base`) and the longest
-    push."""
+    push.
+    """
 
     x_min: float = 0.43
     x_max: float = 0.87

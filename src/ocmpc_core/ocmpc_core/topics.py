@@ -20,20 +20,17 @@ COLOR_IMAGE = "/camera/color/image_raw"  # sensor_msgs/Image rgb8
 COLOR_INFO = "/camera/color/camera_info"  # sensor_msgs/CameraInfo
 DEPTH_IMAGE = "/camera/depth/image_raw"  # sensor_msgs/Image 32FC1 metres (registered to colour)
 DEPTH_INFO = "/camera/depth/camera_info"
-CAMERA_POSE = (
-    "/camera/extrinsics"  # geometry_msgs/PoseStamped: optical frame pose in `base`, latched
-)
+# geometry_msgs/PoseStamped: optical frame pose in `base`, latched
+CAMERA_POSE = "/camera/extrinsics"
 
 PUSH = "/ocmpc/push"  # geometry_msgs/PoseArray [start, end] in `base`
 PUSH_STATUS = "/ocmpc/push/status"  # diagnostic_msgs/DiagnosticStatus: OK done / ERROR rejected
 GOAL_IMAGE = "/ocmpc/goal_image"  # sensor_msgs/Image: what the user wants the table to look like
 
-DETECTED_OBJECTS = (
-    "/ocmpc/objects/detected"  # geometry_msgs/PoseArray: centres by object id (NaN: unseen)
-)
-GOAL_OBJECTS = (
-    "/ocmpc/goal/objects"  # geometry_msgs/PoseArray: goal centres in the same id order, latched
-)
+# geometry_msgs/PoseArray: centres by object id (NaN: unseen)
+DETECTED_OBJECTS = "/ocmpc/objects/detected"
+# geometry_msgs/PoseArray: goal centres in the same id order, latched
+GOAL_OBJECTS = "/ocmpc/goal/objects"
 TRACKED_OBJECTS = "/ocmpc/objects/tracked"  # geometry_msgs/PoseArray: the tracker's estimate
 PREDICTED_OBJECTS = "/ocmpc/objects/predicted"  # geometry_msgs/PoseArray: the planner's prediction
 PLAN_MARKERS = "/ocmpc/plan/markers"  # visualization_msgs/MarkerArray for RViz

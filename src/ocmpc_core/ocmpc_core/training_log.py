@@ -7,7 +7,8 @@ from pathlib import Path
 
 def plot_history(history: list[dict], path: Path, panels: list[tuple[str, str, bool]]) -> None:
     """One subplot per (key, y label, log scale); rows are dicts with `split` ('train'/'val'),
-    `step`, keys."""
+    `step`, keys.
+    """
     import matplotlib
 
     matplotlib.use("Agg")

@@ -2,8 +2,7 @@
 windows.
 
 Shared by forward-model training and evaluation (and by the correction model's training): one
-loader,
-one notion of "video", objects padded to the largest count with mask False.
+loader, one notion of "video", objects padded to the largest count with mask False.
 """
 
 from __future__ import annotations
@@ -120,7 +119,8 @@ class TransitionData:
         self, videos: np.ndarray, starts: np.ndarray, horizon: int, device: str = "cpu"
     ) -> dict:
         """Batch of windows: images (B, horizon+1, 3, H, W) float, b (B, horizon+1, N, 2) px,
-        actions (B, horizon, 2, 2) px, mask (B, N)."""
+        actions (B, horizon, 2, 2) px, mask (B, N).
+        """
         t = starts[:, None] + np.arange(horizon + 1)[None]
         v = videos[:, None]
         return {
@@ -132,7 +132,8 @@ class TransitionData:
 
     def sample_pairs(self, rng: np.random.Generator, batch: int, device: str = "cpu") -> dict:
         """First frame of a random video with a random later frame of it (for the correction
-        model)."""
+        model).
+        """
         v = rng.integers(0, self.videos, batch)
         t = rng.integers(0, self.steps + 1, batch)
         return {

@@ -62,7 +62,8 @@ def read_config(stem: Path | str, kind: str) -> dict:
 
 def load_weights(stem: Path | str, expected_shapes: dict, device: str = "cpu") -> dict:
     """Tensors of `<stem>.safetensors`, checked name-by-name and shape-by-shape against
-    `expected_shapes`."""
+    `expected_shapes`.
+    """
     from safetensors import SafetensorError
     from safetensors.torch import load_file
 
@@ -132,7 +133,8 @@ class WeightsFileModule:
     @classmethod
     def load(cls, stem: Path | str, device: str = "cpu"):
         """Load `<stem>.safetensors` + `<stem>.json`; refuses mismatched or foreign files
-        (WeightsError)."""
+        (WeightsError).
+        """
         model = cls(config_from_dict(cls.CONFIG, read_config(stem, cls.KIND), cls.KIND))
         expected = {k: v.shape for k, v in model.state_dict().items()}
         model.load_state_dict(load_weights(stem, expected, device))
@@ -141,8 +143,9 @@ class WeightsFileModule:
 
 def resolve_weights(name_or_path: str, package: str) -> Path:
     """A weights stem from a path (as given, relative to the working directory) or, failing that, a
-    name
-    shipped in `<package share>/models/` by colcon; raises WeightsError listing where it looked."""
+    name shipped in `<package share>/models/` by colcon; raises WeightsError listing where it
+    looked.
+    """
     given = Path(name_or_path)
     candidates = [given]
     try:

@@ -2,9 +2,8 @@
 
 Prints frames/s of each render mode at the training resolution and at 640x480, pushes/s of the
 physics alone, and pushes/s with one RGB frame per push (what data collection does) in 1 process
-and
-in `--workers` processes, so the ratio against the single-process baseline is measured in one run.
-Pushes are random strokes towards random objects, as in random-push data collection.
+and in `--workers` processes, so the ratio against the single-process baseline is measured in one
+run. Pushes are random strokes towards random objects, as in random-push data collection.
 """
 
 from __future__ import annotations

@@ -1,9 +1,8 @@
 """`ros2 run ocmpc_evaluation bench_cem`: time of one CEM planning step at the paper's settings.
 
 S=200 samples, K=10 elites, tau=3 iterations, H=5 pushes, through the shipped forward model, from
-real
-frames of the simulated cell; median and p90 over --repeats plans, for 1 and 2 objects, against the
-same plan with each sample rolled out in a plain Python loop (same model, same run).
+real frames of the simulated cell; median and p90 over --repeats plans, for 1 and 2 objects,
+against the same plan with each sample rolled out in a plain Python loop (same model, same run).
 """
 
 from __future__ import annotations

@@ -1,8 +1,7 @@
 """`ros2 run ocmpc_evaluation bench_perception`: per-frame latency of segmentation and tracking.
 
 Frames come from the simulated cell (2 objects, random pushes between frames). Prints the median
-and
-90th-percentile milliseconds per frame of each segmentation method, and of one tracker update
+and 90th-percentile milliseconds per frame of each segmentation method, and of one tracker update
 (correction model on every object + association), at the given image sizes.
 """
 

@@ -2,15 +2,12 @@
 process.
 
 Each episode lays out a scenario (`scenarios.py`), hands the controller the start image with the
-known
-centres and the goal image with the goal centres, then only new camera images after each push (the
-`analytic_oracle` ceiling alone gets the true centres every step). It ends when the controller's
-own
-estimate has every object within --stop-m of its goal, or after --steps pushes. Metrics come from
-the
-simulator's ground truth (`episode_metrics.py`). The controllers are the same cores the nodes use.
-Episodes run in --workers processes (each its own MuJoCo cell and GL context), one torch thread
-each.
+known centres and the goal image with the goal centres, then only new camera images after each
+push (the `analytic_oracle` ceiling alone gets the true centres every step). It ends when the
+controller's own estimate has every object within --stop-m of its goal, or after --steps pushes.
+Metrics come from the simulator's ground truth (`episode_metrics.py`). The controllers are the
+same cores the nodes use. Episodes run in --workers processes (each its own MuJoCo cell and GL
+context), one torch thread each.
 """
 
 from __future__ import annotations
@@ -38,9 +35,8 @@ METHODS = ("ocmpc", "analytic", "analytic_oracle", "no_interaction", "no_correct
 @dataclass(frozen=True)
 class BenchmarkConfig:
     steps: int = 60
-    push_length_m: float = (
-        0.05  # the longest single push (the envelope's, as in the training data)
-    )
+    # the longest single push (the envelope's, as in the training data)
+    push_length_m: float = 0.05
     # Goals 15 x 1.5 cm away: 1.5 cm is how far a push moves an object on average in the training
     # data
     # (moving pushes, data/sim_l12). 15 x the 5 cm maximum (0.75 m) does not fit the 0.44 m table;
@@ -59,9 +55,8 @@ class BenchmarkConfig:
     horizon_cost: str = "all_steps"
     fresh_fraction: float = 0.5
     turn_goals: bool = False  # goal yaw drawn at random instead of kept
-    associate: bool = (
-        False  # the tracker also snaps estimates to segmentation detections (as the node can)
-    )
+    # the tracker also snaps estimates to segmentation detections (as the node can)
+    associate: bool = False
 
 
 @dataclass(frozen=True)
@@ -74,7 +69,8 @@ class Job:
 
 class ModelBank:
     """The benchmark's weights, each loaded on first use (a worker running only baselines loads
-    none)."""
+    none).
+    """
 
     def __init__(self, config: BenchmarkConfig) -> None:
         self.config, self._loaded = config, {}

@@ -1,12 +1,10 @@
 """Benchmark metrics (paper section 4.2, Figs. 5 and 7), computed from ground-truth object
 positions.
 
-An episode's record is the true distance of every object to its goal after each push (row 0: before
-the
-first push). An episode that ended early (the controller's own estimate said done) holds its last
-row
-for the rest of the curve, since the objects stay where they are. Success = every object within the
-threshold at the end of the episode.
+An episode's record is the true distance of every object to its goal after each push (row 0:
+before the first push). An episode that ended early (the controller's own estimate said done)
+holds its last row for the rest of the curve, since the objects stay where they are. Success =
+every object within the threshold at the end of the episode.
 """
 
 from __future__ import annotations
@@ -57,7 +55,8 @@ class EpisodeRecord:
 
 def summarise(records: list[EpisodeRecord], steps: int, seed: int) -> dict:
     """One results row for a (scenario, method) cell of the table; the JSON keys the issue
-    fixes."""
+    fixes.
+    """
     if not records:
         raise ValueError("no episodes to summarise")
     if len({(r.scenario, r.method) for r in records}) != 1:

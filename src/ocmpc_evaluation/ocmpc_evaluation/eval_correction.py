@@ -2,10 +2,8 @@
 
 On every 10-push window of held-out videos, from the true state at t: unroll the forward model
 open loop (no correction), or closed loop — after each push, correct the predicted centres with C
-on
-the new image (template: the window's first frame) and re-encode the features there, as the MPC
-loop
-does. Reports the mean centre error after each push, writes JSON and a plot.
+on the new image (template: the window's first frame) and re-encode the features there, as the MPC
+loop does. Reports the mean centre error after each push, writes JSON and a plot.
 """
 
 from __future__ import annotations

@@ -1,13 +1,12 @@
 """`ros2 run ocmpc_evaluation eval_forward`: how well forward models predict object locations.
 
-From every window of held-out videos: the true state at t (locations and the image), then k pushes
-unrolled without looking at any later image; the error of the predicted centre at steps 1, 5 and
-10,
-in pixels and in cm on the table (through the recorded camera). Models: the learned model (IN), the
-"w/o IN" ablation, the paper's analytic baseline, and "no motion" for scale. Windows are split into
-"collided" (at some step of the window two or more objects moved > 2 mm, i.e. the push was passed
-on)
-and "not collided". Writes a JSON table and a figure of unrolled predictions next to the truth.
+From every window of held-out videos: the true state at t (locations and the image), then k
+pushes unrolled without looking at any later image; the error of the predicted centre at steps
+1, 5 and 10, in pixels and in cm on the table (through the recorded camera). Models: the learned
+model (IN), the "w/o IN" ablation, the paper's analytic baseline, and "no motion" for scale.
+Windows are split into "collided" (at some step of the window two or more objects moved > 2 mm,
+i.e. the push was passed on) and "not collided". Writes a JSON table and a figure of unrolled
+predictions next to the truth.
 """
 
 from __future__ import annotations
@@ -47,7 +46,8 @@ def collided_windows(
 @torch.no_grad()
 def unroll_errors(data: TransitionData, predictors: dict, horizon: int, batch: int = 256) -> dict:
     """Per predictor: (W, horizon, N) pixel errors over all windows; plus the windows
-    themselves."""
+    themselves.
+    """
     videos, starts = np.meshgrid(
         np.arange(data.videos), np.arange(data.steps - horizon + 1), indexing="ij"
     )

@@ -1,9 +1,8 @@
 """docs/results.md and its figures from one benchmark run (paper Figs. 5-8).
 
 Everything numeric in results.md is written from the run's rows, including whether each of the
-issue's
-goals was met; the hand-written discussion lives in `results_notes.md` next to it and is included
-as is.
+issue's goals was met; the hand-written discussion lives in `results_notes.md` next to it and is
+included as is.
 """
 
 from __future__ import annotations
@@ -40,7 +39,8 @@ def _plt():
 
 def goal_lines(rows: list[dict]) -> list[str]:
     """One line per goal: measured value and met / MISSED; a goal whose rows were not run says
-    so."""
+    so.
+    """
     by = {(r["scenario"], r["method"]): r for r in rows}
     out = []
     for scenario, method, minimum in GOALS:
@@ -95,7 +95,8 @@ def plot_curves(rows: list[dict], path: Path) -> None:
 
 def plot_cem(extra: dict, path: Path) -> None:
     """Fig. 8: every iteration's sampled push sequences (blue) and the elites (green) on the
-    image."""
+    image.
+    """
     plt = _plt()
     cem = extra["cem"]
     fig, axes = plt.subplots(1, len(cem), figsize=(3.6 * len(cem), 3.8), squeeze=False)
@@ -126,7 +127,8 @@ def plot_cem(extra: dict, path: Path) -> None:
 
 def plot_strip(extras: dict[str, dict], path: Path, columns: int = STRIP_COLUMNS) -> None:
     """Fig. 6: frames of one episode per method, evenly spaced from the start to its last push,
-    goal last."""
+    goal last.
+    """
     plt = _plt()
     methods = list(extras)
     fig, axes = plt.subplots(
@@ -182,8 +184,7 @@ def write_report(
     results.md's path.
 
     `extras` None: rewrite the text (and the curves, which need only the rows) and keep the CEM and
-    strip
-    figures already in `folder` from the run that made them.
+    strip figures already in `folder` from the run that made them.
     """
 
     folder.mkdir(parents=True, exist_ok=True)
@@ -303,7 +304,8 @@ def load_supplements(items: list[str]) -> list[tuple[str, dict]]:
 
 def main(argv: list[str] | None = None) -> None:
     """`ros2 run ocmpc_evaluation results_report`: rewrite results.md from a run's --json (no
-    episodes run)."""
+    episodes run).
+    """
     import argparse
 
     ap = argparse.ArgumentParser(description=main.__doc__)

@@ -1,14 +1,11 @@
 """Benchmark scenarios (paper section 4.2): start and goal configurations ~15 push lengths apart.
 
 `one_object` and `two_objects` move every object `distance_m` (= ratio x the longest push) in a
-random
-direction; `obstacle` is the harder subset of two-object scenarios in which the other object lies
-on
-the straight path of the first to its goal, so a greedy straight push would shove it. Goals keep
-each
-object's yaw (the task is position; the success metric measures position only). Every scenario is a
-pure function of (kind, seed, distance, shapes): the same seed gives the same episode for every
-method.
+random direction; `obstacle` is the harder subset of two-object scenarios in which the other
+object lies on the straight path of the first to its goal, so a greedy straight push would shove
+it. Goals keep each object's yaw (the task is position; the success metric measures position
+only). Every scenario is a pure function of (kind, seed, distance, shapes): the same seed gives
+the same episode for every method.
 """
 
 from __future__ import annotations
@@ -47,8 +44,8 @@ def blocks_path(
     middle: tuple[float, float] = (0.2, 0.8),
 ) -> bool:
     """Whether `other` (xy) lies on the straight path of the mover: within `reach_m` of the
-    segment,
-    projecting onto its `middle` part (fractions of the way)."""
+    segment, projecting onto its `middle` part (fractions of the way).
+    """
     a, b, p = (np.asarray(v, dtype=np.float64)[:2] for v in (mover_start, mover_goal, other))
     d = b - a
     s = float(np.dot(p - a, d) / max(np.dot(d, d), 1e-12))
@@ -68,8 +65,7 @@ def make_scenario(
     the start.
 
     `turn_goals`: the goal yaw of every object is drawn at random instead of kept (what a user
-    arranging
-    the goal by hand would give; the goal image then also asks for orientations).
+    arranging the goal by hand would give; the goal image then also asks for orientations).
 
     Raises ValueError for an unknown kind and RuntimeError when no layout fits the workspace.
     """

@@ -1,5 +1,6 @@
 """Objects = what differs from the empty-table reference image (appendix A's background
-subtraction)."""
+subtraction).
+"""
 
 from __future__ import annotations
 
@@ -11,8 +12,8 @@ def foreground_mask(
     rgb: np.ndarray, reference: np.ndarray, threshold: int = 40, open_px: int = 1
 ) -> np.ndarray:
     """Boolean (H, W) mask of pixels whose largest channel difference to `reference` exceeds
-    `threshold`,
-    cleaned by a morphological opening of radius `open_px` (0: none)."""
+    `threshold`, cleaned by a morphological opening of radius `open_px` (0: none).
+    """
     if rgb.shape != reference.shape:
         raise ValueError(f"image {rgb.shape} and reference {reference.shape} differ in shape")
     diff = np.abs(rgb.astype(np.int16) - reference.astype(np.int16)).max(axis=2)

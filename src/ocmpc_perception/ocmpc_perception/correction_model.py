@@ -57,7 +57,8 @@ class CorrectionModel(WeightsFileModule, nn.Module):
         iterations: int | None = None,
     ) -> torch.Tensor:
         """b re-centred on the objects of `images`; absent objects (mask False) are left as they
-        are."""
+        are.
+        """
         for _ in range(self.config.iterations if iterations is None else iterations):
             db = self.offset(templates, images, b)
             b = b + (db if mask is None else db * mask[..., None].to(b.dtype))
@@ -67,7 +68,8 @@ class CorrectionModel(WeightsFileModule, nn.Module):
         self, first_images, first_b, images, true_b, mask, generator: torch.Generator
     ) -> torch.Tensor:
         """Mean squared error (px^2) of the regressed offset for random jitters around true
-        centres."""
+        centres.
+        """
         r = self.config.max_jitter_px * torch.sqrt(
             torch.rand(true_b.shape[:2], generator=generator)
         )

@@ -61,7 +61,8 @@ def object_mask(
     learned=None,
 ) -> np.ndarray:
     """Boolean (H, W) mask of object pixels; raises ValueError if the chosen method lacks its
-    input."""
+    input.
+    """
     if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
         raise ValueError(f"expected an (H, W, 3) uint8 RGB image, got {rgb.shape} {rgb.dtype}")
     if config.method == "saturation":
@@ -95,10 +96,9 @@ def object_mask(
 
 def _fill_invalid(height: np.ndarray, threshold: float) -> np.ndarray:
     """height > threshold, where pixels without a depth reading (NaN: REP 117's 0 / NaN / inf) take
-    the
-    majority label of the valid pixels around them (3x3), so dropouts neither punch holes in
-    objects
-    nor grow them."""
+    the majority label of the valid pixels around them (3x3), so dropouts neither punch holes in
+    objects nor grow them.
+    """
     valid = np.isfinite(height)
     above = np.where(valid, height, -np.inf) > threshold
     if valid.all():
@@ -126,7 +126,8 @@ def height_above_table(depth: np.ndarray, camera: CameraModel, table_z: float) -
 
 def _hue_clusters(hues: np.ndarray, min_count: int) -> list[float]:
     """Centres of the well-populated hue clusters (10-degree bins merged when adjacent,
-    circularly)."""
+    circularly).
+    """
     counts = np.bincount((hues // 10).astype(int) % 18, minlength=18)
     full = counts >= max(3, min_count // 3)
     if full.all():
@@ -235,7 +236,8 @@ def assign_by_appearance(
     reference: list[Detection], observed: list[Detection]
 ) -> list[int | None]:
     """For each reference object, the observed object that looks most like it (optimal assignment);
-    None where fewer objects were observed than referenced."""
+    None where fewer objects were observed than referenced.
+    """
     if max(len(reference), len(observed)) > 8:
         raise ValueError(
             f"matching supports at most 8 objects, got {len(reference)} and {len(observed)}"
@@ -272,7 +274,8 @@ def match_by_appearance(current: list[Detection], goal: list[Detection]) -> list
 
 class AppearanceRegistry:
     """Stable object ids across frames: the first non-empty detection defines ids 0..N-1 (left to
-    right); later detections are put in that order by appearance, None for an object not seen."""
+    right); later detections are put in that order by appearance, None for an object not seen.
+    """
 
     def __init__(self) -> None:
         self.reference: list[Detection] | None = None

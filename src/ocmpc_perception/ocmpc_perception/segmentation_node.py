@@ -8,26 +8,25 @@ forgets them) and published on /ocmpc/objects/detected, one pose per object id (
 object was not seen). A goal image on /ocmpc/goal_image is segmented by colour only and published
 on
 /ocmpc/goal/objects in the same id order; a goal with another object count is refused with a
-status.
-Bad frames are logged and skipped; the node keeps serving.
+status. Bad frames are logged and skipped; the node keeps serving.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
-from geometry_msgs.msg import PoseArray, PoseStamped
+from geometry_msgs.msg import PoseArray
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
-from sensor_msgs.msg import CameraInfo, Image
+from sensor_msgs.msg import Image
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
 from ocmpc_core import image_codec, topics
 from ocmpc_core.camera_model import CameraModel
 from ocmpc_core.image_codec import ImageDecodeError
-from ocmpc_core.node_runtime import float_range, int_range, run_node
-from ocmpc_core.pose_messages import camera_from_msgs, poses_to_msg
+from ocmpc_core.node_runtime import CameraSubscription, float_range, int_range, run_node
+from ocmpc_core.pose_messages import poses_to_msg
 from ocmpc_core.stamps import seconds
 
 from .segmentation import (
@@ -125,14 +124,12 @@ class SegmentationNode(Node):
         self.table_z = float(p("table_z"))
         self.sync_tol = float(p("sync_tolerance_s"))
         self.registry = AppearanceRegistry()
-        self.info: CameraInfo | None = None
-        self.camera_pose: PoseStamped | None = None
+        self.camera = CameraSubscription(self)
         self.depths: list[Image] = []  # recent depth frames, waiting for their colour frame
         self.colours: list[Image] = []  # recent colour frames, waiting for their depth frame
         self.pending_goal: Image | None = None
-        self.last_count: int | None = (
-            None  # objects in the previous frame: a change is reported once
-        )
+        # objects in the previous frame: a change is reported once
+        self.last_count: int | None = None
         self.pub_detected = self.create_publisher(
             PoseArray, topics.DETECTED_OBJECTS, topics.RELIABLE_QOS
         )
@@ -142,15 +139,6 @@ class SegmentationNode(Node):
         )
         self.create_subscription(Image, topics.COLOR_IMAGE, self._on_color, topics.SENSOR_QOS)
         self.create_subscription(Image, topics.DEPTH_IMAGE, self._on_depth, topics.SENSOR_QOS)
-        self.create_subscription(
-            CameraInfo, topics.COLOR_INFO, lambda m: setattr(self, "info", m), topics.SENSOR_QOS
-        )
-        self.create_subscription(
-            PoseStamped,
-            topics.CAMERA_POSE,
-            lambda m: setattr(self, "camera_pose", m),
-            topics.LATCHED_QOS,
-        )
         self.create_subscription(Image, topics.GOAL_IMAGE, self._on_goal, topics.RELIABLE_QOS)
         self.create_service(Trigger, topics.PERCEPTION_RESET, self._on_reset)
         self.get_logger().info(
@@ -172,9 +160,9 @@ class SegmentationNode(Node):
         )
 
     def _camera(self, width: int, height: int) -> CameraModel | None:
-        if self.info is None or self.camera_pose is None:
+        if not self.camera.ready:
             return None
-        cam = camera_from_msgs(self.info, self.camera_pose)
+        cam = self.camera.model()
         return cam if (cam.width, cam.height) == (width, height) else cam.resized(width, height)
 
     def _publish(self, pub, dets: list[Detection | None], stamp) -> None:

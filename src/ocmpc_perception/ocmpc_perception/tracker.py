@@ -3,12 +3,10 @@ loop).
 
 Per new image: start from the planner's prediction (or the last estimate), re-centre it with the
 correction model C against each object's first-frame appearance, then optionally snap to a
-detection
-within `gate_px` (identity kept by appearance upstream, distance here). Objects that are not seen
-keep
-their estimate and say why: an object whose estimate leaves the image is "out_of_view"; one without
-a
-detection while others are seen is "unmatched" (occluded, or touching another one).
+detection within `gate_px` (identity kept by appearance upstream, distance here). Objects that
+are not seen keep their estimate and say why: an object whose estimate leaves the image is
+"out_of_view"; one without a detection while others are seen is "unmatched" (occluded, or
+touching another one).
 """
 
 from __future__ import annotations
@@ -77,8 +75,8 @@ class ObjectTracker:
         detections_px: np.ndarray | None = None,
     ) -> TrackState:
         """New estimate after a push. `predicted_px` (N, 2) from the forward model (rows may be
-        NaN);
-        `detections_px` (M, 2) from segmentation (NaN rows ignored)."""
+        NaN); `detections_px` (M, 2) from segmentation (NaN rows ignored).
+        """
         if self.b is None:
             raise RuntimeError("tracker.update called before initialise")
         if (rgb.shape[1], rgb.shape[0]) != self.image_size:

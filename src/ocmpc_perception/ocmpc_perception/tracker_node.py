@@ -1,28 +1,27 @@
 """`ros2 run ocmpc_perception tracker`: object identities and centres across pushes, closed loop.
 
 Initialises from the first detection in which every object is seen, then, for every detection
-message,
-takes the matching colour frame, the planner's latest prediction (/ocmpc/objects/predicted, used
-once),
-applies the correction model and associates with the detections; publishes /ocmpc/objects/tracked
-(PoseArray in `base`, index = object id) and explains unusual objects on /ocmpc/perception/status.
+message, takes the matching colour frame, the planner's latest prediction
+(/ocmpc/objects/predicted, used once), applies the correction model and associates with the
+detections; publishes /ocmpc/objects/tracked (PoseArray in `base`, index = object id) and
+explains unusual objects on /ocmpc/perception/status.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PoseArray, PoseStamped
+from geometry_msgs.msg import PoseArray
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
-from sensor_msgs.msg import CameraInfo, Image
+from sensor_msgs.msg import Image
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
 from ocmpc_core import image_codec, topics
 from ocmpc_core.image_codec import ImageDecodeError
-from ocmpc_core.node_runtime import float_range, run_node
-from ocmpc_core.pose_messages import camera_from_msgs, msg_to_poses, poses_to_msg
+from ocmpc_core.node_runtime import CameraSubscription, float_range, run_node
+from ocmpc_core.pose_messages import msg_to_poses, poses_to_msg
 from ocmpc_core.stamps import StampBuffer, seconds
 from ocmpc_core.weights_file import WeightsError, resolve_weights
 
@@ -81,8 +80,7 @@ class TrackerNode(Node):
             5
         )  # detections that arrived before their frame
         self.prediction: PoseArray | None = None
-        self.info: CameraInfo | None = None
-        self.camera_pose: PoseStamped | None = None
+        self.camera = CameraSubscription(self)
         self.pub = self.create_publisher(PoseArray, topics.TRACKED_OBJECTS, topics.RELIABLE_QOS)
         self.pub_status = self.create_publisher(
             DiagnosticStatus, topics.PERCEPTION_STATUS, topics.RELIABLE_QOS
@@ -96,15 +94,6 @@ class TrackerNode(Node):
             topics.PREDICTED_OBJECTS,
             lambda m: setattr(self, "prediction", m),
             topics.RELIABLE_QOS,
-        )
-        self.create_subscription(
-            CameraInfo, topics.COLOR_INFO, lambda m: setattr(self, "info", m), topics.SENSOR_QOS
-        )
-        self.create_subscription(
-            PoseStamped,
-            topics.CAMERA_POSE,
-            lambda m: setattr(self, "camera_pose", m),
-            topics.LATCHED_QOS,
         )
         self.create_service(Trigger, topics.TRACKER_RESET, self._on_reset)
 
@@ -127,14 +116,14 @@ class TrackerNode(Node):
         if frame is None:  # not here yet, or dropped (best-effort images): wait a little for it
             self.early.put(msg.header.stamp, msg)
             return
-        if self.info is None or self.camera_pose is None:
+        if not self.camera.ready:
             return  # the camera is unknown yet
         try:
             rgb = image_codec.decode_rgb(frame)
         except ImageDecodeError as exc:
             self.get_logger().error(f"frame rejected: {exc}")
             return
-        cam = camera_from_msgs(self.info, self.camera_pose)
+        cam = self.camera.model()
         if (cam.width, cam.height) != (rgb.shape[1], rgb.shape[0]):
             cam = cam.resized(rgb.shape[1], rgb.shape[0])
         xyz, _ = msg_to_poses(msg)

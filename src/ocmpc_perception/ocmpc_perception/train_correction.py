@@ -1,10 +1,9 @@
 """`ros2 run ocmpc_perception train_correction`: train the correction model C on collected videos.
 
 Pairs (first frame of a video, a later frame of it) with the true centres; each step jitters the
-true
-centres of the later frame and regresses the way back. Progress bar, validation on held-out videos
-(every 20th video index, or --val-data) reporting the jittered error before and after correction,
-a loss-curve plot, the weights at --out (.safetensors + .json) and a model card (.md).
+true centres of the later frame and regresses the way back. Progress bar, validation on held-out
+videos (every 20th video index, or --val-data) reporting the jittered error before and after
+correction, a loss-curve plot, the weights at --out (.safetensors + .json) and a model card (.md).
 """
 
 from __future__ import annotations

@@ -1,8 +1,7 @@
 """`ros2 run ocmpc_perception train_segmentation --images DIR --masks DIR --out models/segmenter`.
 
 Pairs are PNG files of the same name in the two folders (mask: non-zero = object). Every 5th pair
-is
-held out; the rest is augmented with flips and 90-degree turns. Reports held-out IoU, writes the
+is held out; the rest is augmented with flips and 90-degree turns. Reports held-out IoU, writes the
 weights (.safetensors + .json) and a model card (.md).
 """
 

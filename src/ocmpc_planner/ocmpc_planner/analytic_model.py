@@ -2,10 +2,9 @@
 moves.
 
 An object counts as pushed when the finger's straight stroke comes within `contact_radius_px` of
-its
-centre; it then moves by the gripper's displacement from that first contact point to the stroke's
-end.
-Objects are never pushed by each other. Works on image-space centres b, like the learned model.
+its centre; it then moves by the gripper's displacement from that first contact point to the
+stroke's end. Objects are never pushed by each other. Works on image-space centres b, like the
+learned model.
 """
 
 from __future__ import annotations

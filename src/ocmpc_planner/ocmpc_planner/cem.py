@@ -2,14 +2,12 @@
 torch.
 
 An action is a push: start (x, y) on the table plus a displacement (dx, dy) with |d| <= the
-envelope's
-maximum length — the same parametrisation the training data uses. S sequences of H actions are
-drawn
-from a per-step Gaussian, clipped into the push envelope, scored in one batch by `cost_fn`, and the
-Gaussian is refit on the K best, tau times. The first iteration centres starts near the objects
-when
-`anchors` are given. `warm_start` shifts the previous solution by one step for the next replan.
-Every iteration's samples, costs and elites are kept for plotting (paper Fig. 8).
+envelope's maximum length — the same parametrisation the training data uses. S sequences of H
+actions are drawn from a per-step Gaussian, clipped into the push envelope, scored in one batch
+by `cost_fn`, and the Gaussian is refit on the K best, tau times. The first iteration centres
+starts near the objects when `anchors` are given. `warm_start` shifts the previous solution by
+one step for the next replan. Every iteration's samples, costs and elites are kept for plotting
+(paper Fig. 8).
 """
 
 from __future__ import annotations
@@ -31,9 +29,8 @@ class CEMConfig:
     horizon: int = 5
     start_std_m: float = 0.04  # first-iteration spread of starts around the anchors
     min_std: float = 1e-3  # keeps the refit Gaussian from collapsing to a point
-    fresh_fraction: float = (
-        0.5  # on a warm start, this share of the first samples is drawn around the anchors
-    )
+    # on a warm start, this share of the first samples is drawn around the anchors
+    fresh_fraction: float = 0.5
 
     def __post_init__(self) -> None:
         if not 1 <= self.elites <= self.samples:

@@ -108,7 +108,8 @@ class PushEpisode:
         self, rgb: np.ndarray, centres_px: np.ndarray, goal_rgb: np.ndarray, goal_px: np.ndarray
     ) -> Report:
         """The known locations now and in the goal (same object order); refuses a mismatched
-        goal."""
+        goal.
+        """
         centres_px, goal_px = np.asarray(centres_px, float), np.asarray(goal_px, float)
         if centres_px.shape != goal_px.shape or not (
             np.isfinite(centres_px).all() and np.isfinite(goal_px).all()
@@ -164,7 +165,8 @@ class PushEpisode:
 
     def push_answered(self, frame_stamp_s: float | None, now_s: float = 0.0) -> bool:
         """The executor answered (done, not executed or rejected): observe the first frame from
-        `frame_stamp_s` on (now, if it named none). False if no push was waiting for an answer."""
+        `frame_stamp_s` on (now, if it named none). False if no push was waiting for an answer.
+        """
         if self.phase != EXECUTING:
             return False
         self.phase = OBSERVING

@@ -2,9 +2,8 @@
 D.
 
 State x_n = (b_n, f_n): b = image-space centre (pixels of the camera image the model was trained
-at),
-f = E(crop of the image around b). `predict(state, actions)` unrolls P over H actions, batched, so
-a
+at), f = E(crop of the image around b). `predict(state, actions)` unrolls P over H actions,
+batched, so a
 planner rolls out S x H in one call. Losses follow section 3.2:
   L_recon = |D(x^t) - I^t|_1,   L_pred = |D(P(x^t, a)) - I^{t+1}|_1 + ||P(x^t, a) - x^{t+1}||^2
 with the location and feature parts of the last term weighted separately.
@@ -46,7 +45,8 @@ class ForwardModelConfig:
 
 def unroll(step, state, actions: torch.Tensor) -> list:
     """Apply `step(state, action)` for each of the H actions (B, H, 2, 2) -> the H successive
-    states."""
+    states.
+    """
     out = []
     for h in range(actions.shape[1]):
         state = step(state, actions[:, h])
@@ -57,7 +57,8 @@ def unroll(step, state, actions: torch.Tensor) -> list:
 @dataclass
 class ObjectStates:
     """A batch of scenes: b (B, N, 2) px, f (B, N, D), mask (B, N) bool (False = no object
-    there)."""
+    there).
+    """
 
     b: torch.Tensor
     f: torch.Tensor
@@ -118,7 +119,8 @@ class ForwardModel(WeightsFileModule, nn.Module):
         action: torch.Tensor,
     ) -> dict[str, torch.Tensor]:
         """Section 3.2 losses on a batch of transitions (images (B, 3, H, W) in [0, 1], b in
-        px)."""
+        px).
+        """
         c = self.config
         x_t = self.encode(image_t, b_t, mask)
         x_t1 = self.encode(image_t1, b_t1, mask)

@@ -1,16 +1,13 @@
 """The paper's Analytic baseline as a controller: greedily push the farthest object straight toward
-its
-goal, through its centre, assuming the naive dynamics (the pushed object moves with the gripper).
+its goal, through its centre, assuming the naive dynamics (the pushed object moves with the
+gripper).
 
-Same interface as `ObjectCentricMPC` (start / plan / observe / set_observation), so the benchmark
-and
-the graph can swap it in. Without an oracle its state is the naive prediction re-centred on each
-new
-image by the same tracker (correction model C) as ocmpc; with `set_observation` it gets true
-centres.
-The push starts just off the object (the first pixel behind the centre that the dilated object mask
-leaves free), so the finger can be lowered, and is as long as the remaining distance plus that
-stand-off, up to the envelope's maximum.
+Same interface as `ObjectCentricMPC` (start / plan / observe / set_observation), so the
+benchmark and the graph can swap it in. Without an oracle its state is the naive prediction
+re-centred on each new image by the same tracker (correction model C) as ocmpc; with
+`set_observation` it gets true centres. The push starts just off the object (the first pixel
+behind the centre that the dilated object mask leaves free), so the finger can be lowered, and
+is as long as the remaining distance plus that stand-off, up to the envelope's maximum.
 """
 
 from __future__ import annotations
@@ -35,14 +32,12 @@ from .tracked_state import TrackedState
 class GreedyPushConfig:
     centre_height_m: float = 0.035
     table_z: float = 0.0
-    finger_clearance_px: int = (
-        3  # one more than the MPC's: a greedy start has no cost to fall back on
-    )
+    # one more than the MPC's: a greedy start has no cost to fall back on
+    finger_clearance_px: int = 3
     standoff_step_m: float = 0.002  # resolution of the search for a free start behind the object
     max_standoff_m: float = 0.15
-    backoff_m: float = (
-        0.005  # a push that left its object in place starts this much farther back next time
-    )
+    # a push that left its object in place starts this much farther back next time
+    backoff_m: float = 0.005
     max_backoff_m: float = 0.03
     segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
 
@@ -65,9 +60,8 @@ class GreedyPushPlanner(TrackedState):
         self.tracker = ObjectTracker(correction, TrackerConfig(associate=False))
         self.goal_px: np.ndarray | None = None
         self.image: np.ndarray | None = None
-        self._last: tuple[int, np.ndarray] | None = (
-            None  # (pushed object, its estimate before the push)
-        )
+        # (pushed object, its estimate before the push)
+        self._last: tuple[int, np.ndarray] | None = None
 
     def start(
         self, rgb: np.ndarray, centres_px: np.ndarray, goal_rgb: np.ndarray, goal_px: np.ndarray
@@ -88,7 +82,8 @@ class GreedyPushPlanner(TrackedState):
 
     def plan(self) -> tuple[np.ndarray, np.ndarray, None]:
         """Next push ((2, 2) metres [start, end]) and the naive prediction of the centres after it
-        (px)."""
+        (px).
+        """
         if self.goal_px is None:
             raise RuntimeError("GreedyPushPlanner.plan called before start")
         c, p = self.config, self.plane

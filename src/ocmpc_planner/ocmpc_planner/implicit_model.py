@@ -1,10 +1,10 @@
 """The "Imp-Plan" baseline (paper appendix B): the whole frame as one implicit feature, no objects.
 
-g = E(I) from a ResNet-18-topology encoder over the downscaled frame; P(g, a) = g + MLP(g, emb(a));
-a pixel decoder D(g) -> frame regularises the feature space. Same training losses as the object
-model, minus locations: |D(g^t) - I^t|_1 + |D(P(g^t, a)) - I^{t+1}|_1 + ||P(g^t, a) - g^{t+1}||^2.
-A planner then minimises ||g^H - g^goal||^2. `forward` takes the object model's batch (b is
-ignored).
+g = E(I) from a ResNet-18-topology encoder over the downscaled frame; P(g, a) = g + MLP(g,
+emb(a)); a pixel decoder D(g) -> frame regularises the feature space. Same training losses as
+the object model, minus locations: |D(g^t) - I^t|_1 + |D(P(g^t, a)) - I^{t+1}|_1 + ||P(g^t, a) -
+g^{t+1}||^2. A planner then minimises ||g^H - g^goal||^2. `forward` takes the object model's
+batch (b is ignored).
 """
 
 from __future__ import annotations

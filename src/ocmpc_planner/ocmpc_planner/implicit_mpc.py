@@ -1,13 +1,10 @@
 """The Imp-Plan baseline's controller: CEM over push sequences in the implicit frame-feature space.
 
-Cost = ||g^H - g^goal||^2 with g = E(frame) and g^H the feature after H predicted pushes. There are
-no
-object locations in this model: the state is the latest image's feature (it is re-encoded after
-every
-push, so the loop is closed by construction), CEM samples starts over the whole table (no anchors),
-and
-it cannot say when it is done. First pushes that would start on an object are excluded as for
-ocmpc.
+Cost = ||g^H - g^goal||^2 with g = E(frame) and g^H the feature after H predicted pushes. There
+are no object locations in this model: the state is the latest image's feature (it is re-encoded
+after every push, so the loop is closed by construction), CEM samples starts over the whole
+table (no anchors), and it cannot say when it is done. First pushes that would start on an
+object are excluded as for ocmpc.
 """
 
 from __future__ import annotations

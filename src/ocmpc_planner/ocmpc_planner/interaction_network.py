@@ -7,8 +7,7 @@ Per object i with location b_i (pixels) and feature f_i, and a push a = (start, 
                       h_i <- h_i + phi_N(h_i, sum_j m_ij)
   output              (db_i, df_i) = phi_O(h_i);  b_i' = b_i + s db_i,  f_i' = f_i + df_i
 with s = `length_scale_px`. `rounds = 0` is the paper's "w/o IN" ablation: each object sees the
-action
-but no other object. Absent objects (mask False) send no messages and are left unchanged.
+action but no other object. Absent objects (mask False) send no messages and are left unchanged.
 """
 
 from __future__ import annotations
@@ -51,7 +50,8 @@ class InteractionNetwork(nn.Module):
         self, b: torch.Tensor, f: torch.Tensor, mask: torch.Tensor, action: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """b (B, N, 2) px, f (B, N, D), mask (B, N) bool, action (B, 2, 2) px [start, end] -> (b',
-        f')."""
+        f').
+        """
         B, N, _ = b.shape
         s = self.scale
         start, end = action[:, 0], action[:, 1]

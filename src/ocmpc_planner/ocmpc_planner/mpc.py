@@ -2,10 +2,8 @@
 observe, re-estimate the state with the tracker (prediction -> correction), replan.
 
 No rclpy and no simulator here: `ObjectCentricMPC` takes images and returns pushes, so the same
-object
-runs inside the planner node and in in-process benchmarks. Locations are given only at the start
-and
-for the goal (`start`); afterwards only images (`observe`).
+object runs inside the planner node and in in-process benchmarks. Locations are given only at
+the start and for the goal (`start`); afterwards only images (`observe`).
 """
 
 from __future__ import annotations
@@ -86,7 +84,8 @@ class ObjectCentricMPC(TrackedState):
 
     def estimated_distances_m(self) -> np.ndarray:
         """Per object: the current estimate's distance to its goal (metres): what decides
-        "done"."""
+        "done".
+        """
         return np.linalg.norm(
             self.pixels_to_metres(self.tracker.b) - self.pixels_to_metres(self.goal_pixels()),
             axis=1,
@@ -98,7 +97,8 @@ class ObjectCentricMPC(TrackedState):
         self, rgb: np.ndarray, centres_px: np.ndarray, goal_rgb: np.ndarray, goal_px: np.ndarray
     ) -> None:
         """The known locations: the objects' centres now and in the goal image (same object
-        order)."""
+        order).
+        """
         centres_px, goal_px = np.asarray(centres_px, float), np.asarray(goal_px, float)
         if centres_px.shape != goal_px.shape:
             raise ValueError(f"goal has {len(goal_px)} object(s), the scene {len(centres_px)}")

@@ -40,7 +40,8 @@ class ObjectDecoder(nn.Module):
 
     def forward(self, b: torch.Tensor, f: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """b (B, N, 2) px of the camera image, f (B, N, D), mask (B, N) -> (B, 3, size, size) in
-        [0, 1]."""
+        [0, 1].
+        """
         B, N, _ = f.shape
         x = self.fc(f.reshape(B * N, -1)).reshape(B * N, self.width, self.seed_hw, self.seed_hw)
         rgba = self.up(x)  # (B*N, 4, patch, patch)

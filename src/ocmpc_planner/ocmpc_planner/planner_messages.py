@@ -52,8 +52,8 @@ def plan_markers(
     push: np.ndarray, record, goal_xy: np.ndarray, header: Header, max_samples: int = 50
 ) -> MarkerArray:
     """DELETEALL, then the last CEM iteration's sampled first pushes (blue), its elites (green),
-    the
-    chosen push (red) and the goals (yellow spheres)."""
+    the chosen push (red) and the goals (yellow spheres).
+    """
     markers = [Marker(header=header, action=Marker.DELETEALL)]
     if record is not None:
         last = record.history[-1]

@@ -2,8 +2,7 @@
 configs.
 
 A parameter helper like `envelope_parameters`: it needs a Node (rclpy), so it is kept apart from
-the
-pure cores; the parameter table in docs/interfaces.md lists the same names and defaults.
+the pure cores; the parameter table in docs/interfaces.md lists the same names and defaults.
 """
 
 from __future__ import annotations

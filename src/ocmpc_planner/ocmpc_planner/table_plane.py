@@ -41,7 +41,8 @@ class TablePlane:
         self, pushes_m: torch.Tensor, device: torch.device | str = "cpu"
     ) -> torch.Tensor:
         """(..., 2, 2) metres on the table -> pixels (the action space the models were trained
-        in)."""
+        in).
+        """
         flat = pushes_m.reshape(-1, 2).double().cpu().numpy()
         pts = np.column_stack([flat, np.full(len(flat), self.table_z)])
         return (
@@ -62,7 +63,8 @@ def occupancy(rgb: np.ndarray, config: SegmentationConfig, clearance_px: int) ->
 
 def starts_on_objects(occupied: torch.Tensor, pushes_px: torch.Tensor) -> torch.Tensor:
     """(S,) bool: whether the first push of each (S, H, 2, 2) pixel sequence starts on an occupied
-    pixel."""
+    pixel.
+    """
     u = pushes_px[:, 0, 0, 0].round().long().clamp(0, occupied.shape[1] - 1).cpu()
     v = pushes_px[:, 0, 0, 1].round().long().clamp(0, occupied.shape[0] - 1).cpu()
     return occupied[v, u]

@@ -1,5 +1,6 @@
 """The closed-loop state every location-based controller keeps: a tracker's estimate and the latest
-image."""
+image.
+"""
 
 from __future__ import annotations
 
@@ -27,7 +28,8 @@ class TrackedState:
 
     def set_observation(self, rgb: np.ndarray, centres_px: np.ndarray) -> None:
         """Use an external estimate (the tracker node, or true centres for an oracle) instead of
-        the tracker's."""
+        the tracker's.
+        """
         centres_px = np.asarray(centres_px, dtype=np.float64).reshape(-1, 2)
         if self.tracker.b is not None and centres_px.shape != self.tracker.b.shape:
             raise ValueError(

@@ -1,12 +1,10 @@
 """`ros2 run ocmpc_planner train_forward`: train the forward model on collected random-push videos.
 
 Seeded, with a progress bar, periodic validation on held-out videos (every 20th video index),
-atomic
-checkpoints (`<work>/checkpoint.*`, safetensors + JSON, `--resume` continues from them), a
-loss-curve
-plot, and the final weights at `--out` (`<out>.safetensors` + `<out>.json`). CPU or CUDA; under
-`torchrun --nproc_per_node K` each process trains on its own batches and gradients are averaged
-(DDP).
+atomic checkpoints (`<work>/checkpoint.*`, safetensors + JSON, `--resume` continues from them),
+a loss-curve plot, and the final weights at `--out` (`<out>.safetensors` + `<out>.json`). CPU or
+CUDA; under `torchrun --nproc_per_node K` each process trains on its own batches and gradients
+are averaged (DDP).
 """
 
 from __future__ import annotations
@@ -179,7 +177,8 @@ def write_model_card(
     world: int,
 ) -> None:
     """`<out>.md`: how these weights were made (the evaluation section is added by eval_forward
-    --card)."""
+    --card).
+    """
     import platform
     import shutil
 

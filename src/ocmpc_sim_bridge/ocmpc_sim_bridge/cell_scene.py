@@ -1,10 +1,10 @@
 """Randomly composed table-top objects and the MJCF of the pushing cell that holds them.
 
-Every object is a prism of height h whose footprint is a union of rectangles (L, T, bar) or a disc
-(cylinder). The body origin is the footprint's area centroid at mid-height, so the simulator's body
-position *is* the object centre the models learn (the paper's b, in metres). Compositions whose
-centroid falls outside the footprint are redrawn, so the centre always lies on the object (as the
-paper's mask-centre labels do).
+Every object is a prism of height h whose footprint is a union of rectangles (L, T, bar) or a
+disc (cylinder). The body origin is the footprint's area centroid at mid-height, so the
+simulator's body position *is* the object centre the models learn (the paper's b, in metres).
+Compositions whose centroid falls outside the footprint are redrawn, so the centre always lies
+on the object (as the paper's mask-centre labels do).
 """
 
 from __future__ import annotations
@@ -50,7 +50,8 @@ class ObjectSpec:
 
     def contains(self, xy_local: np.ndarray, margin: float = 0.0) -> bool:
         """Whether a point (object frame, metres) lies on the footprint, `margin` inside its
-        edge."""
+        edge.
+        """
         x, y = xy_local
         if self.shape == "cylinder":
             return bool(np.hypot(x, y) <= self.radius - margin)
@@ -63,7 +64,8 @@ class ObjectSpec:
 @dataclass
 class ObjectRanges:
     """Sampling ranges (metres, kg) for object composition; defaults suit a 5 mm/px overhead
-    view."""
+    view.
+    """
 
     long_arm: tuple[float, float] = (0.05, 0.09)
     short_arm: tuple[float, float] = (0.045, 0.075)
@@ -118,7 +120,8 @@ def sample_objects(
     ranges: ObjectRanges | None = None,
 ) -> list[ObjectSpec]:
     """Draw `n_objects` objects, shapes uniformly from `shapes`, colours distinct across
-    objects."""
+    objects.
+    """
     r = ranges or ObjectRanges()
     unknown = [s for s in shapes if s not in SHAPES]
     if unknown or not shapes:

@@ -1,11 +1,10 @@
 """`ros2 run ocmpc_sim_bridge collect`: random-push videos from the simulated cell, in HDF5 shards.
 
-The paper collects 10k videos x 60 pushes of two random L-shapes (600k pushes). The defaults here,
-1000 videos x 30 pushes of 1-2 objects (30k pushes, ~2 min on 2 cores at ~400 pushes/s), fit this
-2-core CPU machine; pass --videos/--steps for more. Video v is fully determined by (--seed, v), so
-an
-interrupted run resumes (same command) by redoing only incomplete shards; see push_dataset for the
-schema.
+The paper collects 10k videos x 60 pushes of two random L-shapes (600k pushes). The defaults
+here, 1000 videos x 30 pushes of 1-2 objects (30k pushes, ~2 min on 2 cores at ~400 pushes/s),
+fit this 2-core CPU machine; pass --videos/--steps for more. Video v is fully determined by
+(--seed, v), so an interrupted run resumes (same command) by redoing only incomplete shards; see
+push_dataset for the schema.
 """
 
 from __future__ import annotations

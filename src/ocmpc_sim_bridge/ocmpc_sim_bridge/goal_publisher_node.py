@@ -1,11 +1,10 @@
 """`ros2 run ocmpc_sim_bridge goal_publisher`: publish a goal image the simulated cell renders.
 
 Rebuilds the bridge's first scene from the same `seed`, `n_objects` and `shapes` (the cell is
-deterministic), draws a goal configuration with each object `goal_distance_m` away, and publishes
-what
-the camera would see there on /ocmpc/goal_image every `period_s` (late subscribers get it too). The
-goal poses go to /sim/goal_poses for evaluation. A real user publishes a photo of the arranged
-table instead.
+deterministic), draws a goal configuration with each object `goal_distance_m` away, and
+publishes what the camera would see there on /ocmpc/goal_image every `period_s` (late
+subscribers get it too). The goal poses go to /sim/goal_poses for evaluation. A real user
+publishes a photo of the arranged table instead.
 """
 
 from __future__ import annotations

@@ -1,10 +1,9 @@
 """Headless RGB-D + segmentation rendering of one MuJoCo camera, fast enough for data collection.
 
-Unlike `mujoco.Renderer`, the EGL context (~30 ms to create) lives as long as this object and only
-the
-per-model MjrContext is rebuilt on `set_model` (a new scene every reset); colour and depth come
-from
-one render pass, and shadows, reflections and skybox are switched off. Set MUJOCO_GL=egl headless.
+Unlike `mujoco.Renderer`, the EGL context (~30 ms to create) lives as long as this object and
+only the per-model MjrContext is rebuilt on `set_model` (a new scene every reset); colour and
+depth come from one render pass, and shadows, reflections and skybox are switched off. Set
+MUJOCO_GL=egl headless.
 """
 
 from __future__ import annotations
@@ -86,7 +85,8 @@ class OffscreenRenderer:
 
     def _linearise(self, zbuf: np.ndarray) -> np.ndarray:
         """Reverse-Z window depth -> metric depth (the inverse of MuJoCo's perspective
-        projection)."""
+        projection).
+        """
         far, near = self._far, self._near
         c = np.float32(-0.5) * (-(far + near) / (far - near)) - np.float32(0.5)
         d = np.float32(-0.5) * (-(np.float32(2) * far * near) / (far - near))

@@ -1,11 +1,11 @@
 """The simulated Sawyer + Kinect pushing cell: a pure core (no rclpy) over MuJoCo.
 
-`PushCell` stands in for the real cell: `reset` lays out randomly composed objects, `push` runs one
-straight stroke of the finger exactly as the real robot does (appendix A of the paper: go above the
-start, lower to table height, push in a line to the end, lift and retract out of view), `render`
-gives what the overhead RGB-D camera sees, `object_states` the ground truth for
-training/evaluation.
-Frames: metres in the robot `base` frame (x forward, y left, z up); the table top is z = table_z.
+`PushCell` stands in for the real cell: `reset` lays out randomly composed objects, `push` runs
+one straight stroke of the finger exactly as the real robot does (appendix A of the paper: go
+above the start, lower to table height, push in a line to the end, lift and retract out of
+view), `render` gives what the overhead RGB-D camera sees, `object_states` the ground truth for
+training/evaluation. Frames: metres in the robot `base` frame (x forward, y left, z up); the
+table top is z = table_z.
 """
 
 from __future__ import annotations
@@ -27,9 +27,8 @@ from .offscreen_renderer import OffscreenRenderer
 _R_BASE_OPTICAL_DOWN = np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 
 
-LAYOUT_CLEARANCE_M = (
-    0.01  # bounding circles of different objects stay this far apart in generated layouts
-)
+# bounding circles of different objects stay this far apart in generated layouts
+LAYOUT_CLEARANCE_M = 0.01
 
 
 def circles_apart(
@@ -52,7 +51,8 @@ def _mujoco_xyaxes(camera: CameraModel) -> tuple[float, ...]:
 @dataclass
 class CellConfig:
     """Geometry of the cell. Defaults: a 0.44 m square workspace seen from 0.6 m above by a camera
-    with the Kinect V2 colour camera's 53.8 deg vertical field of view."""
+    with the Kinect V2 colour camera's 53.8 deg vertical field of view.
+    """
 
     image_width: int = 128
     image_height: int = 128
@@ -190,7 +190,8 @@ class PushCell:
 
     def goal_poses(self, rng: np.random.Generator, distance_m: float) -> np.ndarray:
         """A goal configuration: each object moved `distance_m` in a random direction (and turned),
-        inside the workspace and clear of the others (bounding circles 1 cm apart)."""
+        inside the workspace and clear of the others (bounding circles 1 cm apart).
+        """
         env, margin = self.config.envelope, self.config.object_margin_m
         radii = [o.bounding_radius for o in self.objects]
         current = self.poses()
@@ -302,8 +303,9 @@ class PushCell:
 
     def occupied(self, xy: np.ndarray | list, clearance: float | None = None) -> bool:
         """Whether the finger placed at `xy` would touch an object (footprints grown by
-        `clearance`,
-        default the finger radius): what data collection avoids when choosing push starts."""
+        `clearance`, default the finger radius): what data collection avoids when choosing push
+        starts.
+        """
         r = self.config.finger_radius_m if clearance is None else clearance
         for spec, (x, y, yaw) in zip(self.objects, self.poses()):
             c, s = np.cos(yaw), np.sin(yaw)
@@ -334,7 +336,8 @@ class PushCell:
 
     def goal_image(self, poses: np.ndarray) -> np.ndarray:
         """The RGB goal image a user would publish for a goal configuration (x, y, yaw) per
-        object."""
+        object.
+        """
         return self.render_configuration(poses).rgb
 
     def _require_reset(self) -> None:

@@ -29,8 +29,7 @@ def random_push(
     Objects near the workspace edge are pushed inwards, so random videos keep objects in view. With
     several objects, a share `TOWARD_OTHER_P` of pushes heads (noisily) at another object: with
     uniform headings only ~2 % of moving pushes made two objects move, too few to learn
-    interaction.
-    With `occupied` (xy -> bool), starts on an object are redrawn (up to 40 times).
+    interaction. With `occupied` (xy -> bool), starts on an object are redrawn (up to 40 times).
     """
     centres_xy = np.asarray(centres_xy)
     k = int(rng.integers(len(centres_xy)))
@@ -72,11 +71,10 @@ def appendix_a_push(
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """The real cell's procedure, on any RGB-D frame.
 
-    Mask by background subtraction; sample a pixel on an object as the push mid-point P_m; sample
-    the
-    start P_s in a square around P_m, off the objects; the end is P_e = 2 P_m - P_s (a stroke
-    through
-    P_m); pixels -> 3D via depth and the camera matrix. Returns None if no object is visible.
+    Mask by background subtraction; sample a pixel on an object as the push mid-point P_m;
+    sample the start P_s in a square around P_m, off the objects; the end is P_e = 2 P_m - P_s
+    (a stroke through P_m); pixels -> 3D via depth and the camera matrix. Returns None if no
+    object is visible.
     """
     mask = foreground_mask(rgb, background)
     on = np.argwhere(mask)

@@ -3,11 +3,9 @@ policy.
 
 The stand-in for the planner until it exists, and a smoke test of the bridge contract: for each of
 `n_pushes` steps it pushes one object (round robin) towards the workspace centre, starting behind
-it,
-waits for the push status and the fresh frame, and records it. At the end it writes
+it, waits for the push status and the fresh frame, and records it. At the end it writes
 `<out_dir>/episode.gif` (frames with the executed pushes drawn) and `<out_dir>/summary.json`, then
-exits.
-It reads ground truth from /sim/object_poses, so it only works against the simulated cell.
+exits. It reads ground truth from /sim/object_poses, so it only works against the simulated cell.
 """
 
 from __future__ import annotations
@@ -18,15 +16,15 @@ from pathlib import Path
 import cv2
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
-from geometry_msgs.msg import PoseArray, PoseStamped
+from geometry_msgs.msg import PoseArray
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
-from sensor_msgs.msg import CameraInfo, Image
+from sensor_msgs.msg import Image
 from std_msgs.msg import Header
 
 from ocmpc_core import image_codec, topics
-from ocmpc_core.node_runtime import int_range, run_node
-from ocmpc_core.pose_messages import camera_from_msgs, msg_to_poses, push_to_msg
+from ocmpc_core.node_runtime import CameraSubscription, int_range, run_node
+from ocmpc_core.pose_messages import msg_to_poses, push_to_msg
 from ocmpc_core.push_envelope import PushEnvelope
 from ocmpc_core.stamps import seconds, status_stamp
 
@@ -44,8 +42,7 @@ class ScriptedPusherNode(Node):
         self.out_dir = Path(str(self.get_parameter("out_dir").value))
         self.envelope = PushEnvelope()
         self.image: Image | None = None
-        self.info: CameraInfo | None = None
-        self.camera_pose: PoseStamped | None = None
+        self.camera = CameraSubscription(self)
         self.truth: PoseArray | None = None
         self.status: DiagnosticStatus | None = None
         self.waiting_since: float | None = None  # frame stamp we wait for after a push
@@ -53,15 +50,6 @@ class ScriptedPusherNode(Node):
         self.records: list[dict] = []
         self.done = False
         self.create_subscription(Image, topics.COLOR_IMAGE, self._on_image, topics.SENSOR_QOS)
-        self.create_subscription(
-            CameraInfo, topics.COLOR_INFO, lambda m: setattr(self, "info", m), topics.SENSOR_QOS
-        )
-        self.create_subscription(
-            PoseStamped,
-            topics.CAMERA_POSE,
-            lambda m: setattr(self, "camera_pose", m),
-            topics.LATCHED_QOS,
-        )
         self.create_subscription(
             PoseArray,
             topics.SIM_OBJECT_POSES,
@@ -85,7 +73,7 @@ class ScriptedPusherNode(Node):
         self.records[-1]["status"] = msg.message
 
     def _step(self) -> None:
-        if self.done or None in (self.image, self.info, self.camera_pose, self.truth):
+        if self.done or not self.camera.ready or None in (self.image, self.truth):
             return
         if self.records and self.status is None:
             return  # push in flight
@@ -104,7 +92,7 @@ class ScriptedPusherNode(Node):
     def _record_frame(self) -> None:
         rgb = image_codec.decode_rgb(self.image).copy()
         if self.records:
-            cam = camera_from_msgs(self.info, self.camera_pose)
+            cam = self.camera.model()
             last = self.records[-1]
             uv = cam.project([[*last["start"], 0.0], [*last["end"], 0.0]])
             scale = 4
