@@ -55,7 +55,7 @@ train: build
 	$(RUN) ocmpc_perception train_segmentation --images data/segmentation_set/images \
 	  --masks data/segmentation_set/masks --out models/segmenter
 
-# The closed-loop benchmark (docs/results.md): two supplementary runs, then every scenario x method,
+# The closed-loop benchmark (docs/results.md): five supplementary runs, then every scenario x method,
 # whose run writes docs/results.md and its figures (~27 min here; BENCH_EPISODES=10 for a quick look).
 BENCH_EPISODES ?= 100
 BENCH_SEED ?= 1000
@@ -80,13 +80,13 @@ bench: build
 	  --supplement "The tracker also snapping to segmentation detections (--associate; the main table does not)=out/bench/associate.json"
 
 bench-cell: build
-	$(WS) && scripts/ros2run ocmpc_evaluation bench_cell
+	$(WS) && scripts/ros2run ocmpc_evaluation bench_cell --doc docs/speed.md
 
 bench-perception: build
-	$(WS) && scripts/ros2run ocmpc_evaluation bench_perception
+	$(WS) && scripts/ros2run ocmpc_evaluation bench_perception --doc docs/speed.md
 
 bench-cem: build
-	$(WS) && scripts/ros2run ocmpc_evaluation bench_cem
+	$(WS) && scripts/ros2run ocmpc_evaluation bench_cem --doc docs/speed.md
 
 clean:
 	rm -rf ros_ws/build ros_ws/install ros_ws/log out

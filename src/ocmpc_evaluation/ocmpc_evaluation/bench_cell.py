@@ -18,6 +18,8 @@ import numpy as np
 from ocmpc_sim_bridge.push_cell import CellConfig, PushCell
 from ocmpc_sim_bridge.push_sampling import random_push
 
+from .measurement_doc import MeasurementLog
+
 
 def _run_pushes(
     size: tuple[int, int], n_pushes: int, render: bool, seed: int, pushes_per_reset: int = 60
@@ -67,24 +69,28 @@ def main(argv: list[str] | None = None) -> None:
         metavar=("W", "H"),
         help="training resolution (default 128 128)",
     )
+    ap.add_argument("--doc", default=None, help="also write the results into this markdown page")
     args = ap.parse_args(argv)
+    log = MeasurementLog(
+        "bench_cell", "Simulated cell: rendering and pushing (`make bench-cell`)", argv
+    )
     os.environ.setdefault("MUJOCO_GL", "egl")
     train, full = tuple(args.size), (640, 480)
-    print(f"cell benchmark: {os.cpu_count()} cores, MUJOCO_GL={os.environ['MUJOCO_GL']}")
+    log.print(f"cell benchmark: {os.cpu_count()} cores, MUJOCO_GL={os.environ['MUJOCO_GL']}")
     for size in (train, full):
         for depth, seg, name in (
             (False, False, "rgb"),
             (True, False, "rgb+depth"),
             (True, True, "rgb+depth+seg"),
         ):
-            print(
+            log.print(
                 f"  render {size[0]}x{size[1]} {name:14s} {_frames_per_s(size, depth, seg):8.1f} "
                 "frames/s"
             )
     physics = _run_pushes(train, args.pushes, render=False, seed=1)
-    print(f"  push physics only (1 process)    {physics:8.1f} pushes/s")
+    log.print(f"  push physics only (1 process)    {physics:8.1f} pushes/s")
     single = _run_pushes(train, args.pushes, render=True, seed=2)
-    print(f"  push + rgb {train[0]}x{train[1]} (1 process)  {single:8.1f} pushes/s")
+    log.print(f"  push + rgb {train[0]}x{train[1]} (1 process)  {single:8.1f} pushes/s")
     ctx = mp.get_context("spawn")  # each worker needs its own GL context
     t0 = time.perf_counter()
     with ctx.Pool(args.workers) as pool:
@@ -92,14 +98,15 @@ def main(argv: list[str] | None = None) -> None:
             _run_pushes, [(train, args.pushes, True, 10 + w) for w in range(args.workers)]
         )
     parallel = args.workers * args.pushes / (time.perf_counter() - t0)
-    print(
+    log.print(
         f"  push + rgb {train[0]}x{train[1]} ({args.workers} processes) {parallel:8.1f} pushes/s "
         f"(x{parallel / single:.2f} the single process, incl. worker start-up)"
     )
-    print(
+    log.print(
         f"  => 600k pushes (the paper's synthetic set) take ~{600_000 / parallel / 60:.0f} min "
         "here"
     )
+    log.write(args.doc)
 
 
 if __name__ == "__main__":

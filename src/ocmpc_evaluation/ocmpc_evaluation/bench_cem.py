@@ -13,6 +13,8 @@ import time
 
 import numpy as np
 
+from .measurement_doc import MeasurementLog
+
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -24,7 +26,11 @@ def main(argv: list[str] | None = None) -> None:
         default=3,
         help="plans of the per-sample loop baseline (default 3)",
     )
+    ap.add_argument("--doc", default=None, help="also write the results into this markdown page")
     a = ap.parse_args(argv)
+    log = MeasurementLog(
+        "bench_cem", "Planning: one CEM step at the paper's settings (`make bench-cem`)", argv
+    )
     os.environ.setdefault("MUJOCO_GL", "egl")
     import torch
 
@@ -33,7 +39,7 @@ def main(argv: list[str] | None = None) -> None:
     from ocmpc_sim_bridge.push_cell import PushCell
 
     cell = PushCell()
-    print(
+    log.print(
         f"CEM step, S=200 K=10 tau=3 H=5: {os.cpu_count()} cores, torch {torch.__version__} "
         f"({torch.get_num_threads()} threads)"
     )
@@ -62,13 +68,14 @@ def main(argv: list[str] | None = None) -> None:
                 return out
 
             times, loop = timed(True, a.repeats), timed(False, a.loop_repeats)
-            print(
+            log.print(
                 f"  {device} {n} object(s): batched median {np.median(times):.1f} ms (p90 "
                 f"{np.percentile(times, 90):.1f}) over {a.repeats}; per-sample loop median "
                 f"{np.median(loop):.0f} ms "
                 f"over {a.loop_repeats} -> x{np.median(loop) / np.median(times):.0f}"
             )
     cell.close()
+    log.write(a.doc)
 
 
 if __name__ == "__main__":

@@ -16,6 +16,8 @@ import numpy as np
 from ocmpc_sim_bridge.push_cell import CellConfig, PushCell
 from ocmpc_sim_bridge.push_sampling import random_push
 
+from .measurement_doc import MeasurementLog
+
 
 def _ms(fn, n: int) -> tuple[float, float]:
     times = []
@@ -39,7 +41,11 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument(
         "--correction", default="models/correction", help="correction weights stem ('' for none)"
     )
+    ap.add_argument("--doc", default=None, help="also write the results into this markdown page")
     a = ap.parse_args(argv)
+    log = MeasurementLog(
+        "bench_perception", "Perception latency per frame (`make bench-perception`)", argv
+    )
     os.environ.setdefault("MUJOCO_GL", "egl")
     import torch
 
@@ -47,7 +53,7 @@ def main(argv: list[str] | None = None) -> None:
     from ocmpc_perception.segmentation import SegmentationConfig, detect_objects
     from ocmpc_perception.tracker import ObjectTracker
 
-    print(
+    log.print(
         f"perception latency: {os.cpu_count()} cores, torch {torch.__version__} "
         f"({torch.get_num_threads()} threads)"
     )
@@ -67,14 +73,14 @@ def main(argv: list[str] | None = None) -> None:
                 lambda: detect_objects((f := next(it)).rgb, cfg, f.depth, cell.camera, reference),
                 a.frames,
             )
-            print(
+            log.print(
                 f"  {size}x{size} segmentation ({method:10s}) median {med:6.2f} ms, p90 "
                 f"{p90:6.2f} ms"
             )
         if a.correction and os.path.exists(a.correction + ".safetensors"):
             correction = CorrectionModel.load(a.correction)
             if correction.config.image_size != size:
-                print(
+                log.print(
                     f"  {size}x{size} tracking: skipped (correction model is for "
                     f"{correction.config.image_size} px)"
                 )
@@ -86,11 +92,12 @@ def main(argv: list[str] | None = None) -> None:
         tracker.initialise(frames[0].rgb, np.array([s.pixel for s in states]))
         it = iter(frames * 2)
         med, p90 = _ms(lambda: tracker.update(next(it).rgb, None, None), a.frames)
-        print(
+        log.print(
             f"  {size}x{size} tracker update (C on 2 objects) median {med:6.2f} ms, p90 "
             f"{p90:6.2f} ms"
         )
         cell.close()
+    log.write(a.doc)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,61 @@
+"""Measured numbers go into docs/ by the command that measures them, never by hand.
+
+A `MeasurementLog` prints each result line as the command runs and, with `--doc FILE`, rewrites
+its own section of FILE (between `<!-- name -->` and `<!-- /name -->`) with those lines, the exact
+command, the machine and the date; the other sections of the page are left as they are.
+"""
+from __future__ import annotations
+
+import datetime
+import os
+import platform
+import re
+import shlex
+import sys
+from pathlib import Path
+
+
+def machine() -> str:
+    """One line: CPU, cores, Python and (if loaded) torch with its thread count."""
+    parts = [platform.machine(), f"{os.cpu_count()} CPU cores"]
+    parts.append(f"Python {platform.python_version()}")
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        parts.append(f"torch {torch.__version__} ({torch.get_num_threads()} threads)")
+    return ", ".join(parts)
+
+
+def write_section(path: Path | str, name: str, body: str) -> None:
+    """Replace (or append) the section `name` of the markdown file `path`."""
+    path = Path(path)
+    text = path.read_text() if path.exists() else ""
+    block = f"<!-- {name} -->\n{body.rstrip()}\n<!-- /{name} -->"
+    pattern = re.compile(rf"<!-- {re.escape(name)} -->.*?<!-- /{re.escape(name)} -->", re.S)
+    if pattern.search(text):
+        text = pattern.sub(lambda _: block, text)
+    else:
+        text = text.rstrip() + "\n\n" + block + "\n"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text if text.endswith("\n") else text + "\n")
+
+
+class MeasurementLog:
+    """`name` is the command's executable (and the section's name)."""
+
+    def __init__(self, name: str, title: str, argv: list[str] | None) -> None:
+        self.name, self.title, self.lines = name, title, []
+        args = sys.argv[1:] if argv is None else argv
+        self.command = shlex.join(["ros2", "run", "ocmpc_evaluation", name, *args])
+
+    def print(self, line: str) -> None:
+        print(line, flush=True)
+        self.lines.append(line)
+
+    def write(self, path: Path | str | None) -> None:
+        if path is None:
+            return
+        stamp = datetime.date.today().isoformat()
+        body = (f"### {self.title}\n\n`{self.command}` — {machine()}, {stamp}:\n\n```\n"
+                + "\n".join(self.lines) + "\n```\n")
+        write_section(path, self.name, body)
+        print(f"wrote section '{self.name}' of {path}")

@@ -1,0 +1,33 @@
+"""Measured numbers reach docs/ through the command that measured them: one section each."""
+
+from ocmpc_evaluation.measurement_doc import MeasurementLog, write_section
+
+
+def test_a_section_is_replaced_in_place_and_the_rest_of_the_page_kept(tmp_path):
+    page = tmp_path / "speed.md"
+    page.write_text(
+        "# Title\n\nintro\n\n<!-- a -->\nold a\n<!-- /a -->\n\n<!-- b -->\nold b\n<!-- /b -->\n"
+    )
+    write_section(page, "a", "new a\nline 2")
+    text = page.read_text()
+    assert (
+        "old a" not in text
+        and "new a\nline 2" in text
+        and "old b" in text
+        and text.startswith("# Title")
+    )
+    write_section(page, "c", "c body")
+    assert page.read_text().rstrip().endswith("<!-- c -->\nc body\n<!-- /c -->")
+    write_section(page, "a", "third")
+    assert page.read_text().count("<!-- a -->") == 1 and "new a" not in page.read_text()
+
+
+def test_the_log_prints_and_writes_the_command_and_its_lines(tmp_path, capsys):
+    log = MeasurementLog("bench_x", "X speed", ["--repeats", "3"])
+    log.print("  thing 12.5 ms")
+    log.write(tmp_path / "speed.md")
+    log.write(None)  # no --doc: nothing written
+    text = (tmp_path / "speed.md").read_text()
+    assert "`ros2 run ocmpc_evaluation bench_x --repeats 3`" in text and "  thing 12.5 ms" in text
+    assert "CPU cores" in text and "### X speed" in text
+    assert "thing 12.5 ms" in capsys.readouterr().out
