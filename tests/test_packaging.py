@@ -211,3 +211,12 @@ def test_pure_modules_import_without_rclpy():
             "PATH": "/usr/bin:/bin",
         },
     )
+
+
+def test_the_planner_node_stays_plumbing():
+    """The episode logic lives in ocmpc_planner.episode; the node only converts and publishes."""
+    node = MODULES["ocmpc_planner.planner_node"]
+    assert len(node.read_text().splitlines()) <= 150
+    imported = {m for m, _ in imports_of("ocmpc_planner.planner_node", node)}
+    assert "ocmpc_planner.episode" in imported
+

@@ -204,10 +204,14 @@ def run_episode(
         f"demo: {state} after {len(push_log)} pushes, distance "
         f"{summary['initial_distance_m']:.3f} -> "
         f"{summary['final_distance_m']:.3f} m, camera frame -> push median "
-        f"{summary['image_to_push_ms_median']} ms; wrote {out}/summary.json, episode.gif, "
+        f"{_ms(summary['image_to_push_ms_median'])}; wrote {out}/summary.json, episode.gif, "
         "distance.png"
     )
     return 0 if goal_ok and distances else 1
+
+
+def _ms(value: float | None) -> str:
+    return "n/a" if value is None else f"{value:.1f} ms"
 
 
 def run_scripted(out: Path, pushes: int, seed: int, timeout: float) -> int:
