@@ -7,6 +7,10 @@ import time
 import rclpy
 from rclpy.node import Node
 
+# The bridge's fast mode (the models' own 128 px camera, no sensor noise) for tests whose subject
+# is not the camera; the graph's default is the Kinect V2 qhd camera with noise.
+FAST_CAMERA = ["-p", "camera:=model", "-p", "noise:=none"]
+
 
 def isolated_test_env() -> dict[str, str]:
     """A fresh isolated ROS environment, also applied to this test process (for its Probe)."""
@@ -53,6 +57,12 @@ class Probe:
                 return value
             self.executor.spin_once(timeout_sec=0.05)
         raise AssertionError(f"timed out after {timeout_s:.0f} s waiting for {what}")
+
+    def spin(self, seconds: float) -> None:
+        """Keep receiving for `seconds`."""
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.05)
 
     def call(self, srv_type, name: str, request, timeout_s: float = 15.0):
         """Call a service over DDS and return its response."""

@@ -29,6 +29,10 @@ def test_parameters_become_ros_args():
         "forward_model:=x",
     ]
     assert NodeSpec("n", "p", "e").ros_args() == []
+    assert NodeSpec("n", "p", "e", {"correction_model": ""}).ros_args() == [
+        "-p",
+        "correction_model:=''",
+    ]
 
 
 def test_the_graph_has_the_five_nodes_with_one_scene():

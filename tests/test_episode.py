@@ -214,3 +214,48 @@ def test_config_is_validated():
     ):
         with pytest.raises(ValueError):
             EpisodeConfig(**bad)
+
+
+class LocatingController(ScriptedController):
+    """Estimates on a line at x = distance (1 px = 1 m here), so detections can disagree."""
+
+    def estimated_xy_m(self):
+        return np.column_stack([self.d, np.zeros_like(self.d)])
+
+    def pixels_to_metres(self, pixels):
+        return np.asarray(pixels, float)
+
+    def set_observation(self, rgb, centres_px):
+        super().set_observation(rgb, centres_px)
+        self.d = np.asarray(centres_px, float)[:, 0] if self.take_centres else self.d
+
+    take_centres = False
+
+
+def test_detections_that_contradict_done_keep_the_episode_running_and_say_why():
+    ctrl = LocatingController([0.03, 0.03], gain=0.02)  # the estimate reaches 0.01 after 1 push
+    episode = PushEpisode(ctrl, EpisodeConfig(success_m=0.02))
+    episode.start(IMG, PX, IMG, PX)
+    episode.plan()
+    far = np.array([[0.01, 0.0], [0.15, 0.0]])  # object 1 is seen 0.14 m from its estimate
+    report = episode.set_observation(IMG, PX, far)
+    assert report.state == "running" and report.level == WARN and episode.phase == PLANNING
+    assert "object 1's detection is 0.140 m from its estimate; not done" in report.message
+    np.testing.assert_allclose(report.disagreement_m, [0.0, 0.14], atol=1e-9)
+    episode.plan()
+    unseen = np.array([[0.01, 0.0], [np.nan, np.nan]])  # an object not seen cannot veto
+    assert episode.set_observation(IMG, PX, unseen).state == DONE
+
+
+def test_reinitialise_takes_the_detections_as_the_estimate():
+    ctrl = LocatingController([0.03], gain=0.02)
+    ctrl.take_centres = False
+    episode = PushEpisode(ctrl, EpisodeConfig(success_m=0.02, on_disagreement="reinitialise"))
+    episode.start(IMG, PX[:1], IMG, PX[:1])
+    episode.plan()
+    ctrl.take_centres = True  # from now on set_observation takes the given centres as the estimate
+    report = episode.set_observation(IMG, np.array([[0.01, 0.0]]), np.array([[0.2, 0.0]]))
+    assert report.reinitialised and "re-initialised from the detections" in report.message
+    assert report.state == "running" and abs(ctrl.d[0] - 0.2) < 1e-9
+    with pytest.raises(ValueError, match="on_disagreement"):
+        EpisodeConfig(on_disagreement="ignore")

@@ -19,10 +19,10 @@ from ocmpc_bringup.process_graph import ProcessGraph
 from ocmpc_core import topics
 from ocmpc_planner.forward_model import ForwardModel
 
-from ros_probe import Probe, isolated_test_env
+from ros_probe import FAST_CAMERA, Probe, isolated_test_env
 
 pytestmark = pytest.mark.graph
-SCENE = ["-p", "seed:=3", "-p", "n_objects:=2"]
+SCENE = FAST_CAMERA + ["-p", "seed:=3", "-p", "n_objects:=2"]
 
 
 def _state(status: DiagnosticStatus) -> dict:

@@ -17,7 +17,7 @@ from ocmpc_bringup.process_graph import ProcessGraph
 from ocmpc_core import image_codec, topics
 from ocmpc_core.pose_messages import msg_to_poses, poses_to_msg
 
-from ros_probe import Probe, isolated_test_env
+from ros_probe import FAST_CAMERA, Probe, isolated_test_env
 
 pytestmark = pytest.mark.graph
 SEED = 11
@@ -53,7 +53,8 @@ def graph(tmp_path_factory, cell):
         "sim_bridge",
         "ocmpc_sim_bridge",
         "sim_bridge",
-        ros_args=["-p", f"seed:={SEED}", "-p", "n_objects:=3", "-p", "publish_rate_hz:=5.0"],
+        ros_args=FAST_CAMERA
+        + ["-p", f"seed:={SEED}", "-p", "n_objects:=3", "-p", "publish_rate_hz:=5.0"],
     )
     g.start("segmentation", "ocmpc_perception", "segmentation", ros_args=["-p", "method:=depth"])
     g.start("tracker", "ocmpc_perception", "tracker")

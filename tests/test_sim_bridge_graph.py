@@ -16,7 +16,7 @@ from ocmpc_core import image_codec, topics
 from ocmpc_core.pose_messages import camera_from_msgs, msg_to_poses, push_to_msg
 from ocmpc_core.stamps import seconds, status_stamp
 
-from ros_probe import Probe, isolated_test_env
+from ros_probe import FAST_CAMERA, Probe, isolated_test_env
 
 pytestmark = pytest.mark.graph
 
@@ -29,7 +29,7 @@ def graph(tmp_path_factory):
         "sim_bridge",
         "ocmpc_sim_bridge",
         "sim_bridge",
-        ros_args=["-p", "seed:=4", "-p", "publish_rate_hz:=5.0"],
+        ros_args=FAST_CAMERA + ["-p", "seed:=4", "-p", "publish_rate_hz:=5.0"],
     )
     probe = Probe(g.domain_id)
     probe.watch_all(
@@ -185,7 +185,14 @@ def test_reset_service_draws_a_new_scene(graph):
 
 @pytest.mark.parametrize(
     "override, reason",
-    [("n_objects:=9", "n_objects out of range"), ("shapes:=sphere", "unknown shapes ['sphere']")],
+    [
+        ("n_objects:=9", "n_objects out of range"),
+        ("shapes:=sphere", "unknown shapes ['sphere']"),
+        ("camera:=kinect1", "parameter 'camera' must be one of model, kinect2_hd"),
+        ("noise:=webcam", "parameter 'noise' must be one of none, kinect2"),
+        ("depth_encoding:=8UC1", "parameter 'depth_encoding' must be one of"),
+        ("image_width:=8", "image_width must be 0 (the preset's) or at least 16"),
+    ],
 )
 def test_bad_parameters_fail_at_start_with_a_clear_message(tmp_path, override, reason):
     with ProcessGraph(tmp_path, isolated_ros_env()) as g:

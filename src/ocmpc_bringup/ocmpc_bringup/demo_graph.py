@@ -25,7 +25,9 @@ class NodeSpec:
 
 
 def _ros_value(value: object) -> str:
-    return str(value).lower() if isinstance(value, bool) else str(value)
+    if isinstance(value, bool):
+        return str(value).lower()
+    return "''" if value == "" else str(value)  # an empty string must be spelled as YAML
 
 
 def demo_graph(

@@ -52,6 +52,9 @@ def isolated_ros_env(domain_id: int | None = None) -> dict[str, str]:
     env = dict(os.environ)
     env["ROS_DOMAIN_ID"] = str(domain_id if domain_id is not None else random.randint(1, 101))
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    # Kinect-size images (1.5-6 MB) over Fast DDS: UDP only for discovery, data over shared
+    # memory / TCP; with the default transports best-effort frames this big are often lost
+    env.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "LARGE_DATA")
     env.setdefault("MUJOCO_GL", "egl")
     env["PYTHONUNBUFFERED"] = "1"
     env.setdefault(

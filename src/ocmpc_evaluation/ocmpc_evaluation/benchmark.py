@@ -35,6 +35,8 @@ METHODS = ("ocmpc", "analytic", "analytic_oracle", "no_interaction", "no_correct
 @dataclass(frozen=True)
 class BenchmarkConfig:
     steps: int = 60
+    camera: str = "model"  # the cell's camera preset (frames go through the model view)
+    noise: str = "none"  # sensor noise preset
     # the longest single push (the envelope's, as in the training data)
     push_length_m: float = 0.05
     # Goals 15 x 1.5 cm away: 1.5 cm is how far a push moves an object on average in the training
@@ -94,12 +96,39 @@ class ModelBank:
 
 
 def make_cell(config: BenchmarkConfig):
-    """A cell whose push envelope (the executor's check) has the benchmark's longest push."""
+    """A cell with the benchmark's camera whose push envelope (the executor's check) has the
+    benchmark's longest push."""
     from ocmpc_sim_bridge.push_cell import CellConfig, PushCell
 
-    return PushCell(
-        CellConfig(envelope=replace(CellConfig().envelope, max_length_m=config.push_length_m))
-    )
+    envelope = replace(CellConfig().envelope, max_length_m=config.push_length_m)
+    return PushCell(sim_camera(config).cell_config(CellConfig(envelope=envelope)))
+
+
+def sim_camera(config: BenchmarkConfig):
+    from ocmpc_sim_bridge.camera_presets import SimCamera
+    from ocmpc_sim_bridge.sensor_noise import noise_preset
+
+    return SimCamera(config.camera, noise=noise_preset(config.noise), noise_name=config.noise)
+
+
+class CellSensor:
+    """What a controller sees of the cell, as through the graph: the camera preset's frames with
+    sensor noise, cut to the model view that the told (mis-calibrated) camera defines."""
+
+    def __init__(self, cell, camera, seed: int) -> None:
+        from ocmpc_core.camera_model import CameraModel
+        from ocmpc_core.model_view import ModelView
+
+        full = cell.camera
+        told = CameraModel(
+            full.K, full.width, full.height, camera.told_extrinsics(full.T_base_camera)
+        )
+        self.view = ModelView.for_camera(told)
+        self.camera = self.view.view_camera  # what the controllers work in
+        self.sim, self.rng = camera, np.random.default_rng(seed)
+
+    def see(self, rgb: np.ndarray) -> np.ndarray:
+        return self.view.image(self.sim.sensor_frame(rgb, None, self.rng)[0])
 
 
 # ---- one worker process's state
@@ -123,7 +152,7 @@ def build_controller(method: str, cell, config: BenchmarkConfig, seed: int, bank
     from ocmpc_planner.implicit_mpc import ImplicitMPC
     from ocmpc_planner.mpc import MPCConfig, ObjectCentricMPC
 
-    env, cam = cell.config.envelope, cell.camera
+    env, cam = cell.config.envelope, CellSensor(cell, sim_camera(config), seed).camera
     mpc_config = MPCConfig(
         CEMConfig(fresh_fraction=config.fresh_fraction),
         feature_weight=config.feature_weight,
@@ -157,6 +186,7 @@ def run_episode(
     stop_m: float,
     keep_frames: bool = False,
     detect: bool = False,
+    sensor: CellSensor | None = None,
 ) -> tuple[EpisodeRecord, dict]:
     """One closed-loop episode from the cell's current (start) layout; returns its record and
     figure extras.
@@ -169,17 +199,17 @@ def run_episode(
 
     oracle = method == "analytic_oracle"
     heights = np.array([o.height for o in cell.objects])
+    sensor = sensor or CellSensor(cell, sim_camera(BenchmarkConfig()), scenario.seed)
+    cam = sensor.camera
 
     def true_state() -> tuple[np.ndarray, np.ndarray]:
-        states = cell.object_states()
-        xy = np.array([s.xy for s in states])
-        return np.linalg.norm(xy - scenario.goal[:, :2], axis=1), np.array(
-            [s.pixel for s in states]
-        )
+        xy = np.array([s.xy for s in cell.object_states()])
+        top = np.column_stack([xy, cell.config.table_z + heights])
+        return np.linalg.norm(xy - scenario.goal[:, :2], axis=1), cam.project(top)
 
-    rgb = cell.render(depth=False, segmentation=False).rgb
-    goal_rgb = cell.goal_image(scenario.goal)
-    goal_px = cell.camera.project(np.column_stack([scenario.goal[:, :2], heights]))
+    rgb = sensor.see(cell.render(depth=False, segmentation=False).rgb)
+    goal_rgb = sensor.see(cell.goal_image(scenario.goal))
+    goal_px = cam.project(np.column_stack([scenario.goal[:, :2], heights]))
     distances, centres_px = true_state()
     episode = PushEpisode(controller, EpisodeConfig(success_m=stop_m, max_steps=steps))
     episode.start(rgb, centres_px, goal_rgb, goal_px)
@@ -195,7 +225,7 @@ def run_episode(
         if planned is not None and not cell.push(planned.push[0], planned.push[1]).executed:
             record.refused_pushes += 1
         predicted = None if planned is None else planned.predicted_px
-        rgb = cell.render(depth=False, segmentation=False).rgb
+        rgb = sensor.see(cell.render(depth=False, segmentation=False).rgb)
         distances, centres_px = true_state()
         if oracle:
             episode.set_observation(rgb, centres_px)
@@ -208,13 +238,11 @@ def run_episode(
         if keep_frames and planned is not None:
             cem = planned.record
             extras["frames"].append(rgb)
-            extras["pushes_px"].append(
-                cell.camera.project(np.column_stack([planned.push, np.zeros(2)]))
-            )
+            extras["pushes_px"].append(cam.project(np.column_stack([planned.push, np.zeros(2)])))
             if cem is not None and "cem" not in extras:
                 extras["cem"] = [
                     {
-                        "samples_px": cell.camera.project(
+                        "samples_px": cam.project(
                             np.column_stack(
                                 [h["samples"].reshape(-1, 2), np.zeros(h["samples"].size // 2)]
                             )
@@ -251,6 +279,7 @@ def _run_job(job: Job) -> tuple[Job, EpisodeRecord | None, dict, str]:
         config.stop_m,
         job.keep_frames,
         detect=config.associate,
+        sensor=CellSensor(cell, sim_camera(config), job.seed),
     )
     return job, record, extras, ""
 
@@ -350,6 +379,13 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument(
         "--turn-goals", action="store_true", help="goal orientations at random (default: kept)"
     )
+    ap.add_argument(
+        "--camera",
+        default="model",
+        help="camera preset: model (128 px), kinect2_qhd, "
+        "kinect2_hd, kinect2_sd; frames go through the model view",
+    )
+    ap.add_argument("--noise", default="none", help="sensor noise: none or kinect2")
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     ap.add_argument("--json", default=None, help="write rows (and every episode) to this file")
     ap.add_argument(
@@ -375,7 +411,16 @@ def main(argv: list[str] | None = None) -> None:
             "benchmark: --episodes, --steps, --workers, --push-length and --distance must be "
             "positive"
         )
+    from ocmpc_sim_bridge.camera_presets import PRESETS as CAMERAS
+    from ocmpc_sim_bridge.sensor_noise import PRESETS as NOISES
+
+    camera = _choices(a.camera, tuple(CAMERAS), "camera")
+    noise = _choices(a.noise, tuple(NOISES), "noise")
+    if len(camera) != 1 or len(noise) != 1:
+        raise SystemExit("benchmark: --camera and --noise take one value each")
     config = BenchmarkConfig(
+        camera=camera[0],
+        noise=noise[0],
         steps=a.steps,
         push_length_m=a.push_length,
         distance_m=a.distance,

@@ -23,8 +23,8 @@ from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
 from ocmpc_core import image_codec, topics
-from ocmpc_core.camera_model import CameraModel
 from ocmpc_core.image_codec import ImageDecodeError
+from ocmpc_core.model_view import ModelView, ModelViewError
 from ocmpc_core.node_runtime import CameraSubscription, float_range, int_range, run_node
 from ocmpc_core.pose_messages import poses_to_msg
 from ocmpc_core.stamps import seconds
@@ -159,11 +159,23 @@ class SegmentationNode(Node):
             DiagnosticStatus(level=level, name="segmentation", message=message)
         )
 
-    def _camera(self, width: int, height: int) -> CameraModel | None:
+    def _view(self, width: int, height: int, what: str) -> ModelView | None:
+        """The model view of an image of this size from the camera; None (with a status) if not."""
         if not self.camera.ready:
             return None
-        cam = self.camera.model()
-        return cam if (cam.width, cam.height) == (width, height) else cam.resized(width, height)
+        try:
+            return ModelView.for_image(self.camera.model(), width, height)
+        except ModelViewError as exc:
+            self._status(DiagnosticStatus.ERROR, f"{what} rejected: {exc}")
+            return None
+
+    def _reference_view(self, view: ModelView) -> np.ndarray | None:
+        ref = self.reference
+        if ref is None or ref.shape[:2] == (view.size, view.size):
+            return ref
+        return (
+            view.image(ref) if ref.shape[:2] == (view.camera.height, view.camera.width) else None
+        )
 
     def _publish(self, pub, dets: list[Detection | None], stamp) -> None:
         xyz = np.array([d.point if d is not None else np.full(3, np.nan) for d in dets]).reshape(
@@ -217,11 +229,13 @@ class SegmentationNode(Node):
         rgb = self._decode(msg, "colour frame")
         if rgb is None:
             return
-        cam = self._camera(rgb.shape[1], rgb.shape[0])
-        if cam is None:
+        if not self.camera.ready:
             self.get_logger().warning(
                 "waiting for camera_info and /camera/extrinsics", throttle_duration_sec=5.0
             )
+            return
+        view = self._view(rgb.shape[1], rgb.shape[0], "colour frame")
+        if view is None:
             return
         depth = None
         if depth_msg is not None:
@@ -237,7 +251,13 @@ class SegmentationNode(Node):
                 self._status(DiagnosticStatus.ERROR, f"depth frame rejected: {exc}")
         try:
             dets = detect_objects(
-                rgb, self.config, depth, cam, self.reference, self.table_z, self.learned
+                view.image(rgb),
+                self.config,
+                None if depth is None else view.depth(depth),
+                view.view_camera,
+                self._reference_view(view),
+                self.table_z,
+                self.learned,
             )
         except ValueError as exc:  # e.g. method 'depth' before depth or extrinsics arrived
             self._status(DiagnosticStatus.WARN, f"frame skipped: {exc}")
@@ -268,17 +288,25 @@ class SegmentationNode(Node):
         rgb = self._decode(msg, "goal image")
         if rgb is None:
             return
-        cam = self._camera(rgb.shape[1], rgb.shape[0])
-        if self.registry.reference is None or cam is None:
+        if self.registry.reference is None or not self.camera.ready:
             self.pending_goal = msg
             self._status(
                 DiagnosticStatus.WARN,
                 "goal image received before any objects were seen; kept until then",
             )
             return
+        view = self._view(rgb.shape[1], rgb.shape[0], "goal image")
+        if view is None:
+            return
         try:
             goal = detect_objects(
-                rgb, self.goal_config, None, cam, self.reference, self.table_z, self.learned
+                view.image(rgb),
+                self.goal_config,
+                None,
+                view.view_camera,
+                self._reference_view(view),
+                self.table_z,
+                self.learned,
             )
             match = match_by_appearance(self.registry.reference, goal)
         except ValueError as exc:

@@ -36,6 +36,20 @@ class TrackState:
     b: np.ndarray  # (N, 2) px
     status: list[str]
     warnings: list[str] = field(default_factory=list)
+    # per object: px from its estimate to the nearest detection (NaN: no detections this frame);
+    # measured on every frame with detections, whether or not the tracker snaps to them
+    disagreement_px: np.ndarray | None = None
+
+
+def disagreement_px(estimate: np.ndarray, detections_px: np.ndarray | None) -> np.ndarray | None:
+    """Per object: distance (px) from its estimate to the nearest finite detection."""
+    if detections_px is None:
+        return None
+    det = np.asarray(detections_px, dtype=np.float64).reshape(-1, 2)
+    det = det[np.isfinite(det).all(1)]
+    if not len(det):
+        return np.full(len(estimate), np.nan)
+    return np.linalg.norm(estimate[:, None] - det[None], axis=-1).min(1)
 
 
 class ObjectTracker:
@@ -153,4 +167,5 @@ class ObjectTracker:
                 "touching?)"
             )
         self.b = estimate
-        return TrackState(estimate.copy(), status, warnings)
+        gap = disagreement_px(estimate, detections_px)
+        return TrackState(estimate.copy(), status, warnings, gap)

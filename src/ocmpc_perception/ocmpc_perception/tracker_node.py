@@ -20,6 +20,7 @@ from std_srvs.srv import Trigger
 
 from ocmpc_core import image_codec, topics
 from ocmpc_core.image_codec import ImageDecodeError
+from ocmpc_core.model_view import MODEL_SIZE, ModelView, ModelViewError
 from ocmpc_core.node_runtime import CameraSubscription, float_range, run_node
 from ocmpc_core.pose_messages import msg_to_poses, poses_to_msg
 from ocmpc_core.stamps import StampBuffer, seconds
@@ -59,6 +60,8 @@ class TrackerNode(Node):
             0.035,
             float_range("centres lie this high above the table", 0.0, 0.5),
         )
+        self.declare_parameter("disagreement_warn_m", 0.02, float_range(
+            "warn when an estimate is this far from its nearest detection (m)", 0.0, 1.0))
         self.declare_parameter(
             "table_z", 0.0, float_range("table plane height in base (m)", -2.0, 2.0)
         )
@@ -71,9 +74,11 @@ class TrackerNode(Node):
                 self.get_logger().info(f"correction model {stem}")
             except WeightsError as exc:
                 self.get_logger().warning(f"running without correction: {exc}")
+        self.size = correction.config.image_size if correction is not None else MODEL_SIZE
         self.tracker = ObjectTracker(
             correction, TrackerConfig(gate_px=p("gate_px"), associate=p("associate"))
         )
+        self.disagreement_warn_m = float(p("disagreement_warn_m"))
         self.plane_z = float(p("table_z")) + float(p("object_height_m"))
         self.frames: StampBuffer[Image] = StampBuffer(10)
         self.early: StampBuffer[PoseArray] = StampBuffer(
@@ -123,9 +128,12 @@ class TrackerNode(Node):
         except ImageDecodeError as exc:
             self.get_logger().error(f"frame rejected: {exc}")
             return
-        cam = self.camera.model()
-        if (cam.width, cam.height) != (rgb.shape[1], rgb.shape[0]):
-            cam = cam.resized(rgb.shape[1], rgb.shape[0])
+        try:
+            view = ModelView.for_image(self.camera.model(), rgb.shape[1], rgb.shape[0], self.size)
+        except ModelViewError as exc:
+            self.get_logger().error(f"frame rejected: {exc}", throttle_duration_sec=2.0)
+            return
+        cam, rgb = view.view_camera, view.image(rgb)
         xyz, _ = msg_to_poses(msg)
         detected_px = cam.project(xyz) if len(xyz) else np.zeros((0, 2))
         if not self.tracker.initialised:
@@ -155,18 +163,21 @@ class TrackerNode(Node):
         self.pub.publish(
             poses_to_msg(points, None, Header(stamp=msg.header.stamp, frame_id=topics.BASE_FRAME))
         )
-        if any(s in ("unmatched", "out_of_view") for s in state.status):
-            self.pub_status.publish(
-                DiagnosticStatus(
-                    level=DiagnosticStatus.WARN,
-                    name="tracker",
-                    message="; ".join(state.warnings),
-                    values=[
-                        KeyValue(key=f"object_{i}", value=s) for i, s in enumerate(state.status)
-                    ],
-                )
-            )
-
+        gap = state.disagreement_px
+        gap_m = None if gap is None else gap * cam.metres_per_pixel(self.plane_z)
+        disagrees = gap_m is not None and np.nanmax(gap_m, initial=0.0) > self.disagreement_warn_m
+        if disagrees or any(s in ("unmatched", "out_of_view") for s in state.status):
+            warnings = list(state.warnings)
+            values = [KeyValue(key=f"object_{i}", value=s) for i, s in enumerate(state.status)]
+            if gap_m is not None:
+                values += [KeyValue(key=f"object_{i}_disagreement_m", value=f"{g:.4f}")
+                           for i, g in enumerate(gap_m)]
+            if disagrees:
+                k = int(np.nanargmax(gap_m))
+                warnings.append(f"estimate and detections disagree: object {k}, {gap_m[k]:.3f} m")
+            self.pub_status.publish(DiagnosticStatus(
+                level=DiagnosticStatus.WARN, name="tracker", message="; ".join(warnings),
+                values=values))
 
 def main(args=None) -> int:
     return run_node(TrackerNode, "tracker", args)

@@ -50,6 +50,10 @@ class PushController(Protocol):
 
     def estimated_distances_m(self) -> np.ndarray | None: ...
 
+    def estimated_xy_m(self) -> np.ndarray | None: ...
+
+    def pixels_to_metres(self, pixels: np.ndarray) -> np.ndarray: ...
+
 
 @dataclass(frozen=True)
 class EpisodeConfig:
@@ -57,6 +61,9 @@ class EpisodeConfig:
     max_steps: int = 60  # push budget
     max_plan_failures: int = 5  # non-finite plans in a row before the episode ends as failed
     push_timeout_s: float = 30.0  # no answer from the executor within this: observe anyway
+    # the estimate says done but a detection disagrees by more than success_m: "keep_planning"
+    # (default) or "reinitialise" (take the detections as the estimate, then judge again)
+    on_disagreement: str = "keep_planning"
 
     def __post_init__(self) -> None:
         if (
@@ -66,6 +73,9 @@ class EpisodeConfig:
             or self.push_timeout_s <= 0
         ):
             raise ValueError(f"invalid episode config {self}")
+        if self.on_disagreement not in ("keep_planning", "reinitialise"):
+            raise ValueError("on_disagreement must be 'keep_planning' or 'reinitialise', "
+                             f"got {self.on_disagreement!r}")
 
 
 @dataclass(frozen=True)
@@ -77,6 +87,8 @@ class Report:
     message: str
     step: int  # pushes sent so far
     distances_m: np.ndarray | None = None  # the estimate's per-object distance to the goal
+    disagreement_m: np.ndarray | None = None  # per object: detection vs estimate (NaN: unseen)
+    reinitialised: bool = False  # the estimate was replaced by the detections
 
 
 @dataclass(frozen=True)
@@ -188,41 +200,72 @@ class PushEpisode:
         """Whether an estimate of the frame stamped `stamp_s` is the one to observe now."""
         return self.phase == OBSERVING and stamp_s + 1e-6 >= (self.observe_after_s or 0.0)
 
-    def observe(
-        self,
-        rgb: np.ndarray,
-        predicted_px: np.ndarray | None,
-        detections_px: np.ndarray | None = None,
-    ) -> Report:
-        """The image after the push, through the controller's own tracker."""
+    def observe(self, rgb: np.ndarray, predicted_px: np.ndarray | None,
+                detections_px: np.ndarray | None = None, check: bool = False) -> Report:
+        """The image after the push, through the controller's own tracker (which may snap to the
+        detections); with `check`, the detections also veto a `done` they contradict."""
         self._expect_observation()
         self.controller.observe(rgb, predicted_px, detections_px)
-        return self._judge()
+        return self._judge(rgb, detections_px if check else None)
 
-    def set_observation(self, rgb: np.ndarray, centres_px: np.ndarray) -> Report:
-        """The image after the push with an estimate from outside (the tracker node, an oracle)."""
+    def set_observation(self, rgb: np.ndarray, centres_px: np.ndarray,
+                        detections_px: np.ndarray | None = None) -> Report:
+        """The image after the push with an estimate from outside (the tracker node, an oracle);
+        `detections_px` (segmentation, NaN rows = unseen) can veto a `done` they contradict."""
         self._expect_observation()
         self.controller.set_observation(rgb, centres_px)
-        return self._judge()
+        return self._judge(rgb, detections_px)
 
     # ---- decisions -----------------------------------------------------------------------------
     def _expect_observation(self) -> None:
         if self.phase not in (OBSERVING, EXECUTING):
             raise RuntimeError(f"observation in phase {self.phase!r}; expected one after a push")
 
-    def _judge(self) -> Report:
+    def _disagreement_m(self, detections_px: np.ndarray | None) -> np.ndarray | None:
+        """Per object: how far its detection is from its estimate (NaN where it was not seen)."""
+        if detections_px is None:
+            return None
+        estimate = self.controller.estimated_xy_m()
+        if estimate is None:
+            return None
+        det = np.asarray(detections_px, dtype=np.float64).reshape(-1, 2)
+        if len(det) != len(estimate):
+            return None
+        out = np.full(len(det), np.nan)
+        seen = np.isfinite(det).all(1)
+        if seen.any():
+            xy = self.controller.pixels_to_metres(det[seen])
+            out[seen] = np.linalg.norm(xy - estimate[seen], axis=1)
+        return out
+
+    def _judge(self, rgb: np.ndarray | None = None,
+               detections_px: np.ndarray | None = None) -> Report:
         distances = self.controller.estimated_distances_m()
         d = None if distances is None else np.asarray(distances, float)
+        c = self.config
+        gap = self._disagreement_m(detections_px)
+        if d is not None and float(d.max()) < c.success_m and gap is not None \
+                and np.nanmax(gap, initial=0.0) > c.success_m:
+            k = int(np.nanargmax(gap))
+            why = (f"the estimate has every object within {c.success_m} m of its goal, but object "
+                   f"{k}'s detection is {gap[k]:.3f} m from its estimate")
+            det = np.asarray(detections_px, float).reshape(-1, 2)
+            if c.on_disagreement == "reinitialise" and rgb is not None and np.isfinite(det).all():
+                self.controller.set_observation(rgb, det)
+                again = self._judge()
+                return Report(again.state, WARN, f"{why}; re-initialised from the detections "
+                              f"({again.message})", again.step, again.distances_m, gap, True)
+            self.mean_distances_m.append(float(d.mean()))
+            self.phase = PLANNING
+            return Report("running", WARN, f"{why}; not done, replanning", self.step, d, gap)
         if d is not None:
             self.mean_distances_m.append(float(d.mean()))
-        c = self.config
         if d is not None and float(d.max()) < c.success_m:
             self.phase = DONE
-            return Report(
-                DONE, OK, f"every object within {c.success_m} m of its goal", self.step, d
-            )
+            return Report(DONE, OK, f"every object within {c.success_m} m of its goal", self.step,
+                          d, gap)
         if self.step >= c.max_steps:
             self.phase = FAILED
-            return Report(FAILED, WARN, f"push budget of {c.max_steps} used", self.step, d)
+            return Report(FAILED, WARN, f"push budget of {c.max_steps} used", self.step, d, gap)
         self.phase = PLANNING
-        return Report("running", OK, f"step {self.step}", self.step, d)
+        return Report("running", OK, f"step {self.step}", self.step, d, gap)

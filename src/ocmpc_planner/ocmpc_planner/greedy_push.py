@@ -18,6 +18,7 @@ import numpy as np
 import torch
 
 from ocmpc_core.camera_model import CameraModel
+from ocmpc_core.model_view import require_view_camera
 from ocmpc_core.push_envelope import PushEnvelope
 from ocmpc_perception.correction_model import CorrectionModel
 from ocmpc_perception.segmentation import SegmentationConfig
@@ -51,8 +52,7 @@ class GreedyPushPlanner(TrackedState):
         config: GreedyPushConfig | None = None,
         image_size: int = 128,
     ) -> None:
-        if (camera.width, camera.height) != (image_size, image_size):
-            camera = camera.resized(image_size, image_size)
+        require_view_camera(camera, image_size)
         self.camera, self.envelope = camera, envelope
         self.config = c = config or GreedyPushConfig()
         self.plane = TablePlane(camera, c.centre_height_m, c.table_z)
@@ -73,6 +73,9 @@ class GreedyPushPlanner(TrackedState):
         self._backoff = np.zeros(len(goal_px))
         self.tracker.initialise(rgb, centres_px)
         self.image = rgb
+
+    def pixels_to_metres(self, pixels: np.ndarray) -> np.ndarray:
+        return self.plane.pixels_to_metres(pixels)
 
     def estimated_distances_m(self) -> np.ndarray:
         p = self.plane

@@ -14,6 +14,7 @@ import torch
 
 from ocmpc_core.camera_model import CameraModel
 from ocmpc_core.image_tensor import rgb_to_tensor
+from ocmpc_core.model_view import require_view_camera
 from ocmpc_core.push_envelope import PushEnvelope
 
 from .cem import CEMConfig, CEMResult, CrossEntropyPlanner
@@ -34,8 +35,7 @@ class ImplicitMPC:
     ) -> None:
         self.device = torch.device(device)
         size = model.config.image_size
-        if (camera.width, camera.height) != (size, size):
-            camera = camera.resized(size, size)
+        require_view_camera(camera, size)
         self.model, self.envelope = model.to(self.device).eval(), envelope
         self.config = config or MPCConfig()
         self.plane = TablePlane(camera, self.config.centre_height_m, self.config.table_z)
@@ -51,6 +51,12 @@ class ImplicitMPC:
         """Locations are accepted for interface parity and not used: this model has none."""
         self.goal = self.model.encode(rgb_to_tensor(goal_rgb, self.device))
         self.image, self.last = rgb, None
+
+    def estimated_xy_m(self) -> None:
+        return None
+
+    def pixels_to_metres(self, pixels: np.ndarray) -> np.ndarray:
+        return self.plane.pixels_to_metres(pixels)
 
     def estimated_distances_m(self) -> None:
         return None

@@ -15,6 +15,7 @@ import torch
 
 from ocmpc_core.camera_model import CameraModel
 from ocmpc_core.image_tensor import rgb_to_tensor
+from ocmpc_core.model_view import require_view_camera
 from ocmpc_core.push_envelope import PushEnvelope
 from ocmpc_perception.correction_model import CorrectionModel
 from ocmpc_perception.segmentation import SegmentationConfig
@@ -61,8 +62,7 @@ class ObjectCentricMPC(TrackedState):
     ) -> None:
         self.device = torch.device(device)
         model = model.to(self.device)
-        if (camera.width, camera.height) != (model.config.image_size, model.config.image_size):
-            camera = camera.resized(model.config.image_size, model.config.image_size)
+        require_view_camera(camera, model.config.image_size)
         self.model, self.camera, self.envelope = model.eval(), camera, envelope
         self.config = config or MPCConfig()
         self.cem = CrossEntropyPlanner(envelope, self.config.cem, seed)

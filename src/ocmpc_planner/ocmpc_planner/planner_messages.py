@@ -7,11 +7,15 @@ from __future__ import annotations
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Point
+from geometry_msgs.msg import Point, PoseArray
 from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
-from .episode import ERROR, OK, WARN, Report
+from ocmpc_core.camera_model import CameraModel
+from ocmpc_core.pose_messages import poses_to_msg
+
+from .episode import ERROR, OK, WARN, PlannedPush, Report
+from .mpc import MPCConfig
 
 LEVELS = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN, ERROR: DiagnosticStatus.ERROR}
 
@@ -27,6 +31,9 @@ def status_message(
     if image_to_push_ms is not None:
         values.append(KeyValue(key="image_to_push_ms", value=f"{image_to_push_ms:.1f}"))
         values.append(KeyValue(key="frames_behind", value=str(frames_behind)))
+    if report.disagreement_m is not None and np.isfinite(report.disagreement_m).any():
+        worst = float(np.nanmax(report.disagreement_m))
+        values.append(KeyValue(key="max_detection_disagreement_m", value=f"{worst:.4f}"))
     if report.distances_m is not None:
         values += [
             KeyValue(key="mean_distance_m", value=f"{float(np.mean(report.distances_m)):.4f}"),
@@ -35,6 +42,20 @@ def status_message(
     return DiagnosticStatus(
         level=LEVELS[report.level], name="planner", message=report.message, values=values
     )
+
+
+def prediction_message(planned: PlannedPush, camera: CameraModel, config: MPCConfig,
+                       header: Header) -> PoseArray:
+    """/ocmpc/objects/predicted: the model's centres after the push, lifted to the centre plane."""
+    plane_z = config.table_z + config.centre_height_m
+    return poses_to_msg(camera.pixel_to_plane(planned.predicted_px, plane_z), None, header)
+
+
+def log_line(report: Report) -> str:
+    """The planner's log line for a report (graph tests and users grep these)."""
+    d = report.distances_m
+    distance = f"; mean distance {np.mean(d):.3f} m" if d is not None else ""
+    return f"[{report.state}] {report.message}{distance}"
 
 
 def _arrow(header: Header, i: int, ns: str, start, end, rgba, width: float) -> Marker:

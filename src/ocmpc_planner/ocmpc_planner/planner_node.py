@@ -1,30 +1,30 @@
 """`ros2 run ocmpc_planner planner`: closed-loop pushing towards a goal image through the graph.
 
-Plumbing around two cores: `ObjectCentricMPC` (CEM over the forward model) and `PushEpisode` (when
-to plan, which frame to observe, done / failed). Per step it publishes the prediction (for the
-tracker), the push and markers, and reports on /ocmpc/planner/status.
+Plumbing around `ObjectCentricMPC` (CEM over the forward model) and `PushEpisode` (when to plan,
+which frame to observe, done / failed), in the model view of the camera images.
 """
 from __future__ import annotations
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseArray
 from rclpy.node import Node
 from sensor_msgs.msg import Image
 from std_msgs.msg import Header
+from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from ocmpc_core import topics
 from ocmpc_core.image_codec import ImageDecodeError, decode_rgb
+from ocmpc_core.model_view import ModelView, ModelViewError, to_view
 from ocmpc_core.node_runtime import CameraSubscription, run_node
-from ocmpc_core.pose_messages import msg_to_poses, poses_to_msg, push_to_msg
+from ocmpc_core.pose_messages import msg_to_poses, push_to_msg
 from ocmpc_core.stamps import StampBuffer, seconds, status_stamp
 from ocmpc_core.weights_file import resolve_weights
 
 from .episode import ERROR, FAILED, PLANNING, PushEpisode, Report
 from .forward_model import ForwardModel
 from .mpc import ObjectCentricMPC
-from .planner_messages import plan_markers, status_message
+from .planner_messages import log_line, plan_markers, prediction_message, status_message
 from .planner_parameters import declare_planner_parameters
 
 
@@ -35,12 +35,13 @@ class PlannerNode(Node):
         self.model = ForwardModel.load(resolve_weights(s.forward_model, "ocmpc_planner"))
         self.envelope, self.mpc_config = s.envelope, s.mpc
         self.episode: PushEpisode | None = None
-        self.frames: StampBuffer[Image] = StampBuffer(10)
+        # camera frames, and the detections the estimate is checked against, by stamp
+        self.frames, self.detections = StampBuffer(10), StampBuffer(10)
         self.camera = CameraSubscription(self)
         self.goal_image = self.goal_objects = self.tracked = self.cam = self.goal_xy = None
+        self.view: ModelView | None = None  # camera image -> the model's view, set at the start
         # the last push: camera frame -> push latency, frames newer than the planned-from one
-        self.latency_ms: float | None = None
-        self.frames_behind: int | None = None
+        self.latency_ms = self.frames_behind = None
         self.plan_from_s = 0.0  # stamp of the frame the current plan starts from
         qos = topics.RELIABLE_QOS
         self.pub_push = self.create_publisher(PoseArray, topics.PUSH, qos)
@@ -48,15 +49,17 @@ class PlannerNode(Node):
         self.pub_markers = self.create_publisher(MarkerArray, topics.PLAN_MARKERS, qos)
         self.pub_status = self.create_publisher(DiagnosticStatus, topics.PLANNER_STATUS, qos)
         keep = lambda name: lambda m: setattr(self, name, m)  # noqa: E731
-        store = lambda m: self.frames.put(m.header.stamp, m)  # noqa: E731
+        store = lambda buffer: lambda m: buffer.put(m.header.stamp, m)  # noqa: E731
         for msg_type, topic, callback, topic_qos in (
-            (Image, topics.COLOR_IMAGE, store, topics.SENSOR_QOS),
+            (Image, topics.COLOR_IMAGE, store(self.frames), topics.SENSOR_QOS),
             (Image, topics.GOAL_IMAGE, keep("goal_image"), qos),
             (PoseArray, topics.GOAL_OBJECTS, keep("goal_objects"), topics.LATCHED_QOS),
             (PoseArray, topics.TRACKED_OBJECTS, self._on_tracked, topics.LATEST_QOS),
+            (PoseArray, topics.DETECTED_OBJECTS, store(self.detections), qos),
             (DiagnosticStatus, topics.PUSH_STATUS, self._on_push_status, qos),
         ):
             self.create_subscription(msg_type, topic, callback, topic_qos)
+        self.reset_tracker = self.create_client(Trigger, topics.TRACKER_RESET)
         self.create_timer(0.5, self._watchdog)
         self.get_logger().info(f"planner ready: {self.mpc_config.cem}")
 
@@ -88,33 +91,35 @@ class PlannerNode(Node):
         if (frame := self.frames.get(self.tracked.header.stamp)) is None:
             return
         try:
-            rgb, goal_rgb = decode_rgb(frame), decode_rgb(self.goal_image)
-        except ImageDecodeError as exc:
+            camera, size = self.camera.model(), self.model.config.image_size
+            self.view, rgb = to_view(camera, decode_rgb(frame), size)
+            goal_rgb = to_view(camera, decode_rgb(self.goal_image), size)[1]
+        except (ImageDecodeError, ModelViewError) as exc:
             self._report(Report(FAILED, ERROR, f"image rejected: {exc}", 0))
             return
-        s = self.settings
-        mpc = ObjectCentricMPC(self.model, self.camera.model(), self.envelope, None, s.mpc, s.seed,
-                               device=s.device)
-        self.cam, self.episode = mpc.camera, PushEpisode(mpc, self.settings.episode)
+        s, cam = self.settings, self.view.view_camera
+        mpc = ObjectCentricMPC(self.model, cam, s.envelope, None, s.mpc, s.seed, device=s.device)
+        self.cam, self.episode = cam, PushEpisode(mpc, s.episode)
         tracked, goal = msg_to_poses(self.tracked)[0], msg_to_poses(self.goal_objects)[0]
         self.goal_xy, self.plan_from_s = goal[:, :2], seconds(self.tracked.header.stamp)
-        cam = self.cam
-        report = self.episode.start(rgb, cam.project(tracked), goal_rgb, cam.project(goal))
-        if report.state != FAILED:
-            self.get_logger().info(f"goal received: {len(goal)} object(s); planning")
-        self._report_and_plan(report)
+        tracked_px, goal_px = cam.project(tracked), cam.project(goal)
+        self._report_and_plan(self.episode.start(rgb, tracked_px, goal_rgb, goal_px))
 
     def _observe_and_plan(self, msg: PoseArray) -> None:
         self.plan_from_s = seconds(msg.header.stamp)
         if (frame := self.frames.get(msg.header.stamp)) is None:
             return  # its image was dropped; the next tracked estimate will do
         try:
-            rgb = decode_rgb(frame)
-        except ImageDecodeError as exc:
+            rgb = self.view.image(decode_rgb(frame))
+        except (ImageDecodeError, ModelViewError) as exc:
             self.get_logger().error(f"frame rejected: {exc}; waiting for the next estimate")
             return
-        tracked = self.cam.project(msg_to_poses(msg)[0])
-        self._report_and_plan(self.episode.set_observation(rgb, tracked))
+        seen = self.detections.get(msg.header.stamp)  # None: no check on this frame
+        seen = seen and self.cam.project(msg_to_poses(seen)[0])
+        report = self.episode.set_observation(rgb, self.cam.project(msg_to_poses(msg)[0]), seen)
+        if report.reinitialised:  # the tracker node starts again from the next detections
+            self.reset_tracker.call_async(Trigger.Request())
+        self._report_and_plan(report)
 
     def _report_and_plan(self, report: Report) -> None:
         self._report(report)
@@ -126,20 +131,15 @@ class PlannerNode(Node):
             return
         self.envelope.check(*outcome.push)  # CEM samples inside the envelope: this is a tripwire
         header = Header(stamp=self.get_clock().now().to_msg(), frame_id=topics.BASE_FRAME)
-        plane_z = self.mpc_config.table_z + self.mpc_config.centre_height_m
-        predicted = self.cam.pixel_to_plane(outcome.predicted_px, plane_z)
-        self.pub_pred.publish(poses_to_msg(predicted, None, header))
+        self.pub_pred.publish(prediction_message(outcome, self.cam, self.mpc_config, header))
         self.pub_markers.publish(plan_markers(outcome.push, outcome.record, self.goal_xy, header))
         self.latency_ms = 1000 * (seconds(header.stamp) - self.plan_from_s)
         self.frames_behind = self.frames.count_newer(self.plan_from_s)
-        start, end = outcome.push
-        self.pub_push.publish(push_to_msg(start, end, self.mpc_config.table_z, header))
+        self.pub_push.publish(push_to_msg(*outcome.push, self.mpc_config.table_z, header))
 
     def _report(self, report: Report) -> None:
         self.pub_status.publish(status_message(report, self.latency_ms, self.frames_behind))
-        d = report.distances_m
-        distance = f"; mean distance {np.mean(d):.3f} m" if d is not None else ""
-        self.get_logger().info(f"[{report.state}] {report.message}{distance}")
+        self.get_logger().info(log_line(report))
 
 
 def main(args=None) -> int:

@@ -82,6 +82,9 @@ def declare_planner_parameters(node: Node) -> PlannerSettings:
             1000,
         ),
     )
+    declare("on_disagreement", ep.on_disagreement, ParameterDescriptor(
+        description="when the estimate says done but a detection disagrees by more than "
+                    "success_m: keep_planning or reinitialise (from the detections)"))
     envelope = declare_push_envelope(node)
     p = lambda n: node.get_parameter(n).value  # noqa: E731
     device = str(p("device"))
@@ -100,7 +103,6 @@ def declare_planner_parameters(node: Node) -> PlannerSettings:
         feature_weight=p("feature_weight"),
         horizon_cost=str(p("horizon_cost")),
     )
-    episode = EpisodeConfig(
-        p("success_m"), p("max_steps"), p("max_plan_failures"), p("push_timeout_s")
-    )
+    episode = EpisodeConfig(p("success_m"), p("max_steps"), p("max_plan_failures"),
+                            p("push_timeout_s"), str(p("on_disagreement")))
     return PlannerSettings(str(p("forward_model")), mpc, episode, envelope, int(p("seed")), device)

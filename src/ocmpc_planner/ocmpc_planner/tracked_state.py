@@ -36,3 +36,10 @@ class TrackedState:
                 f"observation has {len(centres_px)} object(s), the plan {len(self.tracker.b)}"
             )
         self.tracker.b, self.image = centres_px.copy(), rgb
+
+    def pixels_to_metres(self, pixels: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def estimated_xy_m(self) -> np.ndarray | None:
+        """The estimate on the table (metres, `base`): what detections are checked against."""
+        return None if self.tracker.b is None else self.pixels_to_metres(self.tracker.b)

@@ -2,9 +2,10 @@
 
 Rebuilds the bridge's first scene from the same `seed`, `n_objects` and `shapes` (the cell is
 deterministic), draws a goal configuration with each object `goal_distance_m` away, and
-publishes what the camera would see there on /ocmpc/goal_image every `period_s` (late
-subscribers get it too). The goal poses go to /sim/goal_poses for evaluation. A real user
-publishes a photo of the arranged table instead.
+publishes what the camera (the bridge's `camera` preset and `noise`, with `goal_lighting` as a
+brightness change between the goal photo and the scene) would see there on /ocmpc/goal_image
+every `period_s` (late subscribers get it too). The goal poses go to /sim/goal_poses for
+evaluation. A real user publishes a photo of the arranged table instead.
 """
 
 from __future__ import annotations
@@ -20,8 +21,9 @@ from ocmpc_core import image_codec, topics
 from ocmpc_core.node_runtime import float_range, int_range, run_node
 from ocmpc_core.pose_messages import poses_to_msg
 
+from .camera_parameters import declare_camera_parameters, read_camera_parameters
 from .cell_scene import SHAPES
-from .push_cell import CellConfig, PushCell
+from .push_cell import PushCell
 
 SIM_GOAL_POSES = "/sim/goal_poses"
 
@@ -36,8 +38,12 @@ class GoalPublisherNode(Node):
             "l",
             ParameterDescriptor(description=f"as the bridge's ({', '.join(SHAPES)})"),
         )
-        self.declare_parameter("image_width", 128, int_range("as the bridge's", 16, 1920))
-        self.declare_parameter("image_height", 128, int_range("as the bridge's", 16, 1080))
+        declare_camera_parameters(self)
+        self.declare_parameter(
+            "goal_lighting",
+            1.0,
+            float_range("brightness of the goal photo vs the scene", 0.3, 2.0),
+        )
         self.declare_parameter(
             "goal_distance_m", 0.1, float_range("how far each object's goal is", 0.0, 1.0)
         )
@@ -45,13 +51,17 @@ class GoalPublisherNode(Node):
         self.declare_parameter("period_s", 1.0, float_range("re-publish period", 0.05, 60.0))
         p = lambda n: self.get_parameter(n).value  # noqa: E731
         shapes = tuple(s.strip() for s in str(p("shapes")).split(",") if s.strip())
-        cell = PushCell(CellConfig(image_width=p("image_width"), image_height=p("image_height")))
+        camera = read_camera_parameters(self)
+        cell = PushCell(camera.cell_config())
         try:
             cell.reset(int(p("seed")), int(p("n_objects")), shapes)
             goal = cell.goal_poses(
                 np.random.default_rng(int(p("goal_seed"))), float(p("goal_distance_m"))
             )
-            rgb = cell.goal_image(goal)
+            rng = np.random.default_rng(int(p("goal_seed")) + 1)
+            rgb, _ = camera.sensor_frame(
+                cell.goal_image(goal), None, rng, float(p("goal_lighting"))
+            )
             z = [cell.config.table_z + o.height / 2 for o in cell.objects]
         finally:
             cell.close()

@@ -2,7 +2,9 @@
 Sawyer.
 
 Publishes colour, depth and camera info (sensor-data QoS) after every reset and push and at
-`publish_rate_hz` in between; executes pushes from /ocmpc/push through the shared push envelope and
+`publish_rate_hz` in between, as the `camera` preset (Kinect V2 qhd by default) with `noise`
+(`kinect2` by default: fresh sensor noise on every frame, and extrinsics that are off by a
+calibration error); executes pushes from /ocmpc/push through the shared push envelope and
 answers each one on /ocmpc/push/status (a rejected push is logged and answered, nothing moves);
 /sim/object_poses carries the ground truth for evaluation only; /sim/reset draws a new scene.
 """
@@ -26,6 +28,7 @@ from ocmpc_core.pose_messages import PushMessageError, poses_to_msg, push_from_m
 from ocmpc_core.push_envelope import PushRejected
 from ocmpc_core.stamps import FRAME_STAMP, PUSH_STAMP, stamp_value
 
+from .camera_parameters import declare_camera_parameters, read_camera_parameters
 from .cell_scene import SHAPES
 from .push_cell import CellConfig, PushCell
 
@@ -44,15 +47,14 @@ class SimBridgeNode(Node):
                 description=f"comma-separated shapes drawn per object, from {', '.join(SHAPES)}"
             ),
         )
-        self.declare_parameter("image_width", 128, int_range("camera image width (px)", 16, 1920))
-        self.declare_parameter(
-            "image_height", 128, int_range("camera image height (px)", 16, 1080)
-        )
+        declare_camera_parameters(self)
         self.declare_parameter(
             "publish_rate_hz",
             2.0,
             float_range("re-publish the latest frame this often (0: only on change)", 0.0, 30.0),
         )
+        self.declare_parameter("fault_ignore_pushes", False, ParameterDescriptor(
+            description="fault injection for tests: answer every push 'done' and move nothing"))
         envelope = declare_push_envelope(self)
 
         p = lambda name: self.get_parameter(name).value  # noqa: E731 - local accessor
@@ -63,11 +65,9 @@ class SimBridgeNode(Node):
                 f"parameter 'shapes' has unknown shapes {unknown} (known: {', '.join(SHAPES)})"
             )
         self._shapes = shapes
-        self._cell = PushCell(
-            CellConfig(
-                image_width=p("image_width"), image_height=p("image_height"), envelope=envelope
-            )
-        )
+        self._camera = read_camera_parameters(self)
+        self._cell = PushCell(self._camera.cell_config(CellConfig(envelope=envelope)))
+        self._rng = np.random.default_rng(int(p("seed")))
         self._resets = 0
 
         self._pub_rgb = self.create_publisher(Image, topics.COLOR_IMAGE, topics.SENSOR_QOS)
@@ -93,7 +93,10 @@ class SimBridgeNode(Node):
             self.create_timer(1.0 / rate, self._republish)
         self.get_logger().info(
             f"sim cell ready: {len(self._cell.objects)} object(s) {self._shapes}, "
-            f"{self._cell.camera.width}x{self._cell.camera.height} px, seed {self._cell.seed}"
+            f"{self._cell.camera.width}x{self._cell.camera.height} px ({self._camera.camera}, "
+            "noise "
+            f"{self._camera.noise_name}, depth {self._camera.depth_encoding}), seed "
+            f"{self._cell.seed}"
         )
 
     # ---- world events -------------------------------------------------------------------------
@@ -117,6 +120,9 @@ class SimBridgeNode(Node):
     def _on_push(self, msg: PoseArray) -> None:
         try:
             start, end = push_from_msg(msg, topics.BASE_FRAME)
+            if self.get_parameter("fault_ignore_pushes").value:  # a lying executor (tests)
+                self._answer(msg, DiagnosticStatus.OK, "done", self._publish_frame())
+                return
             outcome = self._cell.push(start, end)
         except (PushMessageError, PushRejected) as exc:
             self.get_logger().warning(f"push rejected: {exc}")
@@ -145,42 +151,30 @@ class SimBridgeNode(Node):
 
     # ---- publishing ---------------------------------------------------------------------------
     def _render_and_publish(self):
-        frame = self._cell.render(depth=True, segmentation=False)
-        header = Header(stamp=self.get_clock().now().to_msg(), frame_id=topics.CAMERA_FRAME)
-        info = CameraInfo(header=header, **self._cell.camera.camera_info_fields())
+        self._frame = self._cell.render(depth=True, segmentation=False)
         states = self._cell.object_states()
-        xyz = np.array([[*s.xy, s.z] for s in states])
-        truth = poses_to_msg(
-            xyz,
-            np.array([s.yaw for s in states]),
-            Header(stamp=header.stamp, frame_id=topics.BASE_FRAME),
-        )
-        self._frame_msgs = (
-            image_codec.encode(frame.rgb, "rgb8", header),
-            image_codec.encode(frame.depth, "32FC1", header),
-            info,
-            truth,
-        )
-        self._publish_frame()
-        return header.stamp
+        self._truth = (np.array([[*s.xy, s.z] for s in states]), np.array([s.yaw for s in states]))
+        return self._publish_frame()
 
-    def _publish_frame(self) -> None:
-        rgb, depth, info, truth = self._frame_msgs
-        self._pub_rgb.publish(rgb)
-        self._pub_depth.publish(depth)
+    def _publish_frame(self):
+        """The current world as the camera sees it now: fresh stamps and fresh sensor noise."""
+        header = Header(stamp=self.get_clock().now().to_msg(), frame_id=topics.CAMERA_FRAME)
+        rgb, depth = self._camera.sensor_frame(self._frame.rgb, self._frame.depth, self._rng)
+        info = CameraInfo(header=header, **self._cell.camera.camera_info_fields())
+        self._pub_rgb.publish(image_codec.encode(rgb, "rgb8", header))
+        self._pub_depth.publish(image_codec.encode(depth, self._camera.depth_encoding, header))
         self._pub_info.publish(info)
         self._pub_depth_info.publish(info)
-        self._pub_truth.publish(truth)
+        base = Header(stamp=header.stamp, frame_id=topics.BASE_FRAME)
+        self._pub_truth.publish(poses_to_msg(*self._truth, base))
+        return header.stamp
 
     def _republish(self) -> None:
-        """The world is at rest between pushes: a camera stream re-sends it with fresh stamps."""
-        stamp = self.get_clock().now().to_msg()
-        for msg in self._frame_msgs:
-            msg.header.stamp = stamp
+        """The world is at rest between pushes: a camera stream sends it again, newly stamped."""
         self._publish_frame()
 
     def _publish_camera_pose(self) -> None:
-        T = self._cell.camera.T_base_camera
+        T = self._camera.told_extrinsics(self._cell.camera.T_base_camera)
         q = quaternion_from_rotation(T[:3, :3])
         self._pub_pose.publish(
             PoseStamped(
