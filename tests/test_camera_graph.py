@@ -121,9 +121,11 @@ def test_camera_frames_of_the_wrong_size_are_answered_and_the_nodes_keep_serving
                 (120, 160), 650, np.uint16
             )  # 16UC1 at 160x120 against a 960x540 colour
             messages = lambda: [s.message for s in probe.history.get(topics.PERCEPTION_STATUS, [])]  # noqa: E731
-            for _ in range(20):
-                bad = image_codec.encode(small, "16UC1", colour.header)
-                pub_depth.publish(bad)
+            pub_colour = probe.node.create_publisher(Image, topics.COLOR_IMAGE, topics.SENSOR_QOS)
+            for _ in range(20):  # a colour frame and a depth frame of another size, same stamp
+                colour.header.stamp = probe.node.get_clock().now().to_msg()
+                pub_colour.publish(colour)
+                pub_depth.publish(image_codec.encode(small, "16UC1", colour.header))
                 probe.spin(0.1)
                 if any("does not match colour" in m for m in messages()):
                     break

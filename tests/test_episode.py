@@ -259,3 +259,14 @@ def test_reinitialise_takes_the_detections_as_the_estimate():
     assert report.state == "running" and abs(ctrl.d[0] - 0.2) < 1e-9
     with pytest.raises(ValueError, match="on_disagreement"):
         EpisodeConfig(on_disagreement="ignore")
+
+
+def test_done_can_require_a_frame_whose_detections_were_checked():
+    ctrl = LocatingController([0.03], gain=0.02)
+    episode = PushEpisode(ctrl, EpisodeConfig(success_m=0.02, done_needs_detections=True))
+    episode.start(IMG, PX[:1], IMG, PX[:1])
+    episode.plan(now_s=1.0)
+    waiting = episode.set_observation(IMG, PX[:1])  # no detections with this frame
+    assert waiting.state == "running" and "waiting for a frame with detections" in waiting.message
+    assert episode.phase == OBSERVING and episode.wants(2.0)
+    assert episode.set_observation(IMG, PX[:1], np.array([[0.01, 0.0]])).state == DONE

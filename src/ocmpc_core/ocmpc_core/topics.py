@@ -10,7 +10,6 @@ from rclpy.qos import (
     HistoryPolicy,
     QoSProfile,
     ReliabilityPolicy,
-    qos_profile_sensor_data,
 )
 
 BASE_FRAME = "base"
@@ -42,7 +41,13 @@ TRACKER_RESET = "/ocmpc/tracker/reset"  # std_srvs/Trigger: start tracking again
 SIM_OBJECT_POSES = "/sim/object_poses"  # geometry_msgs/PoseArray ground truth, evaluation only
 SIM_RESET = "/sim/reset"  # std_srvs/Trigger
 
-SENSOR_QOS = qos_profile_sensor_data  # best effort, keep last 5: images never back up
+# Camera images: reliable, keep only the last 2. Measured with qhd frames (1.5-2 MB) through the
+# demo graph on the 2-core VM: best effort (keep last 5) delivered 0.2-0.7 of 2 frames/s to each
+# subscriber (lost fragments), reliable keep-last-2 all 2; keep-last still never backs up. A
+# camera driver must publish reliable for these subscriptions to match.
+SENSOR_QOS = QoSProfile(
+    depth=2, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST
+)
 RELIABLE_QOS = QoSProfile(
     depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST
 )

@@ -64,6 +64,8 @@ class EpisodeConfig:
     # the estimate says done but a detection disagrees by more than success_m: "keep_planning"
     # (default) or "reinitialise" (take the detections as the estimate, then judge again)
     on_disagreement: str = "keep_planning"
+    # done only on a frame whose detections were checked against the estimate (the node: yes)
+    done_needs_detections: bool = False
 
     def __post_init__(self) -> None:
         if (
@@ -256,11 +258,21 @@ class PushEpisode:
                 return Report(again.state, WARN, f"{why}; re-initialised from the detections "
                               f"({again.message})", again.step, again.distances_m, gap, True)
             self.mean_distances_m.append(float(d.mean()))
+            if self.step >= c.max_steps:
+                self.phase = FAILED
+                return Report(FAILED, WARN, f"{why}; push budget of {c.max_steps} used", self.step,
+                              d, gap)
             self.phase = PLANNING
             return Report("running", WARN, f"{why}; not done, replanning", self.step, d, gap)
         if d is not None:
             self.mean_distances_m.append(float(d.mean()))
-        if d is not None and float(d.max()) < c.success_m:
+        arrived = d is not None and float(d.max()) < c.success_m
+        if arrived and gap is None and c.done_needs_detections:
+            self.phase, self.observe_after_s = OBSERVING, None  # the next frame, with detections
+            return Report("running", OK, f"the estimate has every object within {c.success_m} m "
+                          "of its goal; waiting for a frame with detections to confirm",
+                          self.step, d)
+        if arrived:
             self.phase = DONE
             return Report(DONE, OK, f"every object within {c.success_m} m of its goal", self.step,
                           d, gap)

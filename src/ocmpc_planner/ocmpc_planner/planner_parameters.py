@@ -85,6 +85,8 @@ def declare_planner_parameters(node: Node) -> PlannerSettings:
     declare("on_disagreement", ep.on_disagreement, ParameterDescriptor(
         description="when the estimate says done but a detection disagrees by more than "
                     "success_m: keep_planning or reinitialise (from the detections)"))
+    declare("done_needs_detections", True, ParameterDescriptor(
+        description="declare done only on a frame whose detections agree with the estimate"))
     envelope = declare_push_envelope(node)
     p = lambda n: node.get_parameter(n).value  # noqa: E731
     device = str(p("device"))
@@ -104,5 +106,6 @@ def declare_planner_parameters(node: Node) -> PlannerSettings:
         horizon_cost=str(p("horizon_cost")),
     )
     episode = EpisodeConfig(p("success_m"), p("max_steps"), p("max_plan_failures"),
-                            p("push_timeout_s"), str(p("on_disagreement")))
+                            p("push_timeout_s"), str(p("on_disagreement")),
+                            done_needs_detections=bool(p("done_needs_detections")))
     return PlannerSettings(str(p("forward_model")), mpc, episode, envelope, int(p("seed")), device)
