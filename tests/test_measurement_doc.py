@@ -31,3 +31,37 @@ def test_the_log_prints_and_writes_the_command_and_its_lines(tmp_path, capsys):
     assert "`ros2 run ocmpc_evaluation bench_x --repeats 3`" in text and "  thing 12.5 ms" in text
     assert "CPU cores" in text and "### X speed" in text
     assert "thing 12.5 ms" in capsys.readouterr().out
+
+
+def test_results_report_writes_a_runs_table_as_a_section(tmp_path):
+    import json
+
+    from ocmpc_evaluation.results_report import main
+
+    row = {
+        "scenario": "one_object",
+        "method": "ocmpc",
+        "episodes": 2,
+        "success_rate_2cm": 0.5,
+        "success_rate_5cm": 1.0,
+        "mean_initial_distance_m": 0.225,
+        "mean_final_distance_m": 0.03,
+        "pushes_mean": 20.0,
+        "plan_ms_median": 12.0,
+    }
+    config = {
+        "command": "benchmark --camera kinect2_qhd",
+        "camera": "kinect2_qhd",
+        "noise": "kinect2",
+        "episodes": 2,
+        "seed": 1000,
+        "cpu_count": 2,
+        "wall_time_s": 60.0,
+    }
+    run = tmp_path / "run.json"
+    run.write_text(json.dumps({"config": config, "rows": [row]}))
+    page = tmp_path / "page.md"
+    main(["--json", str(run), "--section", "qhd=Kinect qhd", "--doc", str(page)])
+    text = page.read_text()
+    assert "### Kinect qhd" in text and "| one_object | ocmpc | 2 | 50 % | 100 % |" in text
+    assert "ros2 run ocmpc_evaluation benchmark --camera kinect2_qhd" in text

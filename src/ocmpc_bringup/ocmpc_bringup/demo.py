@@ -100,14 +100,16 @@ def run_episode(
     timeout: float,
     tracker: dict | None = None,
 ) -> int:
-    from ocmpc_core.camera_model import CameraModel
+    from ocmpc_core.model_view import ModelView
     from ocmpc_core.pose_messages import msg_to_poses
-    from ocmpc_sim_bridge.push_cell import CellConfig
+    from ocmpc_sim_bridge.camera_presets import DEFAULT_PRESET, cell_config
 
     out.mkdir(parents=True, exist_ok=True)
     env = isolated_ros_env()
     print(f"demo: ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, logs in {out / 'logs'}", flush=True)
-    camera: CameraModel = CellConfig().camera_model()
+    # the GIF shows the models' view of the bridge's default camera
+    view = ModelView.for_camera(cell_config(DEFAULT_PRESET).camera_model())
+    final_per_object = None
     frames, distances, push_log = [], [], []
     with ProcessGraph(out / "logs", env) as graph:
         graph.start_all(
@@ -149,17 +151,23 @@ def run_episode(
             truth, image = rec.after(t.SIM_OBJECT_POSES, stamp), rec.after(t.COLOR_IMAGE, stamp)
             if truth is None:
                 break
-            d = float(np.linalg.norm(msg_to_poses(truth)[0][:, :2] - goal[:, :2], axis=1).mean())
+            final_per_object = np.linalg.norm(msg_to_poses(truth)[0][:, :2] - goal[:, :2], axis=1)
+            d = float(final_per_object.mean())
             distances.append(d)
             push = msg_to_poses(push_msg)[0][:, :2]
             push_log.append(push.tolist())
             print(f"step {k}: mean distance to goal {d:.3f} m")
-            if image is not None:
+            if image is not None and (image.width, image.height) == (
+                view.camera.width,
+                view.camera.height,
+            ):
                 tracked = rec.after(t.TRACKED_OBJECTS, seconds(image.header.stamp) - 1e-6)
                 centres = (
                     msg_to_poses(tracked)[0] if tracked is not None else msg_to_poses(truth)[0]
                 )
-                frames.append(_draw(decode_rgb(image), camera, centres, goal, push))
+                frames.append(
+                    _draw(view.image(decode_rgb(image)), view.view_camera, centres, goal, push)
+                )
     goal_ok = bool(goal_msgs)
     per_step = {}  # the status after push k carries push k's camera-frame -> push latency
     for st in rec.history.get(t.PLANNER_STATUS, []):
@@ -168,8 +176,12 @@ def run_episode(
             per_step[values["step"]] = float(values["image_to_push_ms"])
     latencies = list(per_step.values())
     summary = {
-        "success": state == "done",
-        "state": state,
+        # ground truth: every object within 2 cm of its goal; the planner's own verdict beside it
+        "success": final_per_object is not None and bool(final_per_object.max() < 0.02),
+        "final_distance_per_object_m": None
+        if final_per_object is None
+        else final_per_object.tolist(),
+        "planner_state": state,
         "steps": len(push_log),
         "image_to_push_ms_median": float(np.median(latencies)) if latencies else None,
         "initial_distance_m": distances[0] if distances else None,
@@ -201,7 +213,8 @@ def run_episode(
         fig.savefig(out / "distance.png", dpi=90)
         plt.close(fig)
     print(
-        f"demo: {state} after {len(push_log)} pushes, distance "
+        f"demo: {'SUCCESS' if summary['success'] else 'no success'} by ground truth (planner: "
+        f"{state}) after {len(push_log)} pushes, mean distance "
         f"{summary['initial_distance_m']:.3f} -> "
         f"{summary['final_distance_m']:.3f} m, camera frame -> push median "
         f"{_ms(summary['image_to_push_ms_median'])}; wrote {out}/summary.json, episode.gif, "

@@ -97,7 +97,33 @@ def main(argv: list[str] | None = None) -> None:
             f"{p90:6.2f} ms"
         )
         cell.close()
+    _kinect_frames(log, a.frames, _ms)
     log.write(a.doc)
+
+
+def _kinect_frames(log, n: int, ms) -> None:
+    """What the segmentation node does per Kinect frame: model view (crop + resize of colour and
+    depth), then detection at 128 px with the view's camera."""
+    from ocmpc_core.model_view import ModelView
+    from ocmpc_perception.segmentation import SegmentationConfig, detect_objects
+    from ocmpc_sim_bridge.camera_presets import cell_config
+
+    for preset in ("kinect2_hd", "kinect2_qhd"):
+        cell = PushCell(cell_config(preset))
+        cell.reset(0, n_objects=2)
+        frame = cell.render(segmentation=False)
+        view = ModelView.for_camera(cell.camera)
+        for method in ("saturation", "depth"):
+            cfg = SegmentationConfig(method=method)
+
+            def run() -> None:
+                rgb, depth = view.image(frame.rgb), view.depth(frame.depth)
+                detect_objects(rgb, cfg, depth, view.view_camera)
+
+            med, p90 = ms(run, n)
+            log.print(f"  {cell.camera.width}x{cell.camera.height} ({preset}) model view + "
+                      f"segmentation ({method:10s}) median {med:6.2f} ms, p90 {p90:6.2f} ms")
+        cell.close()
 
 
 if __name__ == "__main__":

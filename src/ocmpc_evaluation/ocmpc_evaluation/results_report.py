@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .measurement_doc import write_section
+
 GOALS = [  # (scenario, method, minimum 2 cm success rate)
     ("one_object", "ocmpc", 0.95),
     ("two_objects", "ocmpc", 0.80),
@@ -312,9 +314,34 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--json", required=True, help="the main run's --json")
     ap.add_argument("--folder", default="docs")
     ap.add_argument("--supplement", action="append", default=[], metavar="TITLE=JSON")
+    ap.add_argument(
+        "--section",
+        default=None,
+        metavar="NAME=TITLE",
+        help="instead: write the run's table as section NAME of --doc",
+    )
+    ap.add_argument("--doc", default=None, help="with --section: the markdown page")
     a = ap.parse_args(argv)
-    write_report(
-        json.loads(Path(a.json).read_text()), None, Path(a.folder), load_supplements(a.supplement)
+    result = json.loads(Path(a.json).read_text())
+    if a.section:
+        if not a.doc or "=" not in a.section:
+            raise SystemExit("results_report: --section NAME=TITLE needs --doc PAGE")
+        name, title = a.section.split("=", 1)
+        write_section(a.doc, name, table_section(title, result))
+        print(f"wrote section '{name}' of {a.doc}")
+        return
+    write_report(result, None, Path(a.folder), load_supplements(a.supplement))
+
+
+def table_section(title: str, result: dict) -> str:
+    """One run's table with the command that made it and its settings."""
+    c = result["config"]
+    return (
+        f"### {title}\n\nCommand: `{_command(c)}` (camera {c.get('camera', 'model')}, noise "
+        f"{c.get('noise', 'none')}, {c['episodes']} episodes from seed {c['seed']}, "
+        f"{c['cpu_count']} CPU cores, wall time {c['wall_time_s'] / 60:.1f} min)\n\n"
+        + format_table(result["rows"])
+        + "\n"
     )
 
 
