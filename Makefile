@@ -9,7 +9,7 @@ WS := source ros_ws/install/setup.bash
 export MUJOCO_GL := egl
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: all bootstrap build lint test demo bench bench-cell bench-perception bench-cem train clean
+.PHONY: all bootstrap build lint test demo bench bench-camera bench-cell bench-perception bench-cem train clean
 all: test
 
 bootstrap: $(VENV)/.installed
@@ -78,6 +78,15 @@ bench: build
 	  --supplement "Goal orientations at random (--turn-goals), feature weight lambda = 100 (default)=out/bench/turned_goals.json" \
 	  --supplement "Goal orientations at random (--turn-goals), feature weight lambda = 0 (--feature-weight 0)=out/bench/turned_goals_lambda0.json" \
 	  --supplement "The tracker also snapping to segmentation detections (--associate; the main table does not)=out/bench/associate.json"
+
+# The benchmark through the Kinect V2 qhd camera with sensor noise (docs/results_camera.md; ~9 min here).
+bench-camera: build
+	@mkdir -p out/bench
+	$(RUN) ocmpc_evaluation benchmark --scenario one_object,two_objects --method ocmpc,analytic \
+	  --camera kinect2_qhd --noise kinect2 --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) \
+	  --json out/bench/kinect2_qhd_noise.json --no-progress
+	$(RUN) ocmpc_evaluation results_report --json out/bench/kinect2_qhd_noise.json --doc docs/results_camera.md \
+	  --section "kinect2_qhd_noise=Kinect V2 qhd with sensor noise: ocmpc and analytic, one and two objects"
 
 bench-cell: build
 	$(WS) && scripts/ros2run ocmpc_evaluation bench_cell --doc docs/speed.md

@@ -346,3 +346,7 @@ def table_section(title: str, result: dict) -> str:
 
 
 __all__ = ["goal_lines", "load_supplements", "main", "write_report"]
+
+
+if __name__ == "__main__":
+    main()
