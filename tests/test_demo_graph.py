@@ -98,3 +98,11 @@ def test_the_launch_file_starts_the_demo_graph(monkeypatch):
         (s.name, s.package, s.executable) for s in expected
     ]
     assert [n["parameters"] for n in nodes] == [[s.parameters] for s in expected]
+
+
+def test_one_camera_setting_reaches_the_bridge_and_the_goal_publisher():
+    graph = demo_graph(camera={"camera": "kinect2_hd", "noise": "none"})
+    by_name = {s.name: s.parameters for s in graph}
+    for name in ("sim_bridge", "goal_publisher"):
+        assert by_name[name]["camera"] == "kinect2_hd" and by_name[name]["noise"] == "none"
+    assert "camera" not in by_name["planner"] and "camera" not in by_name["tracker"]

@@ -99,6 +99,7 @@ def run_episode(
     max_steps: int,
     timeout: float,
     tracker: dict | None = None,
+    camera: dict | None = None,
 ) -> int:
     from ocmpc_core.model_view import ModelView
     from ocmpc_core.pose_messages import msg_to_poses
@@ -108,13 +109,24 @@ def run_episode(
     env = isolated_ros_env()
     print(f"demo: ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, logs in {out / 'logs'}", flush=True)
     # the GIF shows the models' view of the bridge's default camera
-    view = ModelView.for_camera(cell_config(DEFAULT_PRESET).camera_model())
+    c = camera or {}
+    view = ModelView.for_camera(
+        cell_config(
+            str(c.get('camera', DEFAULT_PRESET)),
+            int(c.get('image_width', 0)),
+            int(c.get('image_height', 0)),
+        ).camera_model()
+    )
     final_per_object = None
     frames, distances, push_log = [], [], []
     with ProcessGraph(out / "logs", env) as graph:
         graph.start_all(
             demo_graph(
-                seed=seed, goal_distance_m=goal_distance, max_steps=max_steps, tracker=tracker
+                seed=seed,
+                goal_distance_m=goal_distance,
+                max_steps=max_steps,
+                tracker=tracker,
+                camera=camera,
             )
         )
         rec = Recorder(graph.domain_id)
@@ -268,13 +280,30 @@ def main(argv: list[str] | None = None) -> int:
         "--scripted", action="store_true", help="scripted pushes instead of the planner"
     )
     ap.add_argument("--pushes", type=int, default=6, help="with --scripted: pushes to execute")
+    ap.add_argument(
+        "--camera",
+        default=None,
+        help="sim camera preset: model, kinect2_hd, kinect2_qhd (default), kinect2_sd",
+    )
+    ap.add_argument(
+        "--image-size",
+        type=int,
+        nargs=2,
+        default=None,
+        metavar=("W", "H"),
+        help="override the preset's image size",
+    )
+    ap.add_argument("--noise", choices=("none", "kinect2"), default=None, help="sensor noise")
     a = ap.parse_args(argv)
     out = Path(a.out).resolve()
     try:
         if a.scripted:
             return run_scripted(out, a.pushes, a.seed, a.timeout)
         tracker = {"associate": a.associate == "true"} if a.associate else None
-        return run_episode(out, a.seed, a.goal_distance, a.max_steps, a.timeout, tracker)
+        camera = {k: v for k, v in (("camera", a.camera), ("noise", a.noise)) if v is not None}
+        if a.image_size:
+            camera.update(image_width=a.image_size[0], image_height=a.image_size[1])
+        return run_episode(out, a.seed, a.goal_distance, a.max_steps, a.timeout, tracker, camera)
     except TimeoutError as exc:
         print(f"demo: {exc}", file=sys.stderr)
         return 1

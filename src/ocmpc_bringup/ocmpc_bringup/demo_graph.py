@@ -37,9 +37,12 @@ def demo_graph(
     max_steps: object = 40,
     tracker: dict[str, object] | None = None,
     planner: dict[str, object] | None = None,
+    camera: dict[str, object] | None = None,
 ) -> list[NodeSpec]:
-    """The simulated cell and the whole ocmpc graph. Values may be launch substitutions."""
-    scene = {"seed": seed, "n_objects": n_objects}
+    """The simulated cell and the whole ocmpc graph. Values may be launch substitutions.
+    `camera`: the sim camera's parameters (camera, image_width, noise, ...) for the bridge and the
+    goal publisher alike (default: the nodes' own, Kinect V2 qhd with noise)."""
+    scene = {"seed": seed, "n_objects": n_objects, **(camera or {})}
     return [
         NodeSpec("sim_bridge", "ocmpc_sim_bridge", "sim_bridge", dict(scene)),
         NodeSpec("segmentation", "ocmpc_perception", "segmentation"),
