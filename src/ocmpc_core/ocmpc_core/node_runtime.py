@@ -65,6 +65,9 @@ def run_node(
             raise
         print(f"[{name}] invalid configuration: {exc}", file=sys.stderr)
         return 2
+    except RuntimeError:  # rclpy's RCLError: SIGINT shut the context down while spin waited
+        if node is None or rclpy.ok():
+            raise
     finally:
         if node is not None:
             node.destroy_node()

@@ -57,7 +57,10 @@ class PushController(Protocol):
 
 @dataclass(frozen=True)
 class EpisodeConfig:
-    success_m: float = 0.02  # done when the estimate has every object this close to its goal
+    # done when the estimate has every object this close to its goal: 1 cm, half the task's 2 cm,
+    # so that perception error (calibration, resampling) does not end an episode short of it;
+    # the benchmark's stop radius
+    success_m: float = 0.01
     max_steps: int = 60  # push budget
     max_plan_failures: int = 5  # non-finite plans in a row before the episode ends as failed
     push_timeout_s: float = 30.0  # no answer from the executor within this: observe anyway

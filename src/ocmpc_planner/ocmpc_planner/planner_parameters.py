@@ -63,7 +63,7 @@ def declare_planner_parameters(node: Node) -> PlannerSettings:
     declare(
         "success_m",
         ep.success_m,
-        float_range("every object this close to its goal = done", 0.001, 1.0),
+        float_range("done when the estimate has every object this close to its goal", 0.001, 1.0),
     )
     declare("max_steps", ep.max_steps, int_range("push budget", 1, 10000))
     declare("seed", 0, int_range("CEM seed", 0, 2**31 - 1))
