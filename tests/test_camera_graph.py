@@ -70,7 +70,12 @@ def test_a_belief_the_camera_contradicts_never_ends_as_done(tmp_path):
     estimate (pure prediction) walks to the goal, the detections stay put. The planner must not
     declare done, and says why."""
     graph = demo_graph(
-        seed=3, n_objects=1, goal_distance_m=0.05, max_steps=10, tracker={"correction_model": ""}
+        seed=3,
+        n_objects=1,
+        goal_distance_m=0.05,
+        max_steps=15,
+        tracker={"correction_model": ""},
+        planner={"success_m": 0.02},  # the open-loop estimate reaches 2 cm sooner than 1 cm
     )
     graph[0].parameters["fault_ignore_pushes"] = True
     with ProcessGraph(tmp_path, isolated_test_env()) as g:

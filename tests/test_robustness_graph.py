@@ -87,7 +87,9 @@ def graph(tmp_path_factory, cell):
     logs = lambda: "\n".join(f"--- {n}\n{g.log(n)[-1500:]}" for n in g.procs)  # noqa: E731
     try:
         probe.spin_until(
-            lambda: topics.TRACKED_OBJECTS in probe.latest, 90, "tracked objects:\n" + logs()
+            lambda: {topics.TRACKED_OBJECTS, topics.DETECTED_OBJECTS} <= set(probe.latest),
+            90,
+            "detected and tracked objects:\n" + logs(),
         )
         probe.spin_until(
             lambda: probe.color_pub.get_subscription_count() >= 3, 20, "image subscribers"
@@ -122,8 +124,8 @@ def _wait_status(
 def _keeps_serving(g, probe, logs) -> None:
     """The bridge's frames are still turned into detections and tracked estimates; no node died."""
     n_det, n_trk = (
-        len(probe.history[topics.DETECTED_OBJECTS]),
-        len(probe.history[topics.TRACKED_OBJECTS]),
+        len(probe.history.get(topics.DETECTED_OBJECTS, [])),
+        len(probe.history.get(topics.TRACKED_OBJECTS, [])),
     )
     probe.spin_until(
         lambda: (
