@@ -144,7 +144,8 @@ def _init_worker(config: BenchmarkConfig) -> None:
     _WORKER.update(config=config, cell=make_cell(config), bank=ModelBank(config))
 
 
-def build_controller(method: str, cell, config: BenchmarkConfig, seed: int, bank: ModelBank):
+def build_controller(method: str, cell, config: BenchmarkConfig, seed: int, bank: ModelBank,
+                     sensor: CellSensor | None = None):
     """The controller for `method`, over the cell's camera and push envelope."""
     from ocmpc_perception.tracker import TrackerConfig
     from ocmpc_planner.cem import CEMConfig
@@ -152,7 +153,8 @@ def build_controller(method: str, cell, config: BenchmarkConfig, seed: int, bank
     from ocmpc_planner.implicit_mpc import ImplicitMPC
     from ocmpc_planner.mpc import MPCConfig, ObjectCentricMPC
 
-    env, cam = cell.config.envelope, CellSensor(cell, sim_camera(config), seed).camera
+    sensor = sensor or CellSensor(cell, sim_camera(config), seed)
+    env, cam = cell.config.envelope, sensor.camera
     mpc_config = MPCConfig(
         CEMConfig(fresh_fraction=config.fresh_fraction),
         feature_weight=config.feature_weight,
@@ -269,7 +271,8 @@ def _run_job(job: Job) -> tuple[Job, EpisodeRecord | None, dict, str]:
         )
     except RuntimeError as e:
         return job, None, {}, str(e)
-    controller = build_controller(job.method, cell, config, job.seed, _WORKER["bank"])
+    sensor = CellSensor(cell, sim_camera(config), job.seed)  # one per episode: its noise stream
+    controller = build_controller(job.method, cell, config, job.seed, _WORKER["bank"], sensor)
     record, extras = run_episode(
         cell,
         scenario,
@@ -279,7 +282,7 @@ def _run_job(job: Job) -> tuple[Job, EpisodeRecord | None, dict, str]:
         config.stop_m,
         job.keep_frames,
         detect=config.associate,
-        sensor=CellSensor(cell, sim_camera(config), job.seed),
+        sensor=sensor,
     )
     return job, record, extras, ""
 

@@ -90,7 +90,7 @@ class SimBridgeNode(Node):
         self._publish_camera_pose()
         rate = float(p("publish_rate_hz"))
         if rate > 0:
-            self.create_timer(1.0 / rate, self._republish)
+            self.create_timer(1.0 / rate, self._publish_frame)  # the world at rest, newly stamped
         self.get_logger().info(
             f"sim cell ready: {len(self._cell.objects)} object(s) {self._shapes}, "
             f"{self._cell.camera.width}x{self._cell.camera.height} px ({self._camera.camera}, "
@@ -168,10 +168,6 @@ class SimBridgeNode(Node):
         base = Header(stamp=header.stamp, frame_id=topics.BASE_FRAME)
         self._pub_truth.publish(poses_to_msg(*self._truth, base))
         return header.stamp
-
-    def _republish(self) -> None:
-        """The world is at rest between pushes: a camera stream sends it again, newly stamped."""
-        self._publish_frame()
 
     def _publish_camera_pose(self) -> None:
         T = self._camera.told_extrinsics(self._cell.camera.T_base_camera)
