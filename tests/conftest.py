@@ -8,6 +8,12 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import pytest  # noqa: E402
 
+from ocmpc_bringup.demo_graph import dds_environment  # noqa: E402
+
+# this process's own rclpy participants (probes, in-process nodes) load the graph's Fast DDS
+# profile at their first creation, as the node processes do
+os.environ.update(dds_environment())
+
 
 @pytest.fixture(scope="session")
 def cell():

@@ -16,10 +16,12 @@ def isolated_test_env() -> dict[str, str]:
     """A fresh isolated ROS environment, also applied to this test process (for its Probe)."""
     import os
 
+    from ocmpc_bringup.demo_graph import PROFILE_VARIABLES
     from ocmpc_bringup.process_graph import isolated_ros_env
 
     env = isolated_ros_env()
-    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
+    names = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", *PROFILE_VARIABLES)
+    os.environ.update({k: env[k] for k in names if k in env})
     return env
 
 

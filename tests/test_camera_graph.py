@@ -4,13 +4,15 @@ contradicts, and camera input of the wrong size."""
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
-from geometry_msgs.msg import PoseArray
-from sensor_msgs.msg import Image
+from geometry_msgs.msg import PoseArray, PoseStamped
+from sensor_msgs.msg import CameraInfo, Image
 
 from ocmpc_bringup.demo_graph import demo_graph
 from ocmpc_bringup.process_graph import ProcessGraph
 from ocmpc_core import image_codec, topics
-from ocmpc_core.pose_messages import msg_to_poses
+from ocmpc_core.model_view import MODEL_SIZE, ModelView
+from ocmpc_core.pose_messages import camera_from_msgs, msg_to_poses
+from ocmpc_core.stamps import stamp_key
 from ocmpc_sim_bridge.goal_publisher_node import SIM_GOAL_POSES
 
 from ros_probe import Probe, isolated_test_env
@@ -116,9 +118,23 @@ def test_camera_frames_of_the_wrong_size_are_answered_and_the_nodes_keep_serving
                     (DiagnosticStatus, topics.PERCEPTION_STATUS, topics.RELIABLE_QOS),
                     (PoseArray, topics.DETECTED_OBJECTS, topics.RELIABLE_QOS),
                     (Image, topics.COLOR_IMAGE, topics.SENSOR_QOS),
+                    (Image, topics.VIEW_IMAGE, topics.SENSOR_QOS),
+                    (CameraInfo, topics.VIEW_INFO, topics.SENSOR_QOS),
+                    (CameraInfo, topics.COLOR_INFO, topics.SENSOR_QOS),
+                    (PoseStamped, topics.CAMERA_POSE, topics.LATCHED_QOS),
                 ]
             )
             probe.spin_until(lambda: topics.DETECTED_OBJECTS in probe.latest, 60, "detections")
+            probe.spin_until(lambda: topics.VIEW_INFO in probe.latest, 20, "the view")
+            # segmentation publishes each frame's model view: 128 px, same stamp, the view camera
+            view, view_info = probe.latest[topics.VIEW_IMAGE], probe.latest[topics.VIEW_INFO]
+            colour_stamps = {stamp_key(m.header.stamp) for m in probe.history[topics.COLOR_IMAGE]}
+            assert (view.width, view.height) == (MODEL_SIZE, MODEL_SIZE)
+            assert stamp_key(view.header.stamp) in colour_stamps
+            latest = probe.latest
+            camera = camera_from_msgs(latest[topics.COLOR_INFO], latest[topics.CAMERA_POSE])
+            expected = ModelView.for_camera(camera).view_camera
+            np.testing.assert_allclose(np.reshape(view_info.k, (3, 3)), expected.K, atol=1e-9)
             colour = probe.latest[topics.COLOR_IMAGE]
             pub_depth = probe.node.create_publisher(Image, topics.DEPTH_IMAGE, topics.SENSOR_QOS)
             pub_goal = probe.node.create_publisher(Image, topics.GOAL_IMAGE, topics.RELIABLE_QOS)

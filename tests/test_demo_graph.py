@@ -106,3 +106,18 @@ def test_one_camera_setting_reaches_the_bridge_and_the_goal_publisher():
     for name in ("sim_bridge", "goal_publisher"):
         assert by_name[name]["camera"] == "kinect2_hd" and by_name[name]["noise"] == "none"
     assert "camera" not in by_name["planner"] and "camera" not in by_name["tracker"]
+
+
+def test_the_graph_gets_the_shipped_fast_dds_profile_unless_one_is_configured():
+    import xml.etree.ElementTree as ET
+
+    from ocmpc_bringup.demo_graph import PROFILE_VARIABLES, dds_environment
+
+    env = dds_environment({"PATH": "/usr/bin"})
+    assert set(env) == set(PROFILE_VARIABLES)
+    root = ET.parse(env["FASTRTPS_DEFAULT_PROFILES_FILE"]).getroot()  # installed and well-formed
+    sizes = [int(e.text) for e in root.iter() if e.tag.endswith("segment_size")]
+    assert sizes and min(sizes) >= 16 * 2**20  # whole hd frames fit in shared memory
+    # a user's own Fast DDS configuration is kept
+    assert dds_environment({"FASTRTPS_DEFAULT_PROFILES_FILE": "/my/profile.xml"}) == {}
+    assert dds_environment({"FASTDDS_BUILTIN_TRANSPORTS": "LARGE_DATA"}) == {}

@@ -92,7 +92,8 @@ def graph(tmp_path_factory, cell):
             "detected and tracked objects:\n" + logs(),
         )
         probe.spin_until(
-            lambda: probe.color_pub.get_subscription_count() >= 3, 20, "image subscribers"
+            # camera frames go to segmentation only (tracker and planner take its views)
+            lambda: probe.color_pub.get_subscription_count() >= 1, 20, "image subscribers"
         )
         yield g, probe, logs
     finally:
@@ -303,9 +304,10 @@ def test_planner_refuses_a_goal_with_another_object_count(graph, cell):
     goal_rgb = cell.goal_image(cell.poses())
     xyz = np.column_stack([cell.poses()[:, :2], np.full(2, 0.035)])
     probe.goal_objects_pub.publish(poses_to_msg(xyz, None, Header(frame_id=topics.BASE_FRAME)))
-    probe.goal_pub.publish(
-        image_codec.encode(goal_rgb, "rgb8", Header(frame_id=topics.CAMERA_FRAME))
-    )
+    # straight to the planner's inputs (segmentation would refuse this goal itself): the goal's
+    # view (the fast camera's frames are the view) and its objects
+    goal_view = probe.node.create_publisher(Image, topics.GOAL_VIEW_IMAGE, topics.LATCHED_QOS)
+    goal_view.publish(image_codec.encode(goal_rgb, "rgb8", Header(frame_id=topics.CAMERA_FRAME)))
     status = _wait_status(probe, n, "not starting", topic=topics.PLANNER_STATUS, timeout_s=30)
     assert (
         status.level == DiagnosticStatus.ERROR

@@ -105,7 +105,7 @@ def test_camera_topics_are_consistent(graph):
     rgb, depth, info = (
         probe.latest[t] for t in (topics.COLOR_IMAGE, topics.DEPTH_IMAGE, topics.COLOR_INFO)
     )
-    assert (rgb.encoding, depth.encoding) == ("rgb8", "32FC1")
+    assert (rgb.encoding, depth.encoding) == ("rgb8", "16UC1")  # as the Kinect V2 drivers
     assert (
         rgb.header.frame_id == depth.header.frame_id == info.header.frame_id == topics.CAMERA_FRAME
     )

@@ -15,6 +15,7 @@
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-opencv</exec_depend>
   <!-- Python wheels not in rosdep (torch, mujoco, safetensors, h5py, tqdm): see requirements.txt. -->
   <test_depend>python3-pytest</test_depend>
 

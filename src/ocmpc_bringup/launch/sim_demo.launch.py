@@ -9,7 +9,7 @@ from launch.actions import DeclareLaunchArgument
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from ocmpc_bringup.demo_graph import demo_graph
+from ocmpc_bringup.demo_graph import dds_environment, demo_graph
 
 ARGUMENTS = {"seed": "0", "n_objects": "2", "goal_distance_m": "0.15", "max_steps": "40"}
 
@@ -25,6 +25,7 @@ def generate_launch_description() -> LaunchDescription:
                 name=spec.name,
                 parameters=[spec.parameters],
                 output="screen",
+                additional_env=dds_environment(),  # Kinect frames through shared memory
             )
             for spec in demo_graph(**values)
         ]

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -20,7 +21,7 @@ import numpy as np
 
 from ocmpc_core.stamps import seconds
 
-from .demo_graph import demo_graph
+from .demo_graph import PROFILE_VARIABLES, demo_graph
 from .process_graph import ProcessGraph, isolated_ros_env
 
 
@@ -46,7 +47,7 @@ class Recorder:
         self.executor.add_node(self.node)
         self.history: dict[str, list] = {}
         subs = [
-            (Image, topics.COLOR_IMAGE, topics.SENSOR_QOS),
+            (Image, topics.VIEW_IMAGE, topics.SENSOR_QOS),  # the models' view: small frames
             (PoseArray, topics.TRACKED_OBJECTS, topics.RELIABLE_QOS),
             (PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS),
             (PoseArray, SIM_GOAL_POSES, topics.LATCHED_QOS),
@@ -107,8 +108,9 @@ def run_episode(
 
     out.mkdir(parents=True, exist_ok=True)
     env = isolated_ros_env()
+    os.environ.update({k: env[k] for k in PROFILE_VARIABLES if k in env})  # for the recorder
     print(f"demo: ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, logs in {out / 'logs'}", flush=True)
-    # the GIF shows the models' view of the bridge's default camera
+    # the GIF: segmentation's model views, with the true camera's projections drawn on them
     c = camera or {}
     view = ModelView.for_camera(
         cell_config(
@@ -160,7 +162,7 @@ def run_episode(
         print(f"step 0: mean distance to goal {distances[0]:.3f} m")
         for k, push_msg in enumerate(pushes, 1):
             stamp = seconds(push_msg.header.stamp)
-            truth, image = rec.after(t.SIM_OBJECT_POSES, stamp), rec.after(t.COLOR_IMAGE, stamp)
+            truth, image = rec.after(t.SIM_OBJECT_POSES, stamp), rec.after(t.VIEW_IMAGE, stamp)
             if truth is None:
                 break
             final_per_object = np.linalg.norm(msg_to_poses(truth)[0][:, :2] - goal[:, :2], axis=1)
@@ -169,17 +171,12 @@ def run_episode(
             push = msg_to_poses(push_msg)[0][:, :2]
             push_log.append(push.tolist())
             print(f"step {k}: mean distance to goal {d:.3f} m")
-            if image is not None and (image.width, image.height) == (
-                view.camera.width,
-                view.camera.height,
-            ):
+            if image is not None and (image.width, image.height) == (view.size, view.size):
                 tracked = rec.after(t.TRACKED_OBJECTS, seconds(image.header.stamp) - 1e-6)
                 centres = (
                     msg_to_poses(tracked)[0] if tracked is not None else msg_to_poses(truth)[0]
                 )
-                frames.append(
-                    _draw(view.image(decode_rgb(image)), view.view_camera, centres, goal, push)
-                )
+                frames.append(_draw(decode_rgb(image), view.view_camera, centres, goal, push))
     goal_ok = bool(goal_msgs)
     per_step = {}  # the status after push k carries push k's camera-frame -> push latency
     for st in rec.history.get(t.PLANNER_STATUS, []):

@@ -7,6 +7,7 @@ driver, the push executor and your goal image take their places. No rclpy here.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 
 
@@ -28,6 +29,23 @@ def _ros_value(value: object) -> str:
     if isinstance(value, bool):
         return str(value).lower()
     return "''" if value == "" else str(value)  # an empty string must be spelled as YAML
+
+
+DDS_PROFILE = "config/fastdds_shm_frames.xml"  # in share/ocmpc_bringup
+PROFILE_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
+
+
+def dds_environment(environ: dict[str, str] | None = None) -> dict[str, str]:
+    """The environment every process of the graph needs for Kinect-size frames: the shipped Fast
+    DDS profile (shared memory large enough for whole frames), unless the user configured Fast DDS
+    already (a profile file or FASTDDS_BUILTIN_TRANSPORTS), which is then kept."""
+    environ = dict(os.environ if environ is None else environ)
+    if any(environ.get(v) for v in (*PROFILE_VARIABLES, "FASTDDS_BUILTIN_TRANSPORTS")):
+        return {}
+    from ament_index_python.packages import get_package_share_directory
+
+    path = os.path.join(get_package_share_directory("ocmpc_bringup"), DDS_PROFILE)
+    return {v: path for v in PROFILE_VARIABLES}
 
 
 def demo_graph(

@@ -15,6 +15,8 @@ import subprocess
 import time
 from pathlib import Path
 
+from .demo_graph import dds_environment
+
 
 class ExecutableNotFound(LookupError):
     pass
@@ -52,9 +54,7 @@ def isolated_ros_env(domain_id: int | None = None) -> dict[str, str]:
     env = dict(os.environ)
     env["ROS_DOMAIN_ID"] = str(domain_id if domain_id is not None else random.randint(1, 101))
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    # Kinect-size images (1.5-6 MB) over Fast DDS: UDP only for discovery, data over shared
-    # memory / TCP; with the default transports best-effort frames this big are often lost
-    env.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "LARGE_DATA")
+    env.update(dds_environment(env))  # Kinect-size frames through shared memory in one piece
     env.setdefault("MUJOCO_GL", "egl")
     env["PYTHONUNBUFFERED"] = "1"
     env.setdefault(

@@ -75,16 +75,32 @@ def run_node(
     return 0
 
 
+def declare_torch_threads(node: Node, default: int) -> int:
+    """`torch_threads`: intra-op threads for this node's torch work, set now (0: torch's own
+    choice, one per core). Nodes of one graph share the cores: two torch nodes each spinning
+    one thread per core slowed some plans to 1 s on a 2-core machine."""
+    node.declare_parameter(
+        "torch_threads", default, int_range("torch intra-op threads (0: one per core)", 0, 256)
+    )
+    threads = int(node.get_parameter("torch_threads").value)
+    if threads:
+        import torch  # only the nodes that run models pay for the import
+
+        torch.set_num_threads(threads)
+    return threads
+
+
 class CameraSubscription:
-    """The colour camera's CameraInfo and its extrinsics (latched), as every node needs them.
+    """A camera's CameraInfo (the colour camera's, or `info_topic`: the model view's) and the
+    optical frame's extrinsics (latched), as every node needs them.
 
     `model()` is the camera model of the newest pair, None until both have arrived.
     """
 
-    def __init__(self, node: Node) -> None:
+    def __init__(self, node: Node, info_topic: str = topics.COLOR_INFO) -> None:
         self.info: CameraInfo | None = None
         self.pose: PoseStamped | None = None
-        node.create_subscription(CameraInfo, topics.COLOR_INFO, self._on_info, topics.SENSOR_QOS)
+        node.create_subscription(CameraInfo, info_topic, self._on_info, topics.SENSOR_QOS)
         node.create_subscription(
             PoseStamped, topics.CAMERA_POSE, self._on_pose, topics.LATCHED_QOS
         )

@@ -17,7 +17,8 @@ CAMERA_FRAME = "camera_color_optical_frame"
 
 COLOR_IMAGE = "/camera/color/image_raw"  # sensor_msgs/Image rgb8
 COLOR_INFO = "/camera/color/camera_info"  # sensor_msgs/CameraInfo
-DEPTH_IMAGE = "/camera/depth/image_raw"  # sensor_msgs/Image 32FC1 metres (registered to colour)
+# sensor_msgs/Image 16UC1 millimetres or 32FC1 metres, registered to colour
+DEPTH_IMAGE = "/camera/depth/image_raw"
 DEPTH_INFO = "/camera/depth/camera_info"
 # geometry_msgs/PoseStamped: optical frame pose in `base`, latched
 CAMERA_POSE = "/camera/extrinsics"
@@ -30,6 +31,12 @@ GOAL_IMAGE = "/ocmpc/goal_image"  # sensor_msgs/Image: what the user wants the t
 DETECTED_OBJECTS = "/ocmpc/objects/detected"
 # geometry_msgs/PoseArray: goal centres in the same id order, latched
 GOAL_OBJECTS = "/ocmpc/goal/objects"
+# sensor_msgs/Image rgb8 + CameraInfo: the models' view (`ModelView`) of every colour frame and of
+# the goal image (latched), same stamps, cut once by segmentation; tracker and planner work on
+# these small images instead of each receiving and cutting Kinect frames
+VIEW_IMAGE = "/ocmpc/view/image_raw"
+VIEW_INFO = "/ocmpc/view/camera_info"
+GOAL_VIEW_IMAGE = "/ocmpc/goal/view_image"
 TRACKED_OBJECTS = "/ocmpc/objects/tracked"  # geometry_msgs/PoseArray: the tracker's estimate
 PREDICTED_OBJECTS = "/ocmpc/objects/predicted"  # geometry_msgs/PoseArray: the planner's prediction
 PLAN_MARKERS = "/ocmpc/plan/markers"  # visualization_msgs/MarkerArray for RViz

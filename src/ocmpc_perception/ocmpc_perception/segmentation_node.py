@@ -8,17 +8,21 @@ forgets them) and published on /ocmpc/objects/detected, one pose per object id (
 object was not seen). A goal image on /ocmpc/goal_image is segmented by colour only and published
 on
 /ocmpc/goal/objects in the same id order; a goal with another object count is refused with a
-status. Bad frames are logged and skipped; the node keeps serving.
+status. The models' view of every frame (and of the goal image) goes out on /ocmpc/view/* (and
+/ocmpc/goal/view_image) with the same stamp: the one place camera images are cut to the models'
+input. Bad frames are logged and skipped; the node keeps serving.
 """
 
 from __future__ import annotations
+
+import zlib
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseArray
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
-from sensor_msgs.msg import Image
+from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
@@ -128,12 +132,18 @@ class SegmentationNode(Node):
         self.depths: list[Image] = []  # recent depth frames, waiting for their colour frame
         self.colours: list[Image] = []  # recent colour frames, waiting for their depth frame
         self.pending_goal: Image | None = None
+        self.goal_key: tuple | None = None  # the goal image last answered
         # objects in the previous frame: a change is reported once
         self.last_count: int | None = None
         self.pub_detected = self.create_publisher(
             PoseArray, topics.DETECTED_OBJECTS, topics.RELIABLE_QOS
         )
         self.pub_goal = self.create_publisher(PoseArray, topics.GOAL_OBJECTS, topics.LATCHED_QOS)
+        self.pub_view = self.create_publisher(Image, topics.VIEW_IMAGE, topics.SENSOR_QOS)
+        self.pub_view_info = self.create_publisher(CameraInfo, topics.VIEW_INFO, topics.SENSOR_QOS)
+        self.pub_goal_view = self.create_publisher(
+            Image, topics.GOAL_VIEW_IMAGE, topics.LATCHED_QOS
+        )
         self.pub_status = self.create_publisher(
             DiagnosticStatus, topics.PERCEPTION_STATUS, topics.RELIABLE_QOS
         )
@@ -186,6 +196,7 @@ class SegmentationNode(Node):
     # ---- callbacks -----------------------------------------------------------------------------
     def _on_reset(self, request, response):
         self.registry.reset()
+        self.goal_key = None  # the next goal is matched to the new ids
         response.success, response.message = (
             True,
             "object ids forgotten; the next frame defines them",
@@ -237,6 +248,10 @@ class SegmentationNode(Node):
         view = self._view(rgb.shape[1], rgb.shape[0], "colour frame")
         if view is None:
             return
+        view_rgb = view.image(rgb)  # the frame as the models see it, for tracker and planner
+        self.pub_view.publish(image_codec.encode(view_rgb, "rgb8", msg.header))
+        info = view.view_camera.camera_info_fields()
+        self.pub_view_info.publish(CameraInfo(header=msg.header, **info))
         depth = None
         if depth_msg is not None:
             try:
@@ -251,7 +266,7 @@ class SegmentationNode(Node):
                 self._status(DiagnosticStatus.ERROR, f"depth frame rejected: {exc}")
         try:
             dets = detect_objects(
-                view.image(rgb),
+                view_rgb,
                 self.config,
                 None if depth is None else view.depth(depth),
                 view.view_camera,
@@ -285,6 +300,10 @@ class SegmentationNode(Node):
             self._on_goal(goal)
 
     def _on_goal(self, msg: Image) -> None:
+        # a goal publisher may repeat the same image for late subscribers: answered once
+        key = (seconds(msg.header.stamp), msg.width, msg.height, zlib.crc32(msg.data))
+        if key == self.goal_key:
+            return
         rgb = self._decode(msg, "goal image")
         if rgb is None:
             return
@@ -298,9 +317,10 @@ class SegmentationNode(Node):
         view = self._view(rgb.shape[1], rgb.shape[0], "goal image")
         if view is None:
             return
+        view_rgb = view.image(rgb)
         try:
             goal = detect_objects(
-                view.image(rgb),
+                view_rgb,
                 self.goal_config,
                 None,
                 view.view_camera,
@@ -312,7 +332,9 @@ class SegmentationNode(Node):
         except ValueError as exc:
             self._status(DiagnosticStatus.ERROR, f"goal refused: {exc}")
             return
+        self.pub_goal_view.publish(image_codec.encode(view_rgb, "rgb8", msg.header))
         self._publish(self.pub_goal, [goal[i] for i in match], msg.header.stamp)
+        self.goal_key = key
         self._status(DiagnosticStatus.OK, f"goal with {len(goal)} object(s) published")
 
 

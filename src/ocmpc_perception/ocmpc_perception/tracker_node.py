@@ -1,7 +1,8 @@
 """`ros2 run ocmpc_perception tracker`: object identities and centres across pushes, closed loop.
 
 Initialises from the first detection in which every object is seen, then, for every detection
-message, takes the matching colour frame, the planner's latest prediction
+message, takes the matching frame of the models' view (/ocmpc/view/*, cut by segmentation; any
+camera image of the view's aspect works too, remapped), the planner's latest prediction
 (/ocmpc/objects/predicted, used once), applies the correction model and associates with the
 detections; publishes /ocmpc/objects/tracked (PoseArray in `base`, index = object id) and
 explains unusual objects on /ocmpc/perception/status.
@@ -21,7 +22,12 @@ from std_srvs.srv import Trigger
 from ocmpc_core import image_codec, topics
 from ocmpc_core.image_codec import ImageDecodeError
 from ocmpc_core.model_view import MODEL_SIZE, ModelView, ModelViewError
-from ocmpc_core.node_runtime import CameraSubscription, float_range, run_node
+from ocmpc_core.node_runtime import (
+    CameraSubscription,
+    declare_torch_threads,
+    float_range,
+    run_node,
+)
 from ocmpc_core.pose_messages import msg_to_poses, poses_to_msg
 from ocmpc_core.stamps import StampBuffer, seconds
 from ocmpc_core.weights_file import WeightsError, resolve_weights
@@ -65,6 +71,7 @@ class TrackerNode(Node):
         self.declare_parameter(
             "table_z", 0.0, float_range("table plane height in base (m)", -2.0, 2.0)
         )
+        declare_torch_threads(self, 1)  # one small CNN per frame; leaves the cores to the planner
         p = lambda n: self.get_parameter(n).value  # noqa: E731
         correction = None
         if p("correction_model"):
@@ -85,12 +92,12 @@ class TrackerNode(Node):
             5
         )  # detections that arrived before their frame
         self.prediction: PoseArray | None = None
-        self.camera = CameraSubscription(self)
+        self.camera = CameraSubscription(self, topics.VIEW_INFO)
         self.pub = self.create_publisher(PoseArray, topics.TRACKED_OBJECTS, topics.RELIABLE_QOS)
         self.pub_status = self.create_publisher(
             DiagnosticStatus, topics.PERCEPTION_STATUS, topics.RELIABLE_QOS
         )
-        self.create_subscription(Image, topics.COLOR_IMAGE, self._on_image, topics.SENSOR_QOS)
+        self.create_subscription(Image, topics.VIEW_IMAGE, self._on_image, topics.SENSOR_QOS)
         self.create_subscription(
             PoseArray, topics.DETECTED_OBJECTS, self._on_detected, topics.LATEST_QOS
         )

@@ -15,6 +15,7 @@ Times are plain seconds given by the caller (message stamps in the node, none in
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -103,6 +104,7 @@ class PlannedPush:
         np.ndarray | None
     )  # the model's centres after it (None: a model without locations)
     record: object  # the planner's record (CEMResult) or None
+    plan_ms: float = 0.0  # wall time of the controller's plan()
 
 
 class PushEpisode:
@@ -147,6 +149,7 @@ class PushEpisode:
             raise RuntimeError(
                 f"plan() in phase {self.phase!r}; the episode plans only in {PLANNING!r}"
             )
+        t0 = time.perf_counter()
         try:
             push, predicted_px, record = self.controller.plan()
             finite = bool(
@@ -178,7 +181,8 @@ class PushEpisode:
         self.plan_failures = 0
         self.step += 1
         self.phase, self.sent_at_s = EXECUTING, now_s
-        return PlannedPush(np.asarray(push, float), predicted_px, record)
+        plan_ms = 1000 * (time.perf_counter() - t0)
+        return PlannedPush(np.asarray(push, float), predicted_px, record, plan_ms)
 
     def push_answered(self, frame_stamp_s: float | None, now_s: float = 0.0) -> bool:
         """The executor answered (done, not executed or rejected): observe the first frame from

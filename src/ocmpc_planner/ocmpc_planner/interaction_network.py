@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import torch
 from torch import nn
+from torch.nn import functional as F
 
 
 def mlp(sizes: list[int]) -> nn.Sequential:
@@ -23,6 +24,20 @@ def mlp(sizes: list[int]) -> nn.Sequential:
         if i < len(sizes) - 2:
             layers.append(nn.ReLU(inplace=True))
     return nn.Sequential(*layers)
+
+
+def _folded(net: nn.Sequential, *parts: torch.Tensor) -> torch.Tensor:
+    """`net(torch.cat(parts, -1))` with the parts broadcast against each other, without building
+    the broadcast concatenation: the first Linear is applied to each part on its own shape."""
+    first = net[0]
+    out, i = first.bias, 0
+    for part in parts:
+        w = first.weight[:, i : i + part.shape[-1]]
+        out = out + F.linear(part, w)
+        i += part.shape[-1]
+    if i != first.in_features:
+        raise ValueError(f"parts have {i} features, the layer takes {first.in_features}")
+    return net[1:](out)
 
 
 class InteractionNetwork(nn.Module):
@@ -59,7 +74,9 @@ class InteractionNetwork(nn.Module):
             torch.cat([start / self.half - 1, end / self.half - 1, (end - start) / s], -1)
         )
         rel = torch.cat([(start[:, None] - b) / s, (end[:, None] - b) / s], -1)
-        r = self.robot_edge(torch.cat([f, emb[:, None].expand(B, N, -1), rel], -1))
+        # first layers folded over their concatenated inputs (the same function, fewer FLOPs): the
+        # action part once per sample, not per object; the node parts once per node, not per pair
+        r = _folded(self.robot_edge, f, emb[:, None], rel)
         h = self.node_init(torch.cat([f, r], -1))
         m = mask.to(h.dtype)
         if self.rounds and N > 1:
@@ -68,9 +85,7 @@ class InteractionNetwork(nn.Module):
             )
             rel_ij = (b[:, None, :, :] - b[:, :, None, :]) / s  # (B, i, j, 2): b_j - b_i
             for edge, update in zip(self.object_edge, self.node_update):
-                hi = h[:, :, None].expand(B, N, N, -1)
-                hj = h[:, None, :].expand(B, N, N, -1)
-                msg = edge(torch.cat([hi, hj, rel_ij], -1)) * pair[..., None]
+                msg = _folded(edge, h[:, :, None], h[:, None, :], rel_ij) * pair[..., None]
                 h = h + update(torch.cat([h, msg.sum(2)], -1))
         out = self.output(h) * m[..., None]
         return b + s * out[..., :2], f + out[..., 2:]

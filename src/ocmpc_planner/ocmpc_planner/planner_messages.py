@@ -20,17 +20,16 @@ from .mpc import MPCConfig
 LEVELS = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN, ERROR: DiagnosticStatus.ERROR}
 
 
-def status_message(
-    report: Report, image_to_push_ms: float | None = None, frames_behind: int | None = None
-) -> DiagnosticStatus:
-    """/ocmpc/planner/status: state, step, distances (if known), the last push's latency."""
+def status_message(report: Report, last_push: dict[str, float] | None = None) -> DiagnosticStatus:
+    """/ocmpc/planner/status: state, step, distances (if known), the last push's timings
+    (image_to_push_ms: camera frame -> push sent; plan_ms: of that, planning; frames_behind)."""
     values = [
         KeyValue(key="state", value=report.state),
         KeyValue(key="step", value=str(report.step)),
     ]
-    if image_to_push_ms is not None:
-        values.append(KeyValue(key="image_to_push_ms", value=f"{image_to_push_ms:.1f}"))
-        values.append(KeyValue(key="frames_behind", value=str(frames_behind)))
+    for key, value in (last_push or {}).items():
+        text = f"{value:.1f}" if key.endswith("_ms") else str(value)
+        values.append(KeyValue(key=key, value=text))
     if report.disagreement_m is not None and np.isfinite(report.disagreement_m).any():
         worst = float(np.nanmax(report.disagreement_m))
         values.append(KeyValue(key="max_detection_disagreement_m", value=f"{worst:.4f}"))

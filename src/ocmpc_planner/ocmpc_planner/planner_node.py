@@ -1,8 +1,6 @@
 """`ros2 run ocmpc_planner planner`: closed-loop pushing towards a goal image through the graph.
-
 Plumbing around `ObjectCentricMPC` (CEM over the forward model) and `PushEpisode` (when to plan,
-which frame to observe, done / failed), in the model view of the camera images.
-"""
+which frame to observe, done / failed), in the model view of the camera images."""
 from __future__ import annotations
 
 from diagnostic_msgs.msg import DiagnosticStatus
@@ -37,11 +35,10 @@ class PlannerNode(Node):
         self.episode: PushEpisode | None = None
         # camera frames, and the detections the estimate is checked against, by stamp
         self.frames, self.detections = StampBuffer(10), StampBuffer(10)
-        self.camera = CameraSubscription(self)
+        self.camera = CameraSubscription(self, topics.VIEW_INFO)  # frames: segmentation's views
         self.goal_image = self.goal_objects = self.tracked = self.cam = self.goal_xy = None
         self.view: ModelView | None = None  # camera image -> the model's view, set at the start
-        # the last push: camera frame -> push latency, frames newer than the planned-from one
-        self.latency_ms = self.frames_behind = None
+        self.last_push: dict[str, float] = {}  # its timings, for the status
         self.plan_from_s = 0.0  # stamp of the frame the current plan starts from
         qos = topics.RELIABLE_QOS
         self.pub_push = self.create_publisher(PoseArray, topics.PUSH, qos)
@@ -51,8 +48,8 @@ class PlannerNode(Node):
         keep = lambda name: lambda m: setattr(self, name, m)  # noqa: E731
         store = lambda buffer: lambda m: buffer.put(m.header.stamp, m)  # noqa: E731
         for msg_type, topic, callback, topic_qos in (
-            (Image, topics.COLOR_IMAGE, store(self.frames), topics.SENSOR_QOS),
-            (Image, topics.GOAL_IMAGE, keep("goal_image"), qos),
+            (Image, topics.VIEW_IMAGE, store(self.frames), topics.SENSOR_QOS),
+            (Image, topics.GOAL_VIEW_IMAGE, keep("goal_image"), topics.LATCHED_QOS),
             (PoseArray, topics.GOAL_OBJECTS, keep("goal_objects"), topics.LATCHED_QOS),
             (PoseArray, topics.TRACKED_OBJECTS, self._on_tracked, topics.LATEST_QOS),
             (PoseArray, topics.DETECTED_OBJECTS, store(self.detections), qos),
@@ -133,12 +130,15 @@ class PlannerNode(Node):
         header = Header(stamp=self.get_clock().now().to_msg(), frame_id=topics.BASE_FRAME)
         self.pub_pred.publish(prediction_message(outcome, self.cam, self.mpc_config, header))
         self.pub_markers.publish(plan_markers(outcome.push, outcome.record, self.goal_xy, header))
-        self.latency_ms = 1000 * (seconds(header.stamp) - self.plan_from_s)
-        self.frames_behind = self.frames.count_newer(self.plan_from_s)
+        self.last_push = {
+            "image_to_push_ms": 1000 * (seconds(header.stamp) - self.plan_from_s),
+            "plan_ms": outcome.plan_ms,
+            "frames_behind": self.frames.count_newer(self.plan_from_s),
+        }
         self.pub_push.publish(push_to_msg(*outcome.push, self.mpc_config.table_z, header))
 
     def _report(self, report: Report) -> None:
-        self.pub_status.publish(status_message(report, self.latency_ms, self.frames_behind))
+        self.pub_status.publish(status_message(report, self.last_push))
         self.get_logger().info(log_line(report))
 
 

@@ -13,7 +13,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 
 from ocmpc_core.envelope_parameters import declare_push_envelope
-from ocmpc_core.node_runtime import float_range, int_range
+from ocmpc_core.node_runtime import declare_torch_threads, float_range, int_range
 from ocmpc_core.push_envelope import PushEnvelope
 
 from .cem import CEMConfig
@@ -87,6 +87,7 @@ def declare_planner_parameters(node: Node) -> PlannerSettings:
                     "success_m: keep_planning or reinitialise (from the detections)"))
     declare("done_needs_detections", True, ParameterDescriptor(
         description="declare done only on a frame whose detections agree with the estimate"))
+    declare_torch_threads(node, 0)  # torch's own choice: the planner is the graph's heavy part
     envelope = declare_push_envelope(node)
     p = lambda n: node.get_parameter(n).value  # noqa: E731
     device = str(p("device"))

@@ -10,7 +10,13 @@ from rclpy.node import Node
 
 from ocmpc_core.node_runtime import float_range, int_range
 
-from .camera_presets import DEFAULT_PRESET, DEPTH_ENCODINGS, PRESETS, SimCamera
+from .camera_presets import (
+    DEFAULT_DEPTH_ENCODING,
+    DEFAULT_PRESET,
+    DEPTH_ENCODINGS,
+    PRESETS,
+    SimCamera,
+)
 from .sensor_noise import PRESETS as NOISE_PRESETS
 from .sensor_noise import SensorNoise, noise_preset
 
@@ -39,9 +45,10 @@ def declare_camera_parameters(node: Node) -> None:
     d("image_height", 0, int_range("image height (px); 0: the preset's", 0, 1080))
     d(
         "depth_encoding",
-        "32FC1",
+        DEFAULT_DEPTH_ENCODING,
         ParameterDescriptor(
-            description="32FC1 (metres, NaN = invalid) or 16UC1 (millimetres, 0 = invalid)"
+            description="16UC1 (millimetres, 0 = invalid, as the Kinect V2 drivers) or 32FC1 "
+            "(metres, NaN = invalid)"
         ),
     )
     d(

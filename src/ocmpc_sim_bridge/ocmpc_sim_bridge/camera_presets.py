@@ -58,6 +58,9 @@ def cell_config(
 
 
 DEPTH_ENCODINGS = ("32FC1", "16UC1")
+# what the Kinect V2 drivers publish (iai_kinect2, kinect2_ros2): millimetres, 0 = invalid; half
+# the bytes of 32FC1 per frame
+DEFAULT_DEPTH_ENCODING = "16UC1"
 
 
 @dataclass(frozen=True)
@@ -69,7 +72,7 @@ class SimCamera:
     height: int = 0
     noise: SensorNoise = NONE
     noise_name: str = "none"
-    depth_encoding: str = "32FC1"  # metres (NaN invalid), or 16UC1 millimetres (0 invalid)
+    depth_encoding: str = DEFAULT_DEPTH_ENCODING  # 16UC1 millimetres (0 invalid) or 32FC1 metres
 
     def __post_init__(self) -> None:
         if self.camera not in PRESETS:
@@ -95,8 +98,8 @@ class SimCamera:
             return rgb, None
         d = noisy_depth(depth, self.noise, rng)
         if self.depth_encoding == "16UC1":
-            mm = np.where(np.isfinite(d), np.rint(d * 1000.0), 0.0)
-            return rgb, np.clip(mm, 0, 65535).astype(np.uint16)
+            mm = np.nan_to_num(d * np.float32(1000.0), nan=0.0, posinf=0.0, neginf=0.0)
+            return rgb, np.clip(np.rint(mm, out=mm), 0, 65535, out=mm).astype(np.uint16)
         return rgb, d
 
     def told_extrinsics(self, T_base_camera: np.ndarray) -> np.ndarray:

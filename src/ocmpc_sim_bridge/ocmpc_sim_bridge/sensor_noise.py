@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
+import cv2
 import numpy as np
 
 from ocmpc_core.camera_model import rotation_from_quaternion
@@ -56,6 +57,13 @@ def noise_preset(name: str, **overrides: float) -> SensorNoise:
     return replace(PRESETS[name], **overrides)
 
 
+def _gaussian(shape: tuple[int, ...], dtype, sigma: float, rng: np.random.Generator) -> np.ndarray:
+    """N(0, sigma) per element from OpenCV's generator (3-5x faster than numpy's at Kinect sizes,
+    which kept qhd frames ~30 ms from the graph), seeded from `rng` so runs stay reproducible."""
+    cv2.setRNGSeed(int(rng.integers(2**31 - 1)))
+    return cv2.randn(np.empty(shape, dtype), 0.0, float(sigma))
+
+
 def noisy_colour(
     rgb: np.ndarray, noise: SensorNoise, rng: np.random.Generator, gain: float = 1.0
 ) -> np.ndarray:
@@ -63,29 +71,30 @@ def noisy_colour(
     if noise.colour_sigma == 0 and noise.exposure_sigma == 0 and gain == 1.0:
         return rgb
     g = gain * (1.0 + noise.exposure_sigma * rng.standard_normal())
-    out = rgb.astype(np.float32) * g
+    out = rgb.astype(np.float32)
+    out *= np.float32(g)
     if noise.colour_sigma:
-        out += noise.colour_sigma * rng.standard_normal(rgb.shape, dtype=np.float32)
-    return np.clip(np.rint(out), 0, 255).astype(np.uint8)
+        out += _gaussian(rgb.shape, np.float32, noise.colour_sigma, rng)
+    return np.clip(np.rint(out, out=out), 0, 255, out=out).astype(np.uint8)
 
 
 def noisy_depth(depth: np.ndarray, noise: SensorNoise, rng: np.random.Generator) -> np.ndarray:
     """Depth (metres, float32) with distance-dependent noise; invalid pixels are NaN."""
-    out = depth.astype(np.float32).copy()
+    clean = np.ascontiguousarray(depth, dtype=np.float32)
+    out = clean.copy()
     if noise.depth_sigma_at_1m_m:
-        out += (
-            noise.depth_sigma_at_1m_m * out**2 * rng.standard_normal(out.shape, dtype=np.float32)
-        )
+        out += noise.depth_sigma_at_1m_m * clean**2 * _gaussian(clean.shape, np.float32, 1.0, rng)
     invalid = np.zeros(out.shape, dtype=bool)
     if noise.edge_invalid_probability:
-        pad = np.pad(depth, 1, mode="edge")
-        jump = np.zeros(depth.shape, dtype=bool)
-        for dy, dx in ((0, 1), (2, 1), (1, 0), (1, 2)):
-            neighbour = pad[dy : dy + depth.shape[0], dx : dx + depth.shape[1]]
-            jump |= np.abs(neighbour - depth) > noise.edge_jump_m
-        invalid |= jump & (rng.random(out.shape) < noise.edge_invalid_probability)
+        # a 4-neighbour more than edge_jump_m nearer or farther: max/min over the cross
+        cross = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
+        hi = cv2.dilate(clean, cross, borderType=cv2.BORDER_REPLICATE)
+        lo = cv2.erode(clean, cross, borderType=cv2.BORDER_REPLICATE)
+        jump = (hi - clean > noise.edge_jump_m) | (clean - lo > noise.edge_jump_m)
+        p_edge = noise.edge_invalid_probability
+        invalid |= jump & (rng.random(out.shape, dtype=np.float32) < p_edge)
     if noise.invalid_fraction:
-        invalid |= rng.random(out.shape) < noise.invalid_fraction
+        invalid |= rng.random(out.shape, dtype=np.float32) < noise.invalid_fraction
     out[invalid] = np.nan
     return out
 
