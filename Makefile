@@ -9,7 +9,7 @@ WS := source ros_ws/install/setup.bash
 export MUJOCO_GL := egl
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: all bootstrap build lint test demo bench bench-camera bench-cell bench-perception bench-cem train clean
+.PHONY: all bootstrap build lint test demo bench bench-camera bench-demo bench-cell bench-perception bench-cem train clean
 all: test
 
 bootstrap: $(VENV)/.installed
@@ -87,6 +87,11 @@ bench-camera: build
 	  --json out/bench/kinect2_qhd_noise.json --no-progress
 	$(RUN) ocmpc_evaluation results_report --json out/bench/kinect2_qhd_noise.json --doc docs/results_camera.md \
 	  --section "kinect2_qhd_noise=Kinect V2 qhd with sensor noise: ocmpc and analytic, one and two objects"
+
+# The demo through the whole graph (5 processes over DDS): seeds 0-3 at qhd + noise, seed 0 at hd, sd
+# and 640x480; one line per run into docs/results_camera.md (~5 min here).
+bench-demo: build
+	$(RUN) ocmpc_evaluation graph_demos --doc docs/results_camera.md
 
 bench-cell: build
 	$(WS) && scripts/ros2run ocmpc_evaluation bench_cell --doc docs/speed.md

@@ -30,7 +30,8 @@ def test_closed_loop_brings_objects_closer_to_the_goal(cell, n_objects, offsets)
     for _ in range(15):
         push, predicted, record = mpc.plan()
         cell.config.envelope.check(*push)
-        assert len(record.history) == mpc.config.cem.iterations
+        search = mpc.config.stall_cem if mpc.widened else mpc.config.cem
+        assert len(record.history) == search.iterations
         cell.push(*push)
         mpc.observe(cell.render().rgb, predicted)
     end = np.linalg.norm(cell.poses()[:, :2] - goal[:, :2], axis=1).mean()
@@ -43,3 +44,26 @@ def test_closed_loop_brings_objects_closer_to_the_goal(cell, n_objects, offsets)
     )
     assert end < 0.8 * start  # measurably closer; success rates are the benchmark's job (issue 6)
     assert tracked < 0.01
+
+
+def test_a_stalled_estimate_widens_the_search_until_it_improves(cell):
+    """No progress for stall_steps plans -> the wider CEM (stall_cem); progress -> the paper's."""
+    model = ForwardModel.load("models/forward_in")
+    states = cell.reset(seed=5, n_objects=2)
+    goal = cell.poses()
+    goal[:, 0] += 0.08
+    goal_px = cell.camera.project(np.column_stack([goal[:, :2], [o.height for o in cell.objects]]))
+    mpc = ObjectCentricMPC(model, cell.camera, cell.config.envelope, None, seed=0)
+    rgb, centres = cell.render().rgb, np.array([s.pixel for s in states])
+    mpc.start(rgb, centres, cell.goal_image(goal), goal_px)
+    iterations = []
+    for _ in range(mpc.config.stall_steps + 2):  # the objects never move
+        iterations.append(len(mpc.plan()[2].history))
+        mpc.set_observation(rgb, centres)
+    cem, wide = mpc.config.cem, mpc.config.stall_cem
+    assert wide.samples > cem.samples and wide.iterations > cem.iterations
+    n = mpc.config.stall_steps
+    assert iterations == [cem.iterations] * n + [wide.iterations] * 2 and mpc.widened
+    closer = centres + 0.5 * (goal_px - centres)  # the estimate improves: back to the paper's
+    mpc.set_observation(rgb, closer)
+    assert len(mpc.plan()[2].history) == cem.iterations and not mpc.widened

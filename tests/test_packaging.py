@@ -14,16 +14,22 @@ import pytest
 from catkin_pkg.package import parse_package
 
 ROOT = Path(__file__).resolve().parents[1]
-# Each package and the ocmpc packages it may import: evaluation / bringup -> sim_bridge / planner
-# ->
-# perception -> core (the design's DAG; nothing imports evaluation or bringup).
+# Each package and the ocmpc packages it may import: evaluation -> bringup -> sim_bridge / planner
+# -> perception -> core (the design's DAG; nothing imports evaluation, only evaluation bringup).
 ALLOWED = {
     "ocmpc_core": set(),
     "ocmpc_perception": {"ocmpc_core"},
     "ocmpc_planner": {"ocmpc_core", "ocmpc_perception"},
     "ocmpc_sim_bridge": {"ocmpc_core", "ocmpc_perception"},
-    "ocmpc_evaluation": {"ocmpc_core", "ocmpc_perception", "ocmpc_planner", "ocmpc_sim_bridge"},
     "ocmpc_bringup": {"ocmpc_core", "ocmpc_perception", "ocmpc_planner", "ocmpc_sim_bridge"},
+    # evaluation on top: its graph runs (graph_demos) start the graph through bringup
+    "ocmpc_evaluation": {
+        "ocmpc_core",
+        "ocmpc_perception",
+        "ocmpc_planner",
+        "ocmpc_sim_bridge",
+        "ocmpc_bringup",
+    },
 }
 PACKAGES = tuple(ALLOWED)
 # Modules that talk to rclpy by design: nodes, the topic/QoS table, the node runtime, parameter

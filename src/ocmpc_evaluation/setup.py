@@ -26,6 +26,7 @@ setup(
             'bench_cell = ocmpc_evaluation.bench_cell:main',
             'bench_perception = ocmpc_evaluation.bench_perception:main',
             'bench_cem = ocmpc_evaluation.bench_cem:main',
+            'graph_demos = ocmpc_evaluation.graph_demos:main',
         ],
     },
 )

@@ -178,12 +178,13 @@ def run_episode(
                 )
                 frames.append(_draw(decode_rgb(image), view.view_camera, centres, goal, push))
     goal_ok = bool(goal_msgs)
-    per_step = {}  # the status after push k carries push k's camera-frame -> push latency
+    per_step = {}  # the status after push k carries push k's timings (camera frame -> push, plan)
     for st in rec.history.get(t.PLANNER_STATUS, []):
         values = {kv.key: kv.value for kv in st.values}
         if "image_to_push_ms" in values:
-            per_step[values["step"]] = float(values["image_to_push_ms"])
-    latencies = list(per_step.values())
+            per_step[values["step"]] = (float(values["image_to_push_ms"]),
+                                        float(values.get("plan_ms", "nan")))
+    latencies = [v[0] for v in per_step.values()]
     summary = {
         # ground truth: every object within 2 cm of its goal; the planner's own verdict beside it
         "success": final_per_object is not None and bool(final_per_object.max() < 0.02),
@@ -193,6 +194,8 @@ def run_episode(
         "planner_state": state,
         "steps": len(push_log),
         "image_to_push_ms_median": float(np.median(latencies)) if latencies else None,
+        "image_to_push_ms": latencies,
+        "plan_ms": [v[1] for v in per_step.values()],
         "initial_distance_m": distances[0] if distances else None,
         "final_distance_m": distances[-1] if distances else None,
         "distance_m": distances,

@@ -56,6 +56,7 @@ class BenchmarkConfig:
     feature_weight: float = 100.0
     horizon_cost: str = "all_steps"
     fresh_fraction: float = 0.5
+    stall_steps: int = 3  # plans without progress before the wider search (0: never)
     turn_goals: bool = False  # goal yaw drawn at random instead of kept
     # the tracker also snaps estimates to segmentation detections (as the node can)
     associate: bool = False
@@ -159,6 +160,7 @@ def build_controller(method: str, cell, config: BenchmarkConfig, seed: int, bank
         CEMConfig(fresh_fraction=config.fresh_fraction),
         feature_weight=config.feature_weight,
         horizon_cost=config.horizon_cost,
+        stall_steps=config.stall_steps,
     )
     if method in ("ocmpc", "no_interaction", "no_correction"):
         model = bank.get("forward_no_in" if method == "no_interaction" else "forward_in")
@@ -374,6 +376,12 @@ def main(argv: list[str] | None = None) -> None:
         help="share of warm-started CEM samples drawn around the objects",
     )
     ap.add_argument(
+        "--stall-steps",
+        type=int,
+        default=BenchmarkConfig.stall_steps,
+        help="ocmpc: plans without progress before the wider CEM search (0: never widen)",
+    )
+    ap.add_argument(
         "--associate",
         action="store_true",
         help="ocmpc-family trackers also snap to segmentation detections (the tracker node's "
@@ -432,6 +440,7 @@ def main(argv: list[str] | None = None) -> None:
         feature_weight=a.feature_weight,
         horizon_cost=a.horizon_cost,
         fresh_fraction=a.fresh_fraction,
+        stall_steps=a.stall_steps,
         turn_goals=a.turn_goals,
         associate=a.associate,
     )

@@ -40,6 +40,13 @@ class MPCConfig:
     warm_start: bool = True
     finger_clearance_px: int = 2  # a first push may not start on an object (grown by this much)
     segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
+    # Stalls: after `stall_steps` plans in a row whose estimate came no closer to the goal than the
+    # best so far (by `stall_progress_px`, summed over objects), plan with `stall_cem`, a wider
+    # search, until the estimate improves again; 0: never. Two objects in each other's way need
+    # it (docs/results.md); a progressing episode keeps the paper's cheaper search.
+    stall_steps: int = 3
+    stall_progress_px: float = 1.0
+    stall_cem: CEMConfig = field(default_factory=lambda: CEMConfig(samples=400, iterations=5))
 
     def __post_init__(self) -> None:
         if self.horizon_cost not in ("final", "all_steps"):
@@ -66,6 +73,8 @@ class ObjectCentricMPC(TrackedState):
         self.model, self.camera, self.envelope = model.eval(), camera, envelope
         self.config = config or MPCConfig()
         self.cem = CrossEntropyPlanner(envelope, self.config.cem, seed)
+        self.stall_cem = CrossEntropyPlanner(envelope, self.config.stall_cem, seed + 1)
+        self.best_distance_px, self.stalled_plans = float("inf"), 0
         self.tracker = ObjectTracker(correction, tracker_config or TrackerConfig(associate=False))
         self.goal: ObjectStates | None = None
         self.image: np.ndarray | None = None
@@ -110,6 +119,7 @@ class ObjectCentricMPC(TrackedState):
         )
         self.tracker.initialise(rgb, centres_px)
         self.image, self.last = rgb, None
+        self.best_distance_px, self.stalled_plans = float("inf"), 0
 
     @torch.no_grad()
     def plan(self, batched: bool = True) -> tuple[np.ndarray, np.ndarray, CEMResult]:
@@ -162,7 +172,7 @@ class ObjectCentricMPC(TrackedState):
             else None
         )
         anchors = self.pixels_to_metres(self.tracker.b)
-        result = self.cem.plan(cost, anchors=anchors, mean=mean)
+        result = self._search().plan(cost, anchors=anchors, mean=mean)
         self.last = result
         push = result.actions[0]
         predicted = (
@@ -172,6 +182,22 @@ class ObjectCentricMPC(TrackedState):
             .numpy()
         )
         return push, predicted, result
+
+    def _search(self) -> CrossEntropyPlanner:
+        """The paper's CEM, or the wider one while the estimate has stalled."""
+        c = self.config
+        distance = float(np.linalg.norm(self.tracker.b - self.goal_pixels(), axis=1).sum())
+        if distance < self.best_distance_px - c.stall_progress_px:
+            self.best_distance_px, self.stalled_plans = distance, 0
+        else:
+            self.stalled_plans += 1
+        return self.stall_cem if self.widened else self.cem
+
+    @property
+    def widened(self) -> bool:
+        """Whether the last plan used the wider search."""
+        c = self.config
+        return bool(c.stall_steps) and self.stalled_plans >= c.stall_steps
 
     def goal_pixels(self) -> np.ndarray:
         return self.goal.b[0].cpu().numpy()

@@ -47,6 +47,11 @@ def declare_planner_parameters(node: Node) -> PlannerSettings:
     declare("elites", cem.elites, int_range("CEM elites K", 1, 10000))
     declare("iterations", cem.iterations, int_range("CEM iterations tau", 1, 100))
     declare("horizon", cem.horizon, int_range("planning horizon H", 1, 50))
+    wide = MPCConfig().stall_cem
+    declare("stall_steps", MPCConfig.stall_steps, int_range(
+        "plans without progress before the wider search (0: never)", 0, 1000))
+    declare("stall_samples", wide.samples, int_range("wider search: CEM samples", 2, 100000))
+    declare("stall_iterations", wide.iterations, int_range("wider search: iterations", 1, 100))
     declare(
         "feature_weight",
         MPCConfig.feature_weight,
@@ -105,6 +110,9 @@ def declare_planner_parameters(node: Node) -> PlannerSettings:
         ),
         feature_weight=p("feature_weight"),
         horizon_cost=str(p("horizon_cost")),
+        stall_steps=p("stall_steps"),
+        stall_cem=CEMConfig(samples=p("stall_samples"), elites=p("elites"),
+                            iterations=p("stall_iterations"), horizon=p("horizon")),
     )
     episode = EpisodeConfig(p("success_m"), p("max_steps"), p("max_plan_failures"),
                             p("push_timeout_s"), str(p("on_disagreement")),
