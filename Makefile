@@ -82,11 +82,11 @@ bench: build
 # The benchmark through the Kinect V2 qhd camera with sensor noise (docs/results_camera.md; ~9 min here).
 bench-camera: build
 	@mkdir -p out/bench
-	$(RUN) ocmpc_evaluation benchmark --scenario one_object,two_objects --method ocmpc,analytic \
+	$(RUN) ocmpc_evaluation benchmark --scenario all --method ocmpc,analytic \
 	  --camera kinect2_qhd --noise kinect2 --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) \
 	  --json out/bench/kinect2_qhd_noise.json --no-progress
 	$(RUN) ocmpc_evaluation results_report --json out/bench/kinect2_qhd_noise.json --doc docs/results_camera.md \
-	  --section "kinect2_qhd_noise=Kinect V2 qhd with sensor noise: ocmpc and analytic, one and two objects"
+	  --section "kinect2_qhd_noise=Kinect V2 qhd with sensor noise: ocmpc and analytic, every scenario"
 
 # The demo through the whole graph (5 processes over DDS): seeds 0-3 at qhd + noise, seed 0 at hd, sd
 # and 640x480; one line per run into docs/results_camera.md (~5 min here).

@@ -23,8 +23,10 @@ def test_a_run_line_says_the_ground_truth_verdict_and_the_timings():
         "steps": 40,
         "planner_state": "failed",
         "image_to_push_ms": [90.0, 100.0, 110.0],
+        "plan_ms": [40.0, 50.0, float("nan")],
     }
     line = describe("kinect2_qhd", 0, summary)
     assert "miss" in line and "[0.012, 0.046]" in line and "40 pushes" in line
     assert "median 100.0 ms" in line and "(planner: failed)" in line
+    assert "planning median 45.0" in line  # a step without a plan time is left out
     assert "SUCCESS" in describe("kinect2_qhd", 1, {**summary, "success": True})

@@ -4,7 +4,8 @@ and camera sizes, judged by ground truth.
 Each run is `ros2 run ocmpc_bringup demo` (five node processes over DDS, an isolated domain): the
 Kinect V2 qhd camera with sensor noise for each of --seeds, then --size-seed at each of --sizes.
 One line per run: success (every object within 2 cm of its goal by ground truth), the per-object
-final distances, pushes, the planner's own state, camera frame -> push median and p90. With --doc
+final distances, pushes, the planner's own state, camera frame -> push median and p90 (and, of
+that, the planning median). With --doc
 the lines go into that page (`make bench-demo` writes docs/results_camera.md). Runs through DDS
 are not bit-for-bit repeatable: each line is one run.
 """
@@ -40,10 +41,12 @@ def camera_setting(name: str) -> dict[str, object]:
 def describe(label: str, seed: int, summary: dict) -> str:
     final = summary.get("final_distance_per_object_m") or []
     latency = summary.get("image_to_push_ms") or []
+    plan = [v for v in summary.get("plan_ms") or [] if np.isfinite(v)]
     timing = "no pushes"
     if latency:
         median, p90 = np.median(latency), np.percentile(latency, 90)
         timing = f"frame->push median {median:.1f} ms, p90 {p90:.1f}"
+        timing += f" (planning median {np.median(plan):.1f})" if plan else ""
     verdict = "SUCCESS" if summary.get("success") else "miss"
     return (f"{label:>12} seed {seed}: {verdict:7} final per object "
             f"{[round(d, 3) for d in final]} m after {summary.get('steps')} pushes "
