@@ -55,7 +55,7 @@ train: build
 	$(RUN) ocmpc_perception train_segmentation --images data/segmentation_set/images \
 	  --masks data/segmentation_set/masks --out models/segmenter
 
-# The closed-loop benchmark (docs/results.md): five supplementary runs, then every scenario x method,
+# The closed-loop benchmark (docs/results.md): six supplementary runs, then every scenario x method,
 # whose run writes docs/results.md and its figures (~27 min here; BENCH_EPISODES=10 for a quick look).
 BENCH_EPISODES ?= 100
 BENCH_SEED ?= 1000
@@ -71,13 +71,16 @@ bench: build
 	  --episodes 20 --seed $(BENCH_SEED) --json out/bench/turned_goals_lambda0.json
 	$(RUN) ocmpc_evaluation benchmark --scenario two_objects,obstacle --method ocmpc --associate \
 	  --episodes 50 --seed $(BENCH_SEED) --json out/bench/associate.json
+	$(RUN) ocmpc_evaluation benchmark --scenario all --method ocmpc --stall-steps 0 \
+	  --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --json out/bench/stall0_model.json
 	$(RUN) ocmpc_evaluation benchmark --scenario all --method all --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) \
 	  --json out/bench/results.json --figures docs \
 	  --supplement "Ablation: the paper's cost on the final predicted state only (ocmpc, --horizon-cost final)=out/bench/final_cost.json" \
 	  --supplement "The literal protocol: pushes up to 1.5 cm, goals 15 x 1.5 cm away (--push-length 0.015)=out/bench/literal_protocol.json" \
 	  --supplement "Goal orientations at random (--turn-goals), feature weight lambda = 100 (default)=out/bench/turned_goals.json" \
 	  --supplement "Goal orientations at random (--turn-goals), feature weight lambda = 0 (--feature-weight 0)=out/bench/turned_goals_lambda0.json" \
-	  --supplement "The tracker also snapping to segmentation detections (--associate; the main table does not)=out/bench/associate.json"
+	  --supplement "The tracker also snapping to segmentation detections (--associate; the main table does not)=out/bench/associate.json" \
+	  --supplement "Ablation: no wider CEM search when the estimate stalls (ocmpc, --stall-steps 0)=out/bench/stall0_model.json"
 
 # The benchmark through the Kinect V2 qhd camera with sensor noise (docs/results_camera.md; ~9 min here).
 bench-camera: build

@@ -35,7 +35,7 @@ def main(argv: list[str] | None = None) -> None:
     import torch
 
     from ocmpc_planner.forward_model import ForwardModel
-    from ocmpc_planner.mpc import ObjectCentricMPC
+    from ocmpc_planner.mpc import MPCConfig, ObjectCentricMPC
     from ocmpc_sim_bridge.push_cell import PushCell
 
     cell = PushCell()
@@ -51,15 +51,16 @@ def main(argv: list[str] | None = None) -> None:
             goal_px = cell.camera.project(
                 np.column_stack([goal[:, :2], [o.height for o in cell.objects]])
             )
-            mpc = ObjectCentricMPC(model, cell.camera, cell.config.envelope, None, seed=0)
-            mpc.start(
-                cell.render().rgb,
-                np.array([s.pixel for s in states]),
-                cell.goal_image(goal),
-                goal_px,
-            )
+            # the plans repeat from one state (a stall): stall_steps 0 keeps the paper's search,
+            # stall_steps 1 times the wider one the planner switches to on a stall
+            def planner(stall_steps: int) -> ObjectCentricMPC:
+                mpc = ObjectCentricMPC(model, cell.camera, cell.config.envelope, None,
+                                       MPCConfig(stall_steps=stall_steps), seed=0)
+                mpc.start(cell.render().rgb, np.array([s.pixel for s in states]),
+                          cell.goal_image(goal), goal_px)
+                return mpc
 
-            def timed(batched: bool, repeats: int) -> list[float]:
+            def timed(mpc: ObjectCentricMPC, batched: bool, repeats: int) -> list[float]:
                 out = []
                 for _ in range(repeats):
                     t0 = time.perf_counter()
@@ -67,12 +68,18 @@ def main(argv: list[str] | None = None) -> None:
                     out.append(1000 * (time.perf_counter() - t0))
                 return out
 
-            times, loop = timed(True, a.repeats), timed(False, a.loop_repeats)
+            paper = planner(0)
+            times, loop = timed(paper, True, a.repeats), timed(paper, False, a.loop_repeats)
+            wide_mpc = planner(1)
+            wide = timed(wide_mpc, True, a.repeats)[1:]  # the first plan is not a stall yet
+            w = wide_mpc.config.stall_cem
             log.print(
                 f"  {device} {n} object(s): batched median {np.median(times):.1f} ms (p90 "
                 f"{np.percentile(times, 90):.1f}) over {a.repeats}; per-sample loop median "
                 f"{np.median(loop):.0f} ms "
-                f"over {a.loop_repeats} -> x{np.median(loop) / np.median(times):.0f}"
+                f"over {a.loop_repeats} -> x{np.median(loop) / np.median(times):.0f}; "
+                f"wider search after a stall (S={w.samples}, tau={w.iterations}) median "
+                f"{np.median(wide):.1f} ms -> x{np.median(wide) / np.median(times):.1f}"
             )
     cell.close()
     log.write(a.doc)
