@@ -56,7 +56,7 @@ train: build
 	  --masks data/segmentation_set/masks --out models/segmenter
 
 # The closed-loop benchmark (docs/results.md): six supplementary runs, then every scenario x method,
-# whose run writes docs/results.md and its figures (~27 min here; BENCH_EPISODES=10 for a quick look).
+# whose run writes docs/results.md and its figures (~35 min here; BENCH_EPISODES=10 for a quick look).
 BENCH_EPISODES ?= 100
 BENCH_SEED ?= 1000
 bench: build
