@@ -270,3 +270,14 @@ def test_done_can_require_a_frame_whose_detections_were_checked():
     assert waiting.state == "running" and "waiting for a frame with detections" in waiting.message
     assert episode.phase == OBSERVING and episode.wants(2.0)
     assert episode.set_observation(IMG, PX[:1], np.array([[0.01, 0.0]])).state == DONE
+
+
+def test_a_widened_search_is_said_in_the_running_status():
+    controller = ScriptedController([0.05, 0.05])
+    episode = PushEpisode(controller, EpisodeConfig(success_m=0.01, max_steps=3))
+    episode.start(IMG, PX, IMG, PX)
+    episode.plan()
+    episode.push_answered(None)
+    controller.widened = True  # as ObjectCentricMPC reports after a stall
+    report = episode.set_observation(IMG, PX)
+    assert report.state == "running" and "searched wider" in report.message

@@ -287,4 +287,6 @@ class PushEpisode:
             self.phase = FAILED
             return Report(FAILED, WARN, f"push budget of {c.max_steps} used", self.step, d, gap)
         self.phase = PLANNING
-        return Report("running", OK, f"step {self.step}", self.step, d, gap)
+        wider = "; no progress lately: the last plan searched wider" if getattr(
+            self.controller, "widened", False) else ""
+        return Report("running", OK, f"step {self.step}{wider}", self.step, d, gap)
