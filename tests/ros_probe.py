@@ -16,12 +16,10 @@ def isolated_test_env() -> dict[str, str]:
     """A fresh isolated ROS environment, also applied to this test process (for its Probe)."""
     import os
 
-    from ocmpc_bringup.demo_graph import PROFILE_VARIABLES
     from ocmpc_bringup.process_graph import isolated_ros_env
 
-    env = isolated_ros_env()
-    names = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", *PROFILE_VARIABLES)
-    os.environ.update({k: env[k] for k in names if k in env})
+    env = isolated_ros_env()  # the Fast DDS profile is this process's already (conftest)
+    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
     return env
 
 

@@ -125,12 +125,19 @@ def test_camera_frames_of_the_wrong_size_are_answered_and_the_nodes_keep_serving
                 ]
             )
             probe.spin_until(lambda: topics.DETECTED_OBJECTS in probe.latest, 60, "detections")
-            probe.spin_until(lambda: topics.VIEW_INFO in probe.latest, 20, "the view")
             # segmentation publishes each frame's model view: 128 px, same stamp, the view camera
-            view, view_info = probe.latest[topics.VIEW_IMAGE], probe.latest[topics.VIEW_INFO]
-            colour_stamps = {stamp_key(m.header.stamp) for m in probe.history[topics.COLOR_IMAGE]}
+            # (the probe joins mid-stream: wait for a view of a colour frame it received too)
+            def matched_views():
+                h = probe.history
+                colour = {stamp_key(m.header.stamp) for m in h.get(topics.COLOR_IMAGE, [])}
+                views = h.get(topics.VIEW_IMAGE, [])
+                return [v for v in views if stamp_key(v.header.stamp) in colour]
+
+            needed = {topics.VIEW_INFO, topics.COLOR_INFO, topics.CAMERA_POSE}
+            ready = lambda: matched_views() and needed <= set(probe.latest)  # noqa: E731
+            probe.spin_until(ready, 20, "a view with a colour frame's stamp")
+            view, view_info = matched_views()[-1], probe.latest[topics.VIEW_INFO]
             assert (view.width, view.height) == (MODEL_SIZE, MODEL_SIZE)
-            assert stamp_key(view.header.stamp) in colour_stamps
             latest = probe.latest
             camera = camera_from_msgs(latest[topics.COLOR_INFO], latest[topics.CAMERA_POSE])
             expected = ModelView.for_camera(camera).view_camera

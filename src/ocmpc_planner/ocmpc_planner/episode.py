@@ -32,7 +32,8 @@ OK, WARN, ERROR = "ok", "warn", "error"
 
 
 class PushController(Protocol):
-    """What the episode drives: ObjectCentricMPC, GreedyPushPlanner, ImplicitMPC."""
+    """What the episode drives: ObjectCentricMPC, GreedyPushPlanner, ImplicitMPC. Optional:
+    `widened` (bool), whether the last plan used a wider search (ObjectCentricMPC's stalls)."""
 
     def start(
         self, rgb: np.ndarray, centres_px: np.ndarray, goal_rgb: np.ndarray, goal_px: np.ndarray
