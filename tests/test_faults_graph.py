@@ -29,7 +29,9 @@ def _state(status: DiagnosticStatus) -> dict:
     return {kv.key: kv.value for kv in status.values}
 
 
-def _start_graph(g: ProcessGraph, planner_args: list[str], rate_hz: float = 2.0) -> None:
+def _start_graph(
+    g: ProcessGraph, planner_args: list[str], rate_hz: float = 2.0, goal: bool = True
+) -> None:
     g.start(
         "sim_bridge",
         "ocmpc_sim_bridge",
@@ -39,6 +41,12 @@ def _start_graph(g: ProcessGraph, planner_args: list[str], rate_hz: float = 2.0)
     g.start("segmentation", "ocmpc_perception", "segmentation")
     g.start("tracker", "ocmpc_perception", "tracker")
     g.start("planner", "ocmpc_planner", "planner", ros_args=planner_args)
+    if goal:
+        _start_goal(g)
+
+
+def _start_goal(g: ProcessGraph) -> None:
+    """The goal starts the episode: a test that counts pushes starts it once its probe listens."""
     g.start(
         "goal_publisher",
         "ocmpc_sim_bridge",
@@ -168,7 +176,7 @@ def test_bad_model_files_stop_the_planner_with_the_file_named_and_pickles_never_
 def test_graph_rides_out_a_30_hz_camera_a_killed_tracker_and_a_reset_during_a_push(tmp_path):
     env = isolated_test_env()
     with ProcessGraph(tmp_path, env) as g:
-        _start_graph(g, ["-p", "max_steps:=8"], rate_hz=30.0)
+        _start_graph(g, ["-p", "max_steps:=10"], rate_hz=30.0, goal=False)
         probe = Probe(g.domain_id)
         try:
             probe.watch_all(
@@ -178,6 +186,15 @@ def test_graph_rides_out_a_30_hz_camera_a_killed_tracker_and_a_reset_during_a_pu
                     (DiagnosticStatus, topics.PUSH_STATUS, topics.RELIABLE_QOS),
                 ]
             )
+            # pushes come ~0.15 s apart at 128 px: one the probe missed while discovering the
+            # planner would let the episode run out of pushes before the tracker is restarted
+            probe.spin_until(
+                lambda: probe.node.count_publishers(topics.PUSH) >= 1,
+                60,
+                "the planner's push publisher",
+            )
+            probe.spin(0.5)  # and the planner has matched the probe's subscription
+            _start_goal(g)
             pushes = lambda: len(probe.history.get(topics.PUSH, []))  # noqa: E731
             ages: dict[str, list[float]] = {
                 topics.DETECTED_OBJECTS: [],
