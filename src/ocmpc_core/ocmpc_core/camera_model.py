@@ -163,6 +163,12 @@ class CameraModel:
         uv[z <= 0] = np.nan
         return uv
 
+    def plane_homography(self, plane_z: float) -> np.ndarray:
+        """3x3 H with [u, v, 1] ~ H [x, y, 1] for points (x, y, plane_z) in `base`: `project`
+        restricted to a horizontal plane, as one matrix (for batched projection in torch)."""
+        T = self.T_camera_base
+        return self.K @ np.column_stack([T[:3, 0], T[:3, 1], T[:3, 2] * plane_z + T[:3, 3]])
+
     def pixel_to_ray(self, pixels: np.ndarray | list) -> np.ndarray:
         """(N, 2) pixels -> (N, 3) unit ray directions in `base` (origin: `position`)."""
         px = _as_points(pixels, 2, "pixels")

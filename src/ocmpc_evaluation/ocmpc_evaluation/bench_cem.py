@@ -1,8 +1,12 @@
 """`ros2 run ocmpc_evaluation bench_cem`: time of one CEM planning step at the paper's settings.
 
 S=200 samples, K=10 elites, tau=3 iterations, H=5 pushes, through the shipped forward model, from
-real frames of the simulated cell; median and p90 over --repeats plans, for 1 and 2 objects,
-against the same plan with each sample rolled out in a plain Python loop (same model, same run).
+real frames of the simulated cell, for 1-4 objects. Four rollout paths in the same run, their plans
+interleaved (the machine's load hits them alike): `ForwardModel.predict` per sample in a Python
+loop, `ForwardModel.predict` batched (eager, the model as trained), the rearranged rollout
+(`fast_rollout.RolloutCost`) eager and compiled. Each path plans from a new estimate (its state is
+encoded, as in the closed loop after each push) and then replans it (the encoding is reused: the
+search alone). The paths' plans are compared push by push.
 """
 
 from __future__ import annotations
@@ -15,17 +19,22 @@ import numpy as np
 
 from .measurement_doc import MeasurementLog
 
+PATHS = {  # name -> MPCConfig overrides
+    "eager": {"rollout": "eager"},
+    "fast": {"rollout": "fast"},
+    "compiled": {"rollout": "fast", "compile": True},
+}
+
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", default="models/forward_in")
-    ap.add_argument("--repeats", type=int, default=50, help="plans per measurement (default 50)")
+    ap.add_argument("--repeats", type=int, default=40, help="plans per path (default 40)")
     ap.add_argument(
-        "--loop-repeats",
-        type=int,
-        default=3,
-        help="plans of the per-sample loop baseline (default 3)",
+        "--loop-repeats", type=int, default=2, help="plans of the per-sample loop (default 2)"
     )
+    ap.add_argument("--objects", default="1,2,3,4", help="object counts (default 1,2,3,4)")
+    ap.add_argument("--device", default="cpu", help="torch device (cpu, cuda)")
     ap.add_argument("--doc", default=None, help="also write the results into this markdown page")
     a = ap.parse_args(argv)
     log = MeasurementLog(
@@ -39,48 +48,82 @@ def main(argv: list[str] | None = None) -> None:
     from ocmpc_sim_bridge.push_cell import PushCell
 
     cell = PushCell()
+    model = ForwardModel.load(a.model, device=a.device)
     log.print(
-        f"CEM step, S=200 K=10 tau=3 H=5: {os.cpu_count()} cores, torch {torch.__version__} "
-        f"({torch.get_num_threads()} threads)"
+        f"CEM step, S=200 K=10 tau=3 H=5 on {a.device}: {os.cpu_count()} cores, torch "
+        f"{torch.__version__} ({torch.get_num_threads()} threads); median (p90) ms per plan "
+        f"over {a.repeats} plans per path, {a.loop_repeats} for the loop"
     )
-    for device in ["cpu"]:
-        model = ForwardModel.load(a.model, device=device)
-        for n in (1, 2):
-            states = cell.reset(1, n_objects=n)
-            goal = cell.goal_poses(np.random.default_rng(0), 0.1)
-            goal_px = cell.camera.project(
-                np.column_stack([goal[:, :2], [o.height for o in cell.objects]])
-            )
-            # the plans repeat from one state (a stall): stall_steps 0 keeps the paper's search,
-            # stall_steps 1 times the wider one the planner switches to on a stall
-            def planner(stall_steps: int) -> ObjectCentricMPC:
-                mpc = ObjectCentricMPC(model, cell.camera, cell.config.envelope, None,
-                                       MPCConfig(stall_steps=stall_steps), seed=0)
-                mpc.start(cell.render().rgb, np.array([s.pixel for s in states]),
-                          cell.goal_image(goal), goal_px)
-                return mpc
+    for n in (int(x) for x in a.objects.split(",")):
+        states = cell.reset(1, n_objects=n)
+        goal = cell.goal_poses(np.random.default_rng(0), 0.1)
+        goal_px = cell.camera.project(
+            np.column_stack([goal[:, :2], [o.height for o in cell.objects]])
+        )
+        rgb, goal_rgb = cell.render().rgb, cell.goal_image(goal)
+        b = np.array([s.pixel for s in states])
 
-            def timed(mpc: ObjectCentricMPC, batched: bool, repeats: int) -> list[float]:
-                out = []
-                for _ in range(repeats):
-                    t0 = time.perf_counter()
-                    mpc.plan(batched=batched)
-                    out.append(1000 * (time.perf_counter() - t0))
-                return out
+        # the plans repeat from one scene (a stall): stall_steps 0 keeps the paper's search,
+        # stall_steps 1 times the wider one the planner switches to on a stall
+        def planner(stall_steps: int = 0, **overrides) -> ObjectCentricMPC:
+            mpc = ObjectCentricMPC(model, cell.camera, cell.config.envelope, None,
+                                   MPCConfig(stall_steps=stall_steps, **overrides), seed=0,
+                                   device=a.device)
+            mpc.start(rgb, b, goal_rgb, goal_px)
+            return mpc
 
-            paper = planner(0)
-            times, loop = timed(paper, True, a.repeats), timed(paper, False, a.loop_repeats)
-            wide_mpc = planner(1)
-            wide = timed(wide_mpc, True, a.repeats)[1:]  # the first plan is not a stall yet
-            w = wide_mpc.config.stall_cem
-            log.print(
-                f"  {device} {n} object(s): batched median {np.median(times):.1f} ms (p90 "
-                f"{np.percentile(times, 90):.1f}) over {a.repeats}; per-sample loop median "
-                f"{np.median(loop):.0f} ms "
-                f"over {a.loop_repeats} -> x{np.median(loop) / np.median(times):.0f}; "
-                f"wider search after a stall (S={w.samples}, tau={w.iterations}) median "
-                f"{np.median(wide):.1f} ms -> x{np.median(wide) / np.median(times):.1f}"
-            )
+        def timed(mpc: ObjectCentricMPC, r: int, batched: bool = True) -> tuple[float, np.ndarray]:
+            """A plan from estimate r: r and r - 1 differ (a new frame: the state is encoded),
+            r == r - 1 repeats one (a replan of the same observation: the encoding is reused)."""
+            mpc.set_observation(rgb, b + 1e-3 * (r % 2))
+            t0 = time.perf_counter()
+            push = mpc.plan(batched=batched)[0]
+            return 1000 * (time.perf_counter() - t0), push
+
+        mpcs = {name: planner(**over) for name, over in PATHS.items()}
+        t0 = time.perf_counter()
+        timed(mpcs["compiled"], 0)
+        first_s = time.perf_counter() - t0
+        for name in ("eager", "fast"):
+            timed(mpcs[name], 0)
+        new: dict[str, list[float]] = {name: [] for name in PATHS}
+        same: dict[str, list[float]] = {name: [] for name in PATHS}
+        pushes: dict[str, list[np.ndarray]] = {name: [] for name in PATHS}
+        for r in range(1, a.repeats + 1):
+            for name, mpc in mpcs.items():
+                for store, estimate in ((new, r), (same, r)):  # a new frame, then a replan
+                    ms, push = timed(mpc, estimate)
+                    store[name].append(ms)
+                    pushes[name].append(push)
+        loop_mpc = planner()
+        loop = [timed(loop_mpc, r, batched=False)[0] for r in range(a.loop_repeats)]
+        wide_mpc = planner(stall_steps=1, compile=True)
+        wide = [timed(wide_mpc, r)[0] for r in range(a.repeats + 1)][1:]  # 1st: not a stall yet
+        diff_mm = {
+            name: 1000 * float(np.abs(np.array(pushes[name]) - np.array(pushes["eager"])).max())
+            for name in ("fast", "compiled")
+        }
+        w = wide_mpc.config.stall_cem
+        compiled = mpcs["compiled"].fast_cost.is_compiled
+
+        def row(times: dict[str, list[float]]) -> str:
+            med = {k: float(np.median(t)) for k, t in times.items()}
+            p90 = {k: float(np.percentile(t, 90)) for k, t in times.items()}
+            return "; ".join(
+                f"{k} {med[k]:.1f} ({p90[k]:.1f})"
+                + ("" if k == "eager" else f" x{med['eager'] / med[k]:.2f}")
+                for k in PATHS
+            ) + f"; x{np.median(loop) / med['compiled']:.0f} vs the loop"
+
+        log.print(
+            f"  {n} object(s), replan of one observation: {row(same)}\n"
+            f"  {n} object(s), plan from a new frame (state encoded): {row(new)}\n"
+            f"    per-sample loop {np.median(loop):.0f} ms; "
+            f"{'compiled' if compiled else 'compile FELL BACK TO EAGER'}, first compiled plan "
+            f"{first_s:.1f} s; pushes vs eager: max {diff_mm['fast']:.4f} mm (fast), "
+            f"{diff_mm['compiled']:.4f} mm (compiled); wider search on a stall (S={w.samples}, "
+            f"tau={w.iterations}, compiled, new frames) {np.median(wide):.1f}"
+        )
     cell.close()
     log.write(a.doc)
 

@@ -60,6 +60,7 @@ class BenchmarkConfig:
     turn_goals: bool = False  # goal yaw drawn at random instead of kept
     # the tracker also snaps estimates to segmentation detections (as the node can)
     associate: bool = False
+    compile: bool = True  # torch.compile the ocmpc family's fast rollout (as the planner node)
 
 
 @dataclass(frozen=True)
@@ -161,6 +162,7 @@ def build_controller(method: str, cell, config: BenchmarkConfig, seed: int, bank
         feature_weight=config.feature_weight,
         horizon_cost=config.horizon_cost,
         stall_steps=config.stall_steps,
+        compile=config.compile,
     )
     if method in ("ocmpc", "no_interaction", "no_correction"):
         model = bank.get("forward_no_in" if method == "no_interaction" else "forward_in")
@@ -382,6 +384,12 @@ def main(argv: list[str] | None = None) -> None:
         help="ocmpc: plans without progress before the wider CEM search (0: never widen)",
     )
     ap.add_argument(
+        "--compile",
+        action=argparse.BooleanOptionalAction,
+        default=BenchmarkConfig.compile,
+        help="torch.compile the planning rollout in each worker (default on; same plans)",
+    )
+    ap.add_argument(
         "--associate",
         action="store_true",
         help="ocmpc-family trackers also snap to segmentation detections (the tracker node's "
@@ -443,6 +451,7 @@ def main(argv: list[str] | None = None) -> None:
         stall_steps=a.stall_steps,
         turn_goals=a.turn_goals,
         associate=a.associate,
+        compile=a.compile,
     )
     jobs = [
         Job(s, m, a.seed + i, keep_frames=a.figures is not None and i == 0)

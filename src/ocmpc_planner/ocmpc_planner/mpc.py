@@ -8,6 +8,8 @@ the start and for the goal (`start`); afterwards only images (`observe`).
 
 from __future__ import annotations
 
+import time
+import zlib
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -22,6 +24,7 @@ from ocmpc_perception.segmentation import SegmentationConfig
 from ocmpc_perception.tracker import ObjectTracker, TrackerConfig
 
 from .cem import CEMConfig, CEMResult, CrossEntropyPlanner
+from .fast_rollout import CompiledOrEager, RolloutCost, warm_up
 from .forward_model import ForwardModel, ObjectStates
 from .table_plane import TablePlane, occupancy, starts_on_objects
 from .tracked_state import TrackedState
@@ -47,12 +50,18 @@ class MPCConfig:
     stall_steps: int = 3
     stall_progress_px: float = 1.0
     stall_cem: CEMConfig = field(default_factory=lambda: CEMConfig(samples=400, iterations=5))
+    # "fast": the CEM scores samples through `RolloutCost` (the same function, rearranged; see
+    # fast_rollout.py); "eager": through `ForwardModel.predict` as trained (the reference path)
+    rollout: str = "fast"
+    compile: bool = False  # torch.compile the fast rollout (falls back to eager if it cannot)
 
     def __post_init__(self) -> None:
         if self.horizon_cost not in ("final", "all_steps"):
             raise ValueError(
                 f"horizon_cost must be 'final' or 'all_steps', got {self.horizon_cost!r}"
             )
+        if self.rollout not in ("fast", "eager"):
+            raise ValueError(f"rollout must be 'fast' or 'eager', got {self.rollout!r}")
 
 
 class ObjectCentricMPC(TrackedState):
@@ -79,12 +88,15 @@ class ObjectCentricMPC(TrackedState):
         self.goal: ObjectStates | None = None
         self.image: np.ndarray | None = None
         self.last: CEMResult | None = None
+        c = self.config
+        self.plane = TablePlane(camera, c.centre_height_m, c.table_z)
+        self.fast = RolloutCost(
+            model.dynamics, self.plane.homography(), c.feature_weight, c.horizon_cost
+        ).to(self.device)
+        self.fast_cost = CompiledOrEager(self.fast, compile=c.compile)
+        self._encoded: tuple | None = None  # (image key, b, (state, occupancy)) of the last plan
 
     # ---- geometry ------------------------------------------------------------------------------
-    @property
-    def plane(self) -> TablePlane:
-        return TablePlane(self.camera, self.config.centre_height_m, self.config.table_z)
-
     def pixels_to_metres(self, b_px: np.ndarray) -> np.ndarray:
         return self.plane.pixels_to_metres(b_px)
 
@@ -131,16 +143,18 @@ class ObjectCentricMPC(TrackedState):
         """
         if self.goal is None:
             raise RuntimeError("MPC.plan called before start")
-        b = torch.from_numpy(self.tracker.b).float()[None].to(self.device)
-        state = self.model.encode(
-            rgb_to_tensor(self.image, self.device),
-            b,
-            torch.ones(1, b.shape[1], dtype=torch.bool, device=self.device),
-        )
+        state, occupied = self._current_state()
         goal, lam = self.goal, self.config.feature_weight
-        occupied = occupancy(self.image, self.config.segmentation, self.config.finger_clearance_px)
+        fast = self.config.rollout == "fast" and batched
+        mask = state.mask.to(state.f.dtype)
 
         def cost(pushes_m: torch.Tensor) -> torch.Tensor:
+            if fast:
+                pushes_m = pushes_m.to(self.device)
+                c = self.fast_cost(pushes_m, state.b, state.f, mask, goal.b, goal.f)
+                first = self.fast.to_pixels(pushes_m[:, :1])
+                blocked = starts_on_objects(occupied, first).to(self.device)
+                return torch.where(blocked, torch.full_like(c, float("inf")), c).cpu()
             pushes_px = self.pushes_to_pixels(pushes_m)
 
             def distance(s: ObjectStates) -> torch.Tensor:
@@ -175,13 +189,31 @@ class ObjectCentricMPC(TrackedState):
         result = self._search().plan(cost, anchors=anchors, mean=mean)
         self.last = result
         push = result.actions[0]
-        predicted = (
-            self.model.step(state, self.pushes_to_pixels(torch.from_numpy(push).float())[None])
-            .b[0]
-            .cpu()
-            .numpy()
+        push_px = self.pushes_to_pixels(torch.from_numpy(push).float())[None]
+        if fast:
+            predicted, _ = self.fast.dynamics(state.b, state.f, mask, push_px)
+        else:
+            predicted = self.model.step(state, push_px).b
+        return push, predicted[0].cpu().numpy(), result
+
+    def _current_state(self) -> tuple[ObjectStates, torch.Tensor]:
+        """The encoded current state and the occupancy map, computed once per image and estimate
+        (a replan from the same observation reuses them)."""
+        b_np = self.tracker.b
+        image_key = (self.image.shape, zlib.crc32(np.ascontiguousarray(self.image)))
+        if self._encoded is not None:
+            key, b_prev, cached = self._encoded
+            if key == image_key and np.array_equal(b_prev, b_np):
+                return cached
+        b = torch.from_numpy(b_np).float()[None].to(self.device)
+        state = self.model.encode(
+            rgb_to_tensor(self.image, self.device),
+            b,
+            torch.ones(1, b.shape[1], dtype=torch.bool, device=self.device),
         )
-        return push, predicted, result
+        occupied = occupancy(self.image, self.config.segmentation, self.config.finger_clearance_px)
+        self._encoded = (image_key, b_np.copy(), (state, occupied))
+        return state, occupied
 
     def _search(self) -> CrossEntropyPlanner:
         """The paper's CEM, or the wider one while the estimate has stalled."""
@@ -201,3 +233,15 @@ class ObjectCentricMPC(TrackedState):
 
     def goal_pixels(self) -> np.ndarray:
         return self.goal.b[0].cpu().numpy()
+
+
+def compile_rollout(model: ForwardModel, config: MPCConfig, device: str = "cpu") -> str:
+    """Compile the fast rollout for every search `config` will run (before the first plan);
+    returns a line for the log."""
+    t0 = time.perf_counter()
+    searches = sorted({(c.samples, c.horizon) for c in (config.cem, config.stall_cem)})
+    ok = warm_up(model.dynamics, model.config.feature_dim, searches, config.horizon_cost,
+                 device=device)
+    if not ok:
+        return "torch.compile is unavailable here: planning runs eager (slower, same plans)"
+    return f"planning rollout compiled in {time.perf_counter() - t0:.1f} s"

@@ -21,7 +21,7 @@ from ocmpc_core.weights_file import resolve_weights
 
 from .episode import ERROR, FAILED, PLANNING, PushEpisode, Report
 from .forward_model import ForwardModel
-from .mpc import ObjectCentricMPC
+from .mpc import ObjectCentricMPC, compile_rollout
 from .planner_messages import log_line, plan_markers, prediction_message, status_message
 from .planner_parameters import declare_planner_parameters
 
@@ -32,6 +32,8 @@ class PlannerNode(Node):
         s = self.settings = declare_planner_parameters(self)
         self.model = ForwardModel.load(resolve_weights(s.forward_model, "ocmpc_planner"))
         self.envelope, self.mpc_config = s.envelope, s.mpc
+        if s.mpc.compile:  # before serving, so that no plan waits for the compiler
+            self.get_logger().info(compile_rollout(self.model, s.mpc, s.device))
         self.episode: PushEpisode | None = None
         # camera frames, and the detections the estimate is checked against, by stamp
         self.frames, self.detections = StampBuffer(10), StampBuffer(10)
@@ -130,11 +132,9 @@ class PlannerNode(Node):
         header = Header(stamp=self.get_clock().now().to_msg(), frame_id=topics.BASE_FRAME)
         self.pub_pred.publish(prediction_message(outcome, self.cam, self.mpc_config, header))
         self.pub_markers.publish(plan_markers(outcome.push, outcome.record, self.goal_xy, header))
-        self.last_push = {
-            "image_to_push_ms": 1000 * (seconds(header.stamp) - self.plan_from_s),
-            "plan_ms": outcome.plan_ms,
-            "frames_behind": self.frames.count_newer(self.plan_from_s),
-        }
+        self.last_push = {"image_to_push_ms": 1000 * (seconds(header.stamp) - self.plan_from_s),
+                          "plan_ms": outcome.plan_ms,
+                          "frames_behind": self.frames.count_newer(self.plan_from_s)}
         self.pub_push.publish(push_to_msg(*outcome.push, self.mpc_config.table_z, header))
 
     def _report(self, report: Report) -> None:

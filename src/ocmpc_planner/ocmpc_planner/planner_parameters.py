@@ -92,6 +92,12 @@ def declare_planner_parameters(node: Node) -> PlannerSettings:
                     "success_m: keep_planning or reinitialise (from the detections)"))
     declare("done_needs_detections", True, ParameterDescriptor(
         description="declare done only on a frame whose detections agree with the estimate"))
+    declare("rollout", MPCConfig.rollout, ParameterDescriptor(
+        description="'fast' (the forward model's rollout rearranged, same outputs) or 'eager' "
+                    "(the model as trained: the reference)"))
+    declare("compile", True, ParameterDescriptor(
+        description="torch.compile the fast rollout at start (~20 s the first time on a "
+                    "machine; falls back to eager where it cannot)"))
     declare_torch_threads(node, 0)  # torch's own choice: the planner is the graph's heavy part
     envelope = declare_push_envelope(node)
     p = lambda n: node.get_parameter(n).value  # noqa: E731
@@ -113,6 +119,8 @@ def declare_planner_parameters(node: Node) -> PlannerSettings:
         stall_steps=p("stall_steps"),
         stall_cem=CEMConfig(samples=p("stall_samples"), elites=p("elites"),
                             iterations=p("stall_iterations"), horizon=p("horizon")),
+        rollout=str(p("rollout")),
+        compile=bool(p("compile")) and str(p("rollout")) == "fast",
     )
     episode = EpisodeConfig(p("success_m"), p("max_steps"), p("max_plan_failures"),
                             p("push_timeout_s"), str(p("on_disagreement")),

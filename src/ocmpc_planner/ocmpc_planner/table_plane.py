@@ -37,17 +37,24 @@ class TablePlane:
             np.column_stack([xy, np.full(len(xy), self.table_z + self.centre_height_m)])
         )
 
+    def homography(self, device: torch.device | str = "cpu") -> torch.Tensor:
+        """The table plane's homography, transposed for `table_to_pixels`."""
+        h = self.camera.plane_homography(self.table_z)
+        return torch.from_numpy(h.T.copy()).float().to(device)
+
     def pushes_to_pixels(
         self, pushes_m: torch.Tensor, device: torch.device | str = "cpu"
     ) -> torch.Tensor:
         """(..., 2, 2) metres on the table -> pixels (the action space the models were trained
         in).
         """
-        flat = pushes_m.reshape(-1, 2).double().cpu().numpy()
-        pts = np.column_stack([flat, np.full(len(flat), self.table_z)])
-        return (
-            torch.from_numpy(self.camera.project(pts)).float().reshape(pushes_m.shape).to(device)
-        )
+        return table_to_pixels(pushes_m.float().to(device), self.homography(device))
+
+
+def table_to_pixels(points_m: torch.Tensor, homography_t: torch.Tensor) -> torch.Tensor:
+    """(..., 2) points on the table (metres) -> pixels, given `TablePlane.homography()`."""
+    p = torch.cat([points_m, torch.ones_like(points_m[..., :1])], -1) @ homography_t
+    return p[..., :2] / p[..., 2:]
 
 
 def occupancy(rgb: np.ndarray, config: SegmentationConfig, clearance_px: int) -> torch.Tensor:

@@ -1,0 +1,250 @@
+"""The CEM's inner loop, fast: S push sequences rolled out through the forward model's dynamics
+and scored against the goal, in one call that can be compiled.
+
+The same function as `ForwardModel.predict` followed by the MPC's goal cost (equal within float
+rounding, tested), computed from the Interaction Network's weights rearranged once per model:
+- a Linear after a Linear with no ReLU between is one Linear (the action embedding's output into
+  the robot edge, the robot edge's output into the node init, the edge's output into the node
+  update);
+- the object edge's first layer is split per object, W [h_i, h_j, (b_j - b_i)/s] + c = P_i + Q_j,
+  so only relu(P_i + Q_j) is computed per pair, and its second (linear) layer is applied after
+  the sum over j: FLOPs grow linearly in the number of objects N, not as N^2;
+- pushes are projected from the table (metres) to pixels by the table plane's homography, in torch.
+The profile that motivated it: the IN was 75-85 % of a plan (issue 15).
+
+`compile=True` runs it through `torch.compile` with dynamic batch sizes (the CEM uses 200 or 400
+samples, the loop baseline 1); where the compiler cannot run (no C++ toolchain, unsupported
+backend) it falls back to eager with one warning.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from .interaction_network import InteractionNetwork
+from .table_plane import table_to_pixels
+
+_log = logging.getLogger(__name__)
+
+
+def _linears(seq: nn.Sequential, what: str) -> tuple[nn.Linear, nn.Linear]:
+    """The two Linears of an `mlp([a, hidden, b])` (Linear, ReLU, Linear)."""
+    if len(seq) != 3 or not isinstance(seq[0], nn.Linear) or not isinstance(seq[2], nn.Linear):
+        raise ValueError(f"{what}: expected Linear-ReLU-Linear, got {seq}")
+    return seq[0], seq[2]
+
+
+def _narrow_mm(x: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
+    """`x @ w` for a handful of input features (2-4: pixel coordinates) as a sum of broadcast
+    products, which the compiler fuses into the neighbouring elementwise kernel instead of
+    running a memory-bound GEMM."""
+    out = x[..., 0:1] * w[0]
+    for k in range(1, w.shape[0]):
+        out = out + x[..., k : k + 1] * w[k]
+    return out
+
+
+class FoldedDynamics(nn.Module):
+    """`InteractionNetwork.forward` with the algebra rearranged (module docstring); weights are
+    copied, so later training of the source network does not reach it (fold again)."""
+
+    def __init__(self, net: InteractionNetwork) -> None:
+        super().__init__()
+        with torch.no_grad():
+            self._fold(net)
+
+    def _fold(self, net: InteractionNetwork) -> None:
+        s, half = float(net.scale), float(net.half)
+        self.scale, self.rounds = s, net.rounds
+        ae1, ae2 = _linears(net.action_embedding, "action_embedding")
+        re1, re2 = _linears(net.robot_edge, "robot_edge")
+        ni1, ni2 = _linears(net.node_init, "node_init")
+        o1, o2 = _linears(net.output, "output")
+        hid, D = re2.out_features, re1.in_features - ae2.out_features - 4
+        A = ae2.out_features
+        W = re1.weight
+        w_f, w_emb = W[:, :D], W[:, D : D + A]
+        w_rs, w_re = W[:, D + A : D + A + 2], W[:, D + A + 2 :]
+        # per sample: x = [start, end] px -> the action embedding's hidden pre-activation (the
+        # embedding's input is linear in x) and the robot edge's start/end part
+        g = ae1.weight
+        g_start = g[:, 0:2] / half - g[:, 4:6] / s
+        g_end = g[:, 2:4] / half + g[:, 4:6] / s
+        self.register_buffer("x_to_action", torch.cat([g_start, g_end], 1).T.contiguous())
+        self.register_buffer("action_bias", ae1.bias - g[:, 0:2].sum(1) - g[:, 2:4].sum(1))
+        self.register_buffer("x_to_robot", (torch.cat([w_rs, w_re], 1) / s).T.contiguous())
+        self.register_buffer("action_to_robot", (w_emb @ ae2.weight).T.contiguous())
+        self.register_buffer("robot_bias", re1.bias + w_emb @ ae2.bias)
+        # per object: f -> [robot edge part, node init part]; b -> robot edge part
+        w_nf, w_nr = ni1.weight[:, :D], ni1.weight[:, D:]
+        self.register_buffer("f_to_hidden", torch.cat([w_f, w_nf], 0).T.contiguous())
+        self.register_buffer("b_to_robot", (-(w_rs + w_re) / s).T.contiguous())
+        self.register_buffer("robot_to_node", (w_nr @ re2.weight).T.contiguous())
+        self.register_buffer("node_bias", ni1.bias + w_nr @ re2.bias)
+        self.hidden = hid
+        # h = node_init's output is only ever used through Linears (the edges' P and Q, the
+        # update's h part, the output's first layer), so those are composed with it; the output's
+        # first layer is composed with the last update's second layer the same way
+        eye = torch.eye(hid, dtype=W.dtype)
+        self.register_buffer("node_to_out", (o1.weight @ ni2.weight).T.contiguous())
+        self.register_buffer("node_out_bias", o1.weight @ ni2.bias + o1.bias)
+        self.edges = nn.ModuleList()
+        for k, (edge, update) in enumerate(zip(net.object_edge, net.node_update)):
+            e1, e2 = _linears(edge, f"object_edge[{k}]")
+            u1, u2 = _linears(update, f"node_update[{k}]")
+            last = k == net.rounds - 1
+            w_i, w_j = e1.weight[:, :hid], e1.weight[:, hid : 2 * hid]
+            w_b = e1.weight[:, 2 * hid :]
+            w_uh, w_um = u1.weight[:, :hid], u1.weight[:, hid:]
+            # the source (node_init's hidden in round 0, h after) -> [P, Q, update's h part, the
+            # output's first layer (last round) or h itself (to carry to the next round)]
+            rows = torch.cat([w_i, w_j, w_uh, o1.weight if last else eye], 0)
+            bias = torch.cat([e1.bias, torch.zeros_like(e1.bias), u1.bias,
+                              o1.bias if last else torch.zeros_like(e1.bias)])
+            if k == 0:
+                rows, bias = rows @ ni2.weight, rows @ ni2.bias + bias
+            r = nn.Module()
+            r.register_buffer("source_to_pqu", rows.T.contiguous())
+            r.register_buffer("pqu_bias", bias)
+            r.register_buffer("b_to_q", (w_b / s).T.contiguous())
+            r.register_buffer("sum_to_update", (w_um @ e2.weight).T.contiguous())
+            r.register_buffer("count_to_update", w_um @ e2.bias)
+            # after the update's ReLU: its second layer, composed with the output's first if last
+            lin2 = (o1.weight @ u2.weight, o1.weight @ u2.bias) if last else (u2.weight, u2.bias)
+            r.register_buffer("update_to_next", lin2[0].T.contiguous())
+            r.register_buffer("update_bias", lin2[1])
+            self.edges.append(r)
+        self.out2 = nn.Linear(hid, o2.out_features)
+        self.out2.load_state_dict(o2.state_dict())
+
+    def forward(
+        self, b: torch.Tensor, f: torch.Tensor, m: torch.Tensor, action: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """b (B, N, 2) px, f (B, N, D), m (B, N) float mask, action (B, 2, 2) px -> (b', f')."""
+        N, hid = b.shape[1], self.hidden
+        x = action.reshape(-1, 4)
+        a = F.relu(_narrow_mm(x, self.x_to_action) + self.action_bias)
+        per_sample = a @ self.action_to_robot + _narrow_mm(x, self.x_to_robot) + self.robot_bias
+        fh = f @ self.f_to_hidden
+        r = F.relu(per_sample[:, None] + fh[..., :hid] + _narrow_mm(b, self.b_to_robot))
+        x = F.relu(fh[..., hid:] + r @ self.robot_to_node + self.node_bias)
+        if N == 1 or not self.edges:  # no messages: node_init -> output
+            pre_out = x @ self.node_to_out + self.node_out_bias
+        else:
+            others = 1 - torch.eye(N, dtype=m.dtype, device=m.device)
+            pair = m[:, :, None] * m[:, None, :] * others
+            count = pair.sum(2, keepdim=True)
+            for r_ in self.edges:
+                pqu = x @ r_.source_to_pqu + r_.pqu_bias
+                bq = _narrow_mm(b, r_.b_to_q)
+                p = pqu[..., :hid] - bq
+                q = pqu[..., hid : 2 * hid] + bq
+                e = (F.relu(p[:, :, None] + q[:, None, :]) * pair[..., None]).sum(2)
+                u = pqu[..., 2 * hid : 3 * hid] + e @ r_.sum_to_update + count * r_.count_to_update
+                # the next round's h, or after the last round the output's first pre-activation
+                x = pqu[..., 3 * hid :] + F.relu(u) @ r_.update_to_next + r_.update_bias
+            pre_out = x
+        out = self.out2(F.relu(pre_out)) * m[..., None]
+        return b + self.scale * out[..., :2], f + out[..., 2:]
+
+
+class RolloutCost(nn.Module):
+    """(S, H, 2, 2) pushes in metres -> (S,) goal cost of their rollout from one state: the
+    paper's cost sum_i |b_i - g_i|^2 + lambda |f_i - g_i^f|^2, on the last state (`final`) or
+    summed over the horizon (`all_steps`)."""
+
+    def __init__(
+        self,
+        net: InteractionNetwork,
+        homography_t: torch.Tensor,
+        feature_weight: float,
+        horizon_cost: str = "all_steps",
+    ) -> None:
+        super().__init__()
+        if horizon_cost not in ("final", "all_steps"):
+            raise ValueError(f"horizon_cost must be 'final' or 'all_steps', got {horizon_cost!r}")
+        self.dynamics = FoldedDynamics(net)
+        self.register_buffer("homography_t", homography_t.float())
+        self.lam, self.all_steps = float(feature_weight), horizon_cost == "all_steps"
+
+    def to_pixels(self, pushes_m: torch.Tensor) -> torch.Tensor:
+        """(..., 2) table points in metres -> pixels through the plane's homography."""
+        return table_to_pixels(pushes_m, self.homography_t)
+
+    def forward(
+        self,
+        pushes_m: torch.Tensor,
+        b: torch.Tensor,
+        f: torch.Tensor,
+        m: torch.Tensor,
+        goal_b: torch.Tensor,
+        goal_f: torch.Tensor,
+    ) -> torch.Tensor:
+        """b, f, m: the current state (1, N, ...) ; goal_b, goal_f (1, N, ...)."""
+        S, H = pushes_m.shape[0], pushes_m.shape[1]
+        px = self.to_pixels(pushes_m)
+        b, f, m = b.expand(S, -1, -1), f.expand(S, -1, -1), m.expand(S, -1)
+        cost = torch.zeros(S, dtype=b.dtype, device=b.device)
+        for t in range(H):
+            b, f = self.dynamics(b, f, m, px[:, t])
+            if self.all_steps or t == H - 1:
+                cost = cost + ((b - goal_b) ** 2).sum((1, 2))
+                cost = cost + self.lam * ((f - goal_f) ** 2).sum((1, 2))
+        return cost
+
+
+class CompiledOrEager:
+    """`fn` through `torch.compile(dynamic=True)` when asked and possible, else `fn` itself; a
+    compiler failure at the first call is logged once and the eager function is used from then
+    on (the same results, slower)."""
+
+    def __init__(self, fn, compile: bool) -> None:
+        self.eager, self.compiled = fn, None
+        if compile:
+            try:
+                self.compiled = torch.compile(fn, dynamic=True)
+            except Exception as exc:  # noqa: BLE001 - any compiler trouble means: run eager
+                _log.warning("torch.compile unavailable (%s); planning runs eager", exc)
+
+    @property
+    def is_compiled(self) -> bool:
+        return self.compiled is not None
+
+    def __call__(self, *args):
+        if self.compiled is not None:
+            try:
+                return self.compiled(*args)
+            except Exception as exc:  # noqa: BLE001
+                _log.warning(
+                    "torch.compile failed (%s: %s); planning runs eager", type(exc).__name__, exc
+                )
+                self.compiled = None
+        return self.eager(*args)
+
+
+def warm_up(
+    net: InteractionNetwork,
+    feature_dim: int,
+    searches: list[tuple[int, int]],
+    horizon_cost: str = "all_steps",
+    objects: tuple[int, ...] = (1, 2),
+    device: torch.device | str = "cpu",
+) -> bool:
+    """Compile the rollout ahead of the first plan for each (samples, horizon) of `searches` and
+    one object and several (two code paths), so no plan waits for the compiler. The
+    compiled code is reused by every later `CompiledOrEager(RolloutCost(...))` in this process.
+    Returns whether it compiled (False: planning will run eager)."""
+    rollout = RolloutCost(net, torch.eye(3), 1.0, horizon_cost).to(device)
+    compiled = CompiledOrEager(rollout, compile=True)
+    with torch.no_grad():
+        for n in objects:
+            for samples, horizon in searches:
+                state = (torch.rand(1, n, 2, device=device) * 100,
+                         torch.randn(1, n, feature_dim, device=device))
+                compiled(torch.rand(samples, horizon, 2, 2, device=device), *state,
+                         torch.ones(1, n, device=device), *state)
+    return compiled.is_compiled

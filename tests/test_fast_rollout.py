@@ -1,0 +1,142 @@
+"""The planner's fast rollout (issue 15): the same function as the forward model it was folded
+from, eager and compiled, and the same plans as the reference path."""
+
+import logging
+
+import numpy as np
+import pytest
+import torch
+
+from ocmpc_planner import fast_rollout
+from ocmpc_planner.fast_rollout import CompiledOrEager, FoldedDynamics, RolloutCost
+from ocmpc_planner.forward_model import ForwardModel, ForwardModelConfig, ObjectStates
+from ocmpc_planner.interaction_network import InteractionNetwork
+from ocmpc_planner.mpc import MPCConfig, ObjectCentricMPC
+from ocmpc_planner.table_plane import TablePlane
+
+# Stated tolerance: float32 rounding of the rearranged sums, on coordinates of up to 128 px
+LOCATION_TOL_PX, FEATURE_TOL, COST_REL_TOL = 1e-4, 1e-5, 1e-5
+
+
+def _scenes(n: int, batch: int = 64, seed: int = 0):
+    g = torch.Generator().manual_seed(seed)
+    b = torch.rand(batch, n, 2, generator=g) * 128
+    f = torch.randn(batch, n, 32, generator=g)
+    mask = torch.rand(batch, n, generator=g) > 0.25
+    b = torch.where(mask[..., None], b, torch.zeros_like(b))
+    return b, f * mask[..., None], mask, torch.rand(batch, 2, 2, generator=g) * 128
+
+
+@pytest.mark.parametrize("rounds", [0, 1, 2])
+@pytest.mark.parametrize("n", [1, 2, 4])
+def test_folded_dynamics_is_the_interaction_network(rounds, n):
+    torch.manual_seed(rounds)
+    net = InteractionNetwork(32, rounds=rounds).eval()
+    with torch.no_grad():  # trained-like weights: larger than init, so rounding would show
+        for p in net.parameters():
+            p.mul_(1.5)
+        b, f, mask, action = _scenes(n)
+        b_ref, f_ref = net(b, f, mask, action)
+        b_fast, f_fast = FoldedDynamics(net)(b, f, mask.float(), action)
+    assert (b_fast - b_ref).abs().max() < LOCATION_TOL_PX
+    assert (f_fast - f_ref).abs().max() < FEATURE_TOL * max(1.0, f_ref.abs().max().item())
+    assert torch.equal(b_fast[~mask], b[~mask]), "absent objects must stay put"
+
+
+def _reference_cost(model, state, goal, pushes_px, lam, horizon_cost):
+    states = model.predict(state.expand(len(pushes_px)), pushes_px)
+    if horizon_cost == "final":
+        states = states[-1:]
+    return sum(((s.b - goal.b) ** 2).sum((1, 2)) + lam * ((s.f - goal.f) ** 2).sum((1, 2))
+               for s in states)
+
+
+@pytest.mark.parametrize("horizon_cost", ["all_steps", "final"])
+def test_rollout_cost_equals_the_forward_models_rollout(cell, horizon_cost):
+    model = ForwardModel.load("models/forward_in").eval()
+    plane = TablePlane(cell.camera)
+    g = torch.Generator().manual_seed(1)
+    state = ObjectStates(torch.rand(1, 3, 2, generator=g) * 128,
+                         torch.randn(1, 3, 32, generator=g), torch.ones(1, 3, dtype=torch.bool))
+    goal = ObjectStates(torch.rand(1, 3, 2, generator=g) * 128,
+                        torch.randn(1, 3, 32, generator=g), state.mask)
+    env = cell.config.envelope
+    pushes_m = torch.stack([torch.rand(150, 5, 2, 2, generator=g)[..., 0] * (env.x_max - env.x_min)
+                            + env.x_min,
+                            torch.rand(150, 5, 2, 2, generator=g)[..., 1] * (env.y_max - env.y_min)
+                            + env.y_min], -1)
+    rollout = RolloutCost(model.dynamics, plane.homography(), 100.0, horizon_cost)
+    # the homography is the camera's projection on the table plane
+    px_cam = cell.camera.project(np.column_stack([pushes_m.reshape(-1, 2).numpy(),
+                                                  np.zeros(pushes_m[..., 0].numel())]))
+    px = rollout.to_pixels(pushes_m)
+    assert np.abs(px.reshape(-1, 2).numpy() - px_cam).max() < 1e-3
+    with torch.no_grad():
+        fast = rollout(pushes_m, state.b, state.f, state.mask.float(), goal.b, goal.f)
+        ref = _reference_cost(model, state, goal, px, 100.0, horizon_cost)
+    assert ((fast - ref).abs() / ref.abs()).max() < COST_REL_TOL
+
+
+def test_compiled_rollout_matches_eager_for_each_model_and_batch_size():
+    """One process, two models: each compiled rollout uses its own weights (not the first one's
+    baked in), and a new batch size does not break it."""
+    costs = {}
+    for seed in (0, 1):
+        torch.manual_seed(seed)
+        model = ForwardModel(ForwardModelConfig()).eval()
+        rollout = RolloutCost(model.dynamics, torch.eye(3), 100.0)
+        compiled = CompiledOrEager(rollout, compile=True)
+        for samples in (200, 37):
+            g = torch.Generator().manual_seed(samples)
+            args = (torch.rand(samples, 5, 2, 2, generator=g) * 128,
+                    torch.rand(1, 2, 2, generator=g) * 128, torch.randn(1, 2, 32, generator=g),
+                    torch.ones(1, 2), torch.rand(1, 2, 2, generator=g) * 128,
+                    torch.randn(1, 2, 32, generator=g))
+            with torch.no_grad():
+                got, want = compiled(*args), rollout(*args)
+            assert ((got - want).abs() / want.abs()).max() < COST_REL_TOL, (seed, samples)
+            costs[seed, samples] = want
+        assert compiled.is_compiled, "torch.compile fell back to eager on this machine"
+    assert not torch.allclose(costs[0, 200], costs[1, 200])
+
+
+def test_a_compiler_failure_falls_back_to_eager_with_one_warning(monkeypatch, caplog):
+    def broken_compile(fn, **kwargs):
+        def run(*args):
+            raise RuntimeError("no C++ compiler found")
+        return run
+
+    monkeypatch.setattr(fast_rollout.torch, "compile", broken_compile)
+    wrapped = CompiledOrEager(lambda x: 2 * x, compile=True)
+    with caplog.at_level(logging.WARNING):
+        assert wrapped(torch.ones(1)).item() == 2.0 and wrapped(torch.ones(1)).item() == 2.0
+    assert not wrapped.is_compiled
+    assert sum("no C++ compiler found" in r.getMessage() for r in caplog.records) == 1
+
+
+def test_fast_and_eager_paths_plan_the_same_pushes_and_encode_once_per_observation(cell):
+    model = ForwardModel.load("models/forward_in")
+    states = cell.reset(seed=2, n_objects=2)
+    goal = cell.poses()
+    goal[:, 0] += 0.08
+    goal_px = cell.camera.project(np.column_stack([goal[:, :2], [o.height for o in cell.objects]]))
+    rgb, centres = cell.render().rgb, np.array([s.pixel for s in states])
+    plans = {}
+    for rollout in ("fast", "eager"):
+        mpc = ObjectCentricMPC(model, cell.camera, cell.config.envelope, None,
+                               MPCConfig(rollout=rollout), seed=3)
+        mpc.start(rgb, centres, cell.goal_image(goal), goal_px)
+        encodes = []
+        encode = mpc.model.encode
+        mpc.model.encode = lambda *a: encodes.append(1) or encode(*a)
+        try:
+            plans[rollout] = [mpc.plan(), mpc.plan()]  # the same observation twice
+            mpc.set_observation(rgb, centres + 0.5)  # a new estimate
+            plans[rollout].append(mpc.plan())
+        finally:
+            del mpc.model.encode
+        assert len(encodes) == 2, "the state is encoded once per observation"
+    for (push_f, pred_f, rec_f), (push_e, pred_e, rec_e) in zip(plans["fast"], plans["eager"]):
+        assert np.abs(push_f - push_e).max() < 1e-6  # metres
+        assert np.abs(pred_f - pred_e).max() < LOCATION_TOL_PX
+        assert abs(rec_f.cost - rec_e.cost) <= COST_REL_TOL * abs(rec_e.cost)
