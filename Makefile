@@ -59,9 +59,13 @@ train: build
 # whose run writes docs/results.md and its figures (~35 min here; BENCH_EPISODES=10 for a quick look).
 BENCH_EPISODES ?= 100
 BENCH_SEED ?= 1000
+BENCH_SCENARIOS := one_object,two_objects,obstacle
+HARDER_SCENARIOS := three_objects,four_objects,around
 bench: build
 	@mkdir -p out/bench
-	$(RUN) ocmpc_evaluation benchmark --scenario all --method ocmpc --horizon-cost final \
+	$(RUN) ocmpc_evaluation benchmark --scenario $(HARDER_SCENARIOS) --method ocmpc,no_interaction,analytic \
+	  --steps 90 --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --json out/bench/harder.json
+	$(RUN) ocmpc_evaluation benchmark --scenario $(BENCH_SCENARIOS) --method ocmpc --horizon-cost final \
 	  --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --json out/bench/final_cost.json
 	$(RUN) ocmpc_evaluation benchmark --scenario one_object,two_objects --method ocmpc,analytic,analytic_oracle \
 	  --push-length 0.015 --episodes 20 --seed $(BENCH_SEED) --json out/bench/literal_protocol.json
@@ -71,10 +75,11 @@ bench: build
 	  --episodes 20 --seed $(BENCH_SEED) --json out/bench/turned_goals_lambda0.json
 	$(RUN) ocmpc_evaluation benchmark --scenario two_objects,obstacle --method ocmpc --associate \
 	  --episodes 50 --seed $(BENCH_SEED) --json out/bench/associate.json
-	$(RUN) ocmpc_evaluation benchmark --scenario all --method ocmpc --stall-steps 0 \
+	$(RUN) ocmpc_evaluation benchmark --scenario $(BENCH_SCENARIOS) --method ocmpc --stall-steps 0 \
 	  --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --json out/bench/stall0_model.json
-	$(RUN) ocmpc_evaluation benchmark --scenario all --method all --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) \
+	$(RUN) ocmpc_evaluation benchmark --scenario $(BENCH_SCENARIOS) --method all --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) \
 	  --json out/bench/results.json --figures docs \
+	  --supplement "Three and four objects, and around a blocker that must stay (the paper's harder subset); 90 pushes=out/bench/harder.json" \
 	  --supplement "Ablation: the paper's cost on the final predicted state only (ocmpc, --horizon-cost final)=out/bench/final_cost.json" \
 	  --supplement "The literal protocol: pushes up to 1.5 cm, goals 15 x 1.5 cm away (--push-length 0.015)=out/bench/literal_protocol.json" \
 	  --supplement "Goal orientations at random (--turn-goals), feature weight lambda = 100 (default)=out/bench/turned_goals.json" \
@@ -85,7 +90,7 @@ bench: build
 # The benchmark through the Kinect V2 qhd camera with sensor noise (docs/results_camera.md; ~9 min here).
 bench-camera: build
 	@mkdir -p out/bench
-	$(RUN) ocmpc_evaluation benchmark --scenario all --method ocmpc,analytic \
+	$(RUN) ocmpc_evaluation benchmark --scenario $(BENCH_SCENARIOS) --method ocmpc,analytic \
 	  --camera kinect2_qhd --noise kinect2 --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) \
 	  --json out/bench/kinect2_qhd_noise.json --no-progress
 	$(RUN) ocmpc_evaluation results_report --json out/bench/kinect2_qhd_noise.json --doc docs/results_camera.md \

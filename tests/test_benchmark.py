@@ -9,27 +9,31 @@ import pytest
 
 from ocmpc_evaluation import benchmark
 from ocmpc_evaluation.episode_metrics import EpisodeRecord, summarise
-from ocmpc_evaluation.scenarios import blocks_path, make_scenario
+from ocmpc_evaluation.scenarios import OBJECTS, SCENARIOS, blocks_path, make_scenario
+from ocmpc_sim_bridge.push_cell import circles_apart
 
 CONFIG = benchmark.BenchmarkConfig()
 
 
-@pytest.mark.parametrize("kind", ["one_object", "two_objects", "obstacle"])
+@pytest.mark.parametrize("kind", SCENARIOS)
 def test_scenarios_keep_the_distance_and_the_workspace(cell, kind):
     env, margin = cell.config.envelope, cell.config.object_margin_m
     for seed in range(4):
         s = make_scenario(cell, kind, seed, CONFIG.distance_m)
-        assert s.n_objects == (1 if kind == "one_object" else 2)
+        assert s.n_objects == OBJECTS.get(kind, 2)
         # the start is where the cell settled the objects: within 3 mm of the placed layout
-        assert np.allclose(s.distances_m(), CONFIG.distance_m, atol=0.003), s.distances_m()
+        # (the blocker of `around` stays: its goal is its start)
+        want = np.full(s.n_objects, CONFIG.distance_m)
+        if kind == "around":
+            want[1] = 0.0
+        assert np.allclose(s.distances_m(), want, atol=0.003), s.distances_m()
+        assert circles_apart(s.start[:, :2], s.radii) and circles_apart(s.goal[:, :2], s.radii)
         np.testing.assert_allclose(cell.poses()[:, :2], s.start[:, :2], atol=1e-9)
         for poses in (s.start, s.goal):
             for (x, y, _), r in zip(poses, s.radii):
                 assert env.x_min + margin + r - 0.003 <= x <= env.x_max - margin - r + 0.003
                 assert env.y_min + margin + r - 0.003 <= y <= env.y_max - margin - r + 0.003
-        if (
-            kind == "obstacle"
-        ):  # the other object lies on the first one's straight path to its goal
+        if kind in ("obstacle", "around"):  # the other object lies on the first one's path
             assert blocks_path(s.start[0], s.goal[0], s.start[1], s.radii.sum())
     again = make_scenario(cell, kind, 2, CONFIG.distance_m)
     np.testing.assert_allclose(again.goal, make_scenario(cell, kind, 2, CONFIG.distance_m).goal)

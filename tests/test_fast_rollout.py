@@ -140,3 +140,27 @@ def test_fast_and_eager_paths_plan_the_same_pushes_and_encode_once_per_observati
         assert np.abs(push_f - push_e).max() < 1e-6  # metres
         assert np.abs(pred_f - pred_e).max() < LOCATION_TOL_PX
         assert abs(rec_f.cost - rec_e.cost) <= COST_REL_TOL * abs(rec_e.cost)
+
+
+def test_compiling_before_serving_leaves_nothing_to_compile_in_the_first_plans(cell):
+    """The planner node compiles at start (compile_rollout); its first plan, and the first wider
+    search, must not wait for the compiler (each new graph there is seconds on this CPU)."""
+    from torch._dynamo.utils import counters
+
+    from ocmpc_planner.mpc import compile_rollout
+
+    model = ForwardModel.load("models/forward_in")
+    config = MPCConfig(compile=True, feature_weight=37.0, stall_steps=1)
+    assert "compiled in" in compile_rollout(model, config)
+    graphs = counters["stats"]["unique_graphs"]
+    states = cell.reset(seed=4, n_objects=2)
+    goal = cell.poses()
+    goal[:, 1] += 0.05
+    goal_px = cell.camera.project(np.column_stack([goal[:, :2], [o.height for o in cell.objects]]))
+    mpc = ObjectCentricMPC(model, cell.camera, cell.config.envelope, None, config, seed=0)
+    mpc.start(cell.render().rgb, np.array([s.pixel for s in states]), cell.goal_image(goal),
+              goal_px)
+    for _ in range(3):  # the same observation: the second and third plans stall and widen
+        mpc.plan()
+    assert mpc.widened
+    assert counters["stats"]["unique_graphs"] == graphs, "a plan compiled a new graph"

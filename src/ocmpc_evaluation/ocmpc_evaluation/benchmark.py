@@ -61,6 +61,7 @@ class BenchmarkConfig:
     # the tracker also snaps estimates to segmentation detections (as the node can)
     associate: bool = False
     compile: bool = True  # torch.compile the ocmpc family's fast rollout (as the planner node)
+    torch_threads: int = 1  # per worker: the workers share the cores
 
 
 @dataclass(frozen=True)
@@ -142,7 +143,7 @@ def _init_worker(config: BenchmarkConfig) -> None:
     os.environ.setdefault("MUJOCO_GL", "egl")
     import torch
 
-    torch.set_num_threads(1)
+    torch.set_num_threads(config.torch_threads)
     _WORKER.update(config=config, cell=make_cell(config), bank=ModelBank(config))
 
 
@@ -406,6 +407,13 @@ def main(argv: list[str] | None = None) -> None:
     )
     ap.add_argument("--noise", default="none", help="sensor noise: none or kinect2")
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
+    ap.add_argument(
+        "--threads",
+        type=int,
+        default=BenchmarkConfig.torch_threads,
+        help="torch intra-op threads per worker (default 1; --workers 1 --threads 2 gives one "
+        "episode at a time both cores, as the planner node has them)",
+    )
     ap.add_argument("--json", default=None, help="write rows (and every episode) to this file")
     ap.add_argument(
         "--figures", default=None, help="also write the figures and results.md into this folder"
@@ -425,10 +433,11 @@ def main(argv: list[str] | None = None) -> None:
     scenarios = _choices(a.scenario, SCENARIOS, "scenario")
     methods = _choices(a.method, METHODS, "method")
     shapes = tuple(_choices(a.shapes, SHAPES, "shape"))
-    if min(a.episodes, a.steps, a.workers) < 1 or a.push_length <= 0 or a.distance <= 0:
+    if (min(a.episodes, a.steps, a.workers, a.threads) < 1 or a.push_length <= 0
+            or a.distance <= 0):
         raise SystemExit(
-            "benchmark: --episodes, --steps, --workers, --push-length and --distance must be "
-            "positive"
+            "benchmark: --episodes, --steps, --workers, --threads, --push-length and --distance "
+            "must be positive"
         )
     from ocmpc_sim_bridge.camera_presets import PRESETS as CAMERAS
     from ocmpc_sim_bridge.sensor_noise import PRESETS as NOISES
@@ -452,6 +461,7 @@ def main(argv: list[str] | None = None) -> None:
         turn_goals=a.turn_goals,
         associate=a.associate,
         compile=a.compile,
+        torch_threads=a.threads,
     )
     jobs = [
         Job(s, m, a.seed + i, keep_frames=a.figures is not None and i == 0)

@@ -280,6 +280,11 @@ def write_report(
             format_table(sup["rows"]),
             "",
         ]
+        scenarios = list(dict.fromkeys(r["scenario"] for r in sup["rows"]))
+        if not set(scenarios) <= {r["scenario"] for r in rows}:  # scenarios of its own: a figure
+            name = f"results_distance_{'-'.join(scenarios)}.png"
+            plot_curves(sup["rows"], folder / name)
+            text += [f"![distance to goal per push, {', '.join(scenarios)}]({name})", ""]
     if result.get("skipped"):
         text += ["## Skipped scenarios", "", *[f"- {e}" for e in result["skipped"]], ""]
     if notes.is_file():

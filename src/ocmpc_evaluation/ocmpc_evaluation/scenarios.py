@@ -7,8 +7,8 @@ greedy straight push would shove it (both objects move, so a shoved one can be p
 own way). `around` is the paper's harder subset: the mover's straight path to its goal passes
 through the blocker, and the blocker's goal is where it stands, so the plan must go around it and
 success needs the blocker back within the threshold of its start. Goals keep each object's yaw
-(the task is position; the success metric measures position only). Every scenario is a pure function of (kind, seed, distance, shapes): the same seed gives
-the same episode for every method.
+(the task is position; the success metric measures position only). Every scenario is a pure
+function of (kind, seed, distance, shapes): the same seed gives the same episode for every method.
 """
 
 from __future__ import annotations

@@ -169,7 +169,9 @@ class RolloutCost(nn.Module):
             raise ValueError(f"horizon_cost must be 'final' or 'all_steps', got {horizon_cost!r}")
         self.dynamics = FoldedDynamics(net)
         self.register_buffer("homography_t", homography_t.float())
-        self.lam, self.all_steps = float(feature_weight), horizon_cost == "all_steps"
+        # a tensor, not a float: the compiler would bake a float in and recompile for each lambda
+        self.register_buffer("lam", torch.tensor(float(feature_weight)))
+        self.all_steps = horizon_cost == "all_steps"
 
     def to_pixels(self, pushes_m: torch.Tensor) -> torch.Tensor:
         """(..., 2) table points in metres -> pixels through the plane's homography."""
@@ -243,8 +245,9 @@ def warm_up(
     with torch.no_grad():
         for n in objects:
             for samples, horizon in searches:
-                state = (torch.rand(1, n, 2, device=device) * 100,
-                         torch.randn(1, n, feature_dim, device=device))
-                compiled(torch.rand(samples, horizon, 2, 2, device=device), *state,
-                         torch.ones(1, n, device=device), *state)
+                # distinct tensors, none a view (aliasing and views are guarded on)
+                b, goal_b = (torch.rand(1, n, 2, device=device) * 100 for _ in range(2))
+                f, goal_f = (torch.randn(1, n, feature_dim, device=device) for _ in range(2))
+                compiled(torch.rand(samples, horizon, 2, 2, device=device), b, f,
+                         torch.ones(1, n, device=device), goal_b, goal_f)
     return compiled.is_compiled
