@@ -65,6 +65,7 @@ bench: build
 	@mkdir -p out/bench
 	$(RUN) ocmpc_evaluation benchmark --scenario $(HARDER_SCENARIOS) --method ocmpc,no_interaction,analytic \
 	  --steps 90 --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --json out/bench/harder.json
+	$(RUN) ocmpc_evaluation interaction_probe --episodes-json out/bench/harder.json --doc docs/interaction.md
 	$(RUN) ocmpc_evaluation benchmark --scenario $(BENCH_SCENARIOS) --method ocmpc --horizon-cost final \
 	  --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --json out/bench/final_cost.json
 	$(RUN) ocmpc_evaluation benchmark --scenario one_object,two_objects --method ocmpc,analytic,analytic_oracle \
@@ -77,6 +78,8 @@ bench: build
 	  --episodes 50 --seed $(BENCH_SEED) --json out/bench/associate.json
 	$(RUN) ocmpc_evaluation benchmark --scenario $(BENCH_SCENARIOS) --method ocmpc --stall-steps 0 \
 	  --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --json out/bench/stall0_model.json
+	$(RUN) ocmpc_evaluation benchmark --scenario two_objects --method ocmpc --workers 1 --threads 2 \
+	  --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --json out/bench/one_worker.json
 	$(RUN) ocmpc_evaluation benchmark --scenario $(BENCH_SCENARIOS) --method all --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) \
 	  --json out/bench/results.json --figures docs \
 	  --supplement "Three and four objects, and around a blocker that must stay (the paper's harder subset); 90 pushes=out/bench/harder.json" \
@@ -85,7 +88,8 @@ bench: build
 	  --supplement "Goal orientations at random (--turn-goals), feature weight lambda = 100 (default)=out/bench/turned_goals.json" \
 	  --supplement "Goal orientations at random (--turn-goals), feature weight lambda = 0 (--feature-weight 0)=out/bench/turned_goals_lambda0.json" \
 	  --supplement "The tracker also snapping to segmentation detections (--associate; the main table does not)=out/bench/associate.json" \
-	  --supplement "Ablation: no wider CEM search when the estimate stalls (ocmpc, --stall-steps 0)=out/bench/stall0_model.json"
+	  --supplement "Ablation: no wider CEM search when the estimate stalls (ocmpc, --stall-steps 0)=out/bench/stall0_model.json" \
+	  --supplement "Planning time with both cores to one episode, as the planner node has them (--workers 1 --threads 2)=out/bench/one_worker.json"
 
 # The benchmark through the Kinect V2 qhd camera with sensor noise (docs/results_camera.md; ~9 min here).
 bench-camera: build

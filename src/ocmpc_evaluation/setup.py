@@ -27,6 +27,7 @@ setup(
             'bench_perception = ocmpc_evaluation.bench_perception:main',
             'bench_cem = ocmpc_evaluation.bench_cem:main',
             'graph_demos = ocmpc_evaluation.graph_demos:main',
+            'interaction_probe = ocmpc_evaluation.interaction_probe:main',
         ],
     },
 )
