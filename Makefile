@@ -9,7 +9,7 @@ WS := source ros_ws/install/setup.bash
 export MUJOCO_GL := egl
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: all bootstrap build lint test demo bench bench-camera bench-demo bench-cell bench-perception bench-cem train clean
+.PHONY: all bootstrap build lint test demo bench bench-camera bench-demo bench-cell bench-perception bench-cem bench-ik train clean
 all: test
 
 bootstrap: $(VENV)/.installed
@@ -110,6 +110,9 @@ bench-cell: build
 
 bench-perception: build
 	$(WS) && scripts/ros2run ocmpc_evaluation bench_perception --doc docs/speed.md
+
+bench-ik: build
+	$(WS) && scripts/ros2run ocmpc_evaluation bench_ik --doc docs/speed.md
 
 bench-cem: build
 	$(WS) && scripts/ros2run ocmpc_evaluation bench_cem --doc docs/speed.md

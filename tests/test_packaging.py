@@ -20,7 +20,8 @@ ALLOWED = {
     "ocmpc_core": set(),
     "ocmpc_perception": {"ocmpc_core"},
     "ocmpc_planner": {"ocmpc_core", "ocmpc_perception"},
-    "ocmpc_sim_bridge": {"ocmpc_core", "ocmpc_perception"},
+    "ocmpc_sawyer": {"ocmpc_core"},
+    "ocmpc_sim_bridge": {"ocmpc_core", "ocmpc_perception", "ocmpc_sawyer"},
     "ocmpc_bringup": {"ocmpc_core", "ocmpc_perception", "ocmpc_planner", "ocmpc_sim_bridge"},
     # evaluation on top: its graph runs (graph_demos) start the graph through bringup
     "ocmpc_evaluation": {
@@ -28,6 +29,7 @@ ALLOWED = {
         "ocmpc_perception",
         "ocmpc_planner",
         "ocmpc_sim_bridge",
+        "ocmpc_sawyer",
         "ocmpc_bringup",
     },
 }

@@ -10,6 +10,7 @@
   <exec_depend>ocmpc_perception</exec_depend>
   <exec_depend>ocmpc_planner</exec_depend>
   <exec_depend>ocmpc_sim_bridge</exec_depend>
+  <exec_depend>ocmpc_sawyer</exec_depend>
   <exec_depend>ocmpc_bringup</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
