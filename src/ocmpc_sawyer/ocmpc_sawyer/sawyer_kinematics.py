@@ -79,29 +79,32 @@ def _f(v) -> str:
 
 
 def arm_mjcf(finger_length_m: float = 0.12, finger_radius_m: float = 0.01,
-             base_xyz: tuple[float, float, float] = (0.0, 0.0, 0.0), kp: float = 400.0) -> str:
-    """The arm as an MJCF `<body>` tree (for a worldbody) plus its `<default>`s and position
-    actuators: (defaults, body, actuators) XML fragments joined into one string each."""
+             base_xyz: tuple[float, float, float] = (0.0, 0.0, 0.0),
+             kp: float = 2000.0) -> tuple[str, str, str]:
+    """The arm as MJCF fragments: its `<default>` classes, its `<body>` tree (for a worldbody;
+    links gravity-compensated, as Sawyer's controller does) and its position actuators."""
     body = [f'<body name="right_arm_base_link" pos="{_f(base_xyz)}">',
             '<geom name="arm_base" type="cylinder" size="0.08 0.12" pos="0 0 0.12" class="arm"/>']
     for j in CHAIN:
         link = j.name.replace("right_j", "right_l")
         quat = _f(rpy_to_quaternion_wxyz(j.rpy))
-        body += [f'<body name="{link}" pos="{_f(j.xyz)}" quat="{quat}">',
+        body += [f'<body name="{link}" pos="{_f(j.xyz)}" quat="{quat}" gravcomp="1">',
                  f'<joint name="{j.name}" axis="0 0 1" range="{j.lower} {j.upper}" class="arm"/>',
                  _geom(j.shape, f"{link}_shape")]
     body += [f'<body name="right_hand" pos="{_f(HAND_XYZ)}" '
-             f'quat="{_f(rpy_to_quaternion_wxyz((0.0, 0.0, HAND_YAW)))}">',
+             f'quat="{_f(rpy_to_quaternion_wxyz((0.0, 0.0, HAND_YAW)))}" gravcomp="1">',
              f'<geom name="finger" type="capsule" size="{finger_radius_m} '
              f'{finger_length_m / 2:.4f}" pos="0 0 {finger_length_m / 2:.4f}" class="finger"/>',
              f'<site name="finger_tip" pos="0 0 {finger_length_m + finger_radius_m:.4f}" '
              'size="0.004"/>',
              "</body>"]
     body += ["</body>"] * (len(CHAIN) + 1)
+    # collision bits: links (4) touch the table and objects (1) but not each other; the finger (2)
+    # touches objects (they carry 1 | 2) but not the table, as the sim cell's floating finger
     defaults = ('<default class="arm"><joint limited="true" damping="5" armature="0.1"/>'
-                '<geom rgba="0.5 0.1 0.1 1" contype="1" conaffinity="1"/></default>'
-                '<default class="finger"><geom rgba="0.2 0.2 0.2 1" contype="1" conaffinity="1"/>'
-                '</default>')
+                '<geom rgba="0.5 0.1 0.1 1" contype="4" conaffinity="1"/></default>'
+                '<default class="finger"><geom rgba="0.2 0.2 0.22 1" contype="2" conaffinity="0"'
+                ' friction="0.3 0.005 0.0001"/></default>')
     actuators = "".join(
         f'<position name="{j.name}_servo" joint="{j.name}" kp="{kp}" kv="{2 * np.sqrt(kp):.1f}" '
         f'ctrlrange="{j.lower} {j.upper}"/>' for j in CHAIN)

@@ -191,14 +191,27 @@ def build_mjcf(
     finger_radius: float,
     park_pos: tuple[float, float, float],
     timestep: float,
+    arm: tuple[str, str, str] | None = None,
 ) -> str:
-    """The whole cell: lit table, the overhead camera, the mocap finger and the objects."""
+    """The whole cell: lit table, the overhead camera, the objects and the robot: the mocap
+    finger, or `arm` = (defaults, body, actuators) MJCF fragments (the Sawyer, `sawyer_kinematics`)
+    whose finger geom is also named "finger"."""
     w, h = image_size
     cx, cy = table_centre
     bodies = "".join(_object_xml(k, s, table_z) for k, s in enumerate(objects))
     px, py, pz = park_pos
+    if arm is None:
+        robot, defaults, actuators = f"""<body name="pusher" mocap="true" pos="{px} {py} {pz}">
+      <geom name="finger" type="cylinder" pos="0 0 0.04" size="{finger_radius} 0.04"
+            rgba="0.2 0.2 0.22 1" friction="0.3 0.005 0.0001" contype="2" conaffinity="2"/>
+    </body>""", "", ""
+    else:
+        defaults, robot, actuators = arm  # joint ranges in radians
+        defaults = f'<compiler angle="radian"/><default>{defaults}</default>'
+        actuators = f"<actuator>{actuators}</actuator>"
     return f"""<mujoco model="ocmpc_push_cell">
   <option timestep="{timestep}" integrator="implicitfast"/>
+  {defaults}
   <visual><global offwidth="{w}" offheight="{h}"/><quality shadowsize="0"/>
     <headlight ambient="0.45 0.45 0.45" diffuse="0.5 0.5 0.5" specular="0 0 0"/></visual>
   <worldbody>
@@ -208,11 +221,9 @@ def build_mjcf(
           rgba="0.62 0.60 0.57 1" friction="0.3 0.005 0.0001" contype="1" conaffinity="1"/>
     <camera name="overhead" pos="{camera_pos[0]} {camera_pos[1]} {camera_pos[2]}"
             xyaxes="{' '.join(str(v) for v in camera_xyaxes)}" fovy="{fovy_deg}"/>
-    <body name="pusher" mocap="true" pos="{px} {py} {pz}">
-      <geom name="finger" type="cylinder" pos="0 0 0.04" size="{finger_radius} 0.04"
-            rgba="0.2 0.2 0.22 1" friction="0.3 0.005 0.0001" contype="2" conaffinity="2"/>
-    </body>
+    {robot}
     {bodies}
   </worldbody>
+  {actuators}
 </mujoco>
 """

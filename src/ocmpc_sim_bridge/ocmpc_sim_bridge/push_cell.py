@@ -14,12 +14,16 @@ from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
+from ocmpc_sawyer.finger_ik import FingerIK
+from ocmpc_sawyer.push_path import PushPathConfig, Unreachable
+from ocmpc_sawyer.sawyer_kinematics import arm_mjcf
 
 from ocmpc_core.camera_model import CameraModel
 from ocmpc_core.push_envelope import PushEnvelope, PushRejected
 
 from .cell_scene import ObjectRanges, ObjectSpec, build_mjcf, sample_objects
 from .offscreen_renderer import OffscreenRenderer
+from .sim_arm import Execution, SimArm
 
 # Optical frame of an overhead camera looking straight down with image-up = +x (away from the
 # robot):
@@ -48,6 +52,9 @@ def _mujoco_xyaxes(camera: CameraModel) -> tuple[float, ...]:
     return tuple(float(v) for v in (*R[:, 0], *(-R[:, 1])))
 
 
+ROBOTS = ("finger", "sawyer")
+
+
 @dataclass
 class CellConfig:
     """Geometry of the cell. Defaults: a 0.44 m square workspace seen from 0.6 m above by a camera
@@ -68,6 +75,14 @@ class CellConfig:
     timestep_s: float = 0.002
     park_xyz: tuple[float, float, float] = (0.15, 0.0, 0.5)  # retracted, out of the camera's view
     ranges: ObjectRanges = field(default_factory=ObjectRanges)
+    # "finger": a floating finger that strokes at push_speed_mps (fast; data collection, the
+    # in-process benchmark); "sawyer": the arm, each push through IK and its joint servos
+    robot: str = "finger"
+    speed_ratio: float = 0.3  # sawyer: share of each joint's velocity limit (Intera's default)
+
+    def __post_init__(self) -> None:
+        if self.robot not in ROBOTS:
+            raise ValueError(f"robot must be one of {', '.join(ROBOTS)}, got {self.robot!r}")
 
     @property
     def table_centre(self) -> tuple[float, float]:
@@ -116,6 +131,9 @@ class PushCell:
         self.data: mujoco.MjData | None = None
         self.objects: list[ObjectSpec] = []
         self.seed: int | None = None
+        self.arm: SimArm | None = None  # robot "sawyer": the arm in the current model
+        self._ik = FingerIK() if self.config.robot == "sawyer" else None
+        self.last_execution: Execution | None = None  # robot "sawyer": the last push's motion
 
     # ---- episode ------------------------------------------------------------------------------
     def reset(
@@ -144,9 +162,11 @@ class PushCell:
             finger_radius=cfg.finger_radius_m,
             park_pos=cfg.park_xyz,
             timestep=cfg.timestep_s,
+            arm=arm_mjcf(finger_radius_m=cfg.finger_radius_m) if self._ik else None,
         )
         self.model = mujoco.MjModel.from_xml_string(xml)
         self.data = mujoco.MjData(self.model)
+        self.arm = SimArm(self.model, self.data, self._ik) if self._ik else None
         self.objects, self.seed = objects, seed
         self._renderer.set_model(self.model, "overhead")
         m = self.model
@@ -221,7 +241,10 @@ class PushCell:
             d.qpos[a : a + 3] = [x, y, self.config.table_z + self.objects[k].height / 2 + 1e-4]
             d.qpos[a + 3 : a + 7] = [np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
         d.qvel[:] = 0.0
-        d.mocap_pos[0] = self.config.park_xyz
+        if self.arm is not None:
+            self.arm.place(self.arm.park_q)
+        else:
+            d.mocap_pos[0] = self.config.park_xyz
         mujoco.mj_forward(self.model, d)
 
     # ---- acting -------------------------------------------------------------------------------
@@ -233,6 +256,8 @@ class PushCell:
         """
         self._require_reset()
         start, end = self.config.envelope.check(start_xy, end_xy)
+        if self.arm is not None:
+            return self._arm_push(start, end)
         m, d, cfg = self.model, self.data, self.config
         z_push = cfg.table_z + cfg.finger_clearance_m
         t0 = d.time
@@ -256,6 +281,19 @@ class PushCell:
         self._settle()
         return PushOutcome(True, "", float(d.time - t0))
 
+    def _arm_push(self, start: np.ndarray, end: np.ndarray) -> PushOutcome:
+        cfg, t0 = self.config, self.data.time
+        if self.occupied(start):
+            return PushOutcome(False, f"push start ({start[0]:.3f}, {start[1]:.3f}) lies on an "
+                                      "object; finger not lowered")
+        path = PushPathConfig(contact_height_m=cfg.finger_clearance_m)
+        try:
+            self.last_execution, _ = self.arm.push(start, end, cfg.table_z, path, cfg.speed_ratio)
+        except Unreachable as exc:
+            return PushOutcome(False, f"push not reachable: {exc}")
+        self._settle()
+        return PushOutcome(True, "", float(self.data.time - t0))
+
     def _finger_contacts(self) -> list[int]:
         d = self.data
         hits = []
@@ -267,6 +305,8 @@ class PushCell:
         return sorted(set(hits))
 
     def _park(self) -> None:
+        if self.arm is not None:
+            return  # the arm's trajectories end at its park pose
         self.data.mocap_pos[0] = self.config.park_xyz
         mujoco.mj_forward(self.model, self.data)
 

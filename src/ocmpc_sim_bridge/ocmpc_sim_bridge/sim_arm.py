@@ -1,0 +1,105 @@
+"""The simulated Sawyer in the push cell: position-controlled joints that follow joint
+trajectories through the physics, contacts of its links counted, the finger tip measured.
+
+`SimArm` owns nothing but indices into the cell's MuJoCo model; `PushCell` (robot "sawyer") calls
+it. `push` runs a push the way the push executor does on the real cell (finger-tip path -> IK ->
+timed joint trajectory), for in-process data collection and benchmarks; the bridge node instead
+hands `follow` the trajectories it receives over ROS.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+from ocmpc_sawyer.finger_ik import FingerIK
+from ocmpc_sawyer.joint_trajectory import check_trajectory, sample, time_path
+from ocmpc_sawyer.push_path import PushPathConfig, solve_path, tip_path
+from ocmpc_sawyer.sawyer_kinematics import JOINT_NAMES
+
+# Where the arm waits while the camera looks: the finger tip behind and above the table, out of
+# the view of the cell's overhead camera
+PARK_TIP = (0.25, -0.5, 0.3)
+
+
+@dataclass
+class Execution:
+    """What happened while following one trajectory."""
+
+    duration_s: float
+    link_contacts: int  # sim steps in which an arm link other than the finger touched the table or
+    # an object
+    tip_at: dict[int, np.ndarray] = field(default_factory=dict)  # point index -> tip xyz there
+
+
+class SimArm:
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, ik: FingerIK) -> None:
+        self.model, self.data, self.ik = model, data, ik
+        self.qpos = np.array([model.joint(n).qposadr[0] for n in JOINT_NAMES])
+        self.dofs = np.array([model.joint(n).dofadr[0] for n in JOINT_NAMES])
+        self.actuators = np.array([model.actuator(f"{n}_servo").id for n in JOINT_NAMES])
+        self.tip_site = model.site("finger_tip").id
+        finger = model.geom("finger").id
+        arm_bodies = {model.body(f"right_l{i}").id for i in range(7)}
+        arm_bodies |= {model.body("right_arm_base_link").id, model.body("right_hand").id}
+        self.link_geoms = {g for g in range(model.ngeom)
+                           if model.geom_bodyid[g] in arm_bodies and g != finger}
+        # position servos: force = kp (ctrl - q) - kv qdot; ctrl = q* + (kv / kp) v* makes it a PD
+        # on the velocity error too (the velocity feed-forward a trajectory controller applies)
+        self.lead_s = -model.actuator_biasprm[self.actuators, 2] / model.actuator_gainprm[
+            self.actuators, 0]
+        park = ik.solve(np.array(PARK_TIP))
+        if not park.reached:
+            raise RuntimeError(f"the arm's park pose {PARK_TIP} is out of reach")
+        self.park_q = park.q
+
+    def q(self) -> np.ndarray:
+        return self.data.qpos[self.qpos].copy()
+
+    def tip(self) -> np.ndarray:
+        return self.data.site_xpos[self.tip_site].copy()
+
+    def place(self, q: np.ndarray) -> None:
+        """Teleport the arm to q, at rest, its servos holding there (a reset, not a motion)."""
+        self.data.qpos[self.qpos] = q
+        self.data.qvel[self.dofs] = 0.0
+        self.data.ctrl[self.actuators] = q
+        mujoco.mj_forward(self.model, self.data)
+
+    def follow(self, times_s: np.ndarray, positions: np.ndarray, hold_s: float = 0.3) -> Execution:
+        """Track the trajectory (checked first, as a controller would: TrajectoryRejected) through
+        the physics, then hold its last point for `hold_s`."""
+        start = self.q()
+        check_trajectory(list(JOINT_NAMES), times_s, positions, start)
+        m, d = self.model, self.data
+        dt, t_end = m.opt.timestep, float(times_s[-1])
+        marks = {int(round(t / dt)): i for i, t in enumerate(times_s)}
+        contacts, tip_at = 0, {}
+        for step in range(int(np.ceil((t_end + hold_s) / dt))):
+            q_ref, v_ref = sample(times_s, positions, start, step * dt)
+            d.ctrl[self.actuators] = q_ref + self.lead_s * v_ref
+            mujoco.mj_step(m, d)
+            contacts += self._link_touching()
+            if step in marks:
+                tip_at[marks[step]] = self.tip()
+        return Execution(t_end + hold_s, contacts, tip_at)
+
+    def push(self, start_xy, end_xy, table_z: float, config: PushPathConfig,
+             speed_ratio: float) -> tuple[Execution, np.ndarray]:
+        """A push as the push executor runs it, then back to the park pose. Raises Unreachable
+        (nothing moved) when a waypoint has no IK solution. Returns the execution and the
+        indices of the stroke's first and last points in it."""
+        path = tip_path(start_xy, end_xy, table_z, config)
+        q_path = solve_path(self.ik, path, seed=self.q())
+        q_path = np.vstack([q_path, self.park_q[None]])
+        times = time_path(np.vstack([self.q()[None], q_path]), speed_ratio)[1:]
+        low = np.flatnonzero(np.isclose(path[:, 2], table_z + config.contact_height_m))
+        return self.follow(times, q_path), low[[0, -1]]
+
+    def _link_touching(self) -> int:
+        d = self.data
+        for c in d.contact[: d.ncon]:
+            if (c.geom1 in self.link_geoms) != (c.geom2 in self.link_geoms):
+                return 1
+        return 0
