@@ -55,8 +55,10 @@ train: build
 	$(RUN) ocmpc_perception train_segmentation --images data/segmentation_set/images \
 	  --masks data/segmentation_set/masks --out models/segmenter
 
-# The closed-loop benchmark (docs/results.md): six supplementary runs, then every scenario x method,
-# whose run writes docs/results.md and its figures (~35 min here; BENCH_EPISODES=10 for a quick look).
+# The closed-loop benchmark (docs/results.md): the harder scenarios (three/four objects, around) and
+# the interaction probe on them (docs/interaction.md), seven more supplementary runs, then every
+# scenario x method, whose run writes docs/results.md and its figures (~50 min here;
+# BENCH_EPISODES=10 for a quick look).
 BENCH_EPISODES ?= 100
 BENCH_SEED ?= 1000
 BENCH_SCENARIOS := one_object,two_objects,obstacle
