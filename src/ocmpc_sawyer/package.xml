@@ -7,6 +7,10 @@
   <maintainer email="maintainers@ocmpc.invalid">ocmpc maintainers</maintainer>
   <license>Apache-2.0</license>
   <exec_depend>ocmpc_core</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <!-- Python wheels not in rosdep (mujoco, mink): see requirements.txt. -->
   <test_depend>python3-pytest</test_depend>

@@ -47,6 +47,10 @@ TRACKER_RESET = "/ocmpc/tracker/reset"  # std_srvs/Trigger: start tracking again
 
 SIM_OBJECT_POSES = "/sim/object_poses"  # geometry_msgs/PoseArray ground truth, evaluation only
 SIM_RESET = "/sim/reset"  # std_srvs/Trigger
+SIM_ARM_STATUS = "/sim/arm/status"  # diagnostic_msgs/DiagnosticStatus: trajectories, link contacts
+# The Sawyer behind ros2_control (the community port's JointTrajectoryController on right_j0..j6)
+JOINT_TRAJECTORY = "/joint_trajectory_controller/joint_trajectory"  # trajectory_msgs
+JOINT_STATES = "/joint_states"  # sensor_msgs/JointState
 
 # Camera images: reliable, keep only the last 2. Measured with qhd frames (1.5-2 MB) through the
 # demo graph on the 2-core VM: best effort (keep last 5) delivered 0.2-0.7 of 2 frames/s to each

@@ -182,7 +182,7 @@ class PushCell:
         self._label_of_geom[self._finger_geom + 1] = -1
         layout = self._random_layout(rng) if poses is None else np.asarray(poses, dtype=np.float64)
         self.set_poses(layout)
-        self._settle()
+        self.settle()
         return self.object_states()
 
     def _random_layout(self, rng: np.random.Generator) -> np.ndarray:
@@ -278,7 +278,7 @@ class PushCell:
             d.mocap_pos[0, :2] = xy
             mujoco.mj_step(m, d)
         self._park()
-        self._settle()
+        self.settle()
         return PushOutcome(True, "", float(d.time - t0))
 
     def _arm_push(self, start: np.ndarray, end: np.ndarray) -> PushOutcome:
@@ -291,7 +291,7 @@ class PushCell:
             self.last_execution, _ = self.arm.push(start, end, cfg.table_z, path, cfg.speed_ratio)
         except Unreachable as exc:
             return PushOutcome(False, f"push not reachable: {exc}")
-        self._settle()
+        self.settle()
         return PushOutcome(True, "", float(self.data.time - t0))
 
     def _finger_contacts(self) -> list[int]:
@@ -310,7 +310,7 @@ class PushCell:
         self.data.mocap_pos[0] = self.config.park_xyz
         mujoco.mj_forward(self.model, self.data)
 
-    def _settle(self) -> None:
+    def settle(self) -> None:
         """Step until every object is (nearly) at rest, at most `settle_time_s`."""
         m, d = self.model, self.data
         for _ in range(int(self.config.settle_time_s / m.opt.timestep)):

@@ -53,6 +53,8 @@ class SimArm:
         if not park.reached:
             raise RuntimeError(f"the arm's park pose {PARK_TIP} is out of reach")
         self.park_q = park.q
+        self.active: tuple | None = None  # (times, positions, start q, hold s) being tracked
+        self.elapsed_s, self.execution = 0.0, Execution(0.0, 0)
 
     def q(self) -> np.ndarray:
         return self.data.qpos[self.qpos].copy()
@@ -67,23 +69,43 @@ class SimArm:
         self.data.ctrl[self.actuators] = q
         mujoco.mj_forward(self.model, self.data)
 
-    def follow(self, times_s: np.ndarray, positions: np.ndarray, hold_s: float = 0.3) -> Execution:
-        """Track the trajectory (checked first, as a controller would: TrajectoryRejected) through
-        the physics, then hold its last point for `hold_s`."""
+    def begin(self, times_s: np.ndarray, positions: np.ndarray, hold_s: float = 0.3,
+              names: list[str] = JOINT_NAMES) -> None:
+        """Accept a trajectory from the current joint positions (checked first, as a controller
+        would: TrajectoryRejected, nothing moves); `advance` then tracks it."""
         start = self.q()
-        check_trajectory(list(JOINT_NAMES), times_s, positions, start)
-        m, d = self.model, self.data
-        dt, t_end = m.opt.timestep, float(times_s[-1])
-        marks = {int(round(t / dt)): i for i, t in enumerate(times_s)}
-        contacts, tip_at = 0, {}
-        for step in range(int(np.ceil((t_end + hold_s) / dt))):
-            q_ref, v_ref = sample(times_s, positions, start, step * dt)
+        check_trajectory(list(names), times_s, positions, start)
+        self.active = (np.asarray(times_s, float), np.asarray(positions, float), start, hold_s)
+        self.elapsed_s, self.execution = 0.0, Execution(float(times_s[-1]) + hold_s, 0)
+
+    def advance(self, seconds: float) -> bool:
+        """Step the physics `seconds` along the active trajectory (servo targets with velocity
+        feed-forward); True once it and its hold are over (or none is active)."""
+        if self.active is None:
+            return True
+        times, positions, start, hold = self.active
+        m, d, ex = self.model, self.data, self.execution
+        dt, t_end = m.opt.timestep, float(times[-1])
+        marks = {int(round(t / dt)): i for i, t in enumerate(times)}
+        for _ in range(max(1, int(round(seconds / dt)))):
+            step = int(round(self.elapsed_s / dt))
+            q_ref, v_ref = sample(times, positions, start, self.elapsed_s)
             d.ctrl[self.actuators] = q_ref + self.lead_s * v_ref
             mujoco.mj_step(m, d)
-            contacts += self._link_touching()
+            self.elapsed_s += dt
+            ex.link_contacts += self._link_touching()
             if step in marks:
-                tip_at[marks[step]] = self.tip()
-        return Execution(t_end + hold_s, contacts, tip_at)
+                ex.tip_at[marks[step]] = self.tip()
+            if self.elapsed_s >= t_end + hold - 1e-9:
+                self.active = None
+                return True
+        return False
+
+    def follow(self, times_s: np.ndarray, positions: np.ndarray, hold_s: float = 0.3) -> Execution:
+        """Track a whole trajectory through the physics, then hold its last point for `hold_s`."""
+        self.begin(times_s, positions, hold_s)
+        self.advance(float(times_s[-1]) + hold_s)
+        return self.execution
 
     def push(self, start_xy, end_xy, table_z: float, config: PushPathConfig,
              speed_ratio: float) -> tuple[Execution, np.ndarray]:

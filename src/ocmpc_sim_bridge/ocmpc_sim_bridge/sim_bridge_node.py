@@ -7,18 +7,29 @@ Publishes colour, depth and camera info (sensor-data QoS) after every reset and 
 calibration error); executes pushes from /ocmpc/push through the shared push envelope and
 answers each one on /ocmpc/push/status (a rejected push is logged and answered, nothing moves);
 /sim/object_poses carries the ground truth for evaluation only; /sim/reset draws a new scene.
+
+`robot:=sawyer` puts the Sawyer arm in the cell instead of the floating finger and makes the bridge
+the robot behind a ros2_control-style interface: it follows each JointTrajectory on
+/joint_trajectory_controller/joint_trajectory through the physics in real time (a trajectory that
+breaks a joint limit is logged and refused, nothing moves), publishes /joint_states at
+`joint_state_rate_hz`, and reports trajectories and arm-link contacts on /sim/arm/status; pushes on
+/ocmpc/push are then the push executor's to answer.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, Quaternion
+from ocmpc_sawyer.joint_messages import joint_state_msg, trajectory_from_msg
+from ocmpc_sawyer.joint_trajectory import TrajectoryRejected
+from ocmpc_sawyer.sawyer_kinematics import JOINT_NAMES
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
-from sensor_msgs.msg import CameraInfo, Image
+from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
 
 from ocmpc_core import image_codec, topics
 from ocmpc_core.camera_model import quaternion_from_rotation
@@ -53,6 +64,11 @@ class SimBridgeNode(Node):
             2.0,
             float_range("re-publish the latest frame this often (0: only on change)", 0.0, 30.0),
         )
+        self.declare_parameter("robot", "finger", ParameterDescriptor(
+            description="finger (a floating finger executes /ocmpc/push) or sawyer (the arm, "
+                        "driven by joint trajectories)"))
+        self.declare_parameter("joint_state_rate_hz", 100.0, float_range(
+            "robot:=sawyer: /joint_states rate; the physics advances in these ticks", 10.0, 500.0))
         self.declare_parameter("fault_ignore_pushes", False, ParameterDescriptor(
             description="fault injection for tests: answer every push 'done' and move nothing"))
         envelope = declare_push_envelope(self)
@@ -66,7 +82,9 @@ class SimBridgeNode(Node):
             )
         self._shapes = shapes
         self._camera = read_camera_parameters(self)
-        self._cell = PushCell(self._camera.cell_config(CellConfig(envelope=envelope)))
+        robot = str(p("robot"))
+        self._cell = PushCell(self._camera.cell_config(CellConfig(envelope=envelope,
+                                                                  robot=robot)))
         self._rng = np.random.default_rng(int(p("seed")))
         self._resets = 0
 
@@ -83,7 +101,18 @@ class SimBridgeNode(Node):
         self._pub_status = self.create_publisher(
             DiagnosticStatus, topics.PUSH_STATUS, topics.RELIABLE_QOS
         )
-        self.create_subscription(PoseArray, topics.PUSH, self._on_push, topics.RELIABLE_QOS)
+        if robot == "finger":  # (the arm itself is built with the scene, below)
+            self.create_subscription(PoseArray, topics.PUSH, self._on_push, topics.RELIABLE_QOS)
+        else:
+            self._arm_counts = {"trajectories": 0, "rejected": 0, "link_contacts": 0}
+            self._pub_joints = self.create_publisher(JointState, topics.JOINT_STATES,
+                                                     topics.SENSOR_QOS)
+            self._pub_arm = self.create_publisher(DiagnosticStatus, topics.SIM_ARM_STATUS,
+                                                  topics.RELIABLE_QOS)
+            self.create_subscription(JointTrajectory, topics.JOINT_TRAJECTORY,
+                                     self._on_trajectory, topics.RELIABLE_QOS)
+            self._tick_s = 1.0 / float(p("joint_state_rate_hz"))
+            self.create_timer(self._tick_s, self._arm_tick)
         self.create_service(Trigger, topics.SIM_RESET, self._on_reset)
         self._frame_msgs: tuple = ()
         self._reset_scene()
@@ -134,6 +163,42 @@ class SimBridgeNode(Node):
         else:
             self.get_logger().warning(f"push not executed: {outcome.reason}")
             self._answer(msg, DiagnosticStatus.WARN, f"not executed: {outcome.reason}", stamp)
+
+    def _on_trajectory(self, msg: JointTrajectory) -> None:
+        arm = self._cell.arm
+        try:
+            names, times, positions = trajectory_from_msg(msg)
+            if arm.active is not None:
+                raise TrajectoryRejected("a trajectory is still being executed")
+            arm.begin(times, positions, names=names)
+        except (TrajectoryRejected, ValueError) as exc:
+            self._arm_counts["rejected"] += 1
+            self.get_logger().warning(f"trajectory rejected: {exc}")
+            self._arm_report(DiagnosticStatus.ERROR, f"trajectory rejected: {exc}")
+            return
+        self._arm_counts["trajectories"] += 1
+
+    def _arm_tick(self) -> None:
+        """One tick of the robot: the physics along the active trajectory, the joint states."""
+        arm = self._cell.arm
+        moving = arm.active is not None
+        if moving and arm.advance(self._tick_s):
+            self._arm_counts["link_contacts"] += arm.execution.link_contacts
+            if arm.execution.link_contacts:
+                self.get_logger().warning(
+                    f"arm links touched the table or an object in {arm.execution.link_contacts} "
+                    "simulation steps")
+            self._cell.settle()
+            self._render_and_publish()
+            self._arm_report(DiagnosticStatus.OK, "trajectory done")
+        header = Header(stamp=self.get_clock().now().to_msg(), frame_id=topics.BASE_FRAME)
+        v = self._cell.data.qvel[arm.dofs]
+        self._pub_joints.publish(joint_state_msg(list(JOINT_NAMES), arm.q(), v, header))
+
+    def _arm_report(self, level: bytes, message: str) -> None:
+        self._pub_arm.publish(DiagnosticStatus(
+            level=level, name="sim_bridge/arm", message=message, hardware_id="mujoco_sawyer",
+            values=[KeyValue(key=k, value=str(v)) for k, v in self._arm_counts.items()]))
 
     def _answer(self, push: PoseArray, level: bytes, message: str, frame_stamp) -> None:
         values = [stamp_value(PUSH_STAMP, push.header.stamp)]
