@@ -18,6 +18,8 @@ setup(
     'sawyer_description) and the finger-tip inverse kinematics the push executor uses.',
     license='Apache-2.0',
     entry_points={
-        'console_scripts': [],
+        'console_scripts': [
+            'push_executor = ocmpc_sawyer.push_executor_node:main',
+        ],
     },
 )

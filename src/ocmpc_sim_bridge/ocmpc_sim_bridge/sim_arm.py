@@ -15,12 +15,9 @@ import mujoco
 import numpy as np
 from ocmpc_sawyer.finger_ik import FingerIK
 from ocmpc_sawyer.joint_trajectory import check_trajectory, sample, time_path
+from ocmpc_sawyer.push_execution import PARK_TIP
 from ocmpc_sawyer.push_path import PushPathConfig, solve_path, tip_path
 from ocmpc_sawyer.sawyer_kinematics import JOINT_NAMES
-
-# Where the arm waits while the camera looks: the finger tip behind and above the table, out of
-# the view of the cell's overhead camera
-PARK_TIP = (0.25, -0.5, 0.3)
 
 
 @dataclass

@@ -1,0 +1,97 @@
+"""The push executor's core (no rclpy): a push -> a timed joint trajectory -> watching the joint
+states until the arm is parked again, or a clear reason why not.
+
+The node (`push_executor_node`) feeds it messages and the clock; everything it decides is here so
+it is tested without ROS: the push envelope first (nothing else refuses so early), then IK for the
+whole path (an unreachable waypoint moves nothing), then arrival within `arrival_tolerance_rad` of
+the park pose before `expected duration + timeout_margin_s`, with the joint states never older
+than `stale_s`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ocmpc_core.push_envelope import PushEnvelope
+
+from .finger_ik import FingerIK
+from .joint_trajectory import time_path
+from .push_path import PushPathConfig, solve_path, tip_path
+
+PARK_TIP = (0.25, -0.5, 0.3)  # finger tip behind and above the table, out of the camera's view
+
+
+@dataclass(frozen=True)
+class ExecutorConfig:
+    speed_ratio: float = 0.3  # share of each joint's velocity limit (Intera's default)
+    arrival_tolerance_rad: float = 0.01
+    timeout_margin_s: float = 5.0
+    stale_s: float = 0.5
+    path: PushPathConfig = field(default_factory=PushPathConfig)
+
+
+class NotStarted(ValueError):
+    """The push was not started; nothing was sent to the arm."""
+
+
+@dataclass
+class Motion:
+    times: np.ndarray  # (W,) s from the send
+    positions: np.ndarray  # (W, 7)
+    sent_s: float
+
+    @property
+    def target(self) -> np.ndarray:
+        return self.positions[-1]
+
+
+class PushExecution:
+    def __init__(self, envelope: PushEnvelope, table_z: float,
+                 config: ExecutorConfig | None = None, ik: FingerIK | None = None) -> None:
+        self.envelope, self.table_z = envelope, table_z
+        self.config = config or ExecutorConfig()
+        self.ik = ik or FingerIK()
+        park = self.ik.solve(np.array(PARK_TIP))
+        if not park.reached:
+            raise RuntimeError(f"the park pose {PARK_TIP} is out of reach")
+        self.park_q = park.q
+        self.motion: Motion | None = None
+
+    def start(self, start_xy, end_xy, q_now: np.ndarray | None, state_age_s: float,
+              now_s: float) -> Motion:
+        """The trajectory for one push from the current joint positions (sent by the caller).
+        Raises PushRejected (envelope), NotStarted (busy, no fresh joint state) or Unreachable."""
+        c = self.config
+        start, end = self.envelope.check(start_xy, end_xy)
+        if self.motion is not None:
+            raise NotStarted("a push is still being executed")
+        if q_now is None or state_age_s > c.stale_s:
+            age = "none received" if q_now is None else f"the latest is {state_age_s:.2f} s old"
+            raise NotStarted(f"no fresh joint state ({age}; limit {c.stale_s} s)")
+        path = tip_path(start, end, self.table_z, c.path)
+        q_path = np.vstack([solve_path(self.ik, path, seed=q_now), self.park_q[None]])
+        times = time_path(np.vstack([q_now[None], q_path]), c.speed_ratio)[1:]
+        self.motion = Motion(times, q_path, now_s)
+        return self.motion
+
+    def check(self, q_now: np.ndarray | None, state_age_s: float, now_s: float) -> str | None:
+        """While a push runs: None (under way), "done" (parked), or the reason it failed (the
+        motion is then abandoned: nothing further is sent)."""
+        m, c = self.motion, self.config
+        if m is None:
+            return None
+        outcome = None
+        if q_now is None or state_age_s > c.stale_s:
+            outcome = f"joint states stale for {state_age_s:.2f} s (limit {c.stale_s} s)"
+        elif np.abs(q_now - m.target).max() < c.arrival_tolerance_rad and \
+                now_s - m.sent_s >= m.times[-1]:
+            outcome = "done"
+        elif now_s - m.sent_s > m.times[-1] + c.timeout_margin_s:
+            worst = float(np.abs(q_now - m.target).max())
+            outcome = (f"the arm did not arrive within {m.times[-1] + c.timeout_margin_s:.1f} s "
+                       f"(a joint {worst:.3f} rad from the park pose)")
+        if outcome is not None:
+            self.motion = None
+        return outcome

@@ -1,0 +1,124 @@
+"""`ros2 run ocmpc_sawyer push_executor`: /ocmpc/push -> the Sawyer, on the real cell and on the
+simulated one alike.
+
+Each push: the shared push envelope, the finger-tip path (above the start, down, the stroke, up),
+IK for every waypoint, one JointTrajectory timed at `speed_ratio` of the joint velocity limits and
+ending at the park pose; then /joint_states is watched until the arm is parked. Answers on
+/ocmpc/push/status as the sim bridge's finger does: `OK done` (with `push_stamp` and the
+`frame_stamp` of the first colour frame taken after the arm parked), `WARN not executed: …`
+(unreachable, the arm did not arrive in time, joint states went stale: nothing further is sent)
+or `ERROR rejected: …` (envelope, busy, no fresh joint state: nothing was sent).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticStatus
+from geometry_msgs.msg import PoseArray
+from rclpy.node import Node
+from sensor_msgs.msg import Image, JointState
+from std_msgs.msg import Header
+from trajectory_msgs.msg import JointTrajectory
+
+from ocmpc_core import topics
+from ocmpc_core.envelope_parameters import declare_push_envelope
+from ocmpc_core.node_runtime import float_range, run_node
+from ocmpc_core.pose_messages import PushMessageError, push_from_msg
+from ocmpc_core.push_envelope import PushRejected
+from ocmpc_core.stamps import FRAME_STAMP, PUSH_STAMP, seconds, stamp_value
+
+from .joint_messages import joint_positions, trajectory_to_msg
+from .push_execution import ExecutorConfig, NotStarted, PushExecution
+from .push_path import Unreachable
+from .sawyer_kinematics import JOINT_NAMES
+
+
+class PushExecutorNode(Node):
+    def __init__(self) -> None:
+        super().__init__("push_executor")
+        d, c = self.declare_parameter, ExecutorConfig()
+        d("speed_ratio", c.speed_ratio, float_range("share of the joint velocity limits", 0.05, 1))
+        d("arrival_tolerance_rad", c.arrival_tolerance_rad,
+          float_range("parked when every joint is this close", 1e-4, 0.2))
+        d("timeout_margin_s", c.timeout_margin_s,
+          float_range("time beyond the trajectory's own before giving up", 0.5, 120.0))
+        d("stale_s", c.stale_s, float_range("joint states older than this are stale", 0.05, 10.0))
+        d("table_z", 0.0, float_range("table top height in base (m)", -1.0, 2.0))
+        envelope = declare_push_envelope(self)
+        p = lambda n: self.get_parameter(n).value  # noqa: E731
+        config = ExecutorConfig(p("speed_ratio"), p("arrival_tolerance_rad"),
+                                p("timeout_margin_s"), p("stale_s"))
+        self.execution = PushExecution(envelope, float(p("table_z")), config)
+        self.q: np.ndarray | None = None
+        self.q_at = 0.0  # monotonic time of the latest joint state
+        self.push: PoseArray | None = None  # the push being executed
+        self.parked_at: float | None = None  # ROS time the arm parked: waiting for a frame
+        self.pub_trajectory = self.create_publisher(JointTrajectory, topics.JOINT_TRAJECTORY,
+                                                    topics.RELIABLE_QOS)
+        self.pub_status = self.create_publisher(DiagnosticStatus, topics.PUSH_STATUS,
+                                                topics.RELIABLE_QOS)
+        self.create_subscription(PoseArray, topics.PUSH, self._on_push, topics.RELIABLE_QOS)
+        self.create_subscription(JointState, topics.JOINT_STATES, self._on_joints,
+                                 topics.SENSOR_QOS)
+        self.create_subscription(Image, topics.COLOR_IMAGE, self._on_frame, topics.SENSOR_QOS)
+        self.create_timer(0.05, self._watch)
+        self.get_logger().info(f"push executor ready: {config}")
+
+    def _age(self) -> float:
+        return time.monotonic() - self.q_at if self.q is not None else float("inf")
+
+    def _on_joints(self, msg: JointState) -> None:
+        try:
+            self.q, self.q_at = joint_positions(msg, list(JOINT_NAMES)), time.monotonic()
+        except KeyError as exc:
+            self.get_logger().error(f"joint state ignored: {exc}")
+
+    def _on_push(self, msg: PoseArray) -> None:
+        now = time.monotonic()
+        try:
+            start, end = push_from_msg(msg, topics.BASE_FRAME)
+            motion = self.execution.start(start, end, self.q, self._age(), now)
+        except (PushMessageError, PushRejected, NotStarted) as exc:
+            self.get_logger().warning(f"push rejected: {exc}")
+            self._answer(msg, DiagnosticStatus.ERROR, f"rejected: {exc}")
+            return
+        except Unreachable as exc:
+            self.get_logger().warning(f"push not executed: {exc}")
+            self._answer(msg, DiagnosticStatus.WARN, f"not executed: unreachable: {exc}")
+            return
+        self.push = msg
+        header = Header(stamp=self.get_clock().now().to_msg(), frame_id=topics.BASE_FRAME)
+        self.pub_trajectory.publish(
+            trajectory_to_msg(list(JOINT_NAMES), motion.times, motion.positions, header))
+
+    def _watch(self) -> None:
+        outcome = self.execution.check(self.q, self._age(), time.monotonic())
+        if outcome == "done":
+            self.parked_at = seconds(self.get_clock().now().to_msg())
+        elif outcome is not None:
+            self.get_logger().error(f"push not executed: {outcome}")
+            self._answer(self.push, DiagnosticStatus.WARN, f"not executed: {outcome}")
+            self.push = None
+
+    def _on_frame(self, msg: Image) -> None:
+        if self.parked_at is not None and seconds(msg.header.stamp) > self.parked_at:
+            self._answer(self.push, DiagnosticStatus.OK, "done", msg.header.stamp)
+            self.push = self.parked_at = None
+
+    def _answer(self, push: PoseArray, level: bytes, message: str, frame_stamp=None) -> None:
+        values = [stamp_value(PUSH_STAMP, push.header.stamp)]
+        if frame_stamp is not None:
+            values.append(stamp_value(FRAME_STAMP, frame_stamp))
+        self.pub_status.publish(DiagnosticStatus(level=level, name="push_executor/push",
+                                                 message=message, hardware_id="sawyer",
+                                                 values=values))
+
+
+def main(args=None) -> int:
+    return run_node(PushExecutorNode, "push_executor", args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
