@@ -42,9 +42,15 @@ def test_the_core_reports_done_timeout_and_stale_joint_states(execution):
     with pytest.raises(NotStarted, match="still being executed"):
         execution.start([0.6, 0.0], [0.63, 0.0], execution.park_q, 0.0, 100.0)
     end = 100.0 + motion.times[-1]
-    assert execution.check(motion.positions[0], 0.01, 100.5) is None  # under way
+    assert execution.check(motion.positions[motion.stroke], 0.01, 100.5) is None  # under way
     assert execution.check(motion.target, 0.01, end + 0.01) == "done"
+    # a trajectory the arm never followed (refused): parked all along is not "done"
+    execution.start([0.6, 0.0], [0.63, 0.0], execution.park_q, 0.0, 150.0)
+    assert execution.check(execution.park_q, 0.01, 150.0 + motion.times[-1] + 0.1) is None
+    late = 150.0 + motion.times[-1] + execution.config.timeout_margin_s + 0.1
+    assert "never reached the stroke" in execution.check(execution.park_q, 0.01, late)
     execution.start([0.6, 0.0], [0.63, 0.0], execution.park_q, 0.0, 200.0)
+    assert execution.check(motion.positions[motion.stroke], 0.01, 201.0) is None
     assert "did not arrive" in execution.check(motion.positions[0], 0.01, 200.0 + end)
     execution.start([0.6, 0.0], [0.63, 0.0], execution.park_q, 0.0, 300.0)
     assert "stale" in execution.check(motion.positions[0], 1.0, 301.0)

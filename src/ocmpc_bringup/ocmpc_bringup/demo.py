@@ -101,6 +101,7 @@ def run_episode(
     timeout: float,
     tracker: dict | None = None,
     camera: dict | None = None,
+    robot: str = "finger",
 ) -> int:
     from ocmpc_core.model_view import ModelView
     from ocmpc_core.pose_messages import msg_to_poses
@@ -129,6 +130,7 @@ def run_episode(
                 max_steps=max_steps,
                 tracker=tracker,
                 camera=camera,
+                robot=robot,
             )
         )
         rec = Recorder(graph.domain_id)
@@ -294,6 +296,8 @@ def main(argv: list[str] | None = None) -> int:
         help="override the preset's image size",
     )
     ap.add_argument("--noise", choices=("none", "kinect2"), default=None, help="sensor noise")
+    ap.add_argument("--robot", choices=("finger", "sawyer"), default="finger",
+                    help="finger (default) or sawyer: the simulated arm behind push_executor")
     a = ap.parse_args(argv)
     out = Path(a.out).resolve()
     try:
@@ -303,7 +307,8 @@ def main(argv: list[str] | None = None) -> int:
         camera = {k: v for k, v in (("camera", a.camera), ("noise", a.noise)) if v is not None}
         if a.image_size:
             camera.update(image_width=a.image_size[0], image_height=a.image_size[1])
-        return run_episode(out, a.seed, a.goal_distance, a.max_steps, a.timeout, tracker, camera)
+        return run_episode(out, a.seed, a.goal_distance, a.max_steps, a.timeout, tracker, camera,
+                           a.robot)
     except TimeoutError as exc:
         print(f"demo: {exc}", file=sys.stderr)
         return 1

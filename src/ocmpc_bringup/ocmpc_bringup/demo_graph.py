@@ -56,13 +56,17 @@ def demo_graph(
     tracker: dict[str, object] | None = None,
     planner: dict[str, object] | None = None,
     camera: dict[str, object] | None = None,
+    robot: str = "finger",
 ) -> list[NodeSpec]:
     """The simulated cell and the whole ocmpc graph. Values may be launch substitutions.
     `camera`: the sim camera's parameters (camera, image_width, noise, ...) for the bridge and the
-    goal publisher alike (default: the nodes' own, Kinect V2 qhd with noise)."""
+    goal publisher alike (default: the nodes' own, Kinect V2 qhd with noise). `robot` "sawyer":
+    the bridge simulates the arm and `push_executor` drives it, as on the real cell."""
     scene = {"seed": seed, "n_objects": n_objects, **(camera or {})}
+    arm = [NodeSpec("push_executor", "ocmpc_sawyer", "push_executor")] if robot == "sawyer" else []
     return [
-        NodeSpec("sim_bridge", "ocmpc_sim_bridge", "sim_bridge", dict(scene)),
+        NodeSpec("sim_bridge", "ocmpc_sim_bridge", "sim_bridge", {**scene, "robot": robot}),
+        *arm,
         NodeSpec("segmentation", "ocmpc_perception", "segmentation"),
         NodeSpec("tracker", "ocmpc_perception", "tracker", dict(tracker or {})),
         NodeSpec(

@@ -21,6 +21,9 @@ from .joint_trajectory import time_path
 from .push_path import PushPathConfig, solve_path, tip_path
 
 PARK_TIP = (0.25, -0.5, 0.3)  # finger tip behind and above the table, out of the camera's view
+# a push is done only if the joint states were seen this close to the stroke's start (a refused
+# trajectory leaves the arm parked, and parked is where a push ends too)
+STROKE_SEEN_RAD = 0.05
 
 
 @dataclass(frozen=True)
@@ -41,6 +44,8 @@ class Motion:
     times: np.ndarray  # (W,) s from the send
     positions: np.ndarray  # (W, 7)
     sent_s: float
+    stroke: int = 0  # index of the stroke's first point: the arm must be seen there
+    stroke_seen: bool = False
 
     @property
     def target(self) -> np.ndarray:
@@ -73,7 +78,9 @@ class PushExecution:
         path = tip_path(start, end, self.table_z, c.path)
         q_path = np.vstack([solve_path(self.ik, path, seed=q_now), self.park_q[None]])
         times = time_path(np.vstack([q_now[None], q_path]), c.speed_ratio)[1:]
-        self.motion = Motion(times, q_path, now_s)
+        low = np.isclose(path[:, 2], self.table_z + c.path.contact_height_m)
+        stroke = int(np.flatnonzero(low)[0])
+        self.motion = Motion(times, q_path, now_s, stroke)
         return self.motion
 
     def check(self, q_now: np.ndarray | None, state_age_s: float, now_s: float) -> str | None:
@@ -83,15 +90,18 @@ class PushExecution:
         if m is None:
             return None
         outcome = None
+        if q_now is not None and np.abs(q_now - m.positions[m.stroke]).max() < STROKE_SEEN_RAD:
+            m.stroke_seen = True  # evidence that the trajectory was followed, not just parked
         if q_now is None or state_age_s > c.stale_s:
             outcome = f"joint states stale for {state_age_s:.2f} s (limit {c.stale_s} s)"
-        elif np.abs(q_now - m.target).max() < c.arrival_tolerance_rad and \
+        elif m.stroke_seen and np.abs(q_now - m.target).max() < c.arrival_tolerance_rad and \
                 now_s - m.sent_s >= m.times[-1]:
             outcome = "done"
         elif now_s - m.sent_s > m.times[-1] + c.timeout_margin_s:
             worst = float(np.abs(q_now - m.target).max())
             outcome = (f"the arm did not arrive within {m.times[-1] + c.timeout_margin_s:.1f} s "
-                       f"(a joint {worst:.3f} rad from the park pose)")
+                       f"(a joint {worst:.3f} rad from the park pose)" if m.stroke_seen else
+                       "the arm never reached the stroke (was the trajectory refused?)")
         if outcome is not None:
             self.motion = None
         return outcome

@@ -118,8 +118,10 @@ class SimBridgeNode(Node):
         self._reset_scene()
         self._publish_camera_pose()
         rate = float(p("publish_rate_hz"))
-        if rate > 0:
-            self.create_timer(1.0 / rate, self._publish_frame)  # the world at rest, newly stamped
+        if rate > 0:  # the finger's world is at rest between pushes: re-stamp the last render;
+            # the arm moves in real time: render what is there now, as a live camera would
+            live = self._render_and_publish if robot == "sawyer" else self._publish_frame
+            self.create_timer(1.0 / rate, live)
         self.get_logger().info(
             f"sim cell ready: {len(self._cell.objects)} object(s) {self._shapes}, "
             f"{self._cell.camera.width}x{self._cell.camera.height} px ({self._camera.camera}, "
@@ -168,9 +170,7 @@ class SimBridgeNode(Node):
         arm = self._cell.arm
         try:
             names, times, positions = trajectory_from_msg(msg)
-            if arm.active is not None:
-                raise TrajectoryRejected("a trajectory is still being executed")
-            arm.begin(times, positions, names=names)
+            arm.begin(times, positions, names=names)  # replaces a running one, as the JTC does
         except (TrajectoryRejected, ValueError) as exc:
             self._arm_counts["rejected"] += 1
             self.get_logger().warning(f"trajectory rejected: {exc}")
