@@ -47,9 +47,13 @@ def test_the_graph_has_the_five_nodes_with_one_scene():
         ("goal_publisher", "ocmpc_sim_bridge", "goal_publisher"),
     ]
     by_name = {s.name: s.parameters for s in graph}
-    assert by_name["sim_bridge"] == {"seed": 7, "n_objects": 3}
+    assert by_name["sim_bridge"] == {"seed": 7, "n_objects": 3, "robot": "finger"}
     assert by_name["goal_publisher"] == {"seed": 7, "n_objects": 3, "goal_distance_m": 0.1}
     assert by_name["planner"] == {"max_steps": 9} and by_name["tracker"] == {"associate": True}
+    # with the arm: the bridge simulates it and push_executor drives it, as on the real cell
+    arm = demo_graph(robot="sawyer")
+    assert [s.name for s in arm][:2] == ["sim_bridge", "push_executor"]
+    assert arm[0].parameters["robot"] == "sawyer"
 
 
 def test_the_launch_file_starts_the_demo_graph(monkeypatch):
