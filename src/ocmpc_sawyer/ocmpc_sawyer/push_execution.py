@@ -35,6 +35,26 @@ class ExecutorConfig:
     path: PushPathConfig = field(default_factory=PushPathConfig)
 
 
+def park_pose(ik: FingerIK) -> np.ndarray:
+    """The joint positions of the park pose (PARK_TIP, finger down)."""
+    park = ik.solve(np.array(PARK_TIP))
+    if not park.reached:
+        raise RuntimeError(f"the park pose {PARK_TIP} is out of reach")
+    return park.q
+
+
+def push_motion(ik: FingerIK, start_xy, end_xy, q_now: np.ndarray, park_q: np.ndarray,
+                table_z: float, path: PushPathConfig, speed_ratio: float
+                ) -> tuple[np.ndarray, np.ndarray, tuple[int, int]]:
+    """One push as joint motion from q_now: (times (W,), positions (W, 7) ending at park_q, the
+    indices of the stroke's first and last points). Raises Unreachable (nothing to send)."""
+    tips = tip_path(start_xy, end_xy, table_z, path)
+    q_path = np.vstack([solve_path(ik, tips, seed=q_now), park_q[None]])
+    times = time_path(np.vstack([q_now[None], q_path]), speed_ratio)[1:]
+    low = np.flatnonzero(np.isclose(tips[:, 2], table_z + path.contact_height_m))
+    return times, q_path, (int(low[0]), int(low[-1]))
+
+
 class NotStarted(ValueError):
     """The push was not started; nothing was sent to the arm."""
 
@@ -58,10 +78,7 @@ class PushExecution:
         self.envelope, self.table_z = envelope, table_z
         self.config = config or ExecutorConfig()
         self.ik = ik or FingerIK()
-        park = self.ik.solve(np.array(PARK_TIP))
-        if not park.reached:
-            raise RuntimeError(f"the park pose {PARK_TIP} is out of reach")
-        self.park_q = park.q
+        self.park_q = park_pose(self.ik)
         self.motion: Motion | None = None
 
     def start(self, start_xy, end_xy, q_now: np.ndarray | None, state_age_s: float,
@@ -75,11 +92,8 @@ class PushExecution:
         if q_now is None or state_age_s > c.stale_s:
             age = "none received" if q_now is None else f"the latest is {state_age_s:.2f} s old"
             raise NotStarted(f"no fresh joint state ({age}; limit {c.stale_s} s)")
-        path = tip_path(start, end, self.table_z, c.path)
-        q_path = np.vstack([solve_path(self.ik, path, seed=q_now), self.park_q[None]])
-        times = time_path(np.vstack([q_now[None], q_path]), c.speed_ratio)[1:]
-        low = np.isclose(path[:, 2], self.table_z + c.path.contact_height_m)
-        stroke = int(np.flatnonzero(low)[0])
+        times, q_path, (stroke, _) = push_motion(self.ik, start, end, q_now, self.park_q,
+                                                 self.table_z, c.path, c.speed_ratio)
         self.motion = Motion(times, q_path, now_s, stroke)
         return self.motion
 

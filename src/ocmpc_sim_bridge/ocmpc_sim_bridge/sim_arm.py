@@ -14,9 +14,9 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 from ocmpc_sawyer.finger_ik import FingerIK
-from ocmpc_sawyer.joint_trajectory import check_trajectory, sample, time_path
-from ocmpc_sawyer.push_execution import PARK_TIP
-from ocmpc_sawyer.push_path import PushPathConfig, solve_path, tip_path
+from ocmpc_sawyer.joint_trajectory import check_trajectory, sample
+from ocmpc_sawyer.push_execution import park_pose, push_motion
+from ocmpc_sawyer.push_path import PushPathConfig
 from ocmpc_sawyer.sawyer_kinematics import JOINT_NAMES
 
 
@@ -46,10 +46,7 @@ class SimArm:
         # on the velocity error too (the velocity feed-forward a trajectory controller applies)
         self.lead_s = -model.actuator_biasprm[self.actuators, 2] / model.actuator_gainprm[
             self.actuators, 0]
-        park = ik.solve(np.array(PARK_TIP))
-        if not park.reached:
-            raise RuntimeError(f"the arm's park pose {PARK_TIP} is out of reach")
-        self.park_q = park.q
+        self.park_q = park_pose(ik)
         self.active: tuple | None = None  # (times, positions, start q, hold s) being tracked
         self.elapsed_s, self.execution = 0.0, Execution(0.0, 0)
 
@@ -105,16 +102,13 @@ class SimArm:
         return self.execution
 
     def push(self, start_xy, end_xy, table_z: float, config: PushPathConfig,
-             speed_ratio: float) -> tuple[Execution, np.ndarray]:
+             speed_ratio: float) -> tuple[Execution, tuple[int, int]]:
         """A push as the push executor runs it, then back to the park pose. Raises Unreachable
         (nothing moved) when a waypoint has no IK solution. Returns the execution and the
         indices of the stroke's first and last points in it."""
-        path = tip_path(start_xy, end_xy, table_z, config)
-        q_path = solve_path(self.ik, path, seed=self.q())
-        q_path = np.vstack([q_path, self.park_q[None]])
-        times = time_path(np.vstack([self.q()[None], q_path]), speed_ratio)[1:]
-        low = np.flatnonzero(np.isclose(path[:, 2], table_z + config.contact_height_m))
-        return self.follow(times, q_path), low[[0, -1]]
+        times, q_path, stroke = push_motion(self.ik, start_xy, end_xy, self.q(), self.park_q,
+                                            table_z, config, speed_ratio)
+        return self.follow(times, q_path), stroke
 
     def _link_touching(self) -> int:
         d = self.data
