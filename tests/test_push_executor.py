@@ -5,9 +5,12 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseArray
-from ocmpc_sawyer.push_execution import NotStarted, PushExecution
+from ocmpc_sawyer.push_execution import ExecutorConfig, NotStarted, PushExecution
 from ocmpc_sawyer.push_path import Unreachable
+from ocmpc_sawyer.start_check import StartOnObject, StartUnknown, check_start, occupied_share
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
+from trajectory_msgs.msg import JointTrajectory
 
 from ocmpc_bringup.process_graph import ProcessGraph
 from ocmpc_core import topics
@@ -20,7 +23,39 @@ from ros_probe import FAST_CAMERA, Probe, isolated_test_env
 
 @pytest.fixture(scope="module")
 def execution():
-    return PushExecution(PushEnvelope(), 0.0)
+    return PushExecution(PushEnvelope(), 0.0, ExecutorConfig(start_check=None))
+
+
+@pytest.mark.parametrize("camera,noise", [("kinect2_qhd", "kinect2"), ("kinect2_sd", "none")])
+def test_the_start_check_finds_objects_in_a_rendered_depth_frame(camera, noise):
+    """Depth from MuJoCo (with Kinect noise): a start on an object is refused, one beside it or
+    just behind a tall object as the camera sees it is not."""
+    from ocmpc_sim_bridge.camera_presets import cell_config
+    from ocmpc_sim_bridge.push_cell import PushCell
+    from ocmpc_sim_bridge.sensor_noise import noise_preset, noisy_depth
+
+    cell = PushCell(cell_config(camera))
+    try:
+        cell.reset(0, 1, ("cylinder",), poses=np.array([[0.6, 0.05, 0.0]]))
+        depth = cell.render(segmentation=False).depth
+        depth = noisy_depth(depth, noise_preset(noise), np.random.default_rng(0))
+        cam = cell.camera
+        assert occupied_share(depth, cam, 0.0, [0.6, 0.05]) > 0.9
+        with pytest.raises(StartOnObject, match="lies on an object"):
+            check_start(depth, cam, 0.0, [0.605, 0.05])
+        for free in ([0.6, 0.12], [0.6, -0.05], [0.66, 0.05], [0.54, 0.05]):  # around it
+            check_start(depth, cam, 0.0, free)
+        with pytest.raises(StartUnknown, match="outside the camera's view"):
+            check_start(depth, cam, 0.0, [3.0, 2.0])
+    finally:
+        cell.close()
+
+
+def test_the_core_needs_a_depth_frame_when_it_checks_starts(execution):
+    checking = PushExecution(PushEnvelope(), 0.0, ik=execution.ik)
+    with pytest.raises(NotStarted, match="no fresh depth frame"):
+        checking.start([0.6, 0.0], [0.63, 0.0], checking.park_q, 0.0, 0.0)
+    assert checking.motion is None
 
 
 def test_the_core_refuses_before_sending_anything(execution):
@@ -31,7 +66,7 @@ def test_the_core_refuses_before_sending_anything(execution):
         execution.start([0.6, 0.0], [0.63, 0.0], park, 2.0, 0.0)
     with pytest.raises(NotStarted, match="none received"):
         execution.start([0.6, 0.0], [0.63, 0.0], None, float("inf"), 0.0)
-    far = PushExecution(PushEnvelope(x_max=1.8), 0.0, ik=execution.ik)
+    far = PushExecution(PushEnvelope(x_max=1.8), 0.0, execution.config, ik=execution.ik)
     with pytest.raises(Unreachable):
         far.start([1.7, 0.0], [1.72, 0.0], park, 0.0, 0.0)
     assert execution.motion is None and far.motion is None
@@ -73,7 +108,7 @@ def test_the_executor_pushes_with_the_simulated_arm_through_the_graph(tmp_path):
             probe.spin_until(lambda: probe.node.count_subscribers(topics.PUSH) >= 1
                              and topics.SIM_OBJECT_POSES in probe.latest, 90,
                              "the executor:\n" + g.log("push_executor") + g.log("sim_bridge"))
-            probe.spin(1.0)  # joint states reach the executor
+            probe.spin(1.5)  # joint states and a depth frame reach the executor
             obj = probe.latest[topics.SIM_OBJECT_POSES].poses[0].position
             answers = []
 
@@ -101,6 +136,113 @@ def test_the_executor_pushes_with_the_simulated_arm_through_the_graph(tmp_path):
             status, _ = push([0.6, 0.0], [0.7, 0.0])
             assert status.level == DiagnosticStatus.ERROR and "rejected" in status.message
             assert g.procs["push_executor"].poll() is None and g.procs["sim_bridge"].poll() is None
+        finally:
+            probe.close()
+        codes = g.stop_all()
+    assert all(c == 0 for c in codes.values()), codes
+
+
+def _executor_graph(g, probe, bridge_args: list[str], executor_args: list[str]):
+    """The bridge as the arm with one cylinder, push_executor beside it, the probe watching;
+    returns push(start, end) -> (status, values) and the object's position."""
+    g.start("sim_bridge", "ocmpc_sim_bridge", "sim_bridge", ros_args=FAST_CAMERA + [
+        "-p", "robot:=sawyer", "-p", "n_objects:=1", "-p", "shapes:=cylinder",
+        "-p", "publish_rate_hz:=5.0", *bridge_args])
+    g.start("push_executor", "ocmpc_sawyer", "push_executor",
+            ros_args=["-p", "timeout_margin_s:=2.0", *executor_args])
+    probe.watch_all([(DiagnosticStatus, topics.PUSH_STATUS, topics.RELIABLE_QOS),
+                     (DiagnosticStatus, topics.SIM_ARM_STATUS, topics.RELIABLE_QOS),
+                     (PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS),
+                     (JointTrajectory, topics.JOINT_TRAJECTORY, topics.RELIABLE_QOS),
+                     (JointState, topics.JOINT_STATES, topics.SENSOR_QOS)])
+    publisher = probe.node.create_publisher(PoseArray, topics.PUSH, topics.RELIABLE_QOS)
+    probe.spin_until(lambda: probe.node.count_subscribers(topics.PUSH) >= 1
+                     and topics.SIM_OBJECT_POSES in probe.latest, 90,
+                     "the executor:\n" + g.log("push_executor") + g.log("sim_bridge"))
+    probe.spin(1.5)  # joint states and a depth frame reach the executor
+
+    def push(start, end, during=None):
+        header = Header(stamp=probe.node.get_clock().now().to_msg(), frame_id=topics.BASE_FRAME)
+        n = len(probe.history.get(topics.PUSH_STATUS, []))
+        publisher.publish(push_to_msg(np.array(start), np.array(end), 0.0, header))
+        if during is not None:
+            during()
+        probe.spin_until(lambda: len(probe.history.get(topics.PUSH_STATUS, [])) > n, 60,
+                         "a push status:\n" + g.log("push_executor"))
+        status = probe.history[topics.PUSH_STATUS][-1]
+        return status, {kv.key: kv.value for kv in status.values}
+
+    obj = probe.latest[topics.SIM_OBJECT_POSES].poses[0].position
+    return push, np.array([obj.x, obj.y])
+
+
+def _object_xy(probe) -> np.ndarray:
+    p = probe.latest[topics.SIM_OBJECT_POSES].poses[0].position
+    return np.array([p.x, p.y])
+
+
+@pytest.mark.graph
+def test_executor_faults_each_end_in_a_clear_status_and_nothing_else_moves(tmp_path):
+    """Through the graph: a start on the object (seen in depth), an unreachable push, joint states
+    that stall mid-push (the bridge frozen): each a WARN naming why, no further trajectory sent,
+    the object where it was; then the executor still serves a good push."""
+    import os
+    import signal
+
+    env = isolated_test_env()
+    with ProcessGraph(tmp_path, env) as g:
+        probe = Probe(g.domain_id)
+        try:
+            push, obj = _executor_graph(g, probe, [], ["-p", "workspace_x_max:=1.8"])
+            sent = lambda: len(probe.history.get(topics.JOINT_TRAJECTORY, []))  # noqa: E731
+            status, _ = push(obj, obj + [0.03, 0.0])  # the finger would land on the cylinder
+            assert status.level == DiagnosticStatus.WARN and "lies on an object" in \
+                status.message, status
+            status, _ = push([1.7, 0.0], [1.72, 0.0])  # in the envelope, out of the arm's reach
+            assert status.level == DiagnosticStatus.WARN and "unreachable" in status.message
+            probe.spin(0.5)
+            assert sent() == 0 and np.abs(_object_xy(probe) - obj).max() < 1e-3
+
+            def freeze_bridge_mid_push():  # a driver that stops reporting (SIGSTOP), then back
+                probe.spin_until(lambda: sent() == 1, 10, "the trajectory")
+                probe.spin(1.0)
+                os.kill(g.procs["sim_bridge"].pid, signal.SIGSTOP)
+
+            away = obj + [0.0, -0.12 if obj[1] > 0 else 0.12]  # a push that touches nothing
+            status, _ = push(away, away + [0.04, 0.0], during=freeze_bridge_mid_push)
+            os.kill(g.procs["sim_bridge"].pid, signal.SIGCONT)
+            assert status.level == DiagnosticStatus.WARN and "stale" in status.message, status
+            probe.spin_until(lambda: any("trajectory done" in s.message for s in
+                                         probe.history.get(topics.SIM_ARM_STATUS, [])), 60,
+                             "the bridge finishing the abandoned trajectory")
+            probe.spin(1.0)
+            assert sent() == 1, "the executor sent something after giving up"
+            moved = _object_xy(probe)
+            assert np.abs(moved - obj).max() < 1e-3, (obj, moved)
+            status, _ = push(obj - [0.07, 0.0], obj - [0.02, 0.0])  # still serving
+            assert status.level == DiagnosticStatus.OK and status.message == "done", status
+            assert g.procs["push_executor"].poll() is None
+        finally:
+            probe.close()
+        codes = g.stop_all()
+    assert all(c == 0 for c in codes.values()), codes
+
+
+@pytest.mark.graph
+def test_a_trajectory_the_robot_refuses_ends_in_not_executed(tmp_path):
+    env = isolated_test_env()
+    with ProcessGraph(tmp_path, env) as g:
+        probe = Probe(g.domain_id)
+        try:
+            push, obj = _executor_graph(g, probe, ["-p", "fault_reject_trajectories:=true"], [])
+            status, _ = push(obj - [0.07, 0.0], obj - [0.02, 0.0])
+            assert status.level == DiagnosticStatus.WARN and "never reached the stroke" in \
+                status.message, status
+            probe.spin(0.5)
+            assert any("trajectory rejected" in s.message
+                       for s in probe.history.get(topics.SIM_ARM_STATUS, []))
+            assert len(probe.history.get(topics.JOINT_TRAJECTORY, [])) == 1
+            assert np.abs(_object_xy(probe) - obj).max() < 1e-3
         finally:
             probe.close()
         codes = g.stop_all()

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ocmpc_core.stamps import seconds
+from ocmpc_core.stamps import PUSH_STAMP, seconds, status_stamp
 
 from .demo_graph import PROFILE_VARIABLES, demo_graph
 from .process_graph import ProcessGraph, isolated_ros_env
@@ -53,6 +53,8 @@ class Recorder:
             (PoseArray, SIM_GOAL_POSES, topics.LATCHED_QOS),
             (PoseArray, topics.PUSH, topics.RELIABLE_QOS),
             (DiagnosticStatus, topics.PLANNER_STATUS, topics.RELIABLE_QOS),
+            (DiagnosticStatus, topics.PUSH_STATUS, topics.RELIABLE_QOS),
+            (DiagnosticStatus, topics.SIM_ARM_STATUS, topics.RELIABLE_QOS),
         ]
         for msg_type, topic, qos in subs:
             self.node.create_subscription(
@@ -64,6 +66,13 @@ class Recorder:
         return next(
             (m for m in self.history.get(topic, []) if seconds(m.header.stamp) > stamp_s), None
         )
+
+    def answer(self, push_stamp_s: float):
+        """The executor's status for the push stamped `push_stamp_s` (None: none came)."""
+        from ocmpc_core.stamps import PUSH_STAMP, status_stamp
+
+        return next((m for m in self.history.get(self.topics.PUSH_STATUS, [])
+                     if abs((status_stamp(m, PUSH_STAMP) or -1.0) - push_stamp_s) < 1e-6), None)
 
     def spin(self, seconds: float) -> None:
         end = time.monotonic() + seconds
@@ -121,7 +130,7 @@ def run_episode(
         ).camera_model()
     )
     final_per_object = None
-    frames, distances, push_log = [], [], []
+    frames, distances, push_log, answers = [], [], [], []
     with ProcessGraph(out / "logs", env) as graph:
         graph.start_all(
             demo_graph(
@@ -164,7 +173,13 @@ def run_episode(
         print(f"step 0: mean distance to goal {distances[0]:.3f} m")
         for k, push_msg in enumerate(pushes, 1):
             stamp = seconds(push_msg.header.stamp)
-            truth, image = rec.after(t.SIM_OBJECT_POSES, stamp), rec.after(t.VIEW_IMAGE, stamp)
+            answer = rec.answer(stamp)
+            answers.append(answer)
+            # the world after the push is the frame the executor names (the arm moves in real
+            # time: frames right after the push message still show the scene before it)
+            after = status_stamp(answer) if answer is not None else None
+            after = stamp if after is None else after - 1e-6
+            truth, image = rec.after(t.SIM_OBJECT_POSES, after), rec.after(t.VIEW_IMAGE, after)
             if truth is None:
                 break
             final_per_object = np.linalg.norm(msg_to_poses(truth)[0][:, :2] - goal[:, :2], axis=1)
@@ -202,6 +217,7 @@ def run_episode(
         "final_distance_m": distances[-1] if distances else None,
         "distance_m": distances,
         "pushes_m": push_log,
+        **_execution_summary(answers, rec.history.get(t.SIM_ARM_STATUS, [])),
         "goal_distance_per_object_m": goal_distance,
         "seed": seed,
     }
@@ -234,7 +250,40 @@ def run_episode(
         f"{_ms(summary['image_to_push_ms_median'])}; wrote {out}/summary.json, episode.gif, "
         "distance.png"
     )
+    wall = summary["push_wall_s_median"]
+    print(
+        f"demo: pushes executed {summary['pushes_executed']}, not executed "
+        f"{summary['pushes_not_executed']}, rejected {summary['pushes_rejected']}, unanswered "
+        f"{summary['pushes_unanswered']}; push -> next frame median "
+        f"{'n/a' if wall is None else f'{wall:.2f} s'}"
+        + ("" if summary["arm_link_contacts"] is None else
+           f"; arm trajectories {summary['arm_trajectories']} (rejected "
+           f"{summary['arm_trajectories_rejected']}), arm link contacts "
+           f"{summary['arm_link_contacts']}")
+    )
     return 0 if goal_ok and distances else 1
+
+
+def _execution_summary(answers: list, arm_statuses: list) -> dict:
+    """What the executor did: pushes executed / not / rejected / unanswered, seconds from each
+    push message to the frame after it (the arm's whole motion), and the simulated arm's link
+    contacts (other than the finger's; none with the floating finger)."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    levels = [None if a is None else a.level for a in answers]
+    walls = [status_stamp(a) - status_stamp(a, PUSH_STAMP) for a in answers
+             if a is not None and a.level == DiagnosticStatus.OK and status_stamp(a) is not None]
+    arm = {kv.key: int(kv.value) for kv in arm_statuses[-1].values} if arm_statuses else {}
+    return {
+        "pushes_executed": levels.count(DiagnosticStatus.OK),
+        "pushes_not_executed": levels.count(DiagnosticStatus.WARN),
+        "pushes_rejected": levels.count(DiagnosticStatus.ERROR),
+        "pushes_unanswered": levels.count(None),
+        "push_wall_s_median": float(np.median(walls)) if walls else None,
+        "arm_trajectories": arm.get("trajectories"),
+        "arm_trajectories_rejected": arm.get("rejected"),
+        "arm_link_contacts": arm.get("link_contacts"),
+    }
 
 
 def _ms(value: float | None) -> str:

@@ -5,10 +5,13 @@ message, takes the matching frame of the models' view (/ocmpc/view/*, cut by seg
 camera image of the view's aspect works too, remapped), the planner's latest prediction
 (/ocmpc/objects/predicted, used once), applies the correction model and associates with the
 detections; publishes /ocmpc/objects/tracked (PoseArray in `base`, index = object id) and
-explains unusual objects on /ocmpc/perception/status.
+explains unusual objects on /ocmpc/perception/status. While a push is under way (prediction sent,
+no /ocmpc/push/status yet) no frame is used: the arm is in them (`push_window.py`).
 """
 
 from __future__ import annotations
+
+from collections import deque
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
@@ -29,10 +32,11 @@ from ocmpc_core.node_runtime import (
     run_node,
 )
 from ocmpc_core.pose_messages import msg_to_poses, poses_to_msg
-from ocmpc_core.stamps import StampBuffer, seconds
+from ocmpc_core.stamps import PUSH_STAMP, StampBuffer, seconds, status_stamp
 from ocmpc_core.weights_file import WeightsError, resolve_weights
 
 from .correction_model import CorrectionModel
+from .push_window import PushWindow
 from .tracker import ObjectTracker, TrackerConfig
 
 
@@ -71,6 +75,8 @@ class TrackerNode(Node):
         self.declare_parameter(
             "table_z", 0.0, float_range("table plane height in base (m)", -2.0, 2.0)
         )
+        self.declare_parameter("push_timeout_s", 30.0, float_range(
+            "no push status this long after a prediction: track again anyway (s)", 0.5, 600.0))
         declare_torch_threads(self, 1)  # one small CNN per frame; leaves the cores to the planner
         p = lambda n: self.get_parameter(n).value  # noqa: E731
         correction = None
@@ -91,7 +97,8 @@ class TrackerNode(Node):
         self.early: StampBuffer[PoseArray] = StampBuffer(
             5
         )  # detections that arrived before their frame
-        self.prediction: PoseArray | None = None
+        self.window = PushWindow(float(p("push_timeout_s")))
+        self.held: deque[PoseArray] = deque(maxlen=5)  # detections of frames skipped in a push
         self.camera = CameraSubscription(self, topics.VIEW_INFO)
         self.pub = self.create_publisher(PoseArray, topics.TRACKED_OBJECTS, topics.RELIABLE_QOS)
         self.pub_status = self.create_publisher(
@@ -102,10 +109,10 @@ class TrackerNode(Node):
             PoseArray, topics.DETECTED_OBJECTS, self._on_detected, topics.LATEST_QOS
         )
         self.create_subscription(
-            PoseArray,
-            topics.PREDICTED_OBJECTS,
-            lambda m: setattr(self, "prediction", m),
-            topics.RELIABLE_QOS,
+            PoseArray, topics.PREDICTED_OBJECTS, self._on_prediction, topics.RELIABLE_QOS
+        )
+        self.create_subscription(
+            DiagnosticStatus, topics.PUSH_STATUS, self._on_push_status, topics.RELIABLE_QOS
         )
         self.create_service(Trigger, topics.TRACKER_RESET, self._on_reset)
 
@@ -117,13 +124,29 @@ class TrackerNode(Node):
         )
         return response
 
+    def _now(self) -> float:
+        return seconds(self.get_clock().now().to_msg())
+
+    def _on_prediction(self, msg: PoseArray) -> None:
+        self.window.push_sent(seconds(msg.header.stamp), msg_to_poses(msg)[0], self._now())
+
+    def _on_push_status(self, msg: DiagnosticStatus) -> None:
+        push_stamp = status_stamp(msg, PUSH_STAMP)
+        if push_stamp is not None:
+            self.window.answered(push_stamp, msg.level == DiagnosticStatus.OK,
+                                 status_stamp(msg), self._now())
+        if not self.window.holding:  # the frame the status names may have come before it
+            held, self.held = list(self.held), deque(maxlen=self.held.maxlen)
+            for detections in held:
+                self._on_detected(detections, replay=True)
+
     def _on_image(self, msg: Image) -> None:
         self.frames.put(msg.header.stamp, msg)
         early = self.early.pop(msg.header.stamp)
         if early is not None:  # its detections came first (they travel a different path)
             self._on_detected(early)
 
-    def _on_detected(self, msg: PoseArray) -> None:
+    def _on_detected(self, msg: PoseArray, replay: bool = False) -> None:
         frame = self.frames.get(msg.header.stamp)
         if frame is None:  # not here yet, or dropped (best-effort images): wait a little for it
             self.early.put(msg.header.stamp, msg)
@@ -150,15 +173,12 @@ class TrackerNode(Node):
             else:
                 return
         else:
-            predicted_px = None
-            # a prediction is for the scene after its push: apply it to the first frame taken after
-            # that
-            if self.prediction is not None and seconds(msg.header.stamp) >= seconds(
-                self.prediction.header.stamp
-            ):
-                pxyz, _ = msg_to_poses(self.prediction)
-                predicted_px = cam.project(pxyz)
-                self.prediction = None
+            use, predicted = self.window.frame(seconds(msg.header.stamp), self._now())
+            if not use:  # a push is under way: the arm is in this frame
+                if not replay:
+                    self.held.append(msg)
+                return
+            predicted_px = cam.project(predicted) if predicted is not None else None
             try:
                 state = self.tracker.update(rgb, predicted_px, detected_px)
             except ValueError as exc:

@@ -3,7 +3,8 @@ states until the arm is parked again, or a clear reason why not.
 
 The node (`push_executor_node`) feeds it messages and the clock; everything it decides is here so
 it is tested without ROS: the push envelope first (nothing else refuses so early), then IK for the
-whole path (an unreachable waypoint moves nothing), then arrival within `arrival_tolerance_rad` of
+whole path (an unreachable waypoint moves nothing), then the start against the latest depth frame
+(a finger landing on an object moves nothing), then arrival within `arrival_tolerance_rad` of
 the park pose before `expected duration + timeout_margin_s`, with the joint states never older
 than `stale_s`.
 """
@@ -14,11 +15,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ocmpc_core.camera_model import CameraModel
 from ocmpc_core.push_envelope import PushEnvelope
 
 from .finger_ik import FingerIK
 from .joint_trajectory import time_path
 from .push_path import PushPathConfig, solve_path, tip_path
+from .start_check import StartCheckConfig, check_start
 
 PARK_TIP = (0.25, -0.5, 0.3)  # finger tip behind and above the table, out of the camera's view
 # a push is done only if the joint states were seen this close to the stroke's start (a refused
@@ -33,6 +36,8 @@ class ExecutorConfig:
     timeout_margin_s: float = 5.0
     stale_s: float = 0.5
     path: PushPathConfig = field(default_factory=PushPathConfig)
+    # None: no start check (no depth camera); else a push needs a depth frame to start
+    start_check: StartCheckConfig | None = field(default_factory=StartCheckConfig)
 
 
 def park_pose(ik: FingerIK) -> np.ndarray:
@@ -82,9 +87,11 @@ class PushExecution:
         self.motion: Motion | None = None
 
     def start(self, start_xy, end_xy, q_now: np.ndarray | None, state_age_s: float,
-              now_s: float) -> Motion:
-        """The trajectory for one push from the current joint positions (sent by the caller).
-        Raises PushRejected (envelope), NotStarted (busy, no fresh joint state) or Unreachable."""
+              now_s: float, depth: tuple[np.ndarray, CameraModel] | None = None) -> Motion:
+        """The trajectory for one push from the current joint positions (sent by the caller);
+        `depth`: the latest depth frame (metres) and its camera, taken with the arm parked.
+        Raises PushRejected (envelope), NotStarted (busy, no fresh joint state or depth frame),
+        StartOnObject / StartUnknown (the depth frame) or Unreachable."""
         c = self.config
         start, end = self.envelope.check(start_xy, end_xy)
         if self.motion is not None:
@@ -92,8 +99,12 @@ class PushExecution:
         if q_now is None or state_age_s > c.stale_s:
             age = "none received" if q_now is None else f"the latest is {state_age_s:.2f} s old"
             raise NotStarted(f"no fresh joint state ({age}; limit {c.stale_s} s)")
+        if c.start_check is not None and depth is None:
+            raise NotStarted("no fresh depth frame to check the push start against")
         times, q_path, (stroke, _) = push_motion(self.ik, start, end, q_now, self.park_q,
                                                  self.table_z, c.path, c.speed_ratio)
+        if c.start_check is not None:
+            check_start(depth[0], depth[1], self.table_z, start, c.start_check)
         self.motion = Motion(times, q_path, now_s, stroke)
         return self.motion
 

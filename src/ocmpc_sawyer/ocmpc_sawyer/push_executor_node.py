@@ -2,12 +2,15 @@
 simulated one alike.
 
 Each push: the shared push envelope, the finger-tip path (above the start, down, the stroke, up),
-IK for every waypoint, one JointTrajectory timed at `speed_ratio` of the joint velocity limits and
-ending at the park pose; then /joint_states is watched until the arm is parked. Answers on
+IK for every waypoint, the start against the latest depth frame (the finger must not land on an
+object; `start_check:=false` where no depth camera is wired), one JointTrajectory timed at
+`speed_ratio` of the joint velocity limits and ending at the park pose; then /joint_states is
+watched until the arm is parked. Answers on
 /ocmpc/push/status as the sim bridge's finger does: `OK done` (with `push_stamp` and the
 `frame_stamp` of the first colour frame taken after the arm parked), `WARN not executed: …`
-(unreachable, the arm did not arrive in time, joint states went stale: nothing further is sent)
-or `ERROR rejected: …` (envelope, busy, no fresh joint state: nothing was sent).
+(a start on an object, unreachable, the arm did not arrive in time, joint states went stale:
+nothing further is sent) or `ERROR rejected: …` (envelope, busy, no fresh joint state or depth
+frame: nothing was sent).
 """
 
 from __future__ import annotations
@@ -17,14 +20,16 @@ import time
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseArray
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory
 
-from ocmpc_core import topics
+from ocmpc_core import image_codec, topics
 from ocmpc_core.envelope_parameters import declare_push_envelope
-from ocmpc_core.node_runtime import float_range, run_node
+from ocmpc_core.image_codec import ImageDecodeError
+from ocmpc_core.node_runtime import CameraSubscription, float_range, run_node
 from ocmpc_core.pose_messages import PushMessageError, push_from_msg
 from ocmpc_core.push_envelope import PushRejected
 from ocmpc_core.stamps import FRAME_STAMP, PUSH_STAMP, seconds, stamp_value
@@ -33,6 +38,7 @@ from .joint_messages import joint_positions, trajectory_to_msg
 from .push_execution import ExecutorConfig, NotStarted, PushExecution
 from .push_path import Unreachable
 from .sawyer_kinematics import JOINT_NAMES
+from .start_check import StartCheckConfig, StartOnObject, StartUnknown
 
 
 class PushExecutorNode(Node):
@@ -46,10 +52,24 @@ class PushExecutorNode(Node):
           float_range("time beyond the trajectory's own before giving up", 0.5, 120.0))
         d("stale_s", c.stale_s, float_range("joint states older than this are stale", 0.05, 10.0))
         d("table_z", 0.0, float_range("table top height in base (m)", -1.0, 2.0))
+        s = StartCheckConfig()
+        d("start_check", True, ParameterDescriptor(
+            description="refuse pushes whose start lies on an object in the latest depth frame"))
+        d("start_check_radius_m", s.radius_m, float_range("finger footprint (m)", 0.002, 0.1))
+        d("start_check_height_m", s.height_m,
+          float_range("points this high above the table are objects (m)", 0.003, 0.2))
+        d("depth_max_age_s", 2.0,
+          float_range("an older depth frame cannot check a start (s)", 0.1, 60.0))
         envelope = declare_push_envelope(self)
         p = lambda n: self.get_parameter(n).value  # noqa: E731
+        check = StartCheckConfig(p("start_check_radius_m"), p("start_check_height_m")) \
+            if p("start_check") else None
         config = ExecutorConfig(p("speed_ratio"), p("arrival_tolerance_rad"),
-                                p("timeout_margin_s"), p("stale_s"))
+                                p("timeout_margin_s"), p("stale_s"), start_check=check)
+        self.depth_max_age_s = float(p("depth_max_age_s"))
+        self.depth: Image | None = None  # the latest depth frame (decoded only for a push)
+        self.depth_at = 0.0
+        self.depth_camera = CameraSubscription(self, topics.DEPTH_INFO)
         self.execution = PushExecution(envelope, float(p("table_z")), config)
         self.q: np.ndarray | None = None
         self.q_at = 0.0  # monotonic time of the latest joint state
@@ -63,6 +83,8 @@ class PushExecutorNode(Node):
         self.create_subscription(JointState, topics.JOINT_STATES, self._on_joints,
                                  topics.SENSOR_QOS)
         self.create_subscription(Image, topics.COLOR_IMAGE, self._on_frame, topics.SENSOR_QOS)
+        if check is not None:
+            self.create_subscription(Image, topics.DEPTH_IMAGE, self._on_depth, topics.SENSOR_QOS)
         self.create_timer(0.05, self._watch)
         self.get_logger().info(f"push executor ready: {config}")
 
@@ -75,18 +97,39 @@ class PushExecutorNode(Node):
         except KeyError as exc:
             self.get_logger().error(f"joint state ignored: {exc}")
 
+    def _on_depth(self, msg: Image) -> None:
+        self.depth, self.depth_at = msg, time.monotonic()
+
+    def _latest_depth(self):
+        """(depth in metres, its camera) from the latest depth frame; NotStarted saying what is
+        missing."""
+        if self.depth is None:
+            raise NotStarted(f"no depth frame received on {topics.DEPTH_IMAGE}")
+        if (age := time.monotonic() - self.depth_at) > self.depth_max_age_s:
+            raise NotStarted(f"the latest depth frame is {age:.1f} s old (depth_max_age_s "
+                             f"{self.depth_max_age_s})")
+        if not self.depth_camera.ready:
+            raise NotStarted(f"no {topics.DEPTH_INFO} and {topics.CAMERA_POSE} yet")
+        try:
+            return image_codec.decode_depth_m(self.depth), self.depth_camera.model()
+        except ImageDecodeError as exc:
+            raise NotStarted(f"depth frame unreadable: {exc}") from exc
+
     def _on_push(self, msg: PoseArray) -> None:
         now = time.monotonic()
         try:
             start, end = push_from_msg(msg, topics.BASE_FRAME)
-            motion = self.execution.start(start, end, self.q, self._age(), now)
+            self.execution.envelope.check(start, end)  # first: nothing refuses earlier
+            depth = self._latest_depth() if self.execution.config.start_check else None
+            motion = self.execution.start(start, end, self.q, self._age(), now, depth)
         except (PushMessageError, PushRejected, NotStarted) as exc:
             self.get_logger().warning(f"push rejected: {exc}")
             self._answer(msg, DiagnosticStatus.ERROR, f"rejected: {exc}")
             return
-        except Unreachable as exc:
-            self.get_logger().warning(f"push not executed: {exc}")
-            self._answer(msg, DiagnosticStatus.WARN, f"not executed: unreachable: {exc}")
+        except (Unreachable, StartOnObject, StartUnknown) as exc:
+            reason = f"unreachable: {exc}" if isinstance(exc, Unreachable) else str(exc)
+            self.get_logger().warning(f"push not executed: {reason}")
+            self._answer(msg, DiagnosticStatus.WARN, f"not executed: {reason}")
             return
         self.push = msg
         header = Header(stamp=self.get_clock().now().to_msg(), frame_id=topics.BASE_FRAME)

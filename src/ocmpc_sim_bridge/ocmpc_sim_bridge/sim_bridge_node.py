@@ -71,6 +71,8 @@ class SimBridgeNode(Node):
             "robot:=sawyer: /joint_states rate; the physics advances in these ticks", 10.0, 500.0))
         self.declare_parameter("fault_ignore_pushes", False, ParameterDescriptor(
             description="fault injection for tests: answer every push 'done' and move nothing"))
+        self.declare_parameter("fault_reject_trajectories", False, ParameterDescriptor(
+            description="fault injection for tests (robot:=sawyer): refuse every trajectory"))
         envelope = declare_push_envelope(self)
 
         p = lambda name: self.get_parameter(name).value  # noqa: E731 - local accessor
@@ -170,6 +172,8 @@ class SimBridgeNode(Node):
         arm = self._cell.arm
         try:
             names, times, positions = trajectory_from_msg(msg)
+            if self.get_parameter("fault_reject_trajectories").value:
+                raise TrajectoryRejected("fault injection: every trajectory is refused")
             arm.begin(times, positions, names=names)  # replaces a running one, as the JTC does
         except (TrajectoryRejected, ValueError) as exc:
             self._arm_counts["rejected"] += 1
