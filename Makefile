@@ -9,7 +9,7 @@ WS := source ros_ws/install/setup.bash
 export MUJOCO_GL := egl
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: all bootstrap build lint test demo bench bench-camera bench-demo bench-cell bench-perception bench-cem bench-ik train clean
+.PHONY: all bootstrap build lint test demo bench bench-arm bench-camera bench-demo bench-cell bench-perception bench-cem bench-ik train clean
 all: test
 
 bootstrap: $(VENV)/.installed
@@ -106,6 +106,20 @@ bench-camera: build
 # and 640x480; one line per run into docs/results_camera.md (~5 min here).
 bench-demo: build
 	$(RUN) ocmpc_evaluation graph_demos --doc docs/results_camera.md
+
+# The main ocmpc row with the simulated Sawyer executing every push (IK, joint trajectory, physics)
+# beside the floating finger on the same seeds (docs/results_arm.md; ~15 min here).
+ARM_EPISODES ?= 30
+bench-arm: build
+	@mkdir -p out/bench
+	$(RUN) ocmpc_evaluation benchmark --scenario $(BENCH_SCENARIOS) --method ocmpc --robot finger \
+	  --episodes $(ARM_EPISODES) --seed $(BENCH_SEED) --json out/bench/arm_finger.json --no-progress
+	$(RUN) ocmpc_evaluation benchmark --scenario $(BENCH_SCENARIOS) --method ocmpc --robot sawyer \
+	  --episodes $(ARM_EPISODES) --seed $(BENCH_SEED) --json out/bench/arm_sawyer.json --no-progress
+	$(RUN) ocmpc_evaluation results_report --json out/bench/arm_finger.json --doc docs/results_arm.md \
+	  --section "finger=The floating finger (the main table's executor), same seeds"
+	$(RUN) ocmpc_evaluation results_report --json out/bench/arm_sawyer.json --doc docs/results_arm.md \
+	  --section "sawyer=The simulated Sawyer executing every push"
 
 bench-cell: build
 	$(WS) && scripts/ros2run ocmpc_evaluation bench_cell --doc docs/speed.md

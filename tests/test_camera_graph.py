@@ -37,7 +37,7 @@ def _watch(probe):
 
 def test_the_graph_reaches_the_goal_at_the_kinect_sd_resolution(tmp_path, cell):
     """512x424 (Kinect V2 sd) with noise: the ground truth reaches the goal via the model view."""
-    graph = demo_graph(seed=3, n_objects=1, goal_distance_m=0.06, max_steps=15)
+    graph = demo_graph(seed=3, n_objects=1, goal_distance_m=0.06, max_steps=15, robot="finger")
     for spec in graph:
         if spec.executable in ("sim_bridge", "goal_publisher"):
             spec.parameters["camera"] = "kinect2_sd"
@@ -78,6 +78,7 @@ def test_a_belief_the_camera_contradicts_never_ends_as_done(tmp_path):
         max_steps=15,
         tracker={"correction_model": ""},
         planner={"success_m": 0.02},  # the open-loop estimate reaches 2 cm sooner than 1 cm
+        robot="finger",  # the finger bridge's fault_ignore_pushes: a lying executor
     )
     graph[0].parameters["fault_ignore_pushes"] = True
     with ProcessGraph(tmp_path, isolated_test_env()) as g:
@@ -107,7 +108,7 @@ def test_a_belief_the_camera_contradicts_never_ends_as_done(tmp_path):
 
 def test_camera_frames_of_the_wrong_size_are_answered_and_the_nodes_keep_serving(tmp_path):
     """A depth frame of another size, and a goal image of another aspect ratio than the camera."""
-    graph = demo_graph(seed=3, n_objects=2)[:2]  # sim_bridge (qhd) + segmentation
+    graph = demo_graph(seed=3, n_objects=2, robot="finger")[:2]  # sim_bridge (qhd) + segmentation
     graph[1].parameters["method"] = "depth"
     with ProcessGraph(tmp_path, isolated_test_env()) as g:
         g.start_all(graph)

@@ -37,7 +37,8 @@ def test_parameters_become_ros_args():
 
 def test_the_graph_has_the_five_nodes_with_one_scene():
     graph = demo_graph(
-        seed=7, n_objects=3, goal_distance_m=0.1, max_steps=9, tracker={"associate": True}
+        seed=7, n_objects=3, goal_distance_m=0.1, max_steps=9, tracker={"associate": True},
+        robot="finger",
     )
     assert [(s.name, s.package, s.executable) for s in graph] == [
         ("sim_bridge", "ocmpc_sim_bridge", "sim_bridge"),
@@ -51,9 +52,9 @@ def test_the_graph_has_the_five_nodes_with_one_scene():
     assert by_name["goal_publisher"] == {"seed": 7, "n_objects": 3, "goal_distance_m": 0.1}
     assert by_name["planner"] == {"max_steps": 9} and by_name["tracker"] == {"associate": True}
     # with the arm: the bridge simulates it and push_executor drives it, as on the real cell
-    arm = demo_graph(robot="sawyer")
+    arm = demo_graph()  # the default, as on the real cell
     assert [s.name for s in arm][:2] == ["sim_bridge", "push_executor"]
-    assert arm[0].parameters["robot"] == "sawyer"
+    assert arm[0].parameters["robot"] == "sawyer" and arm[1].when == ("robot", "sawyer")
 
 
 def test_the_launch_file_starts_the_demo_graph(monkeypatch):
@@ -74,6 +75,7 @@ def test_the_launch_file_starts_the_demo_graph(monkeypatch):
     stubs = {
         "launch": {"LaunchDescription": Recorded},
         "launch.actions": {"DeclareLaunchArgument": Recorded},
+        "launch.conditions": {"LaunchConfigurationEquals": Recorded},
         "launch.substitutions": {"LaunchConfiguration": LaunchConfiguration},
         "launch_ros.actions": {"Node": Recorded},
     }
@@ -95,6 +97,7 @@ def test_the_launch_file_starts_the_demo_graph(monkeypatch):
         "n_objects": "2",
         "goal_distance_m": "0.15",
         "max_steps": "40",
+        "robot": "sawyer",
     }
     nodes = [a.kwargs for a in actions if "executable" in a.kwargs]
     expected = demo_graph(**{k: LaunchConfiguration(k) for k in declared})
@@ -102,6 +105,9 @@ def test_the_launch_file_starts_the_demo_graph(monkeypatch):
         (s.name, s.package, s.executable) for s in expected
     ]
     assert [n["parameters"] for n in nodes] == [[s.parameters] for s in expected]
+    conditions = {n["name"]: n["condition"] for n in nodes}  # push_executor only with the arm
+    assert conditions["push_executor"].args == ("robot", "sawyer")
+    assert all(c is None for name, c in conditions.items() if name != "push_executor")
 
 
 def test_one_camera_setting_reaches_the_bridge_and_the_goal_publisher():
@@ -125,3 +131,27 @@ def test_the_graph_gets_the_shipped_fast_dds_profile_unless_one_is_configured():
     # a user's own Fast DDS configuration is kept
     assert dds_environment({"FASTRTPS_DEFAULT_PROFILES_FILE": "/my/profile.xml"}) == {}
     assert dds_environment({"FASTDDS_BUILTIN_TRANSPORTS": "LARGE_DATA"}) == {}
+
+
+def test_the_demo_summary_counts_what_the_executor_did():
+    from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+
+    from ocmpc_bringup.demo import execution_summary
+
+    def status(level, push_s, frame_s=None):
+        values = [KeyValue(key="push_stamp", value=f"{push_s:.9f}")]
+        if frame_s is not None:
+            values.append(KeyValue(key="frame_stamp", value=f"{frame_s:.9f}"))
+        return DiagnosticStatus(level=level, values=values)
+
+    answers = [status(DiagnosticStatus.OK, 10.0, 15.0), status(DiagnosticStatus.OK, 20.0, 26.0),
+               status(DiagnosticStatus.WARN, 30.0), status(DiagnosticStatus.ERROR, 31.0), None]
+    arm = [DiagnosticStatus(values=[KeyValue(key=k, value=v) for k, v in
+                                    (("trajectories", "3"), ("rejected", "0"),
+                                     ("link_contacts", "2"))])]
+    s = execution_summary(answers, arm)
+    assert (s["pushes_executed"], s["pushes_not_executed"], s["pushes_rejected"],
+            s["pushes_unanswered"]) == (2, 1, 1, 1)
+    assert abs(s["push_wall_s_median"] - 5.5) < 1e-6
+    assert (s["arm_trajectories"], s["arm_link_contacts"]) == (3, 2)
+    assert execution_summary([], [])["arm_link_contacts"] is None  # the finger: no arm status

@@ -96,42 +96,15 @@ def test_the_core_reports_done_timeout_and_stale_joint_states(execution):
 def test_the_executor_pushes_with_the_simulated_arm_through_the_graph(tmp_path):
     env = isolated_test_env()
     with ProcessGraph(tmp_path, env) as g:
-        g.start("sim_bridge", "ocmpc_sim_bridge", "sim_bridge", ros_args=FAST_CAMERA + [
-            "-p", "robot:=sawyer", "-p", "n_objects:=1", "-p", "shapes:=cylinder",
-            "-p", "publish_rate_hz:=2.0"])
-        g.start("push_executor", "ocmpc_sawyer", "push_executor")
         probe = Probe(g.domain_id)
         try:
-            probe.watch_all([(DiagnosticStatus, topics.PUSH_STATUS, topics.RELIABLE_QOS),
-                             (PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS)])
-            publisher = probe.node.create_publisher(PoseArray, topics.PUSH, topics.RELIABLE_QOS)
-            probe.spin_until(lambda: probe.node.count_subscribers(topics.PUSH) >= 1
-                             and topics.SIM_OBJECT_POSES in probe.latest, 90,
-                             "the executor:\n" + g.log("push_executor") + g.log("sim_bridge"))
-            probe.spin(1.5)  # joint states and a depth frame reach the executor
-            obj = probe.latest[topics.SIM_OBJECT_POSES].poses[0].position
-            answers = []
-
-            def push(start, end):
-                header = Header(stamp=probe.node.get_clock().now().to_msg(),
-                                frame_id=topics.BASE_FRAME)
-                msg = push_to_msg(np.array(start), np.array(end), 0.0, header)
-                publisher.publish(msg)
-                n = len(probe.history.get(topics.PUSH_STATUS, []))
-                probe.spin_until(lambda: len(probe.history.get(topics.PUSH_STATUS, [])) > n, 60,
-                                 "a push status:\n" + g.log("push_executor"))
-                status = probe.history[topics.PUSH_STATUS][-1]
-                values = {kv.key: kv.value for kv in status.values}
-                answers.append((status, values))
-                return status, values
-
+            push, obj = _executor_graph(g, probe, [], [])
             # a push from behind the object through its centre: done, the object moved
-            status, values = push([obj.x - 0.07, obj.y], [obj.x - 0.02, obj.y])
+            status, values = push(obj - [0.07, 0.0], obj - [0.02, 0.0])
             assert status.level == DiagnosticStatus.OK and status.message == "done", status
             assert PUSH_STAMP in values and FRAME_STAMP in values
             probe.spin(1.0)
-            moved = probe.latest[topics.SIM_OBJECT_POSES].poses[0].position
-            assert moved.x - obj.x > 0.005, (obj, moved)
+            assert _object_xy(probe)[0] - obj[0] > 0.005, (obj, _object_xy(probe))
             # past the envelope: rejected, nothing moves
             status, _ = push([0.6, 0.0], [0.7, 0.0])
             assert status.level == DiagnosticStatus.ERROR and "rejected" in status.message

@@ -91,3 +91,31 @@ def test_goal_objects_are_matched_when_permuted(cell):
             )
     with pytest.raises(ValueError, match="goal shows 1 object"):
         match_by_appearance(current, goal[:1])
+
+
+@pytest.mark.parametrize("tip_z", [0.15, 0.006])
+def test_the_arm_in_view_is_never_detected_as_an_object(tip_z):
+    """The Sawyer's red links are as saturated as the objects: with depth, what reaches higher
+    than height_max_m (the hand above the finger) is the robot; off, the arm shows up."""
+    from ocmpc_sawyer.finger_ik import FingerIK
+
+    from ocmpc_sim_bridge.camera_presets import cell_config
+    from ocmpc_sim_bridge.push_cell import CellConfig, PushCell
+
+    cell = PushCell(cell_config("kinect2_sd", base=CellConfig(robot="sawyer")))
+    try:
+        cell.reset(0, 2, ("cylinder",), poses=np.array([[0.8, -0.12, 0.0], [0.8, 0.12, 0.0]]))
+        target = FingerIK().solve(np.array([0.65, 0.05, tip_z]), seed=cell.arm.park_q)
+        assert target.reached
+        cell.arm.place(target.q)
+        frame = cell.render(segmentation=False)
+        config = SegmentationConfig(method="saturation")
+        found = detect_objects(frame.rgb, config, frame.depth, cell.camera)
+        truth = cell.camera.project([[*s.xy, s.z] for s in cell.object_states()])
+        assert len(found) == 2, [d.pixel for d in found]
+        near = np.linalg.norm(np.array([d.pixel for d in found])[:, None] - truth[None], axis=-1)
+        assert near.min(axis=0).max() < 4.0  # both objects, where they are
+        blind = SegmentationConfig(method="saturation", height_max_m=0.0)
+        assert len(detect_objects(frame.rgb, blind, frame.depth, cell.camera)) > 2
+    finally:
+        cell.close()

@@ -6,12 +6,14 @@ starts the same processes. Both take the node list from `ocmpc_bringup.demo_grap
 
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
+from launch.conditions import LaunchConfigurationEquals
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from ocmpc_bringup.demo_graph import dds_environment, demo_graph
 
-ARGUMENTS = {"seed": "0", "n_objects": "2", "goal_distance_m": "0.15", "max_steps": "40"}
+ARGUMENTS = {"seed": "0", "n_objects": "2", "goal_distance_m": "0.15", "max_steps": "40",
+             "robot": "sawyer"}  # robot:=finger: the bridge's floating finger, no push_executor
 
 
 def generate_launch_description() -> LaunchDescription:
@@ -26,6 +28,7 @@ def generate_launch_description() -> LaunchDescription:
                 parameters=[spec.parameters],
                 output="screen",
                 additional_env=dds_environment(),  # Kinect frames through shared memory
+                condition=LaunchConfigurationEquals(*spec.when) if spec.when else None,
             )
             for spec in demo_graph(**values)
         ]

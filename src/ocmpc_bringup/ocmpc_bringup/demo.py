@@ -110,7 +110,7 @@ def run_episode(
     timeout: float,
     tracker: dict | None = None,
     camera: dict | None = None,
-    robot: str = "finger",
+    robot: str = "sawyer",
 ) -> int:
     from ocmpc_core.model_view import ModelView
     from ocmpc_core.pose_messages import msg_to_poses
@@ -217,7 +217,7 @@ def run_episode(
         "final_distance_m": distances[-1] if distances else None,
         "distance_m": distances,
         "pushes_m": push_log,
-        **_execution_summary(answers, rec.history.get(t.SIM_ARM_STATUS, [])),
+        **execution_summary(answers, rec.history.get(t.SIM_ARM_STATUS, [])),
         "goal_distance_per_object_m": goal_distance,
         "seed": seed,
     }
@@ -264,7 +264,7 @@ def run_episode(
     return 0 if goal_ok and distances else 1
 
 
-def _execution_summary(answers: list, arm_statuses: list) -> dict:
+def execution_summary(answers: list, arm_statuses: list) -> dict:
     """What the executor did: pushes executed / not / rejected / unanswered, seconds from each
     push message to the frame after it (the arm's whole motion), and the simulated arm's link
     contacts (other than the finger's; none with the floating finger)."""
@@ -345,8 +345,9 @@ def main(argv: list[str] | None = None) -> int:
         help="override the preset's image size",
     )
     ap.add_argument("--noise", choices=("none", "kinect2"), default=None, help="sensor noise")
-    ap.add_argument("--robot", choices=("finger", "sawyer"), default="finger",
-                    help="finger (default) or sawyer: the simulated arm behind push_executor")
+    ap.add_argument("--robot", choices=("finger", "sawyer"), default="sawyer",
+                    help="sawyer (default): the simulated arm behind push_executor, as on the "
+                    "real cell; finger: the bridge's floating finger (fast)")
     a = ap.parse_args(argv)
     out = Path(a.out).resolve()
     try:

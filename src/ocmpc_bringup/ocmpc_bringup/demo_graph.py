@@ -17,6 +17,8 @@ class NodeSpec:
     package: str
     executable: str
     parameters: dict[str, object] = field(default_factory=dict)
+    # (launch argument, value): started only when the argument has this value (ros2 launch)
+    when: tuple[str, str] | None = None
 
     def ros_args(self) -> list[str]:
         """The parameters as `--ros-args` items: ['-p', 'name:=value', ...]."""
@@ -56,14 +58,16 @@ def demo_graph(
     tracker: dict[str, object] | None = None,
     planner: dict[str, object] | None = None,
     camera: dict[str, object] | None = None,
-    robot: str = "finger",
+    robot: object = "sawyer",
 ) -> list[NodeSpec]:
     """The simulated cell and the whole ocmpc graph. Values may be launch substitutions.
     `camera`: the sim camera's parameters (camera, image_width, noise, ...) for the bridge and the
-    goal publisher alike (default: the nodes' own, Kinect V2 qhd with noise). `robot` "sawyer":
-    the bridge simulates the arm and `push_executor` drives it, as on the real cell."""
+    goal publisher alike (default: the nodes' own, Kinect V2 qhd with noise). `robot` "sawyer"
+    (default): the bridge simulates the arm and `push_executor` drives it, as on the real cell;
+    "finger": the bridge's floating finger executes pushes itself (fast)."""
     scene = {"seed": seed, "n_objects": n_objects, **(camera or {})}
-    arm = [NodeSpec("push_executor", "ocmpc_sawyer", "push_executor")] if robot == "sawyer" else []
+    executor = NodeSpec("push_executor", "ocmpc_sawyer", "push_executor", when=("robot", "sawyer"))
+    arm = [] if robot == "finger" else [executor]  # a substitution: the launch file decides
     return [
         NodeSpec("sim_bridge", "ocmpc_sim_bridge", "sim_bridge", {**scene, "robot": robot}),
         *arm,

@@ -62,6 +62,7 @@ class BenchmarkConfig:
     associate: bool = False
     compile: bool = True  # torch.compile the ocmpc family's fast rollout (as the planner node)
     torch_threads: int = 1  # per worker: the workers share the cores
+    robot: str = "finger"  # "sawyer": each push executed by the simulated arm (IK, trajectory)
 
 
 @dataclass(frozen=True)
@@ -104,7 +105,8 @@ def make_cell(config: BenchmarkConfig):
     from ocmpc_sim_bridge.push_cell import CellConfig, PushCell
 
     envelope = replace(CellConfig().envelope, max_length_m=config.push_length_m)
-    return PushCell(sim_camera(config).cell_config(CellConfig(envelope=envelope)))
+    return PushCell(sim_camera(config).cell_config(CellConfig(envelope=envelope,
+                                                              robot=config.robot)))
 
 
 def sim_camera(config: BenchmarkConfig):
@@ -229,8 +231,12 @@ def run_episode(
         if isinstance(outcome, Report) and episode.finished:
             break  # non-finite plans ended the episode
         planned = outcome if isinstance(outcome, PlannedPush) else None  # None: a skipped step
-        if planned is not None and not cell.push(planned.push[0], planned.push[1]).executed:
-            record.refused_pushes += 1
+        if planned is not None:
+            pushed = cell.push(planned.push[0], planned.push[1])
+            record.refused_pushes += not pushed.executed
+            if pushed.executed and cell.last_execution is not None:  # the arm did it
+                record.arm_link_contacts += cell.last_execution.link_contacts
+                record.robot_s += cell.last_execution.duration_s
         predicted = None if planned is None else planned.predicted_px
         rgb = sensor.see(cell.render(depth=False, segmentation=False).rgb)
         distances, centres_px = true_state()
@@ -406,6 +412,9 @@ def main(argv: list[str] | None = None) -> None:
         "kinect2_hd, kinect2_sd; frames go through the model view",
     )
     ap.add_argument("--noise", default="none", help="sensor noise: none or kinect2")
+    ap.add_argument("--robot", choices=("finger", "sawyer"), default="finger",
+                    help="who executes the pushes: the floating finger (default, fast) or the "
+                    "simulated Sawyer (IK, joint trajectory, physics: ~0.3 s a push)")
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     ap.add_argument(
         "--threads",
@@ -462,6 +471,7 @@ def main(argv: list[str] | None = None) -> None:
         associate=a.associate,
         compile=a.compile,
         torch_threads=a.threads,
+        robot=a.robot,
     )
     jobs = [
         Job(s, m, a.seed + i, keep_frames=a.figures is not None and i == 0)
@@ -473,7 +483,7 @@ def main(argv: list[str] | None = None) -> None:
         f"benchmark: {len(scenarios)} scenario(s) x {len(methods)} method(s) x {a.episodes} "
         "episode(s), "
         f"goals {config.distance_m:.3f} m away, pushes up to {a.push_length:.3f} m, "
-        f"{a.steps} steps, {a.workers} worker(s)",
+        f"{a.steps} steps, {a.workers} worker(s), pushes by the {a.robot}",
         file=sys.stderr,
     )
     t0 = time.perf_counter()

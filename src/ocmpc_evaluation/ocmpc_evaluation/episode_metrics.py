@@ -24,6 +24,9 @@ class EpisodeRecord:
     distances_m: np.ndarray  # (pushes + 1, N)
     plan_ms: list[float] = field(default_factory=list)
     refused_pushes: int = 0  # pushes the cell did not execute (finger would land on an object)
+    arm_link_contacts: int = 0  # robot "sawyer": sim steps an arm link (not the finger) touched
+    # the table or an object
+    robot_s: float = 0.0  # robot "sawyer": simulated seconds the arm moved (all pushes)
 
     @property
     def pushes(self) -> int:
@@ -50,6 +53,8 @@ class EpisodeRecord:
             "distances_m": np.round(np.asarray(self.distances_m), 5).tolist(),
             "plan_ms": [round(t, 2) for t in self.plan_ms],
             "refused_pushes": self.refused_pushes,
+            "arm_link_contacts": self.arm_link_contacts,
+            "robot_s": round(self.robot_s, 2),
         }
 
 
@@ -78,6 +83,9 @@ def summarise(records: list[EpisodeRecord], steps: int, seed: int) -> dict:
         "pushes_mean": float(np.mean([r.pushes for r in records])),
         "plan_ms_median": float(np.median(plan_ms)) if plan_ms else float("nan"),
         "refused_pushes_mean": float(np.mean([r.refused_pushes for r in records])),
+        "arm_link_contacts": int(sum(r.arm_link_contacts for r in records)),
+        "robot_s_per_push": float(sum(r.robot_s for r in records)
+                                  / max(1, sum(r.pushes for r in records))),
     }
     for t in SUCCESS_THRESHOLDS_M:
         row[f"success_rate_{round(t * 100)}cm"] = float(np.mean([r.succeeded(t) for r in records]))

@@ -63,6 +63,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--timeout", type=float, default=300.0, help="seconds per run")
     ap.add_argument("--out", default="out/graph_demos")
     ap.add_argument("--doc", default=None, help="also write the results into this markdown page")
+    ap.add_argument("--robot", choices=("finger", "sawyer"), default="finger",
+                    help="who pushes: the bridge's finger (default here: the latency runs of "
+                    "docs/results_camera.md, 7 runs in ~5 min) or the simulated arm (~3 min a "
+                    "run)")
     a = ap.parse_args(argv)
     runs = [("kinect2_qhd", int(s), {}) for s in a.seeds.split(",") if s.strip()]
     runs += [(n, a.size_seed, camera_setting(n)) for n in a.sizes.split(",") if n.strip()]
@@ -71,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
     successes = 0
     for label, seed, camera in runs:
         out = Path(a.out) / f"{label}_seed{seed}"
-        run_episode(out.resolve(), seed, 0.15, a.max_steps, a.timeout, None, camera)
+        run_episode(out.resolve(), seed, 0.15, a.max_steps, a.timeout, None, camera, a.robot)
         summary = json.loads((out / "summary.json").read_text())
         successes += bool(summary.get("success"))
         log.print(describe(label, seed, summary))

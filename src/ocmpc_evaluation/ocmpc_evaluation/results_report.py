@@ -344,10 +344,19 @@ def table_section(title: str, result: dict) -> str:
     return (
         f"### {title}\n\nCommand: `{_command(c)}` (camera {c.get('camera', 'model')}, noise "
         f"{c.get('noise', 'none')}, {c['episodes']} episodes from seed {c['seed']}, "
-        f"{c['cpu_count']} CPU cores, wall time {c['wall_time_s'] / 60:.1f} min)\n\n"
+        f"{c['cpu_count']} CPU cores, wall time {c['wall_time_s'] / 60:.1f} min, pushes by the "
+        f"{c.get('robot', 'finger')})\n\n"
         + format_table(result["rows"])
         + "\n"
+        + "".join(_arm_line(r) for r in result["rows"] if c.get("robot") == "sawyer")
     )
+
+
+def _arm_line(row: dict) -> str:
+    return (f"\n- {row['scenario']}: arm link contacts {row.get('arm_link_contacts', 'n/a')} "
+            f"(simulation steps, all episodes), {row.get('robot_s_per_push', float('nan')):.2f} s "
+            f"of arm motion per push, {row['refused_pushes_mean']:.2f} pushes refused per episode "
+            "(a start on an object or out of reach)\n")
 
 
 __all__ = ["goal_lines", "load_supplements", "main", "write_report"]

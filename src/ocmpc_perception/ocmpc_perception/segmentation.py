@@ -7,7 +7,9 @@ Three ways to tell object pixels from table pixels, chosen by `SegmentationConfi
 - "depth": what stands more than `height_min_m` above the table plane (needs depth + extrinsics);
 - "learned": a trained U-Net's mask (the paper's real-robot path; see unet_segmenter).
 The mask is cleaned (opening), split into connected components, and components that hold two
-clearly different hues (touching objects of distinct colours) are split again. Each object's centre
+clearly different hues (touching objects of distinct colours) are split again. With depth, a
+component reaching higher than `height_max_m` above the table is the robot (an arm, a hand, a
+finger seen with its hand), never an object, whatever the method. Each object's centre
 is its mask centroid (the paper's labels); with depth it is also lifted to 3D in `base`.
 """
 
@@ -30,6 +32,9 @@ class SegmentationConfig:
     saturation_min: int = 80  # HSV saturation (0-255) above which a pixel is "coloured"
     reference_threshold: int = 40  # largest channel difference to the empty-table image
     height_min_m: float = 0.01
+    # with depth: a component with a few pixels this high is the robot, not an object (the cell's
+    # objects are 3.5 cm tall; 0 disables)
+    height_max_m: float = 0.1
     min_area_px: int = 15  # smaller components are noise (an object at 128 px covers ~100-400 px)
     open_px: int = 1
     split_hues: bool = True
@@ -187,6 +192,9 @@ def detect_objects(
                     regions.append(part)
         else:
             regions.append(region)
+    if depth is not None and camera is not None and config.height_max_m > 0:
+        height = height_above_table(depth, camera, table_z)
+        regions = [r for r in regions if (height[r] > config.height_max_m).sum() < 3]
     detections = []
     for region in regions:
         vs, us = np.nonzero(region)

@@ -83,6 +83,9 @@ class SegmentationNode(Node):
         self.declare_parameter(
             "height_min_m", d.height_min_m, float_range("height above the table (m)", 0.0, 0.5)
         )
+        self.declare_parameter("height_max_m", d.height_max_m, float_range(
+            "with depth: a component this high above the table is the robot (m; 0: off)", 0.0, 2.0)
+        )
         self.declare_parameter(
             "min_area_px", d.min_area_px, int_range("smallest object (px)", 1, 100000)
         )
@@ -99,6 +102,7 @@ class SegmentationNode(Node):
             method=p("method"),
             saturation_min=p("saturation_min"),
             height_min_m=p("height_min_m"),
+            height_max_m=p("height_max_m"),
             min_area_px=p("min_area_px"),
         )
         self.goal_config = SegmentationConfig(
