@@ -5,6 +5,14 @@ emb(a)); a pixel decoder D(g) -> frame regularises the feature space. Same train
 the object model, minus locations: |D(g^t) - I^t|_1 + |D(P(g^t, a)) - I^{t+1}|_1 + ||P(g^t, a) -
 g^{t+1}||^2. A planner then minimises ||g^H - g^goal||^2. `forward` takes the object model's
 batch (b is ignored).
+
+Two weightings keep the objects in the feature (docs/imp_plan.md: trained without them, the
+feature barely saw where an object is and the dynamics predicted the same drift for every push):
+the pixel terms weigh the pixels that change between I^t and I^{t+1} `change_weight` times more
+(an object is ~1 % of the frame), and the feature term is measured against the size of the true
+change, ||P(g^t, a) - g^{t+1}||^2 / E||g^{t+1} - g^t||^2 (1.0: no better than predicting no
+change), so it cannot be met by features that hardly move. `change_weight` 0 and
+`relative_feature_loss` false give the plain losses.
 """
 
 from __future__ import annotations
@@ -33,6 +41,9 @@ class ImplicitModelConfig:
     weight_recon: float = 1.0
     weight_pred_image: float = 1.0
     weight_feature: float = 1.0
+    change_weight: float = 20.0  # pixel terms: weight of a changed pixel (1 + this) vs a still one
+    change_threshold: float = 0.08  # a pixel changed if a channel moved this much (0..1)
+    relative_feature_loss: bool = True
 
 
 class ImplicitForwardModel(WeightsFileModule, nn.Module):
@@ -83,13 +94,24 @@ class ImplicitForwardModel(WeightsFileModule, nn.Module):
         x = self.fc(g).reshape(len(g), self.config.decoder_width, self.seed_hw, self.seed_hw)
         return torch.sigmoid(self.up(x))
 
+    def _pixel_weights(self, small_t: torch.Tensor, small_t1: torch.Tensor) -> torch.Tensor:
+        """(B, 1, s, s): 1 + change_weight where the frame changes (grown by a pixel)."""
+        c = self.config
+        changed = ((small_t1 - small_t).abs().amax(1, keepdim=True) > c.change_threshold).float()
+        return 1.0 + c.change_weight * F.max_pool2d(changed, 3, 1, 1)
+
     def losses(self, image_t, image_t1, b_t, b_t1, mask, action) -> dict[str, torch.Tensor]:
         c = self.config
+        small_t, small_t1 = self._small(image_t), self._small(image_t1)
         g_t, g_t1 = self.encode(image_t), self.encode(image_t1)
         pred = self.step(g_t, action)
-        recon = (self.decode(g_t) - self._small(image_t)).abs().mean()
-        pred_img = (self.decode(pred) - self._small(image_t1)).abs().mean()
+        w = self._pixel_weights(small_t, small_t1)
+        weighted_l1 = lambda x, y: (w * (x - y).abs()).sum() / (w.sum() * 3)  # noqa: E731
+        recon = weighted_l1(self.decode(g_t), small_t)
+        pred_img = weighted_l1(self.decode(pred), small_t1)
         feat = ((pred - g_t1) ** 2).sum(-1).mean()
+        if c.relative_feature_loss:
+            feat = feat / (((g_t1 - g_t) ** 2).sum(-1).mean().detach() + 1e-8)
         total = c.weight_recon * recon + c.weight_pred_image * pred_img + c.weight_feature * feat
         zero = torch.zeros((), device=image_t.device)
         return {
