@@ -35,7 +35,7 @@ demo: build
 
 # The shipped models, end to end: collect -> train (IN, w/o IN, correction, segmenter) -> evaluate -> cards.
 # ~110 min on the 2-core CPU machine: collection ~1.5 min, the two forward models ~45 min in parallel,
-# correction ~11 min, the Imp-Plan baseline ~50 min, segmenter ~1 min.
+# correction ~11 min, the Imp-Plan and Imp-Inv baselines ~50 min in parallel, segmenter ~1 min.
 DATA := data/sim_l12
 TEST_DATA := data/sim_l12_test
 RUN := $(WS) && scripts/ros2run
@@ -50,7 +50,9 @@ train: build
 	$(RUN) ocmpc_perception train_correction --data $(DATA) --out models/correction --steps 3000 --threads 2
 	$(RUN) ocmpc_evaluation eval_correction --data $(TEST_DATA) --model models/forward_in --correction models/correction \
 	  --json docs/correction_ablation.json --card models/correction.md
-	$(RUN) ocmpc_planner train_forward --model implicit --data $(DATA) --out models/imp_plan --steps 3000 --threads 2
+	$(RUN) ocmpc_planner train_forward --model implicit --data $(DATA) --out models/imp_plan --steps 3000 --threads 1 & pid=$$!; \
+	$(RUN) ocmpc_planner train_forward --model implicit_inverse --data $(DATA) --out models/imp_inv --steps 2000 --threads 1; \
+	wait $$pid
 	$(RUN) ocmpc_sim_bridge make_segmentation_set --out data/segmentation_set --images 30
 	$(RUN) ocmpc_perception train_segmentation --images data/segmentation_set/images \
 	  --masks data/segmentation_set/masks --out models/segmenter

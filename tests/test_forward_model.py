@@ -155,12 +155,14 @@ def test_training_loss_falls_and_resume_continues(tiny_data, tmp_path):
         torch.testing.assert_close(v, w, rtol=1e-4, atol=1e-5, msg=k)
 
 
-def test_implicit_baseline_shapes_files_and_training(tiny_data, tmp_path):
+@pytest.mark.parametrize("weight_inverse", [0.0, 1.0])  # Imp-Plan, Imp-Inv
+def test_implicit_baseline_shapes_files_and_training(tiny_data, tmp_path, weight_inverse):
     from ocmpc_planner.implicit_model import ImplicitForwardModel, ImplicitModelConfig
     from ocmpc_planner.train_forward import train
 
     config = ImplicitModelConfig(
-        image_size=64, input_size=32, encoder_width=4, feature_dim=16, hidden=32, decoder_width=8
+        image_size=64, input_size=32, encoder_width=4, feature_dim=16, hidden=32, decoder_width=8,
+        weight_inverse=weight_inverse,
     )
     train_data, val_data = tiny_data
     model, history = train(
@@ -178,13 +180,23 @@ def test_implicit_baseline_shapes_files_and_training(tiny_data, tmp_path):
         resume=False,
     )
     rows = [h for h in history if h["split"] == "train"]
-    assert rows[-1]["total"] < 0.8 * rows[0]["total"]
+    # the pixel terms fall fast; the feature term (relative to the true change, ~1 at the start)
+    # needs far longer than a test's 60 steps
+    assert rows[-1]["recon"] < 0.8 * rows[0]["recon"]
+    assert rows[-1]["pred_image"] < 0.8 * rows[0]["pred_image"]
     with torch.no_grad():
         g = model.encode(torch.rand(2, 3, 64, 64))
         assert g.shape == (2, 16) and len(model.predict(g, torch.rand(2, 5, 2, 2) * 64)) == 5
         assert model.decode(g).shape == (2, 3, 32, 32)
+        if weight_inverse:
+            assert model.infer_push(g, g.flip(0)).shape == (2, 2, 2)
+            assert "inverse" in rows[-1] and rows[-1]["inverse"] < rows[0]["inverse"]
+        else:
+            with pytest.raises(RuntimeError, match="no inverse head"):
+                model.infer_push(g, g)
     model.save(tmp_path / "imp")
-    assert isinstance(ImplicitForwardModel.load(tmp_path / "imp"), ImplicitForwardModel)
+    loaded = ImplicitForwardModel.load(tmp_path / "imp")
+    assert loaded.config.weight_inverse == weight_inverse
     with pytest.raises(WeightsError, match="expected 'ocmpc_forward_model'"):
         ForwardModel.load(tmp_path / "imp")
 

@@ -53,6 +53,7 @@ class BenchmarkConfig:
     no_in_model: str = "models/forward_no_in"
     correction_model: str = "models/correction"
     implicit_model: str = "models/imp_plan"
+    inverse_model: str = "models/imp_inv"
     feature_weight: float = 100.0
     horizon_cost: str = "all_steps"
     fresh_fraction: float = 0.5
@@ -94,6 +95,7 @@ class ModelBank:
                 "forward_no_in": (ForwardModel, c.no_in_model, "ocmpc_planner"),
                 "correction": (CorrectionModel, c.correction_model, "ocmpc_perception"),
                 "imp_plan": (ImplicitForwardModel, c.implicit_model, "ocmpc_planner"),
+                "imp_inv": (ImplicitForwardModel, c.inverse_model, "ocmpc_planner"),
             }[name]
             self._loaded[name] = cls.load(resolve_weights(stem, package))
         return self._loaded[name]
@@ -183,6 +185,10 @@ def build_controller(method: str, cell, config: BenchmarkConfig, seed: int, bank
         return GreedyPushPlanner(cam, env, bank.get("correction"))
     if method == "imp_plan":
         return ImplicitMPC(bank.get("imp_plan"), cam, env, mpc_config, seed)
+    if method == "imp_inv":
+        from ocmpc_planner.implicit_inverse import ImplicitInverse
+
+        return ImplicitInverse(bank.get("imp_inv"), cam, env, mpc_config)
     raise ValueError(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
 
 

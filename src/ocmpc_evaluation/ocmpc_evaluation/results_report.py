@@ -27,6 +27,7 @@ COLOURS = {
     "no_interaction": "C2",
     "no_correction": "C3",
     "imp_plan": "C4",
+    "imp_inv": "C5",
 }
 
 

@@ -11,8 +11,13 @@ feature barely saw where an object is and the dynamics predicted the same drift 
 the pixel terms weigh the pixels that change between I^t and I^{t+1} `change_weight` times more
 (an object is ~1 % of the frame), and the feature term is measured against the size of the true
 change, ||P(g^t, a) - g^{t+1}||^2 / E||g^{t+1} - g^t||^2 (1.0: no better than predicting no
-change), so it cannot be met by features that hardly move. `change_weight` 0 and
+change), so it cannot be met by predicting no change; it trains the dynamics only (the encoder
+is shaped by the pixel terms, through D(P(g^t, a)) too). `change_weight` 0 and
 `relative_feature_loss` false give the plain losses.
+
+With `weight_inverse` > 0 the model also has an inverse head I(g^t, g^{t+1}) -> the push, trained
+jointly (|I - a|^2 on the push's normalised pixel coordinates): the Imp-Inv baseline (Agrawal et
+al. 2016, as the paper's appendix B), applied greedily as I(g^now, g^goal).
 """
 
 from __future__ import annotations
@@ -44,6 +49,7 @@ class ImplicitModelConfig:
     change_weight: float = 20.0  # pixel terms: weight of a changed pixel (1 + this) vs a still one
     change_threshold: float = 0.08  # a pixel changed if a channel moved this much (0..1)
     relative_feature_loss: bool = True
+    weight_inverse: float = 0.0  # > 0: an inverse head (the Imp-Inv baseline)
 
 
 class ImplicitForwardModel(WeightsFileModule, nn.Module):
@@ -69,6 +75,8 @@ class ImplicitForwardModel(WeightsFileModule, nn.Module):
         self.up = nn.Sequential(
             *layers, nn.ReLU(inplace=True), nn.Conv2d(c.decoder_width, 3, 3, 1, 1)
         )
+        if c.weight_inverse > 0:
+            self.inverse = mlp([2 * c.feature_dim, c.hidden, c.hidden, 4])
 
     def _small(self, images: torch.Tensor) -> torch.Tensor:
         s = self.config.input_size
@@ -77,6 +85,17 @@ class ImplicitForwardModel(WeightsFileModule, nn.Module):
     def encode(self, images: torch.Tensor) -> torch.Tensor:
         """(B, 3, H, W) in [0, 1] -> (B, D)."""
         return self.encoder((self._small(images) - 0.5) / 0.25)
+
+    def _normalised(self, action: torch.Tensor) -> torch.Tensor:
+        """(B, 2, 2) px -> (B, 4) in about [-1, 1]."""
+        return (action / (self.config.image_size / 2) - 1).reshape(len(action), 4)
+
+    def infer_push(self, g: torch.Tensor, g_goal: torch.Tensor) -> torch.Tensor:
+        """The inverse head: the push (B, 2, 2) px [start, end] that takes g towards g_goal."""
+        if not hasattr(self, "inverse"):
+            raise RuntimeError("this implicit model has no inverse head (weight_inverse 0)")
+        half = self.config.image_size / 2
+        return ((self.inverse(torch.cat([g, g_goal], -1)) + 1) * half).reshape(len(g), 2, 2)
 
     def step(self, g: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         """action (B, 2, 2) px [start, end] of the camera image."""
@@ -109,18 +128,21 @@ class ImplicitForwardModel(WeightsFileModule, nn.Module):
         weighted_l1 = lambda x, y: (w * (x - y).abs()).sum() / (w.sum() * 3)  # noqa: E731
         recon = weighted_l1(self.decode(g_t), small_t)
         pred_img = weighted_l1(self.decode(pred), small_t1)
-        feat = ((pred - g_t1) ** 2).sum(-1).mean()
-        if c.relative_feature_loss:
-            feat = feat / (((g_t1 - g_t) ** 2).sum(-1).mean().detach() + 1e-8)
+        if c.relative_feature_loss:  # trains the dynamics only: through the encoder, a ratio
+            # to the true change would reward features that do not change (it diverged so)
+            g0, g1 = g_t.detach(), g_t1.detach()
+            feat = ((self.step(g0, action) - g1) ** 2).sum(-1).mean() / (
+                ((g1 - g0) ** 2).sum(-1).mean() + 1e-8)
+        else:
+            feat = ((pred - g_t1) ** 2).sum(-1).mean()
         total = c.weight_recon * recon + c.weight_pred_image * pred_img + c.weight_feature * feat
         zero = torch.zeros((), device=image_t.device)
-        return {
-            "total": total,
-            "recon": recon,
-            "pred_image": pred_img,
-            "location_px2": zero,
-            "feature": feat,
-        }
+        out = {"recon": recon, "pred_image": pred_img, "location_px2": zero, "feature": feat}
+        if c.weight_inverse > 0:
+            inferred = self.inverse(torch.cat([g_t, g_t1], -1))
+            out["inverse"] = ((inferred - self._normalised(action)) ** 2).sum(-1).mean()
+            total = total + c.weight_inverse * out["inverse"]
+        return {"total": total, **out}
 
     def forward(self, *batch: torch.Tensor) -> dict[str, torch.Tensor]:
         return self.losses(*batch)

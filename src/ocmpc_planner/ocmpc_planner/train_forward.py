@@ -188,7 +188,10 @@ def write_model_card(
         Path(a.work or Path("out/train") / out.name) / "loss.png",
         out.with_name(out.name + "_loss.png"),
     )
-    if isinstance(model, ImplicitForwardModel):
+    if isinstance(model, ImplicitForwardModel) and model.config.weight_inverse > 0:
+        what = ("Imp-Inv baseline: one implicit feature for the whole frame, forward and "
+                "inverse models trained jointly")
+    elif isinstance(model, ImplicitForwardModel):
         what = "Imp-Plan baseline: one implicit feature for the whole frame"
     elif model.config.rounds:
         what = (
@@ -218,12 +221,15 @@ def write_model_card(
         "- Final validation: "
         + (
             ""
-            if a.model == "implicit"
+            if a.model.startswith("implicit")
             # the implicit model has no locations
             else f"location RMSE {np.sqrt(val['location_px2']):.2f} px (1 step), "
         )
-        + f"recon L1 {val['recon']:.4f}, predicted-image L1 {val['pred_image']:.4f}, feature MSE "
-        f"{val['feature']:.4g}",
+        + f"recon L1 {val['recon']:.4f}, predicted-image L1 {val['pred_image']:.4f}, feature "
+        + (f"error relative to the true change {val['feature']:.3f}"
+           if getattr(model.config, "relative_feature_loss", False)
+           else f"MSE {val['feature']:.4g}")
+        + (f", inverse MSE {val['inverse']:.4f} (normalised pixels)" if "inverse" in val else ""),
         f"- Loss curves: `{out.name}_loss.png`",
         "",
     ]
@@ -258,9 +264,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--resume", action="store_true", help="continue from the checkpoint in --work")
     ap.add_argument(
         "--model",
-        choices=("object", "implicit"),
+        choices=("object", "implicit", "implicit_inverse"),
         default="object",
-        help="object: the paper's model; implicit: the Imp-Plan baseline",
+        help="object: the paper's model; implicit: the Imp-Plan baseline; implicit_inverse: the "
+        "Imp-Inv baseline (the same with an inverse head)",
     )
     ap.add_argument(
         "--rounds", type=int, default=1, help="object-object message passing rounds (0 = w/o IN)"
@@ -297,7 +304,8 @@ def main(argv: list[str] | None = None) -> int:
             feature_dim=a.feature_dim,
         )
     else:
-        config = replace(ImplicitModelConfig(), encoder_width=a.encoder_width)
+        config = replace(ImplicitModelConfig(), encoder_width=a.encoder_width,
+                         weight_inverse=1.0 if a.model == "implicit_inverse" else 0.0)
     try:
         t0 = time.perf_counter()
         if a.val_data:
