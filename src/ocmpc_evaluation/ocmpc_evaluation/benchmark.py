@@ -29,7 +29,8 @@ from .episode_metrics import EpisodeRecord, summarise
 from .results_report import format_table, load_supplements, write_report
 from .scenarios import SCENARIOS, Scenario, make_scenario
 
-METHODS = ("ocmpc", "analytic", "analytic_oracle", "no_interaction", "no_correction", "imp_plan")
+METHODS = ("ocmpc", "analytic", "analytic_oracle", "no_interaction", "no_correction", "imp_plan",
+           "imp_inv")
 
 
 @dataclass(frozen=True)
