@@ -1,6 +1,8 @@
 """The push executor (issue 13): its core without ROS, and the node driving the simulated arm
 over DDS (push -> IK -> JointTrajectory -> the bridge's arm -> joint states -> status)."""
 
+from contextlib import contextmanager
+
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
@@ -94,59 +96,61 @@ def test_the_core_reports_done_timeout_and_stale_joint_states(execution):
 
 @pytest.mark.graph
 def test_the_executor_pushes_with_the_simulated_arm_through_the_graph(tmp_path):
-    env = isolated_test_env()
-    with ProcessGraph(tmp_path, env) as g:
+    with executor_graph(tmp_path, [], []) as (g, probe, push, obj):
+        # a push from behind the object through its centre: done, the object moved
+        status, values = push(obj - [0.07, 0.0], obj - [0.02, 0.0])
+        assert status.level == DiagnosticStatus.OK and status.message == "done", status
+        assert PUSH_STAMP in values and FRAME_STAMP in values
+        probe.spin(1.0)
+        assert _object_xy(probe)[0] - obj[0] > 0.005, (obj, _object_xy(probe))
+        # past the envelope: rejected, nothing moves
+        status, _ = push([0.6, 0.0], [0.7, 0.0])
+        assert status.level == DiagnosticStatus.ERROR and "rejected" in status.message
+        assert g.procs["push_executor"].poll() is None and g.procs["sim_bridge"].poll() is None
+
+
+@contextmanager
+def executor_graph(tmp_path, bridge_args: list[str], executor_args: list[str]):
+    """The bridge as the arm with one cylinder, push_executor beside it, the probe watching;
+    yields (graph, probe, push(start, end) -> (status, values), the object's xy); every process
+    must exit cleanly afterwards."""
+    with ProcessGraph(tmp_path, isolated_test_env()) as g:
         probe = Probe(g.domain_id)
         try:
-            push, obj = _executor_graph(g, probe, [], [])
-            # a push from behind the object through its centre: done, the object moved
-            status, values = push(obj - [0.07, 0.0], obj - [0.02, 0.0])
-            assert status.level == DiagnosticStatus.OK and status.message == "done", status
-            assert PUSH_STAMP in values and FRAME_STAMP in values
-            probe.spin(1.0)
-            assert _object_xy(probe)[0] - obj[0] > 0.005, (obj, _object_xy(probe))
-            # past the envelope: rejected, nothing moves
-            status, _ = push([0.6, 0.0], [0.7, 0.0])
-            assert status.level == DiagnosticStatus.ERROR and "rejected" in status.message
-            assert g.procs["push_executor"].poll() is None and g.procs["sim_bridge"].poll() is None
+            g.start("sim_bridge", "ocmpc_sim_bridge", "sim_bridge", ros_args=FAST_CAMERA + [
+                "-p", "robot:=sawyer", "-p", "n_objects:=1", "-p", "shapes:=cylinder",
+                "-p", "publish_rate_hz:=5.0", *bridge_args])
+            g.start("push_executor", "ocmpc_sawyer", "push_executor",
+                    ros_args=["-p", "timeout_margin_s:=2.0", *executor_args])
+            probe.watch_all([(DiagnosticStatus, topics.PUSH_STATUS, topics.RELIABLE_QOS),
+                             (DiagnosticStatus, topics.SIM_ARM_STATUS, topics.RELIABLE_QOS),
+                             (PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS),
+                             (JointTrajectory, topics.JOINT_TRAJECTORY, topics.RELIABLE_QOS),
+                             (JointState, topics.JOINT_STATES, topics.SENSOR_QOS)])
+            publisher = probe.node.create_publisher(PoseArray, topics.PUSH, topics.RELIABLE_QOS)
+            probe.spin_until(lambda: probe.node.count_subscribers(topics.PUSH) >= 1
+                             and topics.SIM_OBJECT_POSES in probe.latest, 90,
+                             "the executor:\n" + g.log("push_executor") + g.log("sim_bridge"))
+            probe.spin(1.5)  # joint states and a depth frame reach the executor
+
+            def push(start, end, during=None):
+                header = Header(stamp=probe.node.get_clock().now().to_msg(),
+                                frame_id=topics.BASE_FRAME)
+                n = len(probe.history.get(topics.PUSH_STATUS, []))
+                publisher.publish(push_to_msg(np.array(start), np.array(end), 0.0, header))
+                if during is not None:
+                    during()
+                probe.spin_until(lambda: len(probe.history.get(topics.PUSH_STATUS, [])) > n, 60,
+                                 "a push status:\n" + g.log("push_executor"))
+                status = probe.history[topics.PUSH_STATUS][-1]
+                return status, {kv.key: kv.value for kv in status.values}
+
+            obj = probe.latest[topics.SIM_OBJECT_POSES].poses[0].position
+            yield g, probe, push, np.array([obj.x, obj.y])
         finally:
             probe.close()
         codes = g.stop_all()
     assert all(c == 0 for c in codes.values()), codes
-
-
-def _executor_graph(g, probe, bridge_args: list[str], executor_args: list[str]):
-    """The bridge as the arm with one cylinder, push_executor beside it, the probe watching;
-    returns push(start, end) -> (status, values) and the object's position."""
-    g.start("sim_bridge", "ocmpc_sim_bridge", "sim_bridge", ros_args=FAST_CAMERA + [
-        "-p", "robot:=sawyer", "-p", "n_objects:=1", "-p", "shapes:=cylinder",
-        "-p", "publish_rate_hz:=5.0", *bridge_args])
-    g.start("push_executor", "ocmpc_sawyer", "push_executor",
-            ros_args=["-p", "timeout_margin_s:=2.0", *executor_args])
-    probe.watch_all([(DiagnosticStatus, topics.PUSH_STATUS, topics.RELIABLE_QOS),
-                     (DiagnosticStatus, topics.SIM_ARM_STATUS, topics.RELIABLE_QOS),
-                     (PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS),
-                     (JointTrajectory, topics.JOINT_TRAJECTORY, topics.RELIABLE_QOS),
-                     (JointState, topics.JOINT_STATES, topics.SENSOR_QOS)])
-    publisher = probe.node.create_publisher(PoseArray, topics.PUSH, topics.RELIABLE_QOS)
-    probe.spin_until(lambda: probe.node.count_subscribers(topics.PUSH) >= 1
-                     and topics.SIM_OBJECT_POSES in probe.latest, 90,
-                     "the executor:\n" + g.log("push_executor") + g.log("sim_bridge"))
-    probe.spin(1.5)  # joint states and a depth frame reach the executor
-
-    def push(start, end, during=None):
-        header = Header(stamp=probe.node.get_clock().now().to_msg(), frame_id=topics.BASE_FRAME)
-        n = len(probe.history.get(topics.PUSH_STATUS, []))
-        publisher.publish(push_to_msg(np.array(start), np.array(end), 0.0, header))
-        if during is not None:
-            during()
-        probe.spin_until(lambda: len(probe.history.get(topics.PUSH_STATUS, [])) > n, 60,
-                         "a push status:\n" + g.log("push_executor"))
-        status = probe.history[topics.PUSH_STATUS][-1]
-        return status, {kv.key: kv.value for kv in status.values}
-
-    obj = probe.latest[topics.SIM_OBJECT_POSES].poses[0].position
-    return push, np.array([obj.x, obj.y])
 
 
 def _object_xy(probe) -> np.ndarray:
@@ -162,61 +166,46 @@ def test_executor_faults_each_end_in_a_clear_status_and_nothing_else_moves(tmp_p
     import os
     import signal
 
-    env = isolated_test_env()
-    with ProcessGraph(tmp_path, env) as g:
-        probe = Probe(g.domain_id)
-        try:
-            push, obj = _executor_graph(g, probe, [], ["-p", "workspace_x_max:=1.8"])
-            sent = lambda: len(probe.history.get(topics.JOINT_TRAJECTORY, []))  # noqa: E731
-            status, _ = push(obj, obj + [0.03, 0.0])  # the finger would land on the cylinder
-            assert status.level == DiagnosticStatus.WARN and "lies on an object" in \
-                status.message, status
-            status, _ = push([1.7, 0.0], [1.72, 0.0])  # in the envelope, out of the arm's reach
-            assert status.level == DiagnosticStatus.WARN and "unreachable" in status.message
-            probe.spin(0.5)
-            assert sent() == 0 and np.abs(_object_xy(probe) - obj).max() < 1e-3
+    with executor_graph(tmp_path, [], ["-p", "workspace_x_max:=1.8"]) as (g, probe, push, obj):
+        sent = lambda: len(probe.history.get(topics.JOINT_TRAJECTORY, []))  # noqa: E731
+        status, _ = push(obj, obj + [0.03, 0.0])  # the finger would land on the cylinder
+        assert status.level == DiagnosticStatus.WARN and "lies on an object" in \
+            status.message, status
+        status, _ = push([1.7, 0.0], [1.72, 0.0])  # in the envelope, out of the arm's reach
+        assert status.level == DiagnosticStatus.WARN and "unreachable" in status.message
+        probe.spin(0.5)
+        assert sent() == 0 and np.abs(_object_xy(probe) - obj).max() < 1e-3
 
-            def freeze_bridge_mid_push():  # a driver that stops reporting (SIGSTOP), then back
-                probe.spin_until(lambda: sent() == 1, 10, "the trajectory")
-                probe.spin(1.0)
-                os.kill(g.procs["sim_bridge"].pid, signal.SIGSTOP)
-
-            away = obj + [0.0, -0.12 if obj[1] > 0 else 0.12]  # a push that touches nothing
-            status, _ = push(away, away + [0.04, 0.0], during=freeze_bridge_mid_push)
-            os.kill(g.procs["sim_bridge"].pid, signal.SIGCONT)
-            assert status.level == DiagnosticStatus.WARN and "stale" in status.message, status
-            probe.spin_until(lambda: any("trajectory done" in s.message for s in
-                                         probe.history.get(topics.SIM_ARM_STATUS, [])), 60,
-                             "the bridge finishing the abandoned trajectory")
+        def freeze_bridge_mid_push():  # a driver that stops reporting (SIGSTOP), then back
+            probe.spin_until(lambda: sent() == 1, 10, "the trajectory")
             probe.spin(1.0)
-            assert sent() == 1, "the executor sent something after giving up"
-            moved = _object_xy(probe)
-            assert np.abs(moved - obj).max() < 1e-3, (obj, moved)
-            status, _ = push(obj - [0.07, 0.0], obj - [0.02, 0.0])  # still serving
-            assert status.level == DiagnosticStatus.OK and status.message == "done", status
-            assert g.procs["push_executor"].poll() is None
-        finally:
-            probe.close()
-        codes = g.stop_all()
-    assert all(c == 0 for c in codes.values()), codes
+            os.kill(g.procs["sim_bridge"].pid, signal.SIGSTOP)
+
+        away = obj + [0.0, -0.12 if obj[1] > 0 else 0.12]  # a push that touches nothing
+        status, _ = push(away, away + [0.04, 0.0], during=freeze_bridge_mid_push)
+        os.kill(g.procs["sim_bridge"].pid, signal.SIGCONT)
+        assert status.level == DiagnosticStatus.WARN and "stale" in status.message, status
+        probe.spin_until(lambda: any("trajectory done" in s.message for s in
+                                     probe.history.get(topics.SIM_ARM_STATUS, [])), 60,
+                         "the bridge finishing the abandoned trajectory")
+        probe.spin(1.0)
+        assert sent() == 1, "the executor sent something after giving up"
+        moved = _object_xy(probe)
+        assert np.abs(moved - obj).max() < 1e-3, (obj, moved)
+        status, _ = push(obj - [0.07, 0.0], obj - [0.02, 0.0])  # still serving
+        assert status.level == DiagnosticStatus.OK and status.message == "done", status
+        assert g.procs["push_executor"].poll() is None
 
 
 @pytest.mark.graph
 def test_a_trajectory_the_robot_refuses_ends_in_not_executed(tmp_path):
-    env = isolated_test_env()
-    with ProcessGraph(tmp_path, env) as g:
-        probe = Probe(g.domain_id)
-        try:
-            push, obj = _executor_graph(g, probe, ["-p", "fault_reject_trajectories:=true"], [])
-            status, _ = push(obj - [0.07, 0.0], obj - [0.02, 0.0])
-            assert status.level == DiagnosticStatus.WARN and "never reached the stroke" in \
-                status.message, status
-            probe.spin(0.5)
-            assert any("trajectory rejected" in s.message
-                       for s in probe.history.get(topics.SIM_ARM_STATUS, []))
-            assert len(probe.history.get(topics.JOINT_TRAJECTORY, [])) == 1
-            assert np.abs(_object_xy(probe) - obj).max() < 1e-3
-        finally:
-            probe.close()
-        codes = g.stop_all()
-    assert all(c == 0 for c in codes.values()), codes
+    refusing = ["-p", "fault_reject_trajectories:=true"]
+    with executor_graph(tmp_path, refusing, []) as (g, probe, push, obj):
+        status, _ = push(obj - [0.07, 0.0], obj - [0.02, 0.0])
+        assert status.level == DiagnosticStatus.WARN and "never reached the stroke" in \
+            status.message, status
+        probe.spin(0.5)
+        assert any("trajectory rejected" in s.message
+                   for s in probe.history.get(topics.SIM_ARM_STATUS, []))
+        assert len(probe.history.get(topics.JOINT_TRAJECTORY, [])) == 1
+        assert np.abs(_object_xy(probe) - obj).max() < 1e-3

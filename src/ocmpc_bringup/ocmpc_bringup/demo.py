@@ -69,8 +69,6 @@ class Recorder:
 
     def answer(self, push_stamp_s: float):
         """The executor's status for the push stamped `push_stamp_s` (None: none came)."""
-        from ocmpc_core.stamps import PUSH_STAMP, status_stamp
-
         return next((m for m in self.history.get(self.topics.PUSH_STATUS, [])
                      if abs((status_stamp(m, PUSH_STAMP) or -1.0) - push_stamp_s) < 1e-6), None)
 

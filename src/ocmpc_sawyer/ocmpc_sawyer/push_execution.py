@@ -11,6 +11,7 @@ than `stale_s`.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -87,9 +88,12 @@ class PushExecution:
         self.motion: Motion | None = None
 
     def start(self, start_xy, end_xy, q_now: np.ndarray | None, state_age_s: float,
-              now_s: float, depth: tuple[np.ndarray, CameraModel] | None = None) -> Motion:
+              now_s: float,
+              depth: Callable[[], tuple[np.ndarray, CameraModel]] | None = None) -> Motion:
         """The trajectory for one push from the current joint positions (sent by the caller);
-        `depth`: the latest depth frame (metres) and its camera, taken with the arm parked.
+        `depth()`: the latest depth frame (metres) and its camera, taken with the arm parked
+        (called only once the envelope and the joint state passed; it raises NotStarted when
+        there is none).
         Raises PushRejected (envelope), NotStarted (busy, no fresh joint state or depth frame),
         StartOnObject / StartUnknown (the depth frame) or Unreachable."""
         c = self.config
@@ -99,12 +103,15 @@ class PushExecution:
         if q_now is None or state_age_s > c.stale_s:
             age = "none received" if q_now is None else f"the latest is {state_age_s:.2f} s old"
             raise NotStarted(f"no fresh joint state ({age}; limit {c.stale_s} s)")
-        if c.start_check is not None and depth is None:
-            raise NotStarted("no fresh depth frame to check the push start against")
+        frame = None
+        if c.start_check is not None:
+            if depth is None:
+                raise NotStarted("no fresh depth frame to check the push start against")
+            frame = depth()
         times, q_path, (stroke, _) = push_motion(self.ik, start, end, q_now, self.park_q,
                                                  self.table_z, c.path, c.speed_ratio)
-        if c.start_check is not None:
-            check_start(depth[0], depth[1], self.table_z, start, c.start_check)
+        if frame is not None:
+            check_start(frame[0], frame[1], self.table_z, start, c.start_check)
         self.motion = Motion(times, q_path, now_s, stroke)
         return self.motion
 

@@ -119,9 +119,8 @@ class PushExecutorNode(Node):
         now = time.monotonic()
         try:
             start, end = push_from_msg(msg, topics.BASE_FRAME)
-            self.execution.envelope.check(start, end)  # first: nothing refuses earlier
-            depth = self._latest_depth() if self.execution.config.start_check else None
-            motion = self.execution.start(start, end, self.q, self._age(), now, depth)
+            motion = self.execution.start(start, end, self.q, self._age(), now,
+                                          self._latest_depth)
         except (PushMessageError, PushRejected, NotStarted) as exc:
             self.get_logger().warning(f"push rejected: {exc}")
             self._answer(msg, DiagnosticStatus.ERROR, f"rejected: {exc}")
