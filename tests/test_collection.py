@@ -13,6 +13,7 @@ import cv2
 import h5py
 import numpy as np
 import pytest
+from ocmpc_recording.appendix_a import appendix_a_push
 
 from ocmpc_core.push_dataset import (
     DatasetError,
@@ -24,7 +25,7 @@ from ocmpc_core.push_dataset import (
     write_shard,
 )
 from ocmpc_perception.background_subtraction import foreground_mask
-from ocmpc_sim_bridge.push_sampling import appendix_a_push, random_push
+from ocmpc_sim_bridge.push_sampling import random_push
 
 
 def _video(n_objects, steps=3, size=8, index=0):
@@ -176,7 +177,7 @@ def test_appendix_a_push_goes_through_an_object_from_off_it(cell):
             mask == (frame.segmentation > 0)
         ).mean() > 0.98  # background subtraction finds the objects
         start, end = appendix_a_push(
-            frame.rgb, frame.depth, background, cell.camera, cell.config.envelope, rng
+            mask, frame.depth, cell.camera, cell.config.envelope, rng
         )
         mid = cell.camera.project([[*(start + end) / 2, cell.config.table_z]])[0]
         u0, v0 = np.rint(cell.camera.project([[*start, cell.config.table_z]])[0]).astype(int)

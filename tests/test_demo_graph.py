@@ -98,16 +98,22 @@ def test_the_launch_file_starts_the_demo_graph(monkeypatch):
         "goal_distance_m": "0.15",
         "max_steps": "40",
         "robot": "sawyer",
+        "record": "false",
     }
     nodes = [a.kwargs for a in actions if "executable" in a.kwargs]
-    expected = demo_graph(**{k: LaunchConfiguration(k) for k in declared})
+    expected = demo_graph(**{k: LaunchConfiguration(k) for k in declared if k != "record"},
+                          record="out/episode_bag")
     assert [(n["name"], n["package"], n["executable"]) for n in nodes] == [
         (s.name, s.package, s.executable) for s in expected
     ]
     assert [n["parameters"] for n in nodes] == [[s.parameters] for s in expected]
-    conditions = {n["name"]: n["condition"] for n in nodes}  # push_executor only with the arm
+    # push_executor only with the arm, episode_recorder only with record:=true
+    conditions = {n["name"]: n["condition"] for n in nodes}
     assert conditions["push_executor"].args == ("robot", "sawyer")
-    assert all(c is None for name, c in conditions.items() if name != "push_executor")
+    assert conditions["episode_recorder"].args == ("record", "true")
+    assert all(c is None for name, c in conditions.items()
+               if name not in ("push_executor", "episode_recorder"))
+    assert "episode_recorder" not in [s.name for s in demo_graph()]  # off unless asked for
 
 
 def test_one_camera_setting_reaches_the_bridge_and_the_goal_publisher():

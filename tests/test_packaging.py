@@ -21,7 +21,9 @@ ALLOWED = {
     "ocmpc_perception": {"ocmpc_core"},
     "ocmpc_planner": {"ocmpc_core", "ocmpc_perception"},
     "ocmpc_sawyer": {"ocmpc_core"},
-    "ocmpc_sim_bridge": {"ocmpc_core", "ocmpc_perception", "ocmpc_sawyer"},
+    # learning from the cell: random pushes, recording, bags, import (runs on the real cell)
+    "ocmpc_recording": {"ocmpc_core", "ocmpc_perception"},
+    "ocmpc_sim_bridge": {"ocmpc_core", "ocmpc_perception", "ocmpc_sawyer", "ocmpc_recording"},
     "ocmpc_bringup": {"ocmpc_core", "ocmpc_perception", "ocmpc_planner", "ocmpc_sim_bridge"},
     # evaluation on top: its graph runs (graph_demos) start the graph through bringup
     "ocmpc_evaluation": {
@@ -30,6 +32,7 @@ ALLOWED = {
         "ocmpc_planner",
         "ocmpc_sim_bridge",
         "ocmpc_sawyer",
+        "ocmpc_recording",
         "ocmpc_bringup",
     },
 }
@@ -75,7 +78,7 @@ def imports_of(name: str, path: Path, top_level_only: bool = False) -> list[tupl
     return found
 
 
-def test_there_are_six_packages_and_every_module_is_in_one():
+def test_every_package_is_listed_and_every_module_is_in_one():
     assert {p.name for p in (ROOT / "src").iterdir() if (p / "package.xml").is_file()} == set(
         PACKAGES
     )

@@ -10,6 +10,7 @@
   <exec_depend>ocmpc_perception</exec_depend>
   <exec_depend>ocmpc_planner</exec_depend>
   <exec_depend>ocmpc_sim_bridge</exec_depend>
+  <exec_depend>ocmpc_recording</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>

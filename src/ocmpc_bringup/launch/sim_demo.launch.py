@@ -13,7 +13,8 @@ from launch_ros.actions import Node
 from ocmpc_bringup.demo_graph import dds_environment, demo_graph
 
 ARGUMENTS = {"seed": "0", "n_objects": "2", "goal_distance_m": "0.15", "max_steps": "40",
-             "robot": "sawyer"}  # robot:=finger: the bridge's floating finger, no push_executor
+             "robot": "sawyer",  # robot:=finger: the bridge's floating finger, no push_executor
+             "record": "false"}  # record:=true: every topic to the bag folder out/episode_bag
 
 
 def generate_launch_description() -> LaunchDescription:
@@ -30,6 +31,7 @@ def generate_launch_description() -> LaunchDescription:
                 additional_env=dds_environment(),  # Kinect frames through shared memory
                 condition=LaunchConfigurationEquals(*spec.when) if spec.when else None,
             )
-            for spec in demo_graph(**values)
+            for spec in demo_graph(**{k: v for k, v in values.items() if k != "record"},
+                                   record="out/episode_bag")
         ]
     )

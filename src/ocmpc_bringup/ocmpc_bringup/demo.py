@@ -109,7 +109,10 @@ def run_episode(
     tracker: dict | None = None,
     camera: dict | None = None,
     robot: str = "sawyer",
+    record: bool = False,
 ) -> int:
+    import shutil
+
     from ocmpc_core.model_view import ModelView
     from ocmpc_core.pose_messages import msg_to_poses
     from ocmpc_sim_bridge.camera_presets import DEFAULT_PRESET, cell_config
@@ -127,6 +130,9 @@ def run_episode(
             int(c.get('image_height', 0)),
         ).camera_model()
     )
+    bag = out / "episode_bag" if record else None
+    if bag is not None and bag.exists():
+        shutil.rmtree(bag)  # the previous demo's recording
     final_per_object = None
     frames, distances, push_log, answers = [], [], [], []
     with ProcessGraph(out / "logs", env) as graph:
@@ -138,6 +144,7 @@ def run_episode(
                 tracker=tracker,
                 camera=camera,
                 robot=robot,
+                record=str(bag) if bag is not None else None,
             )
         )
         rec = Recorder(graph.domain_id)
@@ -346,6 +353,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--robot", choices=("finger", "sawyer"), default="sawyer",
                     help="sawyer (default): the simulated arm behind push_executor, as on the "
                     "real cell; finger: the bridge's floating finger (fast)")
+    ap.add_argument("--record", action="store_true",
+                    help="record every topic of the episode to --out/episode_bag (rosbag2 MCAP)")
     a = ap.parse_args(argv)
     out = Path(a.out).resolve()
     try:
@@ -356,7 +365,7 @@ def main(argv: list[str] | None = None) -> int:
         if a.image_size:
             camera.update(image_width=a.image_size[0], image_height=a.image_size[1])
         return run_episode(out, a.seed, a.goal_distance, a.max_steps, a.timeout, tracker, camera,
-                           a.robot)
+                           a.robot, a.record)
     except TimeoutError as exc:
         print(f"demo: {exc}", file=sys.stderr)
         return 1

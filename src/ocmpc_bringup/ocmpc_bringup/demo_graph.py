@@ -59,16 +59,22 @@ def demo_graph(
     planner: dict[str, object] | None = None,
     camera: dict[str, object] | None = None,
     robot: object = "sawyer",
+    record: object = None,
 ) -> list[NodeSpec]:
     """The simulated cell and the whole ocmpc graph. Values may be launch substitutions.
     `camera`: the sim camera's parameters (camera, image_width, noise, ...) for the bridge and the
     goal publisher alike (default: the nodes' own, Kinect V2 qhd with noise). `robot` "sawyer"
     (default): the bridge simulates the arm and `push_executor` drives it, as on the real cell;
-    "finger": the bridge's floating finger executes pushes itself (fast)."""
+    "finger": the bridge's floating finger executes pushes itself (fast). `record`: a bag folder
+that episode_recorder writes every topic of the episode to (None: no recording)."""
     scene = {"seed": seed, "n_objects": n_objects, **(camera or {})}
     executor = NodeSpec("push_executor", "ocmpc_sawyer", "push_executor", when=("robot", "sawyer"))
     arm = [] if robot == "finger" else [executor]  # a substitution: the launch file decides
+    bag = [] if record in (None, False, "", "false") else [NodeSpec(
+        "episode_recorder", "ocmpc_recording", "episode_recorder", {"out": record},
+        when=("record", "true"))]
     return [
+        *bag,  # first: it records from the first message on
         NodeSpec("sim_bridge", "ocmpc_sim_bridge", "sim_bridge", {**scene, "robot": robot}),
         *arm,
         NodeSpec("segmentation", "ocmpc_perception", "segmentation"),
@@ -82,4 +88,32 @@ def demo_graph(
             "goal_publisher",
             {**scene, "goal_distance_m": goal_distance_m},
         ),
+    ]
+
+
+def recording_graph(
+    out_dir: object,
+    pushes: object = 300,
+    pushes_per_video: object = 10,
+    seed: object = 0,
+    n_objects: object = 2,
+    camera: dict[str, object] | None = None,
+    robot: object = "sawyer",
+) -> list[NodeSpec]:
+    """The simulated cell recording random pushes (the paper's appendix A) into `out_dir`:
+    random_pusher + push_recorder on top of the bridge (+ push_executor with the arm) and
+    segmentation. The table is reset every video. On the real cell, drop `sim_bridge` and the
+    random pusher's `reset_service` (reset the table by hand; each video is cut at a reset)."""
+    scene = {"seed": seed, "n_objects": n_objects, **(camera or {})}
+    executor = NodeSpec("push_executor", "ocmpc_sawyer", "push_executor", when=("robot", "sawyer"))
+    arm = [] if robot == "finger" else [executor]
+    return [
+        NodeSpec("sim_bridge", "ocmpc_sim_bridge", "sim_bridge", {**scene, "robot": robot}),
+        *arm,
+        NodeSpec("segmentation", "ocmpc_perception", "segmentation"),
+        NodeSpec("push_recorder", "ocmpc_recording", "push_recorder",
+                 {"out_dir": out_dir, "pushes_per_video": pushes_per_video}),
+        NodeSpec("random_pusher", "ocmpc_recording", "random_pusher",
+                 {"pushes": pushes, "seed": seed, "reset_service": "/sim/reset",
+                  "reset_every": pushes_per_video}),
     ]

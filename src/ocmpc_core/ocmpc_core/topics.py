@@ -44,6 +44,11 @@ PLANNER_STATUS = "/ocmpc/planner/status"  # diagnostic_msgs/DiagnosticStatus: st
 PERCEPTION_STATUS = "/ocmpc/perception/status"  # diagnostic_msgs/DiagnosticStatus
 PERCEPTION_RESET = "/ocmpc/perception/reset"  # std_srvs/Trigger: forget object ids
 TRACKER_RESET = "/ocmpc/tracker/reset"  # std_srvs/Trigger: start tracking again
+# diagnostic_msgs/DiagnosticStatus of the data-collection nodes (pushes sent, videos written)
+RANDOM_PUSHER_STATUS = "/ocmpc/random_pusher/status"
+RECORDER_STATUS = "/ocmpc/recorder/status"
+RECORDER_FRAMES_KEY = "frames"  # push_recorder status value: complete frames seen (> 0: ready)
+SCENE_KEY = "scene"  # random_pusher status value: table resets so far (a change ends a video)
 
 SIM_OBJECT_POSES = "/sim/object_poses"  # geometry_msgs/PoseArray ground truth, evaluation only
 SIM_RESET = "/sim/reset"  # std_srvs/Trigger
@@ -51,6 +56,36 @@ SIM_ARM_STATUS = "/sim/arm/status"  # diagnostic_msgs/DiagnosticStatus: trajecto
 # The Sawyer behind ros2_control (the community port's JointTrajectoryController on right_j0..j6)
 JOINT_TRAJECTORY = "/joint_trajectory_controller/joint_trajectory"  # trajectory_msgs
 JOINT_STATES = "/joint_states"  # sensor_msgs/JointState
+
+# Every topic of the graph: its message type and whether it is latched. A recorder subscribes to
+# these before their publishers exist (a push published right after the planner starts is not
+# lost to discovery).
+GRAPH_TOPICS: dict[str, tuple[str, bool]] = {
+    COLOR_IMAGE: ("sensor_msgs/msg/Image", False),
+    COLOR_INFO: ("sensor_msgs/msg/CameraInfo", False),
+    DEPTH_IMAGE: ("sensor_msgs/msg/Image", False),
+    DEPTH_INFO: ("sensor_msgs/msg/CameraInfo", False),
+    CAMERA_POSE: ("geometry_msgs/msg/PoseStamped", True),
+    PUSH: ("geometry_msgs/msg/PoseArray", False),
+    PUSH_STATUS: ("diagnostic_msgs/msg/DiagnosticStatus", False),
+    GOAL_IMAGE: ("sensor_msgs/msg/Image", True),
+    DETECTED_OBJECTS: ("geometry_msgs/msg/PoseArray", False),
+    GOAL_OBJECTS: ("geometry_msgs/msg/PoseArray", True),
+    VIEW_IMAGE: ("sensor_msgs/msg/Image", False),
+    VIEW_INFO: ("sensor_msgs/msg/CameraInfo", False),
+    GOAL_VIEW_IMAGE: ("sensor_msgs/msg/Image", True),
+    TRACKED_OBJECTS: ("geometry_msgs/msg/PoseArray", False),
+    PREDICTED_OBJECTS: ("geometry_msgs/msg/PoseArray", False),
+    PLAN_MARKERS: ("visualization_msgs/msg/MarkerArray", False),
+    PLANNER_STATUS: ("diagnostic_msgs/msg/DiagnosticStatus", False),
+    PERCEPTION_STATUS: ("diagnostic_msgs/msg/DiagnosticStatus", False),
+    RANDOM_PUSHER_STATUS: ("diagnostic_msgs/msg/DiagnosticStatus", False),
+    RECORDER_STATUS: ("diagnostic_msgs/msg/DiagnosticStatus", False),
+    SIM_OBJECT_POSES: ("geometry_msgs/msg/PoseArray", False),
+    SIM_ARM_STATUS: ("diagnostic_msgs/msg/DiagnosticStatus", False),
+    JOINT_TRAJECTORY: ("trajectory_msgs/msg/JointTrajectory", False),
+    JOINT_STATES: ("sensor_msgs/msg/JointState", False),
+}
 
 # Camera images: reliable, keep only the last 2. Measured with qhd frames (1.5-2 MB) through the
 # demo graph on the 2-core VM: best effort (keep last 5) delivered 0.2-0.7 of 2 frames/s to each

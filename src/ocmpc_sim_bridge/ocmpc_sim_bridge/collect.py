@@ -19,6 +19,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
+from ocmpc_recording.appendix_a import appendix_a_push
 
 from ocmpc_core.push_dataset import (
     DatasetError,
@@ -27,10 +28,11 @@ from ocmpc_core.push_dataset import (
     write_meta,
     write_shard,
 )
+from ocmpc_perception.background_subtraction import foreground_mask
 
 from .cell_scene import SHAPES
 from .push_cell import CellConfig, PushCell
-from .push_sampling import appendix_a_push, random_push
+from .push_sampling import random_push
 
 _cell: PushCell | None = None  # one per worker process (each owns a GL context)
 
@@ -65,7 +67,8 @@ def collect_video(cell: PushCell, video: int, args: dict) -> dict:
     for _ in range(args["steps"]):
         push = None
         if background is not None:
-            push = appendix_a_push(frame.rgb, frame.depth, background, cam, env, rng)
+            mask = foreground_mask(frame.rgb, background)
+            push = appendix_a_push(mask, frame.depth, cam, env, rng)
         if push is None:  # synthetic protocol (or nothing visible for appendix A)
             push = random_push(np.array(centres_m[-1]), env, rng, cell.occupied)
         outcome = cell.push(*push)

@@ -1,7 +1,8 @@
-"""Random pushes for data collection: the paper's synthetic protocol and the real cell's (appendix
-A).
+"""Random pushes for data collection in the sim: the paper's synthetic protocol (it reads the
+objects' true centres, so it is sim-only; the real cell's appendix-A sampler is
+`ocmpc_recording.appendix_a`).
 
-Both return a push (start, end) in `base` metres that passes the envelope check.
+Returns a push (start, end) in `base` metres that passes the envelope check.
 """
 
 from __future__ import annotations
@@ -10,9 +11,7 @@ from typing import Callable
 
 import numpy as np
 
-from ocmpc_core.camera_model import CameraModel
 from ocmpc_core.push_envelope import PushEnvelope
-from ocmpc_perception.background_subtraction import foreground_mask
 
 EDGE_M = 0.06  # an object closer than this to the workspace edge is pushed back inwards
 TOWARD_OTHER_P = 0.5  # with several objects, this share of pushes heads at another object
@@ -58,43 +57,3 @@ def random_push(
         [np.cos(wobble), np.sin(wobble)]
     )
     return envelope.clip(start, end)
-
-
-def appendix_a_push(
-    rgb: np.ndarray,
-    depth: np.ndarray,
-    background: np.ndarray,
-    camera: CameraModel,
-    envelope: PushEnvelope,
-    rng: np.random.Generator,
-    square_px: int | None = None,
-) -> tuple[np.ndarray, np.ndarray] | None:
-    """The real cell's procedure, on any RGB-D frame.
-
-    Mask by background subtraction; sample a pixel on an object as the push mid-point P_m;
-    sample the start P_s in a square around P_m, off the objects; the end is P_e = 2 P_m - P_s
-    (a stroke through P_m); pixels -> 3D via depth and the camera matrix. Returns None if no
-    object is visible.
-    """
-    mask = foreground_mask(rgb, background)
-    on = np.argwhere(mask)
-    if len(on) == 0:
-        return None
-    if square_px is None:  # half a max-length stroke from the mid-point, in pixels
-        square_px = max(2, int(0.5 * envelope.max_length_m / camera.metres_per_pixel(0.0)))
-    h, w = mask.shape
-    for _ in range(50):
-        vm, um = on[int(rng.integers(len(on)))]
-        us, vs = (
-            um + rng.integers(-square_px, square_px + 1),
-            vm + rng.integers(-square_px, square_px + 1),
-        )
-        if not (0 <= us < w and 0 <= vs < h) or mask[vs, us] or (us, vs) == (um, vm):
-            continue
-        ue, ve = np.clip(2 * um - us, 0, w - 1), np.clip(2 * vm - vs, 0, h - 1)
-        px = np.array([[us, vs], [ue, ve]], dtype=np.float64)
-        pts = camera.pixel_depth_to_base(px, camera.sample_depth(depth, px))
-        if not np.isfinite(pts).all():
-            continue
-        return envelope.clip(pts[0, :2], pts[1, :2])
-    return None

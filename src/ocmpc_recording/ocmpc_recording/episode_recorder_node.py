@@ -1,0 +1,100 @@
+"""`ros2 run ocmpc_recording episode_recorder`: every topic of the graph into a rosbag2 MCAP bag,
+as `ros2 bag record -a -s mcap` would (the real cell can use that instead; this node exists
+because this machine has no ros2cli).
+
+The graph's own topics (`topics.GRAPH_TOPICS`) are subscribed from the start, so nothing
+published right after a node starts is lost to discovery; any other topic is discovered every
+`discovery_period_s`. With `topics` set, only those are recorded. Each is subscribed raw
+(serialized bytes, never decoded), reliable (best effort for best-effort publishers), transient
+local where its publisher is latched, and written with its receive time. The bag is closed
+(metadata.yaml written) when the node shuts down.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from ocmpc_core import topics
+from ocmpc_core.node_runtime import float_range, run_node
+
+from .episode_bag import BagError, EpisodeBagWriter
+
+SKIPPED = ("/parameter_events", "/rosout")  # graph plumbing, not the episode
+
+
+def message_class(msgtype: str):
+    """'sensor_msgs/msg/Image' -> the Python message class."""
+    package, kind, name = msgtype.split("/")
+    return getattr(importlib.import_module(f"{package}.{kind}"), name)
+
+
+class EpisodeRecorderNode(Node):
+    def __init__(self) -> None:
+        super().__init__("episode_recorder")
+        self.declare_parameter("out", "out/episode_bag")
+        self.declare_parameter("topics", [""])
+        self.declare_parameter("discovery_period_s", 0.5,
+                               float_range("how often new topics are looked for (s)", 0.05, 60))
+        out = str(self.get_parameter("out").value)
+        self.only = {t for t in self.get_parameter("topics").value if t}
+        self.bag = EpisodeBagWriter(out)  # BagError (a ValueError) if it exists: exit 2
+        self.subs: dict[str, object] = {}
+        for topic, (msgtype, latched) in topics.GRAPH_TOPICS.items():
+            if not self.only or topic in self.only:
+                self._subscribe(topic, msgtype, latched, best_effort=False)
+        self.create_timer(float(self.get_parameter("discovery_period_s").value), self._discover)
+        self._discover()
+        self.get_logger().info(f"recording {'all topics' if not self.only else sorted(self.only)}"
+                               f" into {out}")
+
+    def _discover(self) -> None:
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self.subs or topic in SKIPPED or (self.only and topic not in self.only):
+                continue
+            msgtype = types[0]
+            pubs = self.get_publishers_info_by_topic(topic)
+            if not pubs:
+                continue  # only subscribers so far: nothing to record yet
+            latched = any(p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                          for p in pubs)
+            # a reliable subscription never matches a best-effort publisher
+            best_effort = any(p.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
+                              for p in pubs)
+            self._subscribe(topic, msgtype, latched, best_effort)
+
+    def _subscribe(self, topic: str, msgtype: str, latched: bool, best_effort: bool) -> None:
+        try:
+            cls = message_class(msgtype)
+            self.bag.add_topic(topic, msgtype, latched)
+        except (ImportError, AttributeError, ValueError, BagError) as exc:
+            self.get_logger().error(f"{topic} ({msgtype}) not recorded: {exc}")
+            self.subs[topic] = None
+            return
+        qos = QoSProfile(
+            depth=1 if latched else 100, history=HistoryPolicy.KEEP_LAST,
+            reliability=ReliabilityPolicy.BEST_EFFORT if best_effort
+            else ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
+            else DurabilityPolicy.VOLATILE)
+        self.subs[topic] = self.create_subscription(
+            cls, topic, lambda raw, t=topic: self._write(t, raw), qos, raw=True)
+
+    def _write(self, topic: str, raw: bytes) -> None:
+        self.bag.write(topic, self.get_clock().now().nanoseconds, raw)
+
+    def destroy_node(self) -> None:
+        self.bag.close()
+        counts = ", ".join(f"{t} {n}" for t, n in sorted(self.bag.counts.items()))
+        self.get_logger().info(f"bag {self.bag.path} closed: {counts}")
+        super().destroy_node()
+
+
+def main(args=None) -> int:
+    return run_node(EpisodeRecorderNode, "episode_recorder", args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

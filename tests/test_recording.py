@@ -1,0 +1,119 @@
+"""Recording cores without ROS: videos assembled from frames, pushes and answers; the folder they
+go to; the depth mask the random pusher decides on."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from ocmpc_recording.appendix_a import appendix_a_push, depth_object_mask
+from ocmpc_recording.video_recorder import RecordedFrame, RecordingFolder, VideoRecorder
+
+from ocmpc_core.camera_model import CameraModel
+from ocmpc_core.push_dataset import DatasetError, complete_shards, open_shard
+from ocmpc_core.push_envelope import PushEnvelope
+from ocmpc_core.transition_data import TransitionData
+
+SIZE = 32
+
+
+def _camera() -> CameraModel:
+    T = np.eye(4)
+    T[:3, :3] = np.diag([1.0, -1.0, -1.0])  # looking straight down
+    T[:3, 3] = [0.65, 0.0, 0.6]
+    return CameraModel.from_vertical_fov(SIZE, SIZE, 53.8, T)
+
+
+def _frame(t: float, xy=(0.6, 0.0)) -> RecordedFrame:
+    rgb = np.full((SIZE, SIZE, 3), int(t * 10) % 255, np.uint8)
+    centres = np.array([xy])
+    return RecordedFrame(t, rgb, np.full((SIZE, SIZE), 0.6, np.float32), centres,
+                         _camera().project([[*xy, 0.0]]))
+
+
+def test_a_video_takes_the_frame_before_each_push_and_the_one_its_answer_names():
+    rec = VideoRecorder(2, _camera())
+    assert rec.frame(_frame(1.0)) == (None, None)
+    assert rec.push(1.5, (0.6, 0.0), (0.62, 0.0), now_s=0) is None
+    rec.frame(_frame(2.0))  # the arm is moving: not an after-frame
+    rec.answered(1.5, True, frame_stamp_s=3.0)
+    rec.frame(_frame(2.5))  # still before the named frame
+    assert rec.frame(_frame(3.0)) == (None, None)
+    rec.push(3.5, (0.62, 0.0), (0.6, 0.0), now_s=1)
+    rec.answered(3.5, False, frame_stamp_s=None)  # not executed: the next frame is the after
+    video, reason = rec.frame(_frame(3.7))
+    assert reason is None and video is not None
+    assert video["images"][:, 0, 0, 0].tolist() == [10, 30, 37]  # frames at 1.0, 3.0, 3.7
+    assert video["executed"].tolist() == [True, False]
+    assert video["actions_m"].shape == (2, 2, 2) and video["centres_px"].shape == (3, 1, 2)
+    assert np.allclose(video["actions_px"][0, 0], _camera().project([[0.6, 0.0, 0.0]])[0])
+    assert rec.frames == [] and rec.pending is None
+
+
+def test_a_push_sent_before_the_last_ones_after_frame_waits_and_needs_a_frame_before_it():
+    rec = VideoRecorder(3, _camera())
+    rec.frame(_frame(1.0))
+    rec.push(1.5, (0.6, 0.0), (0.62, 0.0), now_s=0)
+    rec.answered(1.5, True, 2.0)
+    rec.push(2.2, (0.6, 0.0), (0.62, 0.0), now_s=0)  # segmentation still busy with frame 2.0
+    rec.answered(2.2, True, 3.0)
+    rec.frame(_frame(2.0))  # push 1's after-frame (before push 2): kept
+    assert len(rec.pushes) == 1 and rec.pending.stamp_s == 2.2
+    rec.push(3.2, (0.6, 0.0), (0.62, 0.0), now_s=0)
+    rec.answered(3.2, True, 4.0)
+    # push 2's after-frame never came before push 3 was sent: what push 2 did is unknown
+    video, reason = rec.frame(_frame(3.5))
+    assert video is None and "no frame between" in reason and rec.pushes == []
+
+
+def test_unanswered_and_overlapping_pushes_discard_the_video_in_progress():
+    rec = VideoRecorder(5, _camera(), timeout_s=10.0)
+    assert "no frame before" in rec.push(0.5, (0, 0), (0, 0), now_s=0)
+    rec.frame(_frame(1.0))
+    rec.push(1.5, (0.6, 0.0), (0.62, 0.0), now_s=100.0)
+    assert rec.tick(105.0) is None
+    assert "no status" in rec.tick(111.0) and rec.pending is None
+    rec.push(2.0, (0.6, 0.0), (0.62, 0.0), now_s=200.0)
+    assert "before the answer" in rec.push(2.5, (0.6, 0.0), (0.62, 0.0), now_s=201.0)
+
+
+def test_the_folder_numbers_videos_on_and_drops_a_killed_write(tmp_path):
+    meta = {"pushes_per_video": 2, "depth": True, "schema_version": 1}
+    folder = RecordingFolder(tmp_path, meta)
+    rec = VideoRecorder(2, _camera())
+    env = '{"x_min": 0.43}'
+    for k in range(2):
+        rec.frame(_frame(10 * k + 1.0))
+        for i in range(2):
+            rec.push(10 * k + 1.5 + i, (0.6, 0.0), (0.62, 0.0), now_s=0)
+            rec.answered(10 * k + 1.5 + i, True, 10 * k + 2.0 + i)
+            video, _ = rec.frame(_frame(10 * k + 2.0 + i, (0.6 + 0.01 * i, 0.0)))
+        folder.write(video, _camera(), 0.0, env, source=_camera())
+    (tmp_path / "shard-00002.h5.partial").write_bytes(b"half a video")
+    again = RecordingFolder(tmp_path, meta)  # a restarted recorder
+    assert again.next_index == 2 and not list(tmp_path.glob("*.partial"))
+    assert sorted(complete_shards(tmp_path)) == [0, 1]
+    with open_shard(complete_shards(tmp_path)[1]) as f:
+        assert f["video_index"][0] == 1 and f["depth"].shape == (1, 3, SIZE, SIZE)
+        assert f.attrs["protocol"] == "graph_recording" and f.attrs["source_width"] == SIZE
+    data = TransitionData.load(tmp_path)  # trains like collect's shards
+    assert data.videos == 2 and data.steps == 2
+    with pytest.raises(DatasetError, match="other settings"):
+        RecordingFolder(tmp_path, {**meta, "pushes_per_video": 3})
+
+
+def test_the_depth_mask_finds_objects_and_leaves_out_the_robot():
+    cam = _camera()
+    table = np.full((SIZE, SIZE), 0.6, np.float32)  # the table, 0.6 m below the camera
+    depth = table.copy()
+    depth[10:14, 8:12] = 0.565  # a 3.5 cm block
+    depth[20:30, 20:24] = 0.35  # the arm: 25 cm above the table
+    mask, n = depth_object_mask(depth, cam, 0.0, min_area_px=4)
+    assert n == 1 and mask[10:14, 8:12].all() and not mask[20:30, 20:24].any()
+    empty, none = depth_object_mask(table, cam, 0.0, min_area_px=4)
+    assert none == 0 and not empty.any()
+    rng = np.random.default_rng(0)
+    env = PushEnvelope(0.3, 1.0, -0.4, 0.4, 0.08)
+    start, end = appendix_a_push(mask, depth, cam, env, rng, clearance_px=2)
+    u, v = np.rint(cam.project([[*start, 0.0]])[0]).astype(int)
+    assert not mask[max(v - 1, 0):v + 2, max(u - 1, 0):u + 2].any()  # off the block, with room
+    assert appendix_a_push(empty, table, cam, env, rng) is None
