@@ -3,6 +3,8 @@ go to; the depth mask the random pusher decides on."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from ocmpc_recording.appendix_a import appendix_a_push, depth_object_mask
@@ -117,3 +119,122 @@ def test_the_depth_mask_finds_objects_and_leaves_out_the_robot():
     u, v = np.rint(cam.project([[*start, 0.0]])[0]).astype(int)
     assert not mask[max(v - 1, 0):v + 2, max(u - 1, 0):u + 2].any()  # off the block, with room
     assert appendix_a_push(empty, table, cam, env, rng) is None
+
+
+def _pushing_dataset(cell, folder: Path, pushes: int = 4) -> list[np.ndarray]:
+    """A Pushing-Dataset folder from the sim cell (PNG pairs + data.txt + a camera file); the true
+    object pixels of each image."""
+    import cv2
+    import yaml
+
+    from ocmpc_sim_bridge.push_sampling import random_push
+
+    folder.mkdir(parents=True)
+    rng = np.random.default_rng(4)
+    cell.reset(seed=7, n_objects=2)
+    cam, z = cell.camera, cell.config.table_z
+    truth, lines = [], []
+    for t in range(pushes + 1):
+        cv2.imwrite(str(folder / f"img_{t:03d}.png"), cell.render().rgb[:, :, ::-1])
+        truth.append(np.array([s.pixel for s in cell.object_states()]))
+        if t == pushes:
+            break
+        centres = np.array([s.xy for s in cell.object_states()])
+        start, end = random_push(centres, cell.config.envelope, rng, cell.occupied)
+        (su, sv), (eu, ev) = cam.project([[*start, z], [*end, z]])
+        lines.append(f"img_{t:03d}.png img_{t + 1:03d}.png {su:.2f} {sv:.2f} {eu:.2f} {ev:.2f}")
+        cell.push(start, end)
+    (folder / "data.txt").write_text("# start end sx sy ex ey\n" + "\n".join(lines) + "\n")
+    (folder / "camera.yaml").write_text(yaml.safe_dump({
+        "image_width": cam.width, "image_height": cam.height,
+        "camera_matrix": {"rows": 3, "cols": 3, "data": cam.K.ravel().tolist()},
+        "T_base_camera": cam.T_base_camera.tolist()}))
+    return truth
+
+
+def test_a_pushing_dataset_folder_imports_into_shards_that_train(cell, tmp_path, capsys):
+    from ocmpc_planner.train_forward import main as train_forward
+    from ocmpc_recording.import_pushing_dataset import main as import_pushing_dataset
+
+    src, out = tmp_path / "pushing", tmp_path / "shards"
+    truth = _pushing_dataset(cell, src)
+    assert import_pushing_dataset(["--src", str(src), "--out", str(out),
+                                   "--camera-info", str(src / "camera.yaml")]) == 0
+    data = TransitionData.load(out)
+    assert (data.videos, data.steps) == (1, 4)  # the pairs chain into one video
+    assert data.image_size == 128 and data.mask.sum() == 2
+    got, ids = data.centres_px[0], None
+    for t, true_px in enumerate(truth):  # centres by segmentation, ids kept across the video
+        err = np.linalg.norm(got[t][None] - true_px[:, None], axis=-1)  # (true, detected)
+        assert err.min(axis=1).max() < 3.0
+        ids = err.argmin(1) if ids is None else ids
+        assert (err.argmin(1) == ids).all() and len(set(ids)) == 2
+    assert np.linalg.norm(np.diff(data.centres_px[0], axis=0), axis=-1).max() > 1.0  # moved
+    model = tmp_path / "tiny_model"
+    assert train_forward(["--data", str(out), "--val-data", str(out), "--out", str(model),
+                          "--work", str(tmp_path / "work"), "--steps", "3", "--batch", "2",
+                          "--val-every", "3", "--encoder-width", "4", "--feature-dim", "8"]) == 0
+    assert model.with_suffix(".safetensors").is_file()
+    # fine-tuning from those weights on the same and a second folder (mixed data)
+    tuned = tmp_path / "tuned"
+    assert train_forward(["--data", str(out), str(out), "--val-data", str(out), "--init",
+                          str(model), "--out", str(tuned), "--work", str(tmp_path / "work2"),
+                          "--steps", "2", "--batch", "2", "--val-every", "2"]) == 0
+    card = tuned.with_suffix(".md").read_text()
+    assert f"Initialised from `{model}`" in card and card.count(f"`{out}`") == 2
+
+
+@pytest.mark.parametrize("line, message", [
+    ("img_000.png img_001.png 1 2 3", ":2: expected 6 fields"),
+    ("img_000.png img_001.png 1 2 x 4", ":2: push coordinates are not numbers"),
+    ("img_000.png missing.png 1 2 3 4", ":2: image .*missing.png does not exist"),
+    ("img_000.png broken.png 1 2 3 4", ":2: image .*broken.png cannot be read"),
+])
+def test_import_errors_name_the_line(cell, tmp_path, capsys, line, message):
+    import re
+
+    from ocmpc_recording.import_pushing_dataset import main as import_pushing_dataset
+
+    src = tmp_path / "pushing"
+    _pushing_dataset(cell, src, pushes=1)
+    (src / "broken.png").write_bytes(b"not a png")
+    (src / "data.txt").write_text("# header\n" + line + "\n")
+    code = import_pushing_dataset(["--src", str(src), "--out", str(tmp_path / "out"),
+                                   "--camera-info", str(src / "camera.yaml")])
+    err = capsys.readouterr().err
+    assert code == 2 and re.search(message, err), err
+    assert not list((tmp_path / "out").glob("shard-*.h5"))  # nothing half-written
+
+
+def test_a_camera_file_missing_its_extrinsics_is_refused(tmp_path):
+    from ocmpc_recording.import_pushing_dataset import read_camera_file
+
+    path = tmp_path / "camera.yaml"
+    path.write_text("image_width: 64\nimage_height: 64\nK: [50, 0, 32, 0, 50, 32, 0, 0, 1]\n")
+    with pytest.raises(DatasetError, match="T_base_camera"):
+        read_camera_file(path)
+
+
+def test_collections_of_other_lengths_and_object_counts_mix_into_one():
+    def data(videos, steps, objects, first_index):
+        rng = np.random.default_rng(steps)
+        return TransitionData(
+            images=rng.integers(0, 255, (videos, steps + 1, 8, 8, 3), dtype=np.uint8),
+            centres_px=rng.random((videos, steps + 1, objects, 2), dtype=np.float32),
+            centres_m=rng.random((videos, steps + 1, objects, 2), dtype=np.float32),
+            actions_px=rng.random((videos, steps, 2, 2), dtype=np.float32),
+            mask=np.ones((videos, objects), bool),
+            video_index=np.arange(first_index, first_index + videos),
+            K=np.eye(3), T_base_camera=np.eye(4))
+
+    sim, rec = data(2, 7, 1, 0), data(3, 3, 2, 100)
+    both = TransitionData.concat([sim, rec])
+    assert both.steps == 3 and both.videos == 2 * 2 + 3  # 7 pushes: two pieces of 3, one left
+    assert both.mask.shape == (7, 2) and both.mask[:4, 1].sum() == 0 and both.mask[4:].all()
+    # the second piece of sim video 0 starts where the first ended
+    assert (both.images[1, 0] == sim.images[0, 3]).all()
+    assert (both.actions_px[1] == sim.actions_px[0, 3:6]).all()
+    assert both.video_index.tolist() == [0, 0, 1, 1, 100, 101, 102]
+    with pytest.raises(DatasetError, match="image sizes"):
+        TransitionData.concat([sim, TransitionData(**{**rec.__dict__,
+                                                      "images": rec.images[:, :, :4, :4]})])

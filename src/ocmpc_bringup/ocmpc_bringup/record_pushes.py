@@ -22,7 +22,7 @@ from .process_graph import ProcessGraph, isolated_ros_env
 
 
 def record(out: Path, videos: int, per_video: int, seed: int, n_objects: int, robot: str,
-           camera: dict, timeout_s: float) -> dict:
+           camera: dict, timeout_s: float, domain_id: int | None = None) -> dict:
     from tqdm import tqdm
 
     out.mkdir(parents=True, exist_ok=True)
@@ -30,7 +30,7 @@ def record(out: Path, videos: int, per_video: int, seed: int, n_objects: int, ro
     todo = videos - done_before
     if todo <= 0:
         return {"videos": done_before, "new_videos": 0, "pushes_per_minute": None}
-    env = isolated_ros_env()
+    env = isolated_ros_env(domain_id)
     print(f"record_pushes: ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, logs in {out}/logs", flush=True)
     # a resumed run starts from another scene seed: the bridge's resets count up from `seed`
     scene_seed = seed + done_before + 1
@@ -76,6 +76,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="sim camera preset (default: the bridge's, Kinect V2 qhd)")
     ap.add_argument("--noise", choices=("none", "kinect2"), default=None, help="sensor noise")
     ap.add_argument("--timeout", type=float, default=4 * 3600.0, help="seconds (default 4 h)")
+    ap.add_argument("--domain-id", type=int, default=None,
+                    help="ROS domain (default: a random one in 1..101); give a long run one of "
+                    "its own so that no other graph on this machine talks into it")
     a = ap.parse_args(argv)
     if min(a.videos, a.pushes_per_video) < 1 or not 1 <= a.n_objects <= 4:
         print("record_pushes: --videos, --pushes-per-video >= 1 and --n-objects in 1..4",
@@ -84,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
     camera = {k: v for k, v in (("camera", a.camera), ("noise", a.noise)) if v is not None}
     try:
         result = record(Path(a.out).resolve(), a.videos, a.pushes_per_video, a.seed, a.n_objects,
-                        a.robot, camera, a.timeout)
+                        a.robot, camera, a.timeout, a.domain_id)
     except RuntimeError as exc:
         print(f"record_pushes: {exc}", file=sys.stderr)
         return 1

@@ -175,6 +175,7 @@ class PushRecord:
     end_image: Path
     start_px: np.ndarray
     end_px: np.ndarray
+    line: int = 0  # in data.txt, for errors about this push
 
 
 def read_pushing_dataset(folder: Path | str) -> list[PushRecord]:
@@ -213,7 +214,7 @@ def read_pushing_dataset(folder: Path | str) -> list[PushRecord]:
         for p in (start, end):
             if not p.is_file():
                 raise DatasetError(f"{index}:{n}: image {p} does not exist")
-        records.append(PushRecord(start, end, np.array([sx, sy]), np.array([ex, ey])))
+        records.append(PushRecord(start, end, np.array([sx, sy]), np.array([ex, ey]), n))
     if not records:
         raise DatasetError(f"{index}: no pushes listed")
     return records

@@ -19,6 +19,10 @@ from .push_dataset import DatasetError, camera_of, complete_shards, open_shard
 VAL_EVERY_NTH_VIDEO = 20
 
 
+class NoVideosSelected(DatasetError):
+    """A folder whose videos were all left out (by the validation split, say)."""
+
+
 def is_validation_video(video_index: int) -> bool:
     """The one train/validation split of a collection: every 20th video index is held out."""
     return video_index % VAL_EVERY_NTH_VIDEO == VAL_EVERY_NTH_VIDEO - 1
@@ -50,12 +54,23 @@ class TransitionData:
     @classmethod
     def load(
         cls,
-        folder: Path | str,
+        folder: Path | str | list[Path | str],
         keep=lambda video_index: True,
         max_videos: int | None = None,
         progress: bool = False,
     ) -> "TransitionData":
-        """Load every complete shard of `folder` (videos whose global index passes `keep`)."""
+        """Load every complete shard of `folder` (videos whose global index passes `keep`); a list
+        of folders is loaded one by one and `concat`enated (`max_videos` applies to each)."""
+        if isinstance(folder, (list, tuple)):
+            parts = []
+            for f in folder:
+                try:
+                    parts.append(cls.load(f, keep, max_videos, progress))
+                except NoVideosSelected:
+                    continue  # e.g. a small folder without validation videos
+            if not parts:
+                raise NoVideosSelected(f"{', '.join(map(str, folder))}: no videos selected")
+            return cls.concat(parts)
         shards = complete_shards(folder)
         if not shards:
             raise DatasetError(
@@ -90,7 +105,7 @@ class TransitionData:
             if max_videos is not None and total >= max_videos:
                 break
         if not total:
-            raise DatasetError(f"{folder}: no videos selected")
+            raise NoVideosSelected(f"{folder}: no videos selected")
         n_max = max(a.shape[2] for a in parts["centres_px"])
 
         def pad(a: np.ndarray) -> np.ndarray:
@@ -114,6 +129,45 @@ class TransitionData:
             K=K,
             T_base_camera=T,
         )
+
+    @classmethod
+    def concat(cls, parts: list["TransitionData"]) -> "TransitionData":
+        """Several collections as one (sim + recorded, say). Videos are cut into consecutive
+        pieces of the shortest video length (a 30-push video into three of 10: every transition
+        kept but a remainder), objects padded to the most of any. All must have the same image
+        size: the models' view; the camera kept is the first's (the views differ in their
+        extrinsics only where the collections' cameras did)."""
+        if len(parts) == 1:
+            return parts[0]
+        sizes = {p.image_size for p in parts}
+        if len(sizes) > 1:
+            raise DatasetError(f"collections have different image sizes {sorted(sizes)}: import "
+                               "them through the models' view")
+        t = min(p.steps for p in parts)
+        n = max(p.mask.shape[1] for p in parts)
+
+        def cut(a: np.ndarray, frames: int, p: TransitionData) -> np.ndarray:
+            k = p.steps // t  # pieces per video; frames is t + 1 (states) or t (actions)
+            pieces = [a[:, i * t: i * t + frames] for i in range(k)]
+            return np.stack(pieces, 1).reshape(-1, frames, *a.shape[2:])
+
+        def objects(a: np.ndarray, fill) -> np.ndarray:
+            pad = [(0, 0)] * a.ndim
+            pad[2 if a.ndim > 2 else 1] = (0, n - a.shape[2 if a.ndim > 2 else 1])
+            return np.pad(a, pad, constant_values=fill)
+
+        out = {k: [] for k in ("images", "centres_px", "centres_m", "actions_px", "mask",
+                               "video_index")}
+        for p in parts:
+            k = p.steps // t
+            out["images"].append(cut(p.images, t + 1, p))
+            out["centres_px"].append(objects(cut(p.centres_px, t + 1, p), np.nan))
+            out["centres_m"].append(objects(cut(p.centres_m, t + 1, p), np.nan))
+            out["actions_px"].append(cut(p.actions_px, t, p))
+            out["mask"].append(objects(np.repeat(p.mask, k, 0), False))
+            out["video_index"].append(np.repeat(p.video_index, k))
+        return cls(**{k: np.concatenate(v) for k, v in out.items()}, K=parts[0].K,
+                   T_base_camera=parts[0].T_base_camera)
 
     def windows(
         self, videos: np.ndarray, starts: np.ndarray, horizon: int, device: str = "cpu"

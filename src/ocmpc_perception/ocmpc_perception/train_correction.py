@@ -20,6 +20,7 @@ import numpy as np
 import torch
 
 from ocmpc_core.push_dataset import DatasetError
+from ocmpc_core.weights_file import WeightsError
 from ocmpc_core.training_log import plot_history
 from ocmpc_core.transition_data import TransitionData, is_validation_video
 
@@ -64,10 +65,13 @@ def train(
     val_every: int,
     device: str = "cpu",
     progress: bool = True,
+    init: CorrectionModel | None = None,
 ) -> tuple[CorrectionModel, list[dict]]:
     torch.manual_seed(seed)
     rng, gen = np.random.default_rng(seed), torch.Generator().manual_seed(seed)
     model = CorrectionModel(config).to(device)
+    if init is not None:  # fine-tuning
+        model.load_state_dict(init.state_dict())
     opt = torch.optim.Adam(model.parameters(), lr=lr)
     history: list[dict] = []
     from tqdm import tqdm
@@ -104,7 +108,10 @@ def train(
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--data", required=True)
+    ap.add_argument("--data", required=True, nargs="+",
+                    help="collection folder(s): sim, recorded, imported (mixed)")
+    ap.add_argument("--init", default=None,
+                    help="weights stem to start from (fine-tuning), e.g. models/correction")
     ap.add_argument("--val-data", default=None)
     ap.add_argument("--out", required=True, help="weights stem, e.g. models/correction")
     ap.add_argument("--steps", type=int, default=3000)
@@ -131,7 +138,19 @@ def main(argv: list[str] | None = None) -> int:
     except DatasetError as exc:
         print(f"train_correction: {exc}", file=sys.stderr)
         return 2
-    config = replace(CorrectionConfig(), image_size=train_data.image_size, width=a.width)
+    init = None
+    if a.init:
+        try:
+            init = CorrectionModel.load(a.init, a.device)
+        except WeightsError as exc:
+            print(f"train_correction: {exc}", file=sys.stderr)
+            return 2
+        if init.config.image_size != train_data.image_size:
+            print(f"train_correction: --init {a.init} works on {init.config.image_size} px "
+                  f"images, the data has {train_data.image_size} px", file=sys.stderr)
+            return 2
+    config = init.config if init else replace(CorrectionConfig(),
+                                              image_size=train_data.image_size, width=a.width)
     t0 = time.perf_counter()
     model, history = train(
         config,
@@ -143,6 +162,7 @@ def main(argv: list[str] | None = None) -> int:
         seed=a.seed,
         val_every=a.val_every,
         device=a.device,
+        init=init,
     )
     wall = time.perf_counter() - t0
     out = Path(a.out)
@@ -151,6 +171,7 @@ def main(argv: list[str] | None = None) -> int:
         out,
         training={
             "data": a.data,
+            "init": a.init,
             "train_videos": train_data.videos,
             "steps": a.steps,
             "batch": a.batch,
@@ -176,14 +197,16 @@ def main(argv: list[str] | None = None) -> int:
                 f"# Model card: `{out.name}`",
                 "",
                 "Correction model C (ResNet-18-topology over [first-frame crop, current crop], "
-                f"width {a.width}); "
+                f"width {config.width}); "
                 f"{n_params / 1e6:.2f} M parameters, safetensors + JSON config.",
                 "",
                 "## How it was made",
                 "",
                 "- Command: `ros2 run ocmpc_perception train_correction "
                 f"{' '.join(sys.argv[1:])}`",
-                f"- Data: `{a.data}`: {train_data.videos} training videos x "
+                *([f"- Initialised from `{a.init}` (fine-tuned)"] if a.init else []),
+                f"- Data: {', '.join(f'`{d}`' for d in a.data)}: {train_data.videos} training "
+                "videos x "
                 f"{train_data.steps + 1} frames, "
                 f"{val_data.videos} validation videos; jitters uniform in a "
                 f"{config.max_jitter_px:.0f} px disc",

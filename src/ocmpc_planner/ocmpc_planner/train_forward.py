@@ -93,12 +93,16 @@ def train(
     progress: bool = True,
     rank: int = 0,
     world: int = 1,
+    init: torch.nn.Module | None = None,
 ) -> tuple[torch.nn.Module, list[dict]]:
-    """The training loop; returns the trained model and the loss history (train and val rows)."""
+    """The training loop; returns the trained model and the loss history (train and val rows).
+    `init`: a trained model of this config to start from (fine-tuning)."""
     torch.manual_seed(seed)
     rng = np.random.default_rng([seed, rank])
     cls = model_class(config)
     model = cls(config).to(device)
+    if init is not None:
+        model.load_state_dict(init.state_dict())
     opt = torch.optim.Adam(model.parameters(), lr=lr)
     start, history = 0, []
     work.mkdir(parents=True, exist_ok=True)
@@ -210,7 +214,10 @@ def write_model_card(
         "",
         f"- Command: `ros2 run ocmpc_planner train_forward {' '.join(sys.argv[1:])}` (part of "
         "`make train`)",
-        f"- Data: `{a.data}`: {train_data.videos} training videos x {train_data.steps} pushes "
+        *([f"- Initialised from `{a.init}` (fine-tuned; its own card says how it was made)"]
+          if a.init else []),
+        f"- Data: {', '.join(f'`{d}`' for d in a.data)}: {train_data.videos} training videos x "
+        f"{train_data.steps} pushes "
         f"({train_data.videos * train_data.steps} transitions), {val_data.videos} validation "
         "videos; "
         f"{train_data.image_size} px images, up to {train_data.mask.shape[1]} objects",
@@ -238,7 +245,12 @@ def write_model_card(
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--data", required=True, help="collection folder (push_dataset shards)")
+    ap.add_argument("--data", required=True, nargs="+",
+                    help="collection folder(s) of push_dataset shards: sim, recorded, imported "
+                    "(several are mixed; longer videos are cut to the shortest's length)")
+    ap.add_argument("--init", default=None,
+                    help="weights stem to start from (fine-tuning), e.g. models/forward_in; its "
+                    "architecture is used and --rounds/--encoder-width/--feature-dim ignored")
     ap.add_argument(
         "--val-data",
         default=None,
@@ -307,6 +319,10 @@ def main(argv: list[str] | None = None) -> int:
         config = replace(ImplicitModelConfig(), encoder_width=a.encoder_width,
                          weight_inverse=1.0 if a.model == "implicit_inverse" else 0.0)
     try:
+        init = None
+        if a.init:
+            init = model_class(config).load(a.init, device)
+            config = init.config
         t0 = time.perf_counter()
         if a.val_data:
             train_data = TransitionData.load(a.data, max_videos=a.max_videos, progress=rank == 0)
@@ -325,6 +341,9 @@ def main(argv: list[str] | None = None) -> int:
                     f"{a.data}: no validation videos (every {VAL_EVERY_NTH_VIDEO}th index); "
                     "collect more videos or pass --val-data"
                 ) from exc
+        if init is not None and config.image_size != train_data.image_size:
+            raise DatasetError(f"--init {a.init} works on {config.image_size} px images, the data "
+                               f"has {train_data.image_size} px")
         config = replace(config, image_size=train_data.image_size)
         if rank == 0:
             print(
@@ -348,6 +367,7 @@ def main(argv: list[str] | None = None) -> int:
             val_every=a.val_every,
             rank=rank,
             world=world,
+            init=init,
         )
     except (DatasetError, WeightsError) as exc:
         print(f"train_forward: {exc}", file=sys.stderr)
@@ -358,7 +378,8 @@ def main(argv: list[str] | None = None) -> int:
         model.save(
             out,
             training={
-                "data": str(a.data),
+                "data": [str(d) for d in a.data],
+                "init": a.init,
                 "train_videos": train_data.videos,
                 "val_videos": val_data.videos,
                 "pushes_per_video": train_data.steps,
