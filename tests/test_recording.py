@@ -3,6 +3,7 @@ go to; the depth mask the random pusher decides on."""
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -237,5 +238,12 @@ def test_collections_of_other_lengths_and_object_counts_mix_into_one():
     assert (both.actions_px[1] == sim.actions_px[0, 3:6]).all()
     assert both.video_index.tolist() == [0, 0, 1, 1, 100, 101, 102]
     with pytest.raises(DatasetError, match="image sizes"):
-        TransitionData.concat([sim, TransitionData(**{**rec.__dict__,
-                                                      "images": rec.images[:, :, :4, :4]})])
+        TransitionData.concat([sim, replace(rec, images=rec.images[:, :, :4, :4])])
+    # a frame where segmentation missed an object is in no training window or pair
+    rec.centres_px[1, 2, 0] = np.nan
+    rec.images[1, 2] = 0  # a frame no other looks like
+    rng = np.random.default_rng(0)
+    starts = [rec._starts(rng, 64, 1) for _ in range(5)]
+    assert not any(((v == 1) & ((t == 1) | (t == 2))).any() for v, t in starts)
+    pairs = [rec.sample_pairs(rng, 16)["images"].numpy() for _ in range(10)]
+    assert all((p.reshape(16, -1).max(1) > 0).all() for p in pairs)

@@ -184,12 +184,39 @@ class TransitionData:
             "mask": torch.from_numpy(self.mask[videos]).to(device),
         }
 
+    def seen(self) -> np.ndarray:
+        """(V, T+1): every object of the video has a centre in that frame. Recorded data can miss
+        one (segmentation did not find it); collected data never does."""
+        if getattr(self, "_seen", None) is None:
+            self._seen = (np.isfinite(self.centres_px).all(-1) | ~self.mask[:, None, :]).all(-1)
+        return self._seen
+
+    def _starts(self, rng: np.random.Generator, batch: int, horizon: int):
+        """(videos, starts) of `batch` random windows whose frames all have every object."""
+        seen = self.seen()
+        if seen.all():  # the draw collected data has always had (same models from the same seed)
+            videos = rng.integers(0, self.videos, batch)
+            return videos, rng.integers(0, self.steps - horizon + 1, batch)
+        t = np.arange(self.steps - horizon + 1)[:, None] + np.arange(horizon + 1)[None]
+        ok = np.argwhere(seen[:, t].all(-1))  # (windows, [video, start])
+        if not len(ok):
+            raise DatasetError(f"no {horizon}-push window has every object seen in every frame")
+        pick = ok[rng.integers(0, len(ok), batch)]
+        return pick[:, 0], pick[:, 1]
+
     def sample_pairs(self, rng: np.random.Generator, batch: int, device: str = "cpu") -> dict:
         """First frame of a random video with a random later frame of it (for the correction
         model).
         """
-        v = rng.integers(0, self.videos, batch)
-        t = rng.integers(0, self.steps + 1, batch)
+        if self.seen().all():
+            v = rng.integers(0, self.videos, batch)
+            t = rng.integers(0, self.steps + 1, batch)
+        else:  # frames where every object was seen, of videos whose first frame has them all
+            ok = np.argwhere(self.seen() & self.seen()[:, :1])
+            if not len(ok):
+                raise DatasetError("no frame has every object seen")
+            pick = ok[rng.integers(0, len(ok), batch)]
+            v, t = pick[:, 0], pick[:, 1]
         return {
             "first_images": rgb_to_tensor(self.images[v, 0], device),
             "images": rgb_to_tensor(self.images[v, t], device),
@@ -201,6 +228,5 @@ class TransitionData:
     def sample(
         self, rng: np.random.Generator, batch: int, horizon: int = 1, device: str = "cpu"
     ) -> dict:
-        videos = rng.integers(0, self.videos, batch)
-        starts = rng.integers(0, self.steps - horizon + 1, batch)
+        videos, starts = self._starts(rng, batch, horizon)
         return self.windows(videos, starts, horizon, device)

@@ -52,6 +52,11 @@ def unroll_errors(data: TransitionData, predictors: dict, horizon: int, batch: i
         np.arange(data.videos), np.arange(data.steps - horizon + 1), indexing="ij"
     )
     videos, starts = videos.ravel(), starts.ravel()
+    # recorded data: segmentation may miss an object in a frame; such windows have no truth
+    frames = starts[:, None] + np.arange(horizon + 1)[None]
+    seen = np.isfinite(data.centres_px[videos[:, None], frames]).all(-1)  # (W, H+1, N)
+    complete = (seen | ~data.mask[videos][:, None, :]).all((1, 2))
+    videos, starts = videos[complete], starts[complete]
     errors = {name: [] for name in predictors}
     predictions = {name: [] for name in predictors}
     for i in range(0, len(videos), batch):
@@ -136,7 +141,8 @@ def plot_unrolls(
 
     colours = {"ocmpc (IN)": (220, 30, 30), "w/o IN": (30, 90, 230), "analytic": (240, 150, 0)}
     collided = collided_windows(data, result["starts"], result["videos"], horizon)
-    picks = np.flatnonzero(collided)[:: max(1, int(collided.sum()) // examples)][:examples]
+    pool = collided if collided.any() else np.ones_like(collided)  # few windows: any will do
+    picks = np.flatnonzero(pool)[:: max(1, int(pool.sum()) // examples)][:examples]
     steps = [0, 1, 3, 5, 7, horizon]
     fig, axes = plt.subplots(
         len(picks), len(steps), figsize=(2.2 * len(steps), 2.3 * len(picks)), squeeze=False
@@ -230,11 +236,29 @@ def write_card_section(
     card.write_text(text)
 
 
+def write_doc(path: Path, table: str, a: argparse.Namespace, data: TransitionData, result: dict,
+              figure: Path) -> None:
+    """A page of its own for one evaluation (a held-out recorded set, say)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(
+        f"# Forward models on `{a.data}`\n\n"
+        f"Written by `ros2 run ocmpc_evaluation eval_forward {' '.join(sys.argv[1:])}`: "
+        f"{data.videos} held-out videos x {data.steps} pushes, {len(result['starts'])} windows "
+        "with every object seen in every frame; mean error of the predicted centre after k "
+        "pushes unrolled from the first frame's centres, against the centres in the data "
+        "(collided: a window in which some push moved two or more objects).\n\n"
+        f"{table}\n\n![unrolled predictions]({figure.name})\n")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", required=True, help="held-out collection folder")
     ap.add_argument("--model", required=True, help="learned model weights stem (IN)")
     ap.add_argument("--no-in", default=None, help="weights stem of the w/o IN ablation")
+    ap.add_argument("--also", action="append", default=[], metavar="LABEL=STEM",
+                    help="another object-centric model to compare (a fine-tuned one, say)")
+    ap.add_argument("--doc", default=None,
+                    help="write the table, the command and the figure to this markdown page")
     ap.add_argument("--json", default="out/eval_forward/eval_forward.json")
     ap.add_argument(
         "--figure", default=None, help="unrolled-prediction figure (default: beside --json)"
@@ -255,6 +279,11 @@ def main(argv: list[str] | None = None) -> int:
         predictors = {"ocmpc (IN)": learned_predictor(ForwardModel.load(a.model))}
         if a.no_in:
             predictors["w/o IN"] = learned_predictor(ForwardModel.load(a.no_in))
+        for item in a.also:
+            label, sep, stem = item.partition("=")
+            if not sep or not label or not stem:
+                raise DatasetError(f"--also wants LABEL=STEM, got '{item}'")
+            predictors[label] = learned_predictor(ForwardModel.load(stem))
     except (DatasetError, WeightsError) as exc:
         print(f"eval_forward: {exc}", file=sys.stderr)
         return 2
@@ -276,6 +305,8 @@ def main(argv: list[str] | None = None) -> int:
     print(table)
     for card in a.card:
         write_card_section(Path(card), table, a, data, figure)
+    if a.doc:
+        write_doc(Path(a.doc), table, a, data, result, figure)
     print(f"eval_forward: wrote {out} and {figure}")
     return 0
 
