@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseArray
 from ocmpc_recording.episode_bag import bag_messages
 from rclpy.serialization import deserialize_message
@@ -120,10 +121,21 @@ def test_random_pushes_are_recorded_and_a_killed_recorder_loses_only_its_video(t
                             camera={"camera": "model", "noise": "none"})
     with ProcessGraph(tmp_path / "logs", env) as g:
         g.start_all(specs)
-        assert wait_until(lambda: len(complete_shards(out)) >= 2, 120), g.log("push_recorder")
-        time.sleep(1.5)  # a push or two into the next video (the finger: about one a second)
+        probe = Probe(g.domain_id)
+        try:
+            probe.watch(DiagnosticStatus, topics.RECORDER_STATUS, topics.RELIABLE_QOS)
+
+            def mid_video():
+                status = probe.latest.get(topics.RECORDER_STATUS)
+                values = {kv.key: kv.value for kv in status.values} if status else {}
+                return int(values.get("videos", 0)) >= 2 and int(values.get("video_pushes", 0))
+
+            probe.spin_until(mid_video, 120, "two videos and a push into the third:\n"
+                             + g.log("push_recorder"))
+        finally:
+            probe.close()
         before = {p.name: _digest(p) for p in complete_shards(out).values()}
-        g.kill("push_recorder")
+        g.kill("push_recorder")  # a push or more into its video in memory
         recorder = next(s for s in specs if s.name == "push_recorder")
         g.start("push_recorder_2", recorder.package, recorder.executable,
                 ros_args=recorder.ros_args())

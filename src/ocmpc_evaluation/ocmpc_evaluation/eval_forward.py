@@ -139,7 +139,10 @@ def plot_unrolls(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    colours = {"ocmpc (IN)": (220, 30, 30), "w/o IN": (30, 90, 230), "analytic": (240, 150, 0)}
+    palette = [((220, 30, 30), "red"), ((30, 90, 230), "blue"), ((240, 150, 0), "orange"),
+               ((150, 40, 200), "purple")]
+    names = [n for n in result["predictions"] if n != "no motion"]
+    colours = {n: palette[i % len(palette)][0] for i, n in enumerate(names)}
     collided = collided_windows(data, result["starts"], result["videos"], horizon)
     pool = collided if collided.any() else np.ones_like(collided)  # few windows: any will do
     picks = np.flatnonzero(pool)[:: max(1, int(pool.sum()) // examples)][:examples]
@@ -180,9 +183,8 @@ def plot_unrolls(
             axes[row, col].set_axis_off()
             if row == 0:
                 axes[row, col].set_title(f"t+{k}" + (" (next push)" if k == 0 else ""), fontsize=8)
-    fig.suptitle(
-        "truth: green circles;  predictions: IN red, w/o IN blue, analytic orange (+)", fontsize=9
-    )
+    fig.suptitle("truth: green circles;  predictions (+): " + ", ".join(
+        f"{n} {palette[i % len(palette)][1]}" for i, n in enumerate(names)), fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=80)
     plt.close(fig)
@@ -254,6 +256,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", required=True, help="held-out collection folder")
     ap.add_argument("--model", required=True, help="learned model weights stem (IN)")
+    ap.add_argument("--model-label", default="ocmpc (IN)", help="its name in the table")
     ap.add_argument("--no-in", default=None, help="weights stem of the w/o IN ablation")
     ap.add_argument("--also", action="append", default=[], metavar="LABEL=STEM",
                     help="another object-centric model to compare (a fine-tuned one, say)")
@@ -276,7 +279,7 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     try:
         data = TransitionData.load(a.data, max_videos=a.max_videos)
-        predictors = {"ocmpc (IN)": learned_predictor(ForwardModel.load(a.model))}
+        predictors = {a.model_label: learned_predictor(ForwardModel.load(a.model))}
         if a.no_in:
             predictors["w/o IN"] = learned_predictor(ForwardModel.load(a.no_in))
         for item in a.also:

@@ -85,7 +85,9 @@ class PushRecorderNode(Node):
             self.get_logger().warning(message)
         values = [KeyValue(key="videos", value=str(self.folder.videos)),
                   KeyValue(key="pushes_recorded", value=str(self.pushes_recorded)),
-                  KeyValue(key=topics.RECORDER_FRAMES_KEY, value=str(self.frames_seen))]
+                  KeyValue(key=topics.RECORDER_FRAMES_KEY, value=str(self.frames_seen)),
+                  KeyValue(key="video_pushes", value=str(len(self.recorder.pushes)
+                                                         if self.recorder else 0))]
         self.pub_status.publish(DiagnosticStatus(level=level, name="push_recorder",
                                                  message=message, values=values))
 
