@@ -30,7 +30,7 @@ from .results_report import format_table, load_supplements, write_report
 from .scenarios import SCENARIOS, Scenario, make_scenario
 
 METHODS = ("ocmpc", "analytic", "analytic_oracle", "no_interaction", "no_correction", "imp_plan",
-           "imp_inv")
+           "imp_inv", "flow", "flow_gt")
 
 
 @dataclass(frozen=True)
@@ -55,6 +55,8 @@ class BenchmarkConfig:
     correction_model: str = "models/correction"
     implicit_model: str = "models/imp_plan"
     inverse_model: str = "models/imp_inv"
+    flow_model: str = "models/flow"
+    flow_gt_model: str = "models/flow_gt"
     feature_weight: float = 100.0
     horizon_cost: str = "all_steps"
     fresh_fraction: float = 0.5
@@ -87,6 +89,7 @@ class ModelBank:
         if name not in self._loaded:
             from ocmpc_core.weights_file import resolve_weights
             from ocmpc_perception.correction_model import CorrectionModel
+            from ocmpc_planner.flow_model import FlowModel
             from ocmpc_planner.forward_model import ForwardModel
             from ocmpc_planner.implicit_model import ImplicitForwardModel
 
@@ -97,6 +100,8 @@ class ModelBank:
                 "correction": (CorrectionModel, c.correction_model, "ocmpc_perception"),
                 "imp_plan": (ImplicitForwardModel, c.implicit_model, "ocmpc_planner"),
                 "imp_inv": (ImplicitForwardModel, c.inverse_model, "ocmpc_planner"),
+                "flow": (FlowModel, c.flow_model, "ocmpc_planner"),
+                "flow_gt": (FlowModel, c.flow_gt_model, "ocmpc_planner"),
             }[name]
             self._loaded[name] = cls.load(resolve_weights(stem, package))
         return self._loaded[name]
@@ -190,6 +195,10 @@ def build_controller(method: str, cell, config: BenchmarkConfig, seed: int, bank
         from ocmpc_planner.implicit_inverse import ImplicitInverse
 
         return ImplicitInverse(bank.get("imp_inv"), cam, env, mpc_config)
+    if method in ("flow", "flow_gt"):
+        from ocmpc_planner.flow_mpc import FlowMPC
+
+        return FlowMPC(bank.get(method), cam, env, mpc_config, seed)
     raise ValueError(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
 
 

@@ -24,6 +24,7 @@ from ocmpc_core.push_dataset import DatasetError
 from ocmpc_core.transition_data import TransitionData
 from ocmpc_core.weights_file import WeightsError
 from ocmpc_planner.analytic_model import AnalyticModel
+from ocmpc_planner.flow_model import FlowModel
 from ocmpc_planner.forward_model import ForwardModel
 
 HORIZONS = (1, 5, 10)
@@ -82,6 +83,15 @@ def learned_predictor(model: ForwardModel):
     def predict(w: dict) -> torch.Tensor:
         state = model.encode(w["images"][:, 0], w["b"][:, 0], w["mask"])
         return torch.stack([s.b for s in model.predict(state, w["actions"])], 1)
+
+    return predict
+
+
+def flow_predictor(model: FlowModel):
+    """Designated pixels at the first frame's centres, moved through the pushes."""
+    def predict(w: dict) -> torch.Tensor:
+        located, _ = model.track(w["images"][:, 0], w["b"][:, 0], w["actions"])
+        return torch.stack(located, 1)
 
     return predict
 
@@ -258,6 +268,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--model", required=True, help="learned model weights stem (IN)")
     ap.add_argument("--model-label", default="ocmpc (IN)", help="its name in the table")
     ap.add_argument("--no-in", default=None, help="weights stem of the w/o IN ablation")
+    ap.add_argument("--flow", default=None, help="weights stem of the Flow baseline")
+    ap.add_argument("--flow-gt", default=None, help="weights stem of the Flow-GT baseline")
     ap.add_argument("--also", action="append", default=[], metavar="LABEL=STEM",
                     help="another object-centric model to compare (a fine-tuned one, say)")
     ap.add_argument("--doc", default=None,
@@ -282,6 +294,9 @@ def main(argv: list[str] | None = None) -> int:
         predictors = {a.model_label: learned_predictor(ForwardModel.load(a.model))}
         if a.no_in:
             predictors["w/o IN"] = learned_predictor(ForwardModel.load(a.no_in))
+        for label, stem in (("Flow", a.flow), ("Flow-GT", a.flow_gt)):
+            if stem:
+                predictors[label] = flow_predictor(FlowModel.load(stem))
         for item in a.also:
             label, sep, stem = item.partition("=")
             if not sep or not label or not stem:

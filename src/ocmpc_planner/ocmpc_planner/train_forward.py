@@ -25,6 +25,7 @@ from ocmpc_core.training_log import plot_history
 from ocmpc_core.transition_data import VAL_EVERY_NTH_VIDEO, TransitionData, is_validation_video
 from ocmpc_core.weights_file import WeightsError, load_weights, save_weights
 
+from .flow_model import FlowModel, FlowModelConfig
 from .forward_model import ForwardModel, ForwardModelConfig
 from .implicit_model import ImplicitForwardModel, ImplicitModelConfig
 
@@ -73,7 +74,9 @@ def save_checkpoint(
 LOSS_PANELS = [("total", "loss", True), ("location_rmse_px", "1-step location RMSE (px)", False)]
 
 
-def model_class(config: ForwardModelConfig | ImplicitModelConfig):
+def model_class(config: ForwardModelConfig | ImplicitModelConfig | FlowModelConfig):
+    if isinstance(config, FlowModelConfig):
+        return FlowModel
     return ImplicitForwardModel if isinstance(config, ImplicitModelConfig) else ForwardModel
 
 
@@ -192,7 +195,13 @@ def write_model_card(
         Path(a.work or Path("out/train") / out.name) / "loss.png",
         out.with_name(out.name + "_loss.png"),
     )
-    if isinstance(model, ImplicitForwardModel) and model.config.weight_inverse > 0:
+    if isinstance(model, FlowModel):
+        what = ("Flow" + ("-GT" if model.config.weight_location > 0 else "") + " baseline: "
+                f"{model.config.kernels} transformation kernels of {model.config.kernel_size} px "
+                f"and compositing masks at {model.config.input_size} px (SNA/CDNA-style)"
+                + (", trained to move the true centres too" if model.config.weight_location > 0
+                   else ""))
+    elif isinstance(model, ImplicitForwardModel) and model.config.weight_inverse > 0:
         what = ("Imp-Inv baseline: one implicit feature for the whole frame, forward and "
                 "inverse models trained jointly")
     elif isinstance(model, ImplicitForwardModel):
@@ -227,15 +236,19 @@ def write_model_card(
         f"torch {torch.__version__}, {torch.get_num_threads()} threads)",
         "- Final validation: "
         + (
+            f"designated-pixel location RMSE {np.sqrt(val['location_px2']):.2f} px (1 step), "
+            f"moved-frame L1 {val['pred_image']:.4f}, expected distance "
+            f"{val['expected_distance_px']:.2f} px" if a.model.startswith("flow") else
             ""
             if a.model.startswith("implicit")
             # the implicit model has no locations
             else f"location RMSE {np.sqrt(val['location_px2']):.2f} px (1 step), "
         )
-        + f"recon L1 {val['recon']:.4f}, predicted-image L1 {val['pred_image']:.4f}, feature "
-        + (f"error relative to the true change {val['feature']:.3f}"
-           if getattr(model.config, "relative_feature_loss", False)
-           else f"MSE {val['feature']:.4g}")
+        + ("" if a.model.startswith("flow") else
+           f"recon L1 {val['recon']:.4f}, predicted-image L1 {val['pred_image']:.4f}, feature "
+           + (f"error relative to the true change {val['feature']:.3f}"
+              if getattr(model.config, "relative_feature_loss", False)
+              else f"MSE {val['feature']:.4g}"))
         + (f", inverse MSE {val['inverse']:.4f} (normalised pixels)" if "inverse" in val else ""),
         f"- Loss curves: `{out.name}_loss.png`",
         "",
@@ -276,10 +289,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--resume", action="store_true", help="continue from the checkpoint in --work")
     ap.add_argument(
         "--model",
-        choices=("object", "implicit", "implicit_inverse"),
+        choices=("object", "implicit", "implicit_inverse", "flow", "flow_gt"),
         default="object",
         help="object: the paper's model; implicit: the Imp-Plan baseline; implicit_inverse: the "
-        "Imp-Inv baseline (the same with an inverse head)",
+        "Imp-Inv baseline (the same with an inverse head); flow / flow_gt: the Flow baselines "
+        "(flow_gt also learns to move the true centres)",
     )
     ap.add_argument(
         "--rounds", type=int, default=1, help="object-object message passing rounds (0 = w/o IN)"
@@ -315,6 +329,8 @@ def main(argv: list[str] | None = None) -> int:
             encoder_width=a.encoder_width,
             feature_dim=a.feature_dim,
         )
+    elif a.model.startswith("flow"):
+        config = replace(FlowModelConfig(), weight_location=1.0 if a.model == "flow_gt" else 0.0)
     else:
         config = replace(ImplicitModelConfig(), encoder_width=a.encoder_width,
                          weight_inverse=1.0 if a.model == "implicit_inverse" else 0.0)
