@@ -9,7 +9,7 @@ WS := source ros_ws/install/setup.bash
 export MUJOCO_GL := egl
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: all bootstrap build lint test demo bench bench-arm bench-camera bench-demo bench-cell bench-perception bench-cem bench-ik train clean
+.PHONY: all bootstrap build lint test demo train-recorded bench bench-arm bench-camera bench-demo bench-cell bench-perception bench-cem bench-ik train clean
 all: test
 
 bootstrap: $(VENV)/.installed
@@ -33,9 +33,11 @@ test: build lint
 demo: build
 	$(WS) && scripts/ros2run ocmpc_bringup demo --out out/demo
 
-# The shipped models, end to end: collect -> train (IN, w/o IN, correction, segmenter) -> evaluate -> cards.
-# ~110 min on the 2-core CPU machine: collection ~1.5 min, the two forward models ~45 min in parallel,
-# correction ~11 min, the Imp-Plan and Imp-Inv baselines ~50 min in parallel, segmenter ~1 min.
+# The shipped models, end to end: collect -> train (IN, w/o IN, the baselines, correction, segmenter)
+# -> evaluate -> cards.
+# ~160 min on the 2-core CPU machine: collection ~1.5 min, the two forward models ~45 min in parallel,
+# correction ~11 min, the Imp-Plan and Imp-Inv baselines ~50 min in parallel, the Flow and Flow-GT
+# baselines ~50 min in parallel, segmenter ~1 min.
 DATA := data/sim_l12
 TEST_DATA := data/sim_l12_test
 RUN := $(WS) && scripts/ros2run
@@ -45,8 +47,12 @@ train: build
 	$(RUN) ocmpc_planner train_forward --data $(DATA) --out models/forward_in --steps 6000 --threads 1 & pid=$$!; \
 	$(RUN) ocmpc_planner train_forward --data $(DATA) --out models/forward_no_in --rounds 0 --steps 6000 --threads 1; \
 	wait $$pid
+	$(RUN) ocmpc_planner train_forward --model flow --data $(DATA) --out models/flow --steps 3000 --threads 1 & pid=$$!; \
+	$(RUN) ocmpc_planner train_forward --model flow_gt --data $(DATA) --out models/flow_gt --steps 3000 --threads 1; \
+	wait $$pid
 	$(RUN) ocmpc_evaluation eval_forward --data $(TEST_DATA) --model models/forward_in --no-in models/forward_no_in \
-	  --json docs/eval_forward.json --figure docs/eval_forward.png --card models/forward_in.md --card models/forward_no_in.md
+	  --flow models/flow --flow-gt models/flow_gt --json docs/eval_forward.json --figure docs/eval_forward.png \
+	  --card models/forward_in.md --card models/forward_no_in.md --card models/flow.md --card models/flow_gt.md
 	$(RUN) ocmpc_perception train_correction --data $(DATA) --out models/correction --steps 3000 --threads 2
 	$(RUN) ocmpc_evaluation eval_correction --data $(TEST_DATA) --model models/forward_in --correction models/correction \
 	  --json docs/correction_ablation.json --card models/correction.md
@@ -56,6 +62,20 @@ train: build
 	$(RUN) ocmpc_sim_bridge make_segmentation_set --out data/segmentation_set --images 30
 	$(RUN) ocmpc_perception train_segmentation --images data/segmentation_set/images \
 	  --masks data/segmentation_set/masks --out models/segmenter
+
+# Learning from recordings (docs/recording.md): random pushes through the graph on the simulated
+# arm (Kinect V2 qhd with noise) recorded into shards, the shipped forward model fine-tuned on them,
+# both evaluated on held-out recorded videos (~110 min here: recording runs in real time).
+REC_TRAIN := data/graph_arm_train
+REC_TEST := data/graph_arm_test
+train-recorded: build
+	$(RUN) ocmpc_bringup record_pushes --out $(REC_TRAIN) --videos 40 --pushes-per-video 10 --seed 100
+	$(RUN) ocmpc_bringup record_pushes --out $(REC_TEST) --videos 10 --pushes-per-video 20 --seed 200
+	$(RUN) ocmpc_planner train_forward --init models/forward_in --data $(REC_TRAIN) \
+	  --out models/forward_in_recorded $(FINETUNE) --threads 2
+	$(RUN) ocmpc_evaluation eval_forward --data $(REC_TEST) --model models/forward_in --model-label "sim only" \
+	  --also "fine-tuned=models/forward_in_recorded" --json docs/eval_forward_recorded.json \
+	  --figure docs/eval_forward_recorded.png --doc docs/eval_forward_recorded.md --card models/forward_in_recorded.md
 
 # The closed-loop benchmark (docs/results.md): the harder scenarios (three/four objects, around) and
 # the interaction probe on them (docs/interaction.md), seven more supplementary runs, then every

@@ -225,6 +225,7 @@ def run_episode(
         **execution_summary(answers, rec.history.get(t.SIM_ARM_STATUS, [])),
         "goal_distance_per_object_m": goal_distance,
         "seed": seed,
+        "episode_bag": str(bag) if bag is not None and (bag / "metadata.yaml").is_file() else None,
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     if frames:
@@ -253,7 +254,8 @@ def run_episode(
         f"{summary['initial_distance_m']:.3f} -> "
         f"{summary['final_distance_m']:.3f} m, camera frame -> push median "
         f"{_ms(summary['image_to_push_ms_median'])}; wrote {out}/summary.json, episode.gif, "
-        "distance.png"
+        "distance.png" + (f", the episode's bag {summary['episode_bag']}"
+                          if summary["episode_bag"] else "")
     )
     wall = summary["push_wall_s_median"]
     print(
