@@ -35,7 +35,7 @@ def test_a_kernel_that_shifts_moves_maps_and_their_mean():
     torch.testing.assert_close(FlowModel.move(maps, shift, masks), maps)
 
 
-@pytest.mark.parametrize("weight_location", [0.0, 1.0])  # Flow, Flow-GT
+@pytest.mark.parametrize("weight_location", [0.0, 0.01])  # Flow, Flow-GT
 def test_flow_baselines_train_and_round_trip(tiny_data, tmp_path, weight_location):
     from ocmpc_planner.train_forward import train
 
@@ -47,7 +47,7 @@ def test_flow_baselines_train_and_round_trip(tiny_data, tmp_path, weight_locatio
     rows = [h for h in history if h["split"] == "train"]
     assert rows[-1]["pred_image"] < 0.9 * rows[0]["pred_image"]
     if weight_location:  # Flow-GT learns to move the true centres
-        assert rows[-1]["expected_distance_px"] < rows[0]["expected_distance_px"]
+        assert rows[-1]["location_px"] < rows[0]["location_px"]
     with torch.no_grad():
         w = val_data.sample(np.random.default_rng(0), 3, horizon=4)
         located, maps = model.track(w["images"][:, 0], w["b"][:, 0], w["actions"])

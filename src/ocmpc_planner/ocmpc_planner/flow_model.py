@@ -8,9 +8,12 @@ within reach of a CPU). Any map M is moved by them: M' = m_0 M + sum_i m_i (kern
 frame being the frame so moved. A designated pixel is a probability map moved the same way; its
 location is the map's mean. Training: the moved frame against the next one (L1, changed pixels
 weighed `change_weight` times more, as the implicit baseline: an object is ~1 % of the frame).
-Flow-GT (`weight_location` > 0) also moves a map at each true centre and minimises the expected
-distance of the moved map to the next true centre (appendix B). `location_px2` (the squared
-distance of the moved map's mean to the next centre) is reported for both.
+Flow-GT (`weight_location` > 0) also moves a map at each true centre and minimises the distance of
+the moved map's expected location to the next true centre (appendix B). Trained on the map's
+expected distance E_p ||x - b|| instead, it did not learn to move the map in 1200 steps (2.76 px
+against no motion's 2.8; the map's own spread is a floor of that loss) while Flow, on frames only,
+was at 1.45 px. `location_px2` (the squared distance of the moved map's mean to the next centre)
+and `expected_distance_px` are reported for both.
 """
 
 from __future__ import annotations
@@ -35,7 +38,9 @@ class FlowModelConfig:
     location_sigma_px: float = 1.0  # a designated pixel's initial spread (input px)
     change_weight: float = 20.0
     change_threshold: float = 0.08
-    weight_location: float = 0.0  # > 0: Flow-GT
+    # > 0: Flow-GT, weight per pixel of location error (0.01: 1.5 px, a typical push's error
+    # before training, weighs as much as the frame's L1 then)
+    weight_location: float = 0.0
 
 
 def _conv(c_in: int, c_out: int, stride: int = 1) -> nn.Module:
@@ -163,12 +168,15 @@ class FlowModel(WeightsFileModule, nn.Module):
         m = mask.float()
         n = m.sum().clamp_min(1.0)
         expected_distance = ((p * dist).sum((-2, -1)) * m).sum() / n
-        location_px2 = (((self.expected_px(p) - b_t1) ** 2).sum(-1) * m).sum() / n
-        total = pred_img + c.weight_location * expected_distance
+        error = ((self.expected_px(p) - b_t1) ** 2).sum(-1)
+        location_px2 = (error * m).sum() / n
+        location_px = (torch.sqrt(error + 1e-6) * m).sum() / n
+        total = pred_img + c.weight_location * location_px
         zero = torch.zeros((), device=image_t.device)
         return {"total": total, "recon": zero, "pred_image": pred_img,
                 "location_px2": location_px2.detach(), "feature": zero,
-                "expected_distance_px": expected_distance.detach()}
+                "expected_distance_px": expected_distance.detach(),
+                "location_px": location_px.detach()}
 
     def forward(self, *batch: torch.Tensor) -> dict[str, torch.Tensor]:
         return self.losses(*batch)

@@ -330,7 +330,7 @@ def main(argv: list[str] | None = None) -> int:
             feature_dim=a.feature_dim,
         )
     elif a.model.startswith("flow"):
-        config = replace(FlowModelConfig(), weight_location=1.0 if a.model == "flow_gt" else 0.0)
+        config = replace(FlowModelConfig(), weight_location=0.01 if a.model == "flow_gt" else 0.0)
     else:
         config = replace(ImplicitModelConfig(), encoder_width=a.encoder_width,
                          weight_inverse=1.0 if a.model == "implicit_inverse" else 0.0)
