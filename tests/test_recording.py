@@ -247,3 +247,27 @@ def test_collections_of_other_lengths_and_object_counts_mix_into_one():
     assert not any(((v == 1) & ((t == 1) | (t == 2))).any() for v, t in starts)
     pairs = [rec.sample_pairs(rng, 16)["images"].numpy() for _ in range(10)]
     assert all((p.reshape(16, -1).max(1) > 0).all() for p in pairs)
+
+
+def test_object_ids_continue_through_a_video_when_segmentation_swaps_them():
+    from ocmpc_recording.video_recorder import continuity_order
+
+    prev = np.array([[10.0, 10.0], [30.0, 10.0], [50.0, 50.0]])
+    swapped = prev[[1, 0, 2]] + 1.5
+    assert continuity_order(prev, swapped).tolist() == [1, 0, 2]
+    assert continuity_order(prev, prev + 2.0).tolist() == [0, 1, 2]
+    unseen = swapped.copy()
+    unseen[0] = np.nan  # object 1 not seen: the others still find their rows
+    order = continuity_order(prev, unseen)
+    assert order[0] == 1 and order[2] == 2
+    rec = VideoRecorder(2, _camera())
+    rec.frame(_frame(1.0))
+    a = RecordedFrame(1.0, rec.last.rgb, None, np.array([[0.60, 0.0], [0.70, 0.0]]),
+                      np.array([[20.0, 16.0], [28.0, 16.0]]))
+    rec.last = a
+    rec.push(1.5, (0.6, 0.0), (0.62, 0.0), now_s=0)
+    rec.answered(1.5, True, 2.0)
+    b = RecordedFrame(2.0, a.rgb, None, a.centres_m[::-1] + 0.001, a.centres_px[::-1] + 1.0)
+    rec.frame(b)  # segmentation gave the ids the other way round
+    assert np.allclose(rec.frames[1].centres_px, a.centres_px + 1.0)
+    assert np.allclose(rec.frames[1].centres_m, a.centres_m + 0.001)

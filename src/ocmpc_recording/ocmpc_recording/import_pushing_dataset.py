@@ -4,11 +4,12 @@ into training shards of the project's schema.
 
 Every image goes through the models' view of its camera (`ModelView`: the table ROI cut out and
 resized), object centres come from segmentation (the same `detect_objects` the node runs, ids kept
-across a video by appearance), pushes are lifted from pixels to the table plane. Consecutive pushes
-whose images chain (one's end image is the next one's start image) become one video. The camera is
-a YAML or JSON file: the ROS camera_calibration fields (`image_width`, `image_height`,
-`camera_matrix: {data: [9]}`) or `width`/`height`/`K`, plus `T_base_camera` (4x4, the optical
-frame in `base`); images of another size but the same aspect (a resized dataset) are allowed.
+across a video by appearance, then by continuity as the recorder keeps them), pushes are lifted
+from pixels to the table plane. Consecutive pushes whose images chain (one's end image is the next
+one's start image) become one video. The camera is a YAML or JSON file: the ROS camera_calibration
+fields (`image_width`, `image_height`, `camera_matrix: {data: [9]}`) or `width`/`height`/`K`, plus
+`T_base_camera` (4x4, the optical frame in `base`); images of another size but the same aspect (a
+resized dataset) are allowed.
 """
 
 from __future__ import annotations
@@ -32,6 +33,8 @@ from ocmpc_core.push_dataset import (
     write_shard,
 )
 from ocmpc_perception.segmentation import AppearanceRegistry, SegmentationConfig, detect_objects
+
+from .video_recorder import continuity_order
 
 VIDEOS_PER_SHARD = 25
 
@@ -101,9 +104,14 @@ class _Importer:
             view_rgb = view.image(rgb)
             dets = registry.assign(detect_objects(view_rgb, self.config, camera=view.view_camera,
                                                   table_z=self.table_z))
+            px = np.array([d.pixel if d else (np.nan, np.nan) for d in dets]).reshape(-1, 2)
+            xy = np.array([d.point[:2] if d else (np.nan, np.nan) for d in dets]).reshape(-1, 2)
+            if centres_px and len(centres_px[-1]) == len(px):  # ids by continuity, as recorded
+                order = continuity_order(np.array(centres_px[-1]), px)
+                px, xy = px[order], xy[order]
             images.append(view_rgb)
-            centres_px.append([d.pixel if d else (np.nan, np.nan) for d in dets])
-            centres_m.append([d.point[:2] if d else (np.nan, np.nan) for d in dets])
+            centres_px.append(px.tolist())
+            centres_m.append(xy.tolist())
         for r in pushes:
             _, view = self.image(r.start_image, f"{src / 'data.txt'}:{r.line}")
             # dataset pixels are the image's; the view's camera was scaled to that image

@@ -2,20 +2,24 @@
 folder they go to.
 
 A video is T pushes and the T+1 frames around them: frame 0 is the newest frame before the first
-push; frame t+1 is the first frame from the push status' `frame_stamp` on (the arm has parked),
-or, for an answer without one (not executed, rejected), the first frame after the answer. A push
-nobody answers within `timeout_s`, or a new push sent while one is unanswered, discards the video
-in progress: what happened to the scene is unknown. A push sent after the last one was answered
-waits for that one's after-frame, which must be stamped before it (later frames may show the arm
-on its way); if none comes, the video is discarded. Each finished video is one shard, written
-atomically; a restarted recorder resumes after the last complete shard, so a kill loses at most
-the video in progress. No rclpy here; times are seconds.
+push; frame t+1 is the first frame from the push status' `frame_stamp` on (the arm has parked), or,
+for an answer without one (not executed, rejected), the first frame after the answer. A push nobody
+answers within `timeout_s`, or a new push sent while one is unanswered, discards the video in
+progress: what happened to the scene is unknown. Object ids are kept by continuity within a video:
+each frame's centres are put in the order that moves them least from the frame before
+(segmentation's ids come from appearance and swapped between two similar objects in 2 of the first
+40 recorded videos; a push moves an object 5 cm at most). A push sent after the last one was
+answered waits for that one's after-frame, which must be stamped before it (later frames may show
+the arm on its way); if none comes, the video is discarded. Each finished video is one shard,
+written atomically; a restarted recorder resumes after the last complete shard, so a kill loses at
+most the video in progress. No rclpy here; times are seconds.
 """
 
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from itertools import permutations
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +28,21 @@ from ocmpc_core.camera_model import CameraModel
 from ocmpc_core.push_dataset import complete_shards, shard_path, write_meta, write_shard
 
 PROTOCOL = "graph_recording"
+UNSEEN_COST_PX = 20.0  # matching an unseen object to a seen one costs as much as this much motion
+
+
+def continuity_order(previous_px: np.ndarray, current_px: np.ndarray) -> np.ndarray:
+    """The order of `current_px`'s rows (N, 2; NaN: unseen) that moves the objects least from
+    `previous_px` (same N): a permutation. Exhaustive over permutations, so for N <= 6."""
+    n = len(current_px)
+    if n != len(previous_px) or n < 2 or n > 6:
+        return np.arange(n)
+    d = np.linalg.norm(previous_px[:, None] - current_px[None], axis=-1)  # (prev, cur)
+    seen_p, seen_c = np.isfinite(previous_px).all(1), np.isfinite(current_px).all(1)
+    d = np.where(seen_p[:, None] & seen_c[None], d,
+                 np.where(seen_p[:, None] == seen_c[None], 0.0, UNSEEN_COST_PX))
+    best = min(permutations(range(n)), key=lambda p: (d[np.arange(n), list(p)].sum(), p))
+    return np.array(best)
 
 
 @dataclass(frozen=True)
@@ -111,7 +130,7 @@ class VideoRecorder:
             lost = self.discard()
             return None, f"no frame between a push's answer and the next push; {lost} pushes lost"
         self.pushes.append(p)
-        self.frames.append(frame)
+        self.frames.append(self._continued(frame))
         self.pending, self.queued = q, None
         if len(self.pushes) < self.pushes_per_video:
             return None, None
@@ -120,6 +139,14 @@ class VideoRecorder:
         if self.pending is not None:  # the queued push opens the next video from this frame
             self.frames = [frame]
         return video, None
+
+    def _continued(self, frame: RecordedFrame) -> RecordedFrame:
+        """`frame` with its objects in the order that continues the video's last frame."""
+        prev = self.frames[-1].centres_px
+        if len(prev) != len(frame.centres_px):
+            return frame
+        order = continuity_order(prev, frame.centres_px)
+        return replace(frame, centres_m=frame.centres_m[order], centres_px=frame.centres_px[order])
 
     def _arrays(self) -> dict:
         n = max(len(f.centres_m) for f in self.frames)
