@@ -68,6 +68,9 @@ train: build
 # both evaluated on held-out recorded videos (~110 min here: recording runs in real time).
 REC_TRAIN := data/graph_arm_train
 REC_TEST := data/graph_arm_test
+# chosen on the recorded folder's own validation videos (19, 39): 1-step RMSE 2.20 px before,
+# 1.36 / 1.33 / 1.30 / 1.36 / 1.37 px after 100 ... 500 steps
+FINETUNE := --steps 300 --lr 3e-4
 train-recorded: build
 	$(RUN) ocmpc_bringup record_pushes --out $(REC_TRAIN) --videos 40 --pushes-per-video 10 --seed 100
 	$(RUN) ocmpc_bringup record_pushes --out $(REC_TEST) --videos 10 --pushes-per-video 20 --seed 200

@@ -183,7 +183,8 @@ def test_a_pushing_dataset_folder_imports_into_shards_that_train(cell, tmp_path,
                           str(model), "--out", str(tuned), "--work", str(tmp_path / "work2"),
                           "--steps", "2", "--batch", "2", "--val-every", "2"]) == 0
     card = tuned.with_suffix(".md").read_text()
-    assert f"Initialised from `{model}`" in card and card.count(f"`{out}`") == 2
+    assert f"Initialised from `{model}` (trained on `{out}`: 1 videos x 4 pushes, 3 steps" in card
+    assert card.count(f"`{out}`") == 3 and "make train-recorded" in card
 
 
 @pytest.mark.parametrize("line, message", [

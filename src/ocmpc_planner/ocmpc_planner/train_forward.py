@@ -172,6 +172,18 @@ def train(
     return model.eval(), history
 
 
+def _made_from(stem: str) -> str:
+    """What the weights at `stem` were trained on, from their JSON config."""
+    try:
+        t = json.loads(Path(stem).with_suffix(".json").read_text()).get("training", {})
+    except (OSError, ValueError):
+        return "training unknown"
+    data = t.get("data")
+    data = ", ".join(f"`{d}`" for d in data) if isinstance(data, list) else f"`{data}`"
+    return (f"trained on {data}: {t.get('train_videos')} videos x {t.get('pushes_per_video')} "
+            f"pushes, {t.get('steps')} steps")
+
+
 def write_model_card(
     out: Path,
     model: torch.nn.Module,
@@ -222,9 +234,9 @@ def write_model_card(
         "## How it was made",
         "",
         f"- Command: `ros2 run ocmpc_planner train_forward {' '.join(sys.argv[1:])}` (part of "
-        "`make train`)",
-        *([f"- Initialised from `{a.init}` (fine-tuned; its own card says how it was made)"]
-          if a.init else []),
+        f"`make {'train-recorded' if a.init else 'train'}`)",
+        *([f"- Initialised from `{a.init}` ({_made_from(a.init)}; its card says more), then "
+           "fine-tuned on the data below"] if a.init else []),
         f"- Data: {', '.join(f'`{d}`' for d in a.data)}: {train_data.videos} training videos x "
         f"{train_data.steps} pushes "
         f"({train_data.videos * train_data.steps} transitions), {val_data.videos} validation "
