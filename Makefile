@@ -9,7 +9,7 @@ WS := source ros_ws/install/setup.bash
 export MUJOCO_GL := egl
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: all bootstrap build lint test demo train-recorded bench bench-arm bench-camera bench-demo bench-cell bench-perception bench-cem bench-ik train clean
+.PHONY: all bootstrap build lint test demo train-recorded bench bench-flow bench-arm bench-camera bench-demo bench-cell bench-perception bench-cem bench-ik train clean
 all: test
 
 bootstrap: $(VENV)/.installed
@@ -87,6 +87,8 @@ train-recorded: build
 BENCH_EPISODES ?= 100
 BENCH_SEED ?= 1000
 BENCH_SCENARIOS := one_object,two_objects,obstacle
+# every method but the Flow baselines, whose CEM plans take ~10 s each on this CPU (bench-flow)
+BENCH_METHODS := ocmpc,analytic,analytic_oracle,no_interaction,no_correction,imp_plan,imp_inv
 HARDER_SCENARIOS := three_objects,four_objects,around
 bench: build
 	@mkdir -p out/bench
@@ -107,7 +109,7 @@ bench: build
 	  --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --json out/bench/stall0_model.json
 	$(RUN) ocmpc_evaluation benchmark --scenario two_objects --method ocmpc --workers 1 --threads 2 \
 	  --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --json out/bench/one_worker.json
-	$(RUN) ocmpc_evaluation benchmark --scenario $(BENCH_SCENARIOS) --method all --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) \
+	$(RUN) ocmpc_evaluation benchmark --scenario $(BENCH_SCENARIOS) --method $(BENCH_METHODS) --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) \
 	  --json out/bench/results.json --figures docs \
 	  --supplement "Three and four objects, and around a blocker that must stay (the paper's harder subset); 90 pushes=out/bench/harder.json" \
 	  --supplement "Ablation: the paper's cost on the final predicted state only (ocmpc, --horizon-cost final)=out/bench/final_cost.json" \
@@ -135,6 +137,13 @@ bench-demo: build
 # The main ocmpc row with the simulated Sawyer executing every push (IK, joint trajectory, physics)
 # beside the floating finger on the same seeds (docs/results_arm.md; ~15 min here).
 ARM_EPISODES ?= 30
+# The Flow baselines on the main table's seeds: out/bench/flow.json. One CEM plan takes ~10 s on a
+# thread of this 2-core CPU, so this is days here; meant for a GPU once the benchmark takes a device.
+bench-flow: build
+	@mkdir -p out/bench
+	$(RUN) ocmpc_evaluation benchmark --scenario $(BENCH_SCENARIOS) --method flow,flow_gt \
+	  --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --json out/bench/flow.json
+
 bench-arm: build
 	@mkdir -p out/bench
 	$(RUN) ocmpc_evaluation benchmark --scenario $(BENCH_SCENARIOS) --method ocmpc --robot finger \

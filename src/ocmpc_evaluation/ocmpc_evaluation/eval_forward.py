@@ -150,7 +150,7 @@ def plot_unrolls(
     import matplotlib.pyplot as plt
 
     palette = [((220, 30, 30), "red"), ((30, 90, 230), "blue"), ((240, 150, 0), "orange"),
-               ((150, 40, 200), "purple")]
+               ((150, 40, 200), "purple"), ((0, 160, 160), "teal"), ((40, 40, 40), "black")]
     names = [n for n in result["predictions"] if n != "no motion"]
     colours = {n: palette[i % len(palette)][0] for i, n in enumerate(names)}
     collided = collided_windows(data, result["starts"], result["videos"], horizon)
