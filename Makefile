@@ -138,11 +138,12 @@ bench-demo: build
 # beside the floating finger on the same seeds (docs/results_arm.md; ~15 min here).
 ARM_EPISODES ?= 30
 # The Flow baselines on the main table's seeds: out/bench/flow.json. One CEM plan takes ~10 s on a
-# thread of this 2-core CPU, so this is days here; meant for a GPU once the benchmark takes a device.
+# thread of this 2-core CPU, so this is days here; on a GPU machine: make bench-flow FLOW_DEVICE=cuda
+FLOW_DEVICE ?= cpu
 bench-flow: build
 	@mkdir -p out/bench
 	$(RUN) ocmpc_evaluation benchmark --scenario $(BENCH_SCENARIOS) --method flow,flow_gt \
-	  --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --json out/bench/flow.json
+	  --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --device $(FLOW_DEVICE) --json out/bench/flow.json
 
 bench-arm: build
 	@mkdir -p out/bench

@@ -196,3 +196,13 @@ def test_greedy_push_backs_off_after_a_push_that_moved_nothing(cell):
     centre = scenario.start[0, :2]
     back = np.linalg.norm(second[0] - centre) - np.linalg.norm(first[0] - centre)
     assert back == pytest.approx(planner.config.backoff_m, abs=1e-6)
+
+
+def test_a_cuda_device_without_one_is_refused():
+    import torch
+
+    if torch.cuda.is_available():
+        pytest.skip("this machine has a CUDA device")
+    with pytest.raises(SystemExit, match="no CUDA device"):
+        benchmark.main(["--scenario", "one_object", "--method", "flow", "--episodes", "1",
+                        "--device", "cuda", "--no-progress"])

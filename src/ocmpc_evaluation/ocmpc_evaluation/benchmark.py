@@ -67,6 +67,7 @@ class BenchmarkConfig:
     compile: bool = True  # torch.compile the ocmpc family's fast rollout (as the planner node)
     torch_threads: int = 1  # per worker: the workers share the cores
     robot: str = "finger"  # "sawyer": each push executed by the simulated arm (IK, trajectory)
+    device: str = "cpu"  # torch device of the Flow baselines' controllers (the costly CEM)
 
 
 @dataclass(frozen=True)
@@ -198,7 +199,7 @@ def build_controller(method: str, cell, config: BenchmarkConfig, seed: int, bank
     if method in ("flow", "flow_gt"):
         from ocmpc_planner.flow_mpc import FlowMPC
 
-        return FlowMPC(bank.get(method), cam, env, mpc_config, seed)
+        return FlowMPC(bank.get(method), cam, env, mpc_config, seed, device=config.device)
     raise ValueError(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
 
 
@@ -451,8 +452,15 @@ def main(argv: list[str] | None = None) -> None:
         help="with --figures: add the table of an earlier run's --json under this title "
         "(repeatable)",
     )
+    ap.add_argument("--device", default="cpu",
+                    help="torch device of the Flow baselines' controllers, e.g. cuda")
     ap.add_argument("--no-progress", action="store_true")
     a = ap.parse_args(argv)
+    if a.device.startswith("cuda"):
+        import torch
+
+        if not torch.cuda.is_available():
+            raise SystemExit("benchmark: --device cuda asked for but torch sees no CUDA device")
 
     supplements = load_supplements(a.supplement)
     scenarios = _choices(a.scenario, SCENARIOS, "scenario")
@@ -488,6 +496,7 @@ def main(argv: list[str] | None = None) -> None:
         compile=a.compile,
         torch_threads=a.threads,
         robot=a.robot,
+        device=a.device,
     )
     jobs = [
         Job(s, m, a.seed + i, keep_frames=a.figures is not None and i == 0)
