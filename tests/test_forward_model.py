@@ -155,6 +155,19 @@ def test_training_loss_falls_and_resume_continues(tiny_data, tmp_path):
         torch.testing.assert_close(v, w, rtol=1e-4, atol=1e-5, msg=k)
 
 
+def test_a_whole_frame_feature_reads_a_map_of_its_size_and_a_crop_feature_any_size():
+    from ocmpc_core.crop_encoder import CropEncoder
+
+    frame = CropEncoder(3, 4, 8, map_hw=2).eval()  # a 32 px input leaves a 2 x 2 map
+    pooled = CropEncoder(3, 4, 8).eval()
+    with torch.no_grad():
+        assert frame(torch.rand(1, 3, 32, 32)).shape == (1, 8)
+        assert frame.head.in_features == 4 * 32  # every cell of the 32-channel map, not a mean
+        assert pooled(torch.rand(2, 3, 40, 40)).shape == (2, 8)
+        with pytest.raises(ValueError, match=r"\(3, 3\) map, the head reads 2 x 2"):
+            frame(torch.rand(1, 3, 48, 48))
+
+
 @pytest.mark.parametrize("weight_inverse", [0.0, 1.0])  # Imp-Plan, Imp-Inv
 def test_implicit_baseline_shapes_files_and_training(tiny_data, tmp_path, weight_inverse):
     from ocmpc_planner.implicit_model import ImplicitForwardModel, ImplicitModelConfig

@@ -25,7 +25,7 @@ from .demo_graph import PROFILE_VARIABLES, demo_graph
 from .process_graph import ProcessGraph, isolated_ros_env
 
 
-class Recorder:
+class DemoObserver:
     """Follows the episode over DDS: frames, tracked estimates, pushes, ground truth, planner
     status.
     """
@@ -147,7 +147,7 @@ def run_episode(
                 record=str(bag) if bag is not None else None,
             )
         )
-        rec = Recorder(graph.domain_id)
+        rec = DemoObserver(graph.domain_id)
         t = rec.topics
         state = "timeout"
         try:

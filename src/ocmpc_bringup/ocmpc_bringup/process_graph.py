@@ -3,15 +3,19 @@
 `resolve_executable` finds `<prefix>/lib/<pkg>/<exe>` through the ament index, as `ros2 run` does.
 `ProcessGraph` starts each node in its own process group with a log file, in one isolated ROS
 domain (`ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`), and on exit sends SIGINT, then SIGTERM, then
-SIGKILL. No rclpy here: the demo, the graph tests and users' scripts share it.
+SIGKILL. A domain is claimed with a lock file, so two graphs started on one machine (a test run
+beside a recording, say) never share one. No rclpy here: the demo, the graph tests and users'
+scripts share it.
 """
 
 from __future__ import annotations
 
+import fcntl
 import os
 import random
 import signal
 import subprocess
+import tempfile
 import time
 from pathlib import Path
 
@@ -47,12 +51,57 @@ def resolve_executable(package: str, executable: str) -> Path:
     return path
 
 
+DOMAINS = range(1, 102)  # Fast DDS's localhost ports fit domains up to 232
+_CLAIMED: dict[int, object] = {}  # domain -> its open, locked file (held while this process runs)
+
+
+class DomainInUse(RuntimeError):
+    pass
+
+
+def _lock_path(domain_id: int) -> Path:
+    return Path(tempfile.gettempdir()) / f"ocmpc-ros-domain-{domain_id}.lock"
+
+
+def _try_claim(domain_id: int) -> bool:
+    if domain_id in _CLAIMED:
+        return False
+    f = open(_lock_path(domain_id), "a")
+    try:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        f.close()
+        return False
+    _CLAIMED[domain_id] = f
+    return True
+
+
+def claim_ros_domain(domain_id: int | None = None) -> int:
+    """A ROS domain no other ocmpc graph on this machine holds (random in DOMAINS unless given),
+    locked until `release_ros_domain` or this process's exit. Graphs that do not use this lock
+    (a user's own) are not seen: give those another domain."""
+    if domain_id is not None:
+        if not _try_claim(domain_id):
+            raise DomainInUse(f"ROS domain {domain_id} is held by another ocmpc graph on this "
+                              f"machine ({_lock_path(domain_id)}); choose another")
+        return domain_id
+    for candidate in random.sample(DOMAINS, len(DOMAINS)):
+        if _try_claim(candidate):
+            return candidate
+    raise DomainInUse(f"every ROS domain in {DOMAINS.start}..{DOMAINS.stop - 1} is held by an "
+                      "ocmpc graph on this machine")
+
+
+def release_ros_domain(domain_id: int) -> None:
+    f = _CLAIMED.pop(domain_id, None)
+    if f is not None:
+        f.close()  # closing drops the lock
+
+
 def isolated_ros_env(domain_id: int | None = None) -> dict[str, str]:
-    """This environment with a ROS domain of its own (random in [1, 101] unless given), localhost
-    only.
-    """
+    """This environment with a ROS domain of its own (`claim_ros_domain`), localhost only."""
     env = dict(os.environ)
-    env["ROS_DOMAIN_ID"] = str(domain_id if domain_id is not None else random.randint(1, 101))
+    env["ROS_DOMAIN_ID"] = str(claim_ros_domain(domain_id))
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env.update(dds_environment(env))  # Kinect-size frames through shared memory in one piece
     env.setdefault("MUJOCO_GL", "egl")
@@ -167,6 +216,7 @@ class ProcessGraph:
 
     def __exit__(self, *exc) -> None:
         self.stop_all()
+        release_ros_domain(self.domain_id)  # a no-op where this process did not claim it
 
 
 def wait_until(predicate, timeout_s: float, poll_s: float = 0.05) -> bool:

@@ -77,8 +77,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--noise", choices=("none", "kinect2"), default=None, help="sensor noise")
     ap.add_argument("--timeout", type=float, default=4 * 3600.0, help="seconds (default 4 h)")
     ap.add_argument("--domain-id", type=int, default=None,
-                    help="ROS domain (default: a random one in 1..101); give a long run one of "
-                    "its own so that no other graph on this machine talks into it")
+                    help="ROS domain (default: a free one in 1..101; ocmpc graphs on one "
+                    "machine claim theirs with a lock file, other ROS graphs are not seen)")
     a = ap.parse_args(argv)
     if min(a.videos, a.pushes_per_video) < 1 or not 1 <= a.n_objects <= 4:
         print("record_pushes: --videos, --pushes-per-video >= 1 and --n-objects in 1..4",

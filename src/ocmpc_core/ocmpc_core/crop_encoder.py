@@ -61,10 +61,14 @@ class CropEncoder(nn.Module):
     """ResNet-18 topology (stem + 4 stages x 2 basic blocks, widths w, 2w, 4w, 8w) -> `out_dim`
     vector.
 
-    The stem is a stride-2 5x5 conv without max-pool: crops are small (tens of pixels).
+    The stem is a stride-2 5x5 conv without max-pool: crops are small (tens of pixels). The head
+    pools the last map (what a crop shows, wherever in the crop), or, given `map_hw` (the last
+    map's side: the input side / 16), reads the flattened map, which keeps *where* things are: a
+    whole-frame feature needs that (pooled, it barely saw where an object is, docs/imp_plan.md).
     """
 
-    def __init__(self, in_channels: int = 3, width: int = 16, out_dim: int = 32) -> None:
+    def __init__(self, in_channels: int = 3, width: int = 16, out_dim: int = 32,
+                 map_hw: int | None = None) -> None:
         super().__init__()
         self.stem = nn.Sequential(
             nn.Conv2d(in_channels, width, 5, 2, 2, bias=False),
@@ -77,10 +81,16 @@ class CropEncoder(nn.Module):
             layers += [BasicBlock(c, w, 1 if i == 0 else 2), BasicBlock(w, w, 1)]
             c = w
         self.stages = nn.Sequential(*layers)
-        self.head = nn.Linear(c, out_dim)
+        self.map_hw = map_hw
+        self.head = nn.Linear(c * (map_hw or 1) ** 2, out_dim)
 
     def forward(self, crops: torch.Tensor) -> torch.Tensor:
         """(..., C, s, s) crops -> (..., out_dim)."""
         lead = crops.shape[:-3]
         x = self.stages(self.stem(crops.reshape(-1, *crops.shape[-3:])))
-        return self.head(x.mean(dim=(2, 3))).reshape(*lead, -1)
+        if self.map_hw is None:
+            return self.head(x.mean(dim=(2, 3))).reshape(*lead, -1)
+        if x.shape[-1] != self.map_hw or x.shape[-2] != self.map_hw:
+            raise ValueError(f"input gives a {tuple(x.shape[-2:])} map, the head reads "
+                             f"{self.map_hw} x {self.map_hw}")
+        return self.head(x.flatten(1)).reshape(*lead, -1)

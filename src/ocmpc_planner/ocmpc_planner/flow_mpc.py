@@ -17,36 +17,21 @@ import torch
 
 from ocmpc_core.camera_model import CameraModel
 from ocmpc_core.image_tensor import rgb_to_tensor
-from ocmpc_core.model_view import require_view_camera
 from ocmpc_core.push_envelope import PushEnvelope
 
-from .cem import CEMResult, CrossEntropyPlanner
+from .cem import CEMResult
 from .flow_model import FlowModel
+from .frame_controller import FrameCEMController
 from .mpc import MPCConfig
-from .table_plane import TablePlane, occupancy, starts_on_objects
 
 
-class FlowMPC:
-    def __init__(
-        self,
-        model: FlowModel,
-        camera: CameraModel,
-        envelope: PushEnvelope,
-        config: MPCConfig | None = None,
-        seed: int = 0,
-        device: str = "cpu",
-    ) -> None:
-        self.device = torch.device(device)
-        require_view_camera(camera, model.config.image_size)
-        self.model, self.envelope = model.to(self.device).eval(), envelope
-        self.config = config or MPCConfig()
-        self.plane = TablePlane(camera, self.config.centre_height_m, self.config.table_z)
-        self.cem = CrossEntropyPlanner(envelope, self.config.cem, seed)
-        self.image: np.ndarray | None = None
+class FlowMPC(FrameCEMController):
+    def __init__(self, model: FlowModel, camera: CameraModel, envelope: PushEnvelope,
+                 config: MPCConfig | None = None, seed: int = 0, device: str = "cpu") -> None:
+        super().__init__(model, camera, envelope, config, seed, device)
         self.maps: torch.Tensor | None = None  # (1, N, s, s) the designated pixels
         self.goal_px: torch.Tensor | None = None  # (1, N, 2)
         self.pending: torch.Tensor | None = None  # the maps after the planned push
-        self.last: CEMResult | None = None
 
     @torch.no_grad()
     def start(self, rgb: np.ndarray, centres_px: np.ndarray, goal_rgb: np.ndarray,
@@ -70,9 +55,6 @@ class FlowMPC:
     def estimated_xy_m(self) -> np.ndarray:
         return self.plane.pixels_to_metres(self._estimate_px())
 
-    def pixels_to_metres(self, pixels: np.ndarray) -> np.ndarray:
-        return self.plane.pixels_to_metres(pixels)
-
     def estimated_distances_m(self) -> np.ndarray:
         goal = self.plane.pixels_to_metres(self.goal_px[0].cpu().numpy())
         return np.linalg.norm(self.estimated_xy_m() - goal, axis=1)
@@ -82,23 +64,16 @@ class FlowMPC:
         if self.maps is None:
             raise RuntimeError("FlowMPC.plan called before start")
         image = rgb_to_tensor(self.image, self.device)
-        occupied = occupancy(self.image, self.config.segmentation, self.config.finger_clearance_px)
         final_only = self.config.horizon_cost == "final"
 
-        def cost(pushes_m: torch.Tensor) -> torch.Tensor:
-            pushes_px = self.plane.pushes_to_pixels(pushes_m, self.device)
+        def cost(pushes_px: torch.Tensor) -> torch.Tensor:
             n = len(pushes_px)
             located, _ = self.model.track(image.expand(n, -1, -1, -1), None, pushes_px,
                                           self.maps.expand(n, -1, -1, -1))
             steps = located[-1:] if final_only else located
-            c = sum(((b - self.goal_px) ** 2).sum((1, 2)) for b in steps)
-            blocked = starts_on_objects(occupied, pushes_px).to(self.device)
-            return torch.where(blocked, torch.full_like(c, float("inf")), c).cpu()
+            return sum(((b - self.goal_px) ** 2).sum((1, 2)) for b in steps)
 
-        mean = (self.cem.warm_start(self.last)
-                if (self.last is not None and self.config.warm_start) else None)
-        result = self.cem.plan(cost, anchors=self.estimated_xy_m(), mean=mean)
-        self.last = result
+        result = self.search(cost, anchors=self.estimated_xy_m())
         push_px = self.plane.pushes_to_pixels(torch.from_numpy(result.actions[:1]).float()[None],
                                               self.device)
         located, self.pending = self.model.track(image, None, push_px, self.maps)

@@ -11,29 +11,16 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from ocmpc_core.camera_model import CameraModel
 from ocmpc_core.image_tensor import rgb_to_tensor
-from ocmpc_core.model_view import require_view_camera
-from ocmpc_core.push_envelope import PushEnvelope
 
-from .implicit_model import ImplicitForwardModel
-from .mpc import MPCConfig
-from .table_plane import TablePlane, occupancy
+from .frame_controller import FrameController
 
 BACK_OFF_M = 0.005  # step of moving a blocked start back along the push
 BACK_OFF_STEPS = 10
 
 
-class ImplicitInverse:
-    def __init__(self, model: ImplicitForwardModel, camera: CameraModel, envelope: PushEnvelope,
-                 config: MPCConfig | None = None, device: str = "cpu") -> None:
-        require_view_camera(camera, model.config.image_size)
-        self.device = torch.device(device)
-        self.model, self.camera, self.envelope = model.to(self.device).eval(), camera, envelope
-        self.config = config or MPCConfig()
-        self.plane = TablePlane(camera, self.config.centre_height_m, self.config.table_z)
-        self.goal: torch.Tensor | None = None
-        self.image: np.ndarray | None = None
+class ImplicitInverse(FrameController):
+    goal: torch.Tensor | None = None
 
     @torch.no_grad()
     def start(self, rgb: np.ndarray, centres_px, goal_rgb: np.ndarray, goal_px) -> None:
@@ -47,9 +34,6 @@ class ImplicitInverse:
     def estimated_distances_m(self) -> None:
         return None
 
-    def pixels_to_metres(self, pixels: np.ndarray) -> np.ndarray:
-        return self.plane.pixels_to_metres(pixels)
-
     @torch.no_grad()
     def plan(self) -> tuple[np.ndarray, None, None]:
         if self.goal is None:
@@ -58,8 +42,7 @@ class ImplicitInverse:
         push_px = self.model.infer_push(g, self.goal)[0].cpu().numpy().astype(np.float64)
         table = self.camera.pixel_to_plane(push_px, self.config.table_z)[:, :2]
         start, end = self.envelope.clip(table[0], table[1])
-        occupied = occupancy(self.image, self.config.segmentation,
-                             self.config.finger_clearance_px).numpy()
+        occupied = self.occupied().numpy()
         back = (start - end) / max(np.linalg.norm(start - end), 1e-9)
         for _ in range(BACK_OFF_STEPS):
             u, v = np.rint(self.camera.project([[*start, self.config.table_z]])[0]).astype(int)

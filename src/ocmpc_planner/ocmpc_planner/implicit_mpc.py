@@ -12,37 +12,14 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from ocmpc_core.camera_model import CameraModel
 from ocmpc_core.image_tensor import rgb_to_tensor
-from ocmpc_core.model_view import require_view_camera
-from ocmpc_core.push_envelope import PushEnvelope
 
-from .cem import CEMConfig, CEMResult, CrossEntropyPlanner
-from .implicit_model import ImplicitForwardModel
-from .mpc import MPCConfig
-from .table_plane import TablePlane, occupancy, starts_on_objects
+from .cem import CEMConfig, CEMResult
+from .frame_controller import FrameCEMController
 
 
-class ImplicitMPC:
-    def __init__(
-        self,
-        model: ImplicitForwardModel,
-        camera: CameraModel,
-        envelope: PushEnvelope,
-        config: MPCConfig | None = None,
-        seed: int = 0,
-        device: str = "cpu",
-    ) -> None:
-        self.device = torch.device(device)
-        size = model.config.image_size
-        require_view_camera(camera, size)
-        self.model, self.envelope = model.to(self.device).eval(), envelope
-        self.config = config or MPCConfig()
-        self.plane = TablePlane(camera, self.config.centre_height_m, self.config.table_z)
-        self.cem = CrossEntropyPlanner(envelope, self.config.cem, seed)
-        self.goal: torch.Tensor | None = None
-        self.image: np.ndarray | None = None
-        self.last: CEMResult | None = None
+class ImplicitMPC(FrameCEMController):
+    goal: torch.Tensor | None = None
 
     @torch.no_grad()
     def start(
@@ -55,9 +32,6 @@ class ImplicitMPC:
     def estimated_xy_m(self) -> None:
         return None
 
-    def pixels_to_metres(self, pixels: np.ndarray) -> np.ndarray:
-        return self.plane.pixels_to_metres(pixels)
-
     def estimated_distances_m(self) -> None:
         return None
 
@@ -66,22 +40,13 @@ class ImplicitMPC:
         if self.goal is None:
             raise RuntimeError("ImplicitMPC.plan called before start")
         g = self.model.encode(rgb_to_tensor(self.image, self.device))
-        occupied = occupancy(self.image, self.config.segmentation, self.config.finger_clearance_px)
 
-        def cost(pushes_m: torch.Tensor) -> torch.Tensor:
-            pushes_px = self.plane.pushes_to_pixels(pushes_m, self.device)
-            final = self.model.predict(g.expand(len(pushes_m), -1), pushes_px)[-1]
-            c = ((final - self.goal) ** 2).sum(-1)
-            blocked = starts_on_objects(occupied, pushes_px).to(self.device)
-            return torch.where(blocked, torch.full_like(c, float("inf")), c).cpu()
+        def cost(pushes_px: torch.Tensor) -> torch.Tensor:
+            final = self.model.predict(g.expand(len(pushes_px), -1), pushes_px)[-1]
+            return ((final - self.goal) ** 2).sum(-1)
 
-        mean = (
-            self.cem.warm_start(self.last)
-            if (self.last is not None and self.config.warm_start)
-            else None
-        )
-        self.last = self.cem.plan(cost, anchors=None, mean=mean)
-        return self.last.actions[0], None, self.last
+        result = self.search(cost)
+        return result.actions[0], None, result
 
     def observe(
         self, rgb: np.ndarray, predicted_px: None = None, detections_px: None = None

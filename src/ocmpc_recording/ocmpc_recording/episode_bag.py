@@ -9,6 +9,7 @@ goal) still get it. No rclpy here.
 
 from __future__ import annotations
 
+import importlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
@@ -29,6 +30,12 @@ _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
 class BagError(ValueError):
     """A bag that cannot be written or read; the message names the path."""
+
+
+def message_class(msgtype: str):
+    """'sensor_msgs/msg/Image' -> the Python message class (to subscribe or publish it)."""
+    package, kind, name = msgtype.split("/")
+    return getattr(importlib.import_module(f"{package}.{kind}"), name)
 
 
 def _qos(latched: bool) -> Qos:

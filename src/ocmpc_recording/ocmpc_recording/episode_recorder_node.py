@@ -12,23 +12,15 @@ local where its publisher is latched, and written with its receive time. The bag
 
 from __future__ import annotations
 
-import importlib
-
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ocmpc_core import topics
 from ocmpc_core.node_runtime import float_range, run_node
 
-from .episode_bag import BagError, EpisodeBagWriter
+from .episode_bag import BagError, EpisodeBagWriter, message_class
 
 SKIPPED = ("/parameter_events", "/rosout")  # graph plumbing, not the episode
-
-
-def message_class(msgtype: str):
-    """'sensor_msgs/msg/Image' -> the Python message class."""
-    package, kind, name = msgtype.split("/")
-    return getattr(importlib.import_module(f"{package}.{kind}"), name)
 
 
 class EpisodeRecorderNode(Node):

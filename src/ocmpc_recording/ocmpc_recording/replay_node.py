@@ -16,8 +16,7 @@ import time
 import rclpy
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from .episode_bag import BagError, bag_messages, bag_topics
-from .episode_recorder_node import message_class
+from .episode_bag import BagError, bag_messages, bag_topics, message_class
 
 
 def replay(bag: str, exclude: set[str], rate: float, wait_s: float) -> dict[str, int]:
