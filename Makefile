@@ -9,7 +9,7 @@ WS := source ros_ws/install/setup.bash
 export MUJOCO_GL := egl
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: all bootstrap build lint test demo train-recorded bench bench-flow bench-arm bench-camera bench-demo bench-cell bench-perception bench-cem bench-ik train clean
+.PHONY: all bootstrap build lint test demo train-recorded bench bench-report bench-flow bench-arm bench-camera bench-demo bench-cell bench-perception bench-cem bench-ik train clean
 all: test
 
 bootstrap: $(VENV)/.installed
@@ -56,9 +56,11 @@ train: build
 	$(RUN) ocmpc_perception train_correction --data $(DATA) --out models/correction --steps 3000 --threads 2
 	$(RUN) ocmpc_evaluation eval_correction --data $(TEST_DATA) --model models/forward_in --correction models/correction \
 	  --json docs/correction_ablation.json --card models/correction.md
-	$(RUN) ocmpc_planner train_forward --model implicit --data $(DATA) --out models/imp_plan --steps 3000 --threads 1 & pid=$$!; \
+	$(RUN) ocmpc_planner train_forward --model implicit --data $(DATA) --out out/train/imp_plan_joint --steps 2500 --threads 2 & pid=$$!; \
 	$(RUN) ocmpc_planner train_forward --model implicit_inverse --data $(DATA) --out models/imp_inv --steps 2000 --threads 1; \
 	wait $$pid
+	$(RUN) ocmpc_planner train_forward --model implicit --init out/train/imp_plan_joint --dynamics-only --data $(DATA) \
+	  --out models/imp_plan --steps 4000 --batch 256 --threads 2
 	$(RUN) ocmpc_sim_bridge make_segmentation_set --out data/segmentation_set --images 30
 	$(RUN) ocmpc_perception train_segmentation --images data/segmentation_set/images \
 	  --masks data/segmentation_set/masks --out models/segmenter
@@ -90,6 +92,17 @@ BENCH_SCENARIOS := one_object,two_objects,obstacle
 # every method but the Flow baselines, whose CEM plans take ~10 s each on this CPU (bench-flow)
 BENCH_METHODS := ocmpc,analytic,analytic_oracle,no_interaction,no_correction,imp_plan,imp_inv
 HARDER_SCENARIOS := three_objects,four_objects,around
+BENCH_SUPPLEMENTS := \
+  --supplement "Three and four objects, and around a blocker that must stay (the paper's harder subset); 90 pushes=out/bench/harder.json" \
+  --supplement "Ablation: the paper's cost on the final predicted state only (ocmpc, --horizon-cost final)=out/bench/final_cost.json" \
+  --supplement "The literal protocol: pushes up to 1.5 cm, goals 15 x 1.5 cm away (--push-length 0.015)=out/bench/literal_protocol.json" \
+  --supplement "Goal orientations at random (--turn-goals), feature weight lambda = 100 (default)=out/bench/turned_goals.json" \
+  --supplement "Goal orientations at random (--turn-goals), feature weight lambda = 0 (--feature-weight 0)=out/bench/turned_goals_lambda0.json" \
+  --supplement "The tracker also snapping to segmentation detections (--associate; the main table does not)=out/bench/associate.json" \
+  --supplement "Ablation: no wider CEM search when the estimate stalls (ocmpc, --stall-steps 0)=out/bench/stall0_model.json" \
+  --supplement "Planning time with both cores to one episode, as the planner node has them (--workers 1 --threads 2)=out/bench/one_worker.json"
+FLOW_TITLE := The Flow baselines (make bench-flow), the main table's scenarios and seeds
+FLOW_SUPPLEMENT = $(if $(wildcard out/bench/flow.json),--supplement "$(FLOW_TITLE)=out/bench/flow.json")
 bench: build
 	@mkdir -p out/bench
 	$(RUN) ocmpc_evaluation benchmark --scenario $(HARDER_SCENARIOS) --method ocmpc,no_interaction,analytic \
@@ -111,14 +124,12 @@ bench: build
 	  --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --json out/bench/one_worker.json
 	$(RUN) ocmpc_evaluation benchmark --scenario $(BENCH_SCENARIOS) --method $(BENCH_METHODS) --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) \
 	  --json out/bench/results.json --figures docs \
-	  --supplement "Three and four objects, and around a blocker that must stay (the paper's harder subset); 90 pushes=out/bench/harder.json" \
-	  --supplement "Ablation: the paper's cost on the final predicted state only (ocmpc, --horizon-cost final)=out/bench/final_cost.json" \
-	  --supplement "The literal protocol: pushes up to 1.5 cm, goals 15 x 1.5 cm away (--push-length 0.015)=out/bench/literal_protocol.json" \
-	  --supplement "Goal orientations at random (--turn-goals), feature weight lambda = 100 (default)=out/bench/turned_goals.json" \
-	  --supplement "Goal orientations at random (--turn-goals), feature weight lambda = 0 (--feature-weight 0)=out/bench/turned_goals_lambda0.json" \
-	  --supplement "The tracker also snapping to segmentation detections (--associate; the main table does not)=out/bench/associate.json" \
-	  --supplement "Ablation: no wider CEM search when the estimate stalls (ocmpc, --stall-steps 0)=out/bench/stall0_model.json" \
-	  --supplement "Planning time with both cores to one episode, as the planner node has them (--workers 1 --threads 2)=out/bench/one_worker.json"
+	  $(BENCH_SUPPLEMENTS) $(FLOW_SUPPLEMENT)
+
+# docs/results.md again from the runs' JSON files (after editing docs/results_notes.md; no episodes)
+bench-report: build
+	$(RUN) ocmpc_evaluation results_report --json out/bench/results.json --folder docs \
+	  $(BENCH_SUPPLEMENTS) $(FLOW_SUPPLEMENT)
 
 # The benchmark through the Kinect V2 qhd camera with sensor noise (docs/results_camera.md; ~9 min here).
 bench-camera: build
@@ -144,6 +155,7 @@ bench-flow: build
 	@mkdir -p out/bench
 	$(RUN) ocmpc_evaluation benchmark --scenario $(BENCH_SCENARIOS) --method flow,flow_gt \
 	  --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --device $(FLOW_DEVICE) --json out/bench/flow.json
+	$(MAKE) bench-report
 
 bench-arm: build
 	@mkdir -p out/bench

@@ -168,14 +168,44 @@ def test_a_whole_frame_feature_reads_a_map_of_its_size_and_a_crop_feature_any_si
             frame(torch.rand(1, 3, 48, 48))
 
 
-@pytest.mark.parametrize("weight_inverse", [0.0, 1.0])  # Imp-Plan, Imp-Inv
-def test_implicit_baseline_shapes_files_and_training(tiny_data, tmp_path, weight_inverse):
+def test_null_pushes_pass_clear_of_every_object_and_keep_the_batch_push_lengths():
+    from ocmpc_planner.implicit_model import ImplicitForwardModel, ImplicitModelConfig
+
+    torch.manual_seed(0)
+    model = ImplicitForwardModel(ImplicitModelConfig(image_size=64, input_size=32, encoder_width=4,
+                                                     feature_dim=16, hidden=32, decoder_width=8))
+    b = torch.tensor([[[20.0, 20.0], [44.0, 40.0]], [[32.0, 32.0], [0.0, 0.0]]])
+    mask = torch.tensor([[True, True], [True, False]])  # the second scene's padding is no object
+    pushes = torch.tensor([[[5.0, 5.0], [60.0, 60.0]], [[60.0, 5.0], [5.0, 60.0]]])
+    found_any = False
+    for _ in range(20):
+        new, found = model.null_pushes(b, mask, pushes)
+        for i in range(2):
+            if not found[i]:
+                assert torch.equal(new[i], pushes[i])
+                continue
+            found_any = True
+            s, e = new[i]
+            for n in range(2):
+                if mask[i, n]:
+                    t = ((b[i, n] - s) @ (e - s) / (e - s).pow(2).sum()).clamp(0, 1)
+                    assert (b[i, n] - (s + t * (e - s))).norm() > 0.2 * 64
+            assert torch.isclose((e - s).norm(), (pushes[:, 1] - pushes[:, 0]).norm(dim=-1),
+                                 atol=1e-3).any()
+            assert ((s >= 5.0) & (s <= 60.0)).all()  # starts within the batch's push extent
+    assert found_any
+
+
+@pytest.mark.parametrize("weight_inverse, null_push_fraction", [
+    (0.0, 0.0), (1.0, 0.0), (1.0, 0.25)])  # no inverse head, Imp-Inv, Imp-Plan
+def test_implicit_baseline_shapes_files_and_training(tiny_data, tmp_path, weight_inverse,
+                                                     null_push_fraction):
     from ocmpc_planner.implicit_model import ImplicitForwardModel, ImplicitModelConfig
     from ocmpc_planner.train_forward import train
 
     config = ImplicitModelConfig(
         image_size=64, input_size=32, encoder_width=4, feature_dim=16, hidden=32, decoder_width=8,
-        weight_inverse=weight_inverse,
+        weight_inverse=weight_inverse, null_push_fraction=null_push_fraction,
     )
     train_data, val_data = tiny_data
     model, history = train(
@@ -210,8 +240,29 @@ def test_implicit_baseline_shapes_files_and_training(tiny_data, tmp_path, weight
     model.save(tmp_path / "imp")
     loaded = ImplicitForwardModel.load(tmp_path / "imp")
     assert loaded.config.weight_inverse == weight_inverse
+    assert loaded.config.null_push_fraction == null_push_fraction
     with pytest.raises(WeightsError, match="expected 'ocmpc_forward_model'"):
         ForwardModel.load(tmp_path / "imp")
+
+
+def test_the_dynamics_stage_trains_only_the_dynamics_and_learns_that_misses_change_nothing(
+        tiny_data, tmp_path):
+    from ocmpc_planner.implicit_dynamics import train_dynamics
+    from ocmpc_planner.implicit_model import ImplicitForwardModel, ImplicitModelConfig
+
+    torch.manual_seed(0)
+    model = ImplicitForwardModel(ImplicitModelConfig(
+        image_size=64, input_size=32, encoder_width=4, feature_dim=16, hidden=32, decoder_width=8,
+        weight_inverse=1.0, null_push_fraction=0.5, null_clearance=0.15))
+    before = {k: v.clone() for k, v in model.state_dict().items()}
+    train_data, val_data = tiny_data
+    model, history = train_dynamics(model, train_data, val_data, steps=300, batch=32, lr=3e-3,
+                                    val_every=100, progress=False)
+    val = [h for h in history if h["split"] == "val"]
+    assert len(val) == 3 and val[-1]["null_change"] < 0.5 * val[0]["null_change"]
+    for k, v in model.state_dict().items():  # the encoder, decoder and inverse head as they were
+        moved = not torch.equal(v, before[k])
+        assert moved == k.startswith(("dynamics.", "action_embedding.")) or "num_batches" in k, k
 
 
 def test_train_cli_under_torchrun_ddp(tiny_folder, tmp_path):

@@ -17,7 +17,17 @@ is shaped by the pixel terms, through D(P(g^t, a)) too). `change_weight` 0 and
 
 With `weight_inverse` > 0 the model also has an inverse head I(g^t, g^{t+1}) -> the push, trained
 jointly (|I - a|^2 on the push's normalised pixel coordinates): the Imp-Inv baseline (Agrawal et
-al. 2016, as the paper's appendix B), applied greedily as I(g^now, g^goal).
+al. 2016, as the paper's appendix B), applied greedily as I(g^now, g^goal). Imp-Plan is, in the
+paper's words, "a variant of Imp-Inv" with the pixel decoder added: the inverse head shapes its
+feature too (trained without it, the feature's distance to the goal did not fall as the object
+approached it, docs/imp_plan.md).
+
+`null_push_fraction`: the collected pushes are all aimed at objects (appendix A), but Imp-Plan's
+CEM searches the whole table (it has no locations): trained on the data alone, its dynamics
+predicted a push 8 cm from any object to change the feature by 74 % of a typical push's true
+change, and CEM chose such pushes. This share of each batch is replaced by (I^t, a push that
+passes at least `null_clearance` of the image side from every object centre, I^t), what such a
+push does (the finger is out of the frame when it is taken); no inverse term on them.
 """
 
 from __future__ import annotations
@@ -49,7 +59,14 @@ class ImplicitModelConfig:
     change_weight: float = 20.0  # pixel terms: weight of a changed pixel (1 + this) vs a still one
     change_threshold: float = 0.08  # a pixel changed if a channel moved this much (0..1)
     relative_feature_loss: bool = True
-    weight_inverse: float = 0.0  # > 0: an inverse head (the Imp-Inv baseline)
+    # the encoder's head reads its flattened last map (keeps where things are) instead of pooling
+    spatial_feature: bool = True
+    weight_inverse: float = 0.0  # > 0: an inverse head (Imp-Inv; Imp-Plan is its variant)
+    # share of each batch's transitions replaced by a push that touches nothing (frame unchanged)
+    null_push_fraction: float = 0.0
+    # such a push passes this far (share of the image side) off every object centre: 0.2 x 128 px
+    # is 8.8 cm on the sim cell, clear of the largest L (bounding radius < 7 cm) and the finger
+    null_clearance: float = 0.2
 
 
 class ImplicitForwardModel(WeightsFileModule, nn.Module):
@@ -61,7 +78,8 @@ class ImplicitForwardModel(WeightsFileModule, nn.Module):
         self.config = c = config or ImplicitModelConfig()
         if c.input_size % 16:
             raise ValueError(f"input_size must be a multiple of 16, got {c.input_size}")
-        self.encoder = CropEncoder(3, c.encoder_width, c.feature_dim)
+        self.encoder = CropEncoder(3, c.encoder_width, c.feature_dim,
+                                   c.input_size // 16 if c.spatial_feature else None)
         self.action_embedding = mlp([6, c.hidden, 64])
         self.dynamics = mlp([c.feature_dim + 64, c.hidden, c.hidden, c.feature_dim])
         self.seed_hw = c.input_size // 16
@@ -119,8 +137,41 @@ class ImplicitForwardModel(WeightsFileModule, nn.Module):
         changed = ((small_t1 - small_t).abs().amax(1, keepdim=True) > c.change_threshold).float()
         return 1.0 + c.change_weight * F.max_pool2d(changed, 3, 1, 1)
 
+    def null_pushes(self, b_t: torch.Tensor, mask: torch.Tensor, action: torch.Tensor,
+                    tries: int = 16) -> tuple[torch.Tensor, torch.Tensor]:
+        """(B, 2, 2) random pushes within the batch's push extent, as long as its pushes, whose
+        stroke passes `null_clearance` off every object centre; and (B,) bool where one was found
+        (the others keep their push)."""
+        c = self.config
+        clearance = c.null_clearance * c.image_size
+        pts = action.reshape(-1, 2)
+        lo, hi = pts.min(0).values, pts.max(0).values
+        lengths = (action[:, 1] - action[:, 0]).norm(dim=-1)
+        b = len(action)
+        start = lo + (hi - lo) * torch.rand(b, tries, 2, device=action.device)
+        angle = 2 * torch.pi * torch.rand(b, tries, device=action.device)
+        length = lengths[torch.randint(0, b, (b, tries), device=action.device)]
+        end = start + length[..., None] * torch.stack([angle.cos(), angle.sin()], -1)
+        ab = (end - start)[:, :, None]  # (B, tries, 1, 2) against (B, 1, N, 2) centres
+        ap = b_t[:, None] - start[:, :, None]
+        t = ((ap * ab).sum(-1) / (ab**2).sum(-1).clamp_min(1e-9)).clamp(0, 1)
+        gap = (ap - t[..., None] * ab).norm(dim=-1)  # (B, tries, N)
+        gap = torch.where(mask[:, None], gap, torch.full_like(gap, float("inf"))).amin(-1)
+        best = gap.argmax(1)
+        found = gap.gather(1, best[:, None])[:, 0] > clearance
+        rows = torch.arange(b, device=action.device)
+        pushes = torch.stack([start[rows, best], end[rows, best]], 1)
+        return torch.where(found[:, None, None], pushes, action), found
+
     def losses(self, image_t, image_t1, b_t, b_t1, mask, action) -> dict[str, torch.Tensor]:
         c = self.config
+        null = torch.zeros(len(action), dtype=torch.bool, device=action.device)
+        if c.null_push_fraction > 0 and self.training:
+            chosen = torch.rand(len(action), device=action.device) < c.null_push_fraction
+            pushes, found = self.null_pushes(b_t, mask, action)
+            null = chosen & found
+            action = torch.where(null[:, None, None], pushes, action)
+            image_t1 = torch.where(null[:, None, None, None], image_t, image_t1)
         small_t, small_t1 = self._small(image_t), self._small(image_t1)
         g_t, g_t1 = self.encode(image_t), self.encode(image_t1)
         pred = self.step(g_t, action)
@@ -138,9 +189,11 @@ class ImplicitForwardModel(WeightsFileModule, nn.Module):
         total = c.weight_recon * recon + c.weight_pred_image * pred_img + c.weight_feature * feat
         zero = torch.zeros((), device=image_t.device)
         out = {"recon": recon, "pred_image": pred_img, "location_px2": zero, "feature": feat}
-        if c.weight_inverse > 0:
+        if c.weight_inverse > 0:  # not on null pushes: any push that touches nothing fits those
             inferred = self.inverse(torch.cat([g_t, g_t1], -1))
-            out["inverse"] = ((inferred - self._normalised(action)) ** 2).sum(-1).mean()
+            keep = (~null).float()
+            error = ((inferred - self._normalised(action)) ** 2).sum(-1)
+            out["inverse"] = (error * keep).sum() / keep.sum().clamp_min(1.0)
             total = total + c.weight_inverse * out["inverse"]
         return {"total": total, **out}
 

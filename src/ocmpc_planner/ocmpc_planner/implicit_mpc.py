@@ -1,10 +1,12 @@
 """The Imp-Plan baseline's controller: CEM over push sequences in the implicit frame-feature space.
 
-Cost = ||g^H - g^goal||^2 with g = E(frame) and g^H the feature after H predicted pushes. There
-are no object locations in this model: the state is the latest image's feature (it is re-encoded
-after every push, so the loop is closed by construction), CEM samples starts over the whole
-table (no anchors), and it cannot say when it is done. First pushes that would start on an
-object are excluded as for ocmpc.
+Cost = sum_h ||g^h - g^goal||^2 with g = E(frame) and g^h the feature after h predicted pushes,
+summed over the horizon as ocmpc's distances are (`horizon_cost` "final": the last step's only,
+which does not care whether the push that helps comes first or last, so a first push that
+touches nothing costs the same). There are no object locations in this model: the state is the
+latest image's feature (re-encoded after every push, so the loop is closed by construction), CEM
+samples starts over the whole table (no anchors), and it cannot say when it is done. First pushes
+that would start on an object are excluded as for ocmpc.
 """
 
 from __future__ import annotations
@@ -40,10 +42,12 @@ class ImplicitMPC(FrameCEMController):
         if self.goal is None:
             raise RuntimeError("ImplicitMPC.plan called before start")
         g = self.model.encode(rgb_to_tensor(self.image, self.device))
+        final_only = self.config.horizon_cost == "final"
 
         def cost(pushes_px: torch.Tensor) -> torch.Tensor:
-            final = self.model.predict(g.expand(len(pushes_px), -1), pushes_px)[-1]
-            return ((final - self.goal) ** 2).sum(-1)
+            predicted = self.model.predict(g.expand(len(pushes_px), -1), pushes_px)
+            steps = predicted[-1:] if final_only else predicted
+            return sum(((p - self.goal) ** 2).sum(-1) for p in steps)
 
         result = self.search(cost)
         return result.actions[0], None, result

@@ -172,6 +172,30 @@ def train(
     return model.eval(), history
 
 
+DYNAMICS_PANELS = [("feature", "feature error / true change", True),
+                   ("null_change", "predicted change, pushes touching nothing", True)]
+
+
+def _dynamics_stage(init: ImplicitForwardModel, train_data: TransitionData,
+                    val_data: TransitionData, a: argparse.Namespace, device: str, work: Path
+                    ) -> tuple[ImplicitForwardModel, list[dict]]:
+    """`--dynamics-only`: the second stage; its last validation row also has the joint losses
+    (recon, predicted image, inverse) the card reports, on the same batches as `train`'s."""
+    from .implicit_dynamics import train_dynamics
+
+    model, history = train_dynamics(init.to(device), train_data, val_data, steps=a.steps,
+                                    batch=a.batch, lr=a.lr, seed=a.seed, val_every=a.val_every,
+                                    device=device)
+    val_rng = np.random.default_rng(12345)
+    with torch.no_grad():
+        rows = [_batch_losses(model, val_data.sample(val_rng, 64, 1, device)) for _ in range(4)]
+    joint = {k: float(np.mean([float(r[k]) for r in rows])) for k in rows[0]}
+    history[-1] = {**joint, **history[-1]}  # the stage's own feature error wins
+    work.mkdir(parents=True, exist_ok=True)
+    plot_history(history, work / "loss.png", DYNAMICS_PANELS)
+    return model, history
+
+
 def _made_from(stem: str) -> str:
     """What the weights at `stem` were trained on, from their JSON config."""
     try:
@@ -213,11 +237,14 @@ def write_model_card(
                 f"and compositing masks at {model.config.input_size} px (SNA/CDNA-style)"
                 + (", trained to move the true centres too" if model.config.weight_location > 0
                    else ""))
-    elif isinstance(model, ImplicitForwardModel) and model.config.weight_inverse > 0:
+    elif isinstance(model, ImplicitForwardModel) and (model.config.null_push_fraction > 0
+                                                      or model.config.weight_inverse == 0):
+        what = ("Imp-Plan baseline: one implicit feature for the whole frame"
+                + (" (forward and inverse models and a pixel decoder trained jointly, with "
+                   "pushes that touch nothing)" if model.config.weight_inverse > 0 else ""))
+    elif isinstance(model, ImplicitForwardModel):
         what = ("Imp-Inv baseline: one implicit feature for the whole frame, forward and "
                 "inverse models trained jointly")
-    elif isinstance(model, ImplicitForwardModel):
-        what = "Imp-Plan baseline: one implicit feature for the whole frame"
     elif model.config.rounds:
         what = (
             "object-centric forward model, Interaction Network with "
@@ -234,15 +261,18 @@ def write_model_card(
         "## How it was made",
         "",
         f"- Command: `ros2 run ocmpc_planner train_forward {' '.join(sys.argv[1:])}` (part of "
-        f"`make {'train-recorded' if a.init else 'train'}`)",
+        f"`make {'train-recorded' if a.init and not a.dynamics_only else 'train'}`)",
         *([f"- Initialised from `{a.init}` ({_made_from(a.init)}; its card says more), then "
-           "fine-tuned on the data below"] if a.init else []),
+           + ("its dynamics trained further" if a.dynamics_only else "fine-tuned")
+           + " on the data below"] if a.init else []),
         f"- Data: {', '.join(f'`{d}`' for d in a.data)}: {train_data.videos} training videos x "
         f"{train_data.steps} pushes "
         f"({train_data.videos * train_data.steps} transitions), {val_data.videos} validation "
         "videos; "
         f"{train_data.image_size} px images, up to {train_data.mask.shape[1]} objects",
-        f"- Training: {a.steps} steps, batch {a.batch}, Adam lr {a.lr}, seed {a.seed}",
+        f"- Training: {a.steps} steps, batch {a.batch}, Adam lr {a.lr}, seed {a.seed}"
+        + (" — the dynamics and the action embedding only, on features encoded once "
+           "(cosine-decayed lr)" if a.dynamics_only else ""),
         f"- Wall time: {wall_s / 60:.1f} min on {device} x{world} ({platform.machine()}, "
         f"{os.cpu_count()} CPU cores, "
         f"torch {torch.__version__}, {torch.get_num_threads()} threads)",
@@ -299,12 +329,20 @@ def main(argv: list[str] | None = None) -> int:
         "--max-videos", type=int, default=None, help="use at most this many training videos"
     )
     ap.add_argument("--resume", action="store_true", help="continue from the checkpoint in --work")
+    ap.add_argument("--dynamics-only", action="store_true",
+                    help="implicit models with --init: train only the dynamics (and the action "
+                    "embedding), on features encoded once (ocmpc_planner/implicit_dynamics.py)")
+    ap.add_argument("--null-clearance", type=float, default=None,
+                    help="implicit models: how far (share of the image side) a push that touches "
+                    "nothing passes off every object centre (default: the model's / 0.2)")
     ap.add_argument(
         "--model",
         choices=("object", "implicit", "implicit_inverse", "flow", "flow_gt"),
         default="object",
-        help="object: the paper's model; implicit: the Imp-Plan baseline; implicit_inverse: the "
-        "Imp-Inv baseline (the same with an inverse head); flow / flow_gt: the Flow baselines "
+        help="object: the paper's model; implicit: the Imp-Plan baseline (one feature for the "
+        "frame: forward and inverse models, decoder, pushes that touch nothing); "
+        "implicit_inverse: the Imp-Inv baseline (the same without the pushes that touch "
+        "nothing); flow / flow_gt: the Flow baselines "
         "(flow_gt also learns to move the true centres)",
     )
     ap.add_argument(
@@ -344,13 +382,19 @@ def main(argv: list[str] | None = None) -> int:
     elif a.model.startswith("flow"):
         config = replace(FlowModelConfig(), weight_location=0.01 if a.model == "flow_gt" else 0.0)
     else:
-        config = replace(ImplicitModelConfig(), encoder_width=a.encoder_width,
-                         weight_inverse=1.0 if a.model == "implicit_inverse" else 0.0)
+        # Imp-Plan: the paper's "variant of Imp-Inv" (inverse head too) plus the decoder, and
+        # pushes that touch nothing, which its CEM (over the whole table) proposes
+        config = replace(ImplicitModelConfig(), encoder_width=a.encoder_width, weight_inverse=1.0,
+                         null_push_fraction=0.25 if a.model == "implicit" else 0.0)
     try:
         init = None
         if a.init:
             init = model_class(config).load(a.init, device)
             config = init.config
+        if a.null_clearance is not None and isinstance(config, ImplicitModelConfig):
+            config = replace(config, null_clearance=a.null_clearance)
+            if init is not None:
+                init.config = config
         t0 = time.perf_counter()
         if a.val_data:
             train_data = TransitionData.load(a.data, max_videos=a.max_videos, progress=rank == 0)
@@ -381,22 +425,16 @@ def main(argv: list[str] | None = None) -> int:
                 file=sys.stderr,
             )
         t0 = time.perf_counter()
-        model, history = train(
-            config,
-            train_data,
-            val_data,
-            steps=a.steps,
-            batch=a.batch,
-            lr=a.lr,
-            device=device,
-            work=work,
-            seed=a.seed,
-            resume=a.resume,
-            val_every=a.val_every,
-            rank=rank,
-            world=world,
-            init=init,
-        )
+        if a.dynamics_only:
+            if not isinstance(init, ImplicitForwardModel):
+                raise DatasetError("--dynamics-only trains an implicit model's dynamics: give "
+                                   "--model implicit or implicit_inverse and --init")
+            model, history = _dynamics_stage(init, train_data, val_data, a, device, work)
+        else:
+            model, history = train(config, train_data, val_data, steps=a.steps, batch=a.batch,
+                                   lr=a.lr, device=device, work=work, seed=a.seed,
+                                   resume=a.resume, val_every=a.val_every, rank=rank,
+                                   world=world, init=init)
     except (DatasetError, WeightsError) as exc:
         print(f"train_forward: {exc}", file=sys.stderr)
         return 2
