@@ -96,8 +96,8 @@ def train_dynamics(model: ImplicitForwardModel, train_data: TransitionData,
         opt.step()
         sched.step()
         if step % 50 == 0 or step == steps:
-            history.append({"split": "train", "step": step, "feature": float(loss)})
-            bar.set_postfix(feature=f"{float(loss):.3f}")
+            history.append({"split": "train", "step": step, "feature": float(loss.detach())})
+            bar.set_postfix(feature=f"{float(loss.detach()):.3f}")
         if step % val_every == 0 or step == steps:
             model.eval()
             with torch.no_grad():
