@@ -1,4 +1,4 @@
-"""`ros2 run ocmpc_evaluation imp_plan_probe`: why does the Imp-Plan baseline never move an object?
+"""`ros2 run ocmpc_evaluation imp_plan_probe`: what Imp-Plan predicts for a push that helps.
 
 On one-object scenes of the benchmark (same seeds), with the shipped `imp_plan` weights:
 1. **Feature space**: how far the start frame's feature lies from the goal frame's (the object
@@ -89,7 +89,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--doc", default=None, help="also write the results into this markdown page")
     a = ap.parse_args(argv)
     os.environ.setdefault("MUJOCO_GL", "egl")
-    log = MeasurementLog("imp_plan_probe", "Why Imp-Plan never moves an object", argv)
+    log = MeasurementLog("imp_plan_probe",
+                         "What Imp-Plan predicts for a push that helps and one that misses", argv)
     rows = probe(range(a.seed, a.seed + a.seeds), a.model)
     col = lambda k: np.array([r[k] for r in rows if k in r])  # noqa: E731
     log.print(f"{len(rows)} one-object scenes, model {a.model}")
