@@ -86,9 +86,8 @@ def train_dynamics(model: ImplicitForwardModel, train_data: TransitionData,
         i = torch.randint(0, len(tr), (batch,))
         g0, g1, action = tr.g0[i].to(device), tr.g1[i].to(device), tr.action[i].to(device)
         if c.null_push_fraction > 0:
-            pushes, found = model.null_pushes(tr.b[i].to(device), tr.mask[i].to(device), action)
-            null = found & (torch.rand(batch, device=device) < c.null_push_fraction)
-            action = torch.where(null[:, None, None], pushes, action)
+            action, null = model.mix_in_null_pushes(tr.b[i].to(device), tr.mask[i].to(device),
+                                                    action)
             g1 = torch.where(null[:, None], g0, g1)
         loss = _relative_error(model, g0, action, g1, tr.scale)
         opt.zero_grad(set_to_none=True)

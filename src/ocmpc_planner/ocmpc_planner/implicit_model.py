@@ -163,14 +163,20 @@ class ImplicitForwardModel(WeightsFileModule, nn.Module):
         pushes = torch.stack([start[rows, best], end[rows, best]], 1)
         return torch.where(found[:, None, None], pushes, action), found
 
+    def mix_in_null_pushes(self, b_t: torch.Tensor, mask: torch.Tensor, action: torch.Tensor
+                           ) -> tuple[torch.Tensor, torch.Tensor]:
+        """A `null_push_fraction` share of the pushes replaced by `null_pushes` (where one was
+        found): (the pushes, (B,) bool which were replaced: their next state is the current)."""
+        pushes, found = self.null_pushes(b_t, mask, action)
+        chosen = torch.rand(len(action), device=action.device) < self.config.null_push_fraction
+        null = chosen & found
+        return torch.where(null[:, None, None], pushes, action), null
+
     def losses(self, image_t, image_t1, b_t, b_t1, mask, action) -> dict[str, torch.Tensor]:
         c = self.config
         null = torch.zeros(len(action), dtype=torch.bool, device=action.device)
         if c.null_push_fraction > 0 and self.training:
-            chosen = torch.rand(len(action), device=action.device) < c.null_push_fraction
-            pushes, found = self.null_pushes(b_t, mask, action)
-            null = chosen & found
-            action = torch.where(null[:, None, None], pushes, action)
+            action, null = self.mix_in_null_pushes(b_t, mask, action)
             image_t1 = torch.where(null[:, None, None, None], image_t, image_t1)
         small_t, small_t1 = self._small(image_t), self._small(image_t1)
         g_t, g_t1 = self.encode(image_t), self.encode(image_t1)
