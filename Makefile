@@ -149,12 +149,17 @@ bench-demo: build
 # beside the floating finger on the same seeds (docs/results_arm.md; ~15 min here).
 ARM_EPISODES ?= 30
 # The Flow baselines on the main table's seeds: out/bench/flow.json. One CEM plan takes ~10 s on a
-# thread of this 2-core CPU, so this is days here; on a GPU machine: make bench-flow FLOW_DEVICE=cuda
+# thread of this 2-core CPU, so this is ~1.5 days here; on a GPU machine: make bench-flow
+# FLOW_DEVICE=cuda FLOW_WORKERS=8. Every finished episode goes into docs/flow_episodes.jsonl
+# (committed): a stopped run resumes where it was, in a later session or on another machine;
+# BENCH_EPISODES=20 makes the table of the first 20 seeds of every cell from it.
 FLOW_DEVICE ?= cpu
+FLOW_WORKERS ?= 2
 bench-flow: build
 	@mkdir -p out/bench
 	$(RUN) ocmpc_evaluation benchmark --scenario $(BENCH_SCENARIOS) --method flow,flow_gt \
-	  --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --device $(FLOW_DEVICE) --json out/bench/flow.json
+	  --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --device $(FLOW_DEVICE) --workers $(FLOW_WORKERS) \
+	  --episode-log docs/flow_episodes.jsonl --json out/bench/flow.json
 	$(MAKE) bench-report
 
 bench-arm: build

@@ -206,3 +206,24 @@ def test_a_cuda_device_without_one_is_refused():
     with pytest.raises(SystemExit, match="no CUDA device"):
         benchmark.main(["--scenario", "one_object", "--method", "flow", "--episodes", "1",
                         "--device", "cuda", "--no-progress"])
+
+
+def test_an_episode_log_resumes_a_run_and_refuses_other_settings(tmp_path, capsys):
+    log = tmp_path / "episodes.jsonl"
+    args = ["--scenario", "one_object", "--method", "analytic", "--steps", "2", "--workers", "1",
+            "--no-progress", "--episode-log", str(log)]
+    benchmark.main([*args, "--episodes", "1", "--json", str(tmp_path / "first.json")])
+    first = json.loads((tmp_path / "first.json").read_text())
+    header, episode = log.read_text().splitlines()  # the settings, one episode
+    assert set(json.loads(header)["settings"]["weights"]) == {"correction"}  # what analytic uses
+    with log.open("a") as f:
+        f.write('{"scenario": "one_object", "method": "anal')  # a run killed mid-line
+    benchmark.main([*args, "--episodes", "2", "--json", str(tmp_path / "second.json")])
+    second = json.loads((tmp_path / "second.json").read_text())
+    assert "was cut off" in capsys.readouterr().err
+    assert second["config"]["episodes_from_log"] == 1
+    assert second["rows"][0]["episodes"] == 2
+    assert second["episodes"][0] == first["episodes"][0]  # read back, not rerun
+    assert len(log.read_text().splitlines()) == 3 and log.read_text().endswith("\n")
+    with pytest.raises(SystemExit, match="other settings: steps 2 there, 3 now"):
+        benchmark.main([*args[:4], "--steps", "3", *args[6:], "--episodes", "2"])

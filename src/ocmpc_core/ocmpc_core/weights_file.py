@@ -18,7 +18,8 @@ class WeightsError(ValueError):
     """A weights file that cannot be used; the message names the file and the reason."""
 
 
-def _paths(stem: Path | str) -> tuple[Path, Path]:
+def weights_paths(stem: Path | str) -> tuple[Path, Path]:
+    """(tensors, config) files of a weights stem (a suffix given is dropped)."""
     stem = Path(stem)
     if stem.suffix in (".safetensors", ".json"):
         stem = stem.with_suffix("")
@@ -29,7 +30,7 @@ def save_weights(stem: Path | str, state_dict: dict, config: dict) -> Path:
     """Write `<stem>.safetensors` and `<stem>.json`; returns the safetensors path."""
     from safetensors.torch import save_file
 
-    tensors_path, config_path = _paths(stem)
+    tensors_path, config_path = weights_paths(stem)
     tensors_path.parent.mkdir(parents=True, exist_ok=True)
     tmp_t, tmp_c = (
         tensors_path.with_suffix(".safetensors.partial"),
@@ -47,7 +48,7 @@ def save_weights(stem: Path | str, state_dict: dict, config: dict) -> Path:
 
 
 def read_config(stem: Path | str, kind: str) -> dict:
-    _, config_path = _paths(stem)
+    _, config_path = weights_paths(stem)
     if not config_path.is_file():
         raise WeightsError(f"{config_path}: model config not found")
     try:
@@ -67,7 +68,7 @@ def load_weights(stem: Path | str, expected_shapes: dict, device: str = "cpu") -
     from safetensors import SafetensorError
     from safetensors.torch import load_file
 
-    tensors_path, _ = _paths(stem)
+    tensors_path, _ = weights_paths(stem)
     if not tensors_path.is_file():
         raise WeightsError(f"{tensors_path}: weights file not found")
     with open(tensors_path, "rb") as f:

@@ -31,6 +31,13 @@ from .scenarios import SCENARIOS, Scenario, make_scenario
 
 METHODS = ("ocmpc", "analytic", "analytic_oracle", "no_interaction", "no_correction", "imp_plan",
            "imp_inv", "flow", "flow_gt")
+# the ModelBank weights each method plans with (an episode log records their digests)
+METHOD_MODELS = {
+    "ocmpc": ("forward_in", "correction"), "no_interaction": ("forward_no_in", "correction"),
+    "no_correction": ("forward_in",), "analytic": ("correction",),
+    "analytic_oracle": ("correction",), "imp_plan": ("imp_plan",), "imp_inv": ("imp_inv",),
+    "flow": ("flow",), "flow_gt": ("flow_gt",),
+}
 
 
 @dataclass(frozen=True)
@@ -86,25 +93,43 @@ class ModelBank:
     def __init__(self, config: BenchmarkConfig) -> None:
         self.config, self._loaded = config, {}
 
+    def stem(self, name: str) -> Path:
+        """Where the weights `name` are read from."""
+        from ocmpc_core.weights_file import resolve_weights
+
+        c = self.config
+        stem, package = {
+            "forward_in": (c.forward_model, "ocmpc_planner"),
+            "forward_no_in": (c.no_in_model, "ocmpc_planner"),
+            "correction": (c.correction_model, "ocmpc_perception"),
+            "imp_plan": (c.implicit_model, "ocmpc_planner"),
+            "imp_inv": (c.inverse_model, "ocmpc_planner"),
+            "flow": (c.flow_model, "ocmpc_planner"),
+            "flow_gt": (c.flow_gt_model, "ocmpc_planner"),
+        }[name]
+        return resolve_weights(stem, package)
+
+    def digests(self, methods: list[str]) -> dict[str, str]:
+        """sha256 (first 16 hex digits) of each weights file the methods plan with."""
+        import hashlib
+
+        from ocmpc_core.weights_file import weights_paths
+
+        names = sorted({n for m in methods for n in METHOD_MODELS[m]})
+        return {n: hashlib.sha256(weights_paths(self.stem(n))[0].read_bytes()).hexdigest()[:16]
+                for n in names}
+
     def get(self, name: str):
         if name not in self._loaded:
-            from ocmpc_core.weights_file import resolve_weights
             from ocmpc_perception.correction_model import CorrectionModel
             from ocmpc_planner.flow_model import FlowModel
             from ocmpc_planner.forward_model import ForwardModel
             from ocmpc_planner.implicit_model import ImplicitForwardModel
 
-            c = self.config
-            cls, stem, package = {
-                "forward_in": (ForwardModel, c.forward_model, "ocmpc_planner"),
-                "forward_no_in": (ForwardModel, c.no_in_model, "ocmpc_planner"),
-                "correction": (CorrectionModel, c.correction_model, "ocmpc_perception"),
-                "imp_plan": (ImplicitForwardModel, c.implicit_model, "ocmpc_planner"),
-                "imp_inv": (ImplicitForwardModel, c.inverse_model, "ocmpc_planner"),
-                "flow": (FlowModel, c.flow_model, "ocmpc_planner"),
-                "flow_gt": (FlowModel, c.flow_gt_model, "ocmpc_planner"),
-            }[name]
-            self._loaded[name] = cls.load(resolve_weights(stem, package))
+            cls = {"forward_in": ForwardModel, "forward_no_in": ForwardModel,
+                   "correction": CorrectionModel, "imp_plan": ImplicitForwardModel,
+                   "imp_inv": ImplicitForwardModel, "flow": FlowModel, "flow_gt": FlowModel}[name]
+            self._loaded[name] = cls.load(self.stem(name))
         return self._loaded[name]
 
 
@@ -442,6 +467,13 @@ def main(argv: list[str] | None = None) -> None:
     )
     ap.add_argument("--json", default=None, help="write rows (and every episode) to this file")
     ap.add_argument(
+        "--episode-log",
+        default=None,
+        metavar="JSONL",
+        help="append each finished episode to this file and skip the episodes already in it "
+        "(resume a stopped run; refused when its settings differ)",
+    )
+    ap.add_argument(
         "--figures", default=None, help="also write the figures and results.md into this folder"
     )
     ap.add_argument(
@@ -498,12 +530,27 @@ def main(argv: list[str] | None = None) -> None:
         robot=a.robot,
         device=a.device,
     )
+    # seed-major: a run stopped part-way has the same seeds in every (scenario, method) cell
     jobs = [
         Job(s, m, a.seed + i, keep_frames=a.figures is not None and i == 0)
+        for i in range(a.episodes)
         for s in scenarios
         for m in methods
-        for i in range(a.episodes)
     ]
+    log = None
+    if a.episode_log:
+        from .episode_log import EpisodeLog
+
+        try:
+            settings = {**config.__dict__, "shapes": list(shapes),
+                        "weights": ModelBank(config).digests(methods)}
+            log = EpisodeLog(a.episode_log, settings)
+        except ValueError as e:
+            raise SystemExit(f"benchmark: {e}") from None
+        logged = [j for j in jobs if (j.scenario, j.method, j.seed) in log]
+        jobs = [j for j in jobs if (j.scenario, j.method, j.seed) not in log]
+        print(f"benchmark: {len(logged)} episode(s) already in {a.episode_log}, "
+              f"{len(jobs)} to run", file=sys.stderr)
     print(
         f"benchmark: {len(scenarios)} scenario(s) x {len(methods)} method(s) x {a.episodes} "
         "episode(s), "
@@ -515,10 +562,20 @@ def main(argv: list[str] | None = None) -> None:
     records: dict[tuple[str, str], list[EpisodeRecord]] = {}
     extras: dict[tuple[str, str], dict] = {}
     errors: list[str] = []
+    if log is not None:
+        for (s, m, seed), record in log.records.items():
+            if s in scenarios and m in methods and a.seed <= seed < a.seed + a.episodes:
+                records.setdefault((s, m), []).append(record)
+        errors += [f"{s} seed {seed}: {why}" for (s, m, seed), why in log.skipped.items()
+                   if m in methods and s in scenarios and a.seed <= seed < a.seed + a.episodes]
     for job, record, extra, error in run(jobs, config, a.workers, not a.no_progress):
         if record is None:
             errors.append(f"{job.scenario} seed {job.seed}: {error}")
+            if log is not None:
+                log.skip((job.scenario, job.method, job.seed), error)
             continue
+        if log is not None:
+            log.add(record)
         records.setdefault((job.scenario, job.method), []).append(record)
         if extra:
             extras[(job.scenario, job.method)] = extra
@@ -541,7 +598,8 @@ def main(argv: list[str] | None = None) -> None:
             "episodes": a.episodes,
             "seed": a.seed,
             "workers": a.workers,
-            "wall_time_s": round(wall, 1),
+            "wall_time_s": round(wall, 1),  # this run's; episodes from the log not counted
+            "episodes_from_log": len(logged) if log is not None else 0,
             "cpu_count": os.cpu_count(),
             "command": shlex.join(["benchmark", *(argv if argv is not None else sys.argv[1:])]),
         },
