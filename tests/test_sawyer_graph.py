@@ -10,7 +10,7 @@ from ocmpc_sawyer.finger_ik import FingerIK
 from ocmpc_sawyer.joint_messages import joint_positions, trajectory_to_msg
 from ocmpc_sawyer.joint_trajectory import time_path
 from ocmpc_sawyer.sawyer_kinematics import JOINT_NAMES, UPPER
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import CameraInfo, JointState
 from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory
 
@@ -70,6 +70,37 @@ def test_the_bridge_follows_joint_trajectories_and_refuses_one_past_a_limit(tmp_
             still = joint_positions(probe.latest[topics.JOINT_STATES], list(JOINT_NAMES))
             assert np.abs(still - reached).max() < 1e-3
             assert g.procs["sim_bridge"].poll() is None
+        finally:
+            probe.close()
+        codes = g.stop_all()
+    assert all(c == 0 for c in codes.values()), codes
+
+
+def test_joint_states_keep_time_while_kinect_hd_frames_render(tmp_path):
+    """hd + noise: ~0.5 s a frame here, which once stalled /joint_states past the push
+    executor's 0.5 s staleness limit (most pushes of an hd demo not executed)."""
+    env = isolated_test_env()
+    with ProcessGraph(tmp_path, env) as g:
+        g.start("sim_bridge", "ocmpc_sim_bridge", "sim_bridge",
+                ros_args=["-p", "camera:=kinect2_hd", "-p", "noise:=kinect2",
+                          "-p", "robot:=sawyer", "-p", "n_objects:=1"])
+        probe = Probe(g.domain_id)
+        try:
+            probe.watch_all([(JointState, topics.JOINT_STATES, topics.SENSOR_QOS),
+                             (CameraInfo, topics.COLOR_INFO, topics.SENSOR_QOS)])
+            probe.spin_until(lambda: len(probe.history.get(topics.COLOR_INFO, [])) >= 2, 60,
+                             "hd frames:\n" + g.log("sim_bridge"))
+            n0 = len(probe.history[topics.JOINT_STATES])
+            frames0 = len(probe.history[topics.COLOR_INFO])
+            probe.spin(4.0)
+            frames = len(probe.history[topics.COLOR_INFO]) - frames0
+            stamps = np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+                               for m in probe.history[topics.JOINT_STATES][n0:]])
+            assert frames >= 4, f"{frames} hd frames in 4 s"
+            gaps = np.diff(stamps)
+            assert len(stamps) > 150 and gaps.max() < 0.25, (
+                f"{len(stamps)} joint states in 4 s, longest gap {gaps.max():.3f} s while "
+                f"{frames} frames rendered")
         finally:
             probe.close()
         codes = g.stop_all()

@@ -10,6 +10,7 @@ table top is z = table_z.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 
 import mujoco
@@ -319,10 +320,18 @@ class PushCell:
                 break
 
     # ---- sensing ------------------------------------------------------------------------------
-    def render(self, depth: bool = True, segmentation: bool = True) -> Frame:
+    def snapshot(self) -> mujoco.MjData:
+        """A copy of the world now: `render(of=...)` draws it while the physics goes on (the
+        bridge's arm keeps real time on another thread while a Kinect-size frame renders)."""
+        self._require_reset()
+        return copy.copy(self.data)
+
+    def render(self, depth: bool = True, segmentation: bool = True,
+               of: mujoco.MjData | None = None) -> Frame:
+        """The camera's frame of the world now, or of a `snapshot` of this scene."""
         self._require_reset()
         rgb, depth_m, geom_ids = self._renderer.render(
-            self.data, depth=depth, segmentation=segmentation
+            self.data if of is None else of, depth=depth, segmentation=segmentation
         )
         seg = self._label_of_geom[geom_ids + 1] if segmentation else None
         return Frame(rgb, depth_m, seg)

@@ -13,10 +13,14 @@ the robot behind a ros2_control-style interface: it follows each JointTrajectory
 /joint_trajectory_controller/joint_trajectory through the physics in real time (a trajectory that
 breaks a joint limit is logged and refused, nothing moves), publishes /joint_states at
 `joint_state_rate_hz`, and reports trajectories and arm-link contacts on /sim/arm/status; pushes on
-/ocmpc/push are then the push executor's to answer.
+/ocmpc/push are then the push executor's to answer. The arm's physics and joint states run on a
+`RealTimeLoop` thread, so they keep time while a Kinect-size frame renders on the executor's
+thread (from a snapshot of the world, stamped when it was taken); one lock guards the world.
 """
 
 from __future__ import annotations
+
+import threading
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
@@ -42,6 +46,7 @@ from ocmpc_core.stamps import FRAME_STAMP, PUSH_STAMP, stamp_value
 from .camera_parameters import declare_camera_parameters, read_camera_parameters
 from .cell_scene import SHAPES
 from .push_cell import CellConfig, PushCell
+from .realtime_loop import RealTimeLoop
 
 
 class SimBridgeNode(Node):
@@ -89,6 +94,9 @@ class SimBridgeNode(Node):
                                                                   robot=robot)))
         self._rng = np.random.default_rng(int(p("seed")))
         self._resets = 0
+        self._world = threading.Lock()  # the cell's MuJoCo state: the arm's thread and this one
+        self._loop: RealTimeLoop | None = None
+        self._frame_wanted = threading.Event()  # the arm's thread asks this one for a frame
 
         self._pub_rgb = self.create_publisher(Image, topics.COLOR_IMAGE, topics.SENSOR_QOS)
         self._pub_depth = self.create_publisher(Image, topics.DEPTH_IMAGE, topics.SENSOR_QOS)
@@ -114,11 +122,14 @@ class SimBridgeNode(Node):
             self.create_subscription(JointTrajectory, topics.JOINT_TRAJECTORY,
                                      self._on_trajectory, topics.RELIABLE_QOS)
             self._tick_s = 1.0 / float(p("joint_state_rate_hz"))
-            self.create_timer(self._tick_s, self._arm_tick)
+            self._owed_s = 0.0  # wall time not yet simulated (less than one physics step)
+            self.create_timer(0.02, self._serve_frame_request)
         self.create_service(Trigger, topics.SIM_RESET, self._on_reset)
         self._frame_msgs: tuple = ()
         self._reset_scene()
         self._publish_camera_pose()
+        if robot == "sawyer":
+            self._loop = RealTimeLoop(self._tick_s, self._arm_tick, self._arm_tick_failed).start()
         rate = float(p("publish_rate_hz"))
         if rate > 0:  # the finger's world is at rest between pushes: re-stamp the last render;
             # the arm moves in real time: render what is there now, as a live camera would
@@ -136,7 +147,8 @@ class SimBridgeNode(Node):
     def _reset_scene(self) -> None:
         seed = int(self.get_parameter("seed").value) + self._resets
         self._resets += 1
-        self._cell.reset(seed, int(self.get_parameter("n_objects").value), self._shapes)
+        with self._world:
+            self._cell.reset(seed, int(self.get_parameter("n_objects").value), self._shapes)
         self._render_and_publish()
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
@@ -169,12 +181,12 @@ class SimBridgeNode(Node):
             self._answer(msg, DiagnosticStatus.WARN, f"not executed: {outcome.reason}", stamp)
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:
-        arm = self._cell.arm
         try:
             names, times, positions = trajectory_from_msg(msg)
             if self.get_parameter("fault_reject_trajectories").value:
                 raise TrajectoryRejected("fault injection: every trajectory is refused")
-            arm.begin(times, positions, names=names)  # replaces a running one, as the JTC does
+            with self._world:  # replaces a running one, as the JTC does
+                self._cell.arm.begin(times, positions, names=names)
         except (TrajectoryRejected, ValueError) as exc:
             self._arm_counts["rejected"] += 1
             self.get_logger().warning(f"trajectory rejected: {exc}")
@@ -182,22 +194,39 @@ class SimBridgeNode(Node):
             return
         self._arm_counts["trajectories"] += 1
 
-    def _arm_tick(self) -> None:
-        """One tick of the robot: the physics along the active trajectory, the joint states."""
-        arm = self._cell.arm
-        moving = arm.active is not None
-        if moving and arm.advance(self._tick_s):
-            self._arm_counts["link_contacts"] += arm.execution.link_contacts
-            if arm.execution.link_contacts:
+    def _arm_tick(self, dt_s: float) -> None:
+        """One tick of the robot (its own thread): the physics along the active trajectory for
+        the wall time since the last tick, then the joint states."""
+        with self._world:
+            arm, timestep = self._cell.arm, self._cell.model.opt.timestep
+            contacts, done = 0, False
+            if arm.active is not None:
+                self._owed_s += dt_s
+                steps = int(self._owed_s / timestep)
+                self._owed_s -= steps * timestep
+                if steps and arm.advance(steps * timestep):
+                    contacts, done = arm.execution.link_contacts, True
+                    self._cell.settle()
+            else:
+                self._owed_s = 0.0
+            q, v = arm.q(), self._cell.data.qvel[arm.dofs].copy()
+        if done:
+            self._arm_counts["link_contacts"] += contacts
+            if contacts:
                 self.get_logger().warning(
-                    f"arm links touched the table or an object in {arm.execution.link_contacts} "
-                    "simulation steps")
-            self._cell.settle()
-            self._render_and_publish()
+                    f"arm links touched the table or an object in {contacts} simulation steps")
+            self._frame_wanted.set()  # the settled world, rendered on the executor's thread
             self._arm_report(DiagnosticStatus.OK, "trajectory done")
         header = Header(stamp=self.get_clock().now().to_msg(), frame_id=topics.BASE_FRAME)
-        v = self._cell.data.qvel[arm.dofs]
-        self._pub_joints.publish(joint_state_msg(list(JOINT_NAMES), arm.q(), v, header))
+        self._pub_joints.publish(joint_state_msg(list(JOINT_NAMES), q, v, header))
+
+    def _arm_tick_failed(self, exc: BaseException) -> None:
+        self.get_logger().error(f"arm tick failed: {type(exc).__name__}: {exc}")
+
+    def _serve_frame_request(self) -> None:
+        if self._frame_wanted.is_set():
+            self._frame_wanted.clear()
+            self._render_and_publish()
 
     def _arm_report(self, level: bytes, message: str) -> None:
         self._pub_arm.publish(DiagnosticStatus(
@@ -220,14 +249,21 @@ class SimBridgeNode(Node):
 
     # ---- publishing ---------------------------------------------------------------------------
     def _render_and_publish(self):
-        self._frame = self._cell.render(depth=True, segmentation=False)
-        states = self._cell.object_states()
+        """Render the world as it is now (a snapshot: the arm's thread may go on meanwhile) and
+        publish it stamped with the moment it was taken."""
+        with self._world:
+            world = self._cell.snapshot()
+            stamp = self.get_clock().now().to_msg()
+            states = self._cell.object_states()
+        self._frame = self._cell.render(depth=True, segmentation=False, of=world)
         self._truth = (np.array([[*s.xy, s.z] for s in states]), np.array([s.yaw for s in states]))
-        return self._publish_frame()
+        return self._publish_frame(stamp)
 
-    def _publish_frame(self):
-        """The current world as the camera sees it now: fresh stamps and fresh sensor noise."""
-        header = Header(stamp=self.get_clock().now().to_msg(), frame_id=topics.CAMERA_FRAME)
+    def _publish_frame(self, stamp=None):
+        """The latest render with fresh sensor noise, stamped `stamp` (default now: the finger's
+        world is at rest between pushes)."""
+        header = Header(stamp=stamp or self.get_clock().now().to_msg(),
+                        frame_id=topics.CAMERA_FRAME)
         rgb, depth = self._camera.sensor_frame(self._frame.rgb, self._frame.depth, self._rng)
         info = CameraInfo(header=header, **self._cell.camera.camera_info_fields())
         self._pub_rgb.publish(image_codec.encode(rgb, "rgb8", header))
@@ -252,6 +288,8 @@ class SimBridgeNode(Node):
         )
 
     def destroy_node(self) -> None:
+        if self._loop is not None:
+            self._loop.stop()
         self._cell.close()
         super().destroy_node()
 
