@@ -141,9 +141,12 @@ bench-camera: build
 	  --section "kinect2_qhd_noise=Kinect V2 qhd with sensor noise: ocmpc and analytic, every scenario"
 
 # The demo through the whole graph (5 processes over DDS): seeds 0-3 at qhd + noise, seed 0 at hd, sd
-# and 640x480; one line per run into docs/results_camera.md (~5 min here).
+# and 640x480 (the bridge's finger, ~5 min here); then the simulated Sawyer behind push_executor at
+# qhd seeds 0-2 and hd seed 11 (~15 min); one line per run into docs/results_camera.md.
 bench-demo: build
 	$(RUN) ocmpc_evaluation graph_demos --doc docs/results_camera.md
+	$(RUN) ocmpc_evaluation graph_demos --robot sawyer --seeds 0,1,2 --sizes kinect2_hd --size-seed 11 \
+	  --doc docs/results_camera.md
 
 # The main ocmpc row with the simulated Sawyer executing every push (IK, joint trajectory, physics)
 # beside the floating finger on the same seeds (docs/results_arm.md; ~15 min here).

@@ -24,9 +24,15 @@ def test_a_run_line_says_the_ground_truth_verdict_and_the_timings():
         "planner_state": "failed",
         "image_to_push_ms": [90.0, 100.0, 110.0],
         "plan_ms": [40.0, 50.0, float("nan")],
+        "pushes_executed": 9,
+        "pushes_not_executed": 30,
+        "pushes_rejected": 1,
+        "pushes_unanswered": 0,
     }
     line = describe("kinect2_qhd", 0, summary)
     assert "miss" in line and "[0.012, 0.046]" in line and "40 pushes" in line
-    assert "median 100.0 ms" in line and "(planner: failed)" in line
+    assert "median 100.0 ms" in line and "planner: failed)" in line
+    # what the executor did with the pushes; a count of none is left out
+    assert "(9 executed, 30 not executed, 1 rejected;" in line and "unanswered" not in line
     assert "planning median 45.0" in line  # a step without a plan time is left out
     assert "SUCCESS" in describe("kinect2_qhd", 1, {**summary, "success": True})

@@ -1,6 +1,7 @@
 """ROS domains claimed with lock files: two graphs started on one machine never share one."""
 
 import os
+import signal
 import subprocess
 import sys
 
@@ -30,3 +31,32 @@ def test_a_domain_another_process_holds_is_never_handed_out_and_frees_with_it():
             release_ros_domain(d)
     assert claim_ros_domain(held) == held  # the lock went with the process
     release_ros_domain(held)
+
+
+GRAPH_PARENT = ("import sys, time; from ocmpc_bringup.process_graph import ProcessGraph\n"
+                "with ProcessGraph(sys.argv[1]) as g:\n"
+                "    p = g.start('sim_bridge', 'ocmpc_sim_bridge', 'sim_bridge',\n"
+                "                ros_args=['-p', 'camera:=model', '-p', 'noise:=none'])\n"
+                "    print(p.pid, flush=True); time.sleep(120)\n")
+
+
+def test_a_graph_whose_process_is_terminated_still_reaps_its_nodes(tmp_path):
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    parent = subprocess.Popen([sys.executable, "-c", GRAPH_PARENT, str(tmp_path)],
+                              stdout=subprocess.PIPE, text=True, env=env)
+    node = None
+    try:
+        node = int(parent.stdout.readline())
+        os.kill(node, 0)  # running
+        parent.terminate()  # SIGTERM, as a timeout or `kill` sends
+        assert parent.wait(timeout=30) == 128 + 15
+        with pytest.raises(ProcessLookupError):
+            os.kill(node, 0)  # the node went with the graph (reaped: not even a zombie)
+    finally:
+        parent.kill()
+        parent.wait()
+        if node is not None:  # should this test fail, leave nothing running
+            try:
+                os.killpg(node, signal.SIGKILL)
+            except ProcessLookupError:
+                pass

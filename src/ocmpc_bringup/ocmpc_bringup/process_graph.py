@@ -3,7 +3,8 @@
 `resolve_executable` finds `<prefix>/lib/<pkg>/<exe>` through the ament index, as `ros2 run` does.
 `ProcessGraph` starts each node in its own process group with a log file, in one isolated ROS
 domain (`ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`), and on exit sends SIGINT, then SIGTERM, then
-SIGKILL. A domain is claimed with a lock file, so two graphs started on one machine (a test run
+SIGKILL — also when this process is sent SIGTERM (a timeout, `kill`): the nodes run in sessions of
+their own, so nothing else would stop them. A domain is claimed with a lock file, so two graphs started on one machine (a test run
 beside a recording, say) never share one. No rclpy here: the demo, the graph tests and users'
 scripts share it.
 """
@@ -16,6 +17,7 @@ import random
 import signal
 import subprocess
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -121,6 +123,7 @@ class ProcessGraph:
         self.env = env if env is not None else isolated_ros_env()
         self.procs: dict[str, subprocess.Popen] = {}
         self._logs: dict[str, object] = {}
+        self._previous_sigterm = None
 
     @property
     def domain_id(self) -> int:
@@ -212,11 +215,24 @@ class ProcessGraph:
         return {name: self.stop(name) for name in list(self.procs)}
 
     def __enter__(self) -> "ProcessGraph":
+        if threading.current_thread() is threading.main_thread():  # (signals: main thread only)
+            self._previous_sigterm = signal.signal(signal.SIGTERM, _exit_on_sigterm)
         return self
 
     def __exit__(self, *exc) -> None:
-        self.stop_all()
-        release_ros_domain(self.domain_id)  # a no-op where this process did not claim it
+        try:
+            self.stop_all()
+            release_ros_domain(self.domain_id)  # a no-op where this process did not claim it
+        finally:
+            if self._previous_sigterm is not None:
+                signal.signal(signal.SIGTERM, self._previous_sigterm)
+                self._previous_sigterm = None
+
+
+def _exit_on_sigterm(signum: int, frame) -> None:
+    """SIGTERM unwinds the stack (SystemExit) so that every ProcessGraph.__exit__ reaps its
+    nodes."""
+    raise SystemExit(128 + signum)
 
 
 def wait_until(predicate, timeout_s: float, poll_s: float = 0.05) -> bool:

@@ -48,9 +48,12 @@ def describe(label: str, seed: int, summary: dict) -> str:
         timing = f"frame->push median {median:.1f} ms, p90 {p90:.1f}"
         timing += f" (planning median {np.median(plan):.1f})" if plan else ""
     verdict = "SUCCESS" if summary.get("success") else "miss"
+    answered = ", ".join(f"{summary.get('pushes_' + k, 0)} {k.replace('_', ' ')}"
+                         for k in ("executed", "not_executed", "rejected", "unanswered")
+                         if k == "executed" or summary.get("pushes_" + k))
     return (f"{label:>12} seed {seed}: {verdict:7} final per object "
             f"{[round(d, 3) for d in final]} m after {summary.get('steps')} pushes "
-            f"(planner: {summary.get('planner_state')}); {timing}")
+            f"({answered}; planner: {summary.get('planner_state')}); {timing}")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -70,8 +73,11 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     runs = [("kinect2_qhd", int(s), {}) for s in a.seeds.split(",") if s.strip()]
     runs += [(n, a.size_seed, camera_setting(n)) for n in a.sizes.split(",") if n.strip()]
-    log = MeasurementLog("graph_demos", "The demo through the whole graph, judged by ground truth "
-                         "(`make bench-demo`)", argv)
+    arm = a.robot == "sawyer"
+    log = MeasurementLog("graph_demos", "The demo through the whole graph, judged by ground truth"
+                         + (", the simulated Sawyer executing every push behind push_executor"
+                            if arm else "") + " (`make bench-demo`)", argv,
+                         section="graph_demos_sawyer" if arm else None)
     successes = 0
     for label, seed, camera in runs:
         out = Path(a.out) / f"{label}_seed{seed}"

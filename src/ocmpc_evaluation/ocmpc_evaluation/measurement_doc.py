@@ -40,10 +40,12 @@ def write_section(path: Path | str, name: str, body: str) -> None:
 
 
 class MeasurementLog:
-    """`name` is the command's executable (and the section's name)."""
+    """`name` is the command's executable (and the section's name unless `section` is given)."""
 
-    def __init__(self, name: str, title: str, argv: list[str] | None) -> None:
+    def __init__(self, name: str, title: str, argv: list[str] | None,
+                 section: str | None = None) -> None:
         self.name, self.title, self.lines = name, title, []
+        self.section = section or name
         args = sys.argv[1:] if argv is None else argv
         self.command = shlex.join(["ros2", "run", "ocmpc_evaluation", name, *args])
 
@@ -57,5 +59,5 @@ class MeasurementLog:
         stamp = datetime.date.today().isoformat()
         body = (f"### {self.title}\n\n`{self.command}` — {machine()}, {stamp}:\n\n```\n"
                 + "\n".join(self.lines) + "\n```\n")
-        write_section(path, self.name, body)
-        print(f"wrote section '{self.name}' of {path}")
+        write_section(path, self.section, body)
+        print(f"wrote section '{self.section}' of {path}")

@@ -54,10 +54,6 @@ class _Transitions:
         return len(self.g0)
 
 
-def _relative_error(model: ImplicitForwardModel, g0, action, g1, scale: float) -> torch.Tensor:
-    return ((model.step(g0, action) - g1) ** 2).sum(-1).mean() / scale
-
-
 def train_dynamics(model: ImplicitForwardModel, train_data: TransitionData,
                    val_data: TransitionData, *, steps: int, batch: int = 256, lr: float = 1e-3,
                    seed: int = 0, val_every: int = 500, device: str = "cpu",
@@ -89,7 +85,7 @@ def train_dynamics(model: ImplicitForwardModel, train_data: TransitionData,
             action, null = model.mix_in_null_pushes(tr.b[i].to(device), tr.mask[i].to(device),
                                                     action)
             g1 = torch.where(null[:, None], g0, g1)
-        loss = _relative_error(model, g0, action, g1, tr.scale)
+        loss = model.relative_feature_error(g0, action, g1, tr.scale)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
@@ -101,8 +97,8 @@ def train_dynamics(model: ImplicitForwardModel, train_data: TransitionData,
             model.eval()
             with torch.no_grad():
                 g0 = va.g0.to(device)
-                feature = _relative_error(model, g0, va.action.to(device), va.g1.to(device),
-                                          va.scale)
+                feature = model.relative_feature_error(g0, va.action.to(device), va.g1.to(device),
+                                                     va.scale)
                 gn = g_null.to(device)
                 null_change = ((model.step(gn, null_val.to(device)) - gn) ** 2).sum(-1).mean()
             history.append({"split": "val", "step": step, "feature": float(feature),

@@ -124,6 +124,14 @@ class ImplicitForwardModel(WeightsFileModule, nn.Module):
         )
         return g + self.dynamics(torch.cat([g, emb], -1))
 
+    def relative_feature_error(self, g0: torch.Tensor, action: torch.Tensor, g1: torch.Tensor,
+                               scale: float | None = None) -> torch.Tensor:
+        """E||step(g0, a) - g1||^2 relative to the true change E||g1 - g0||^2 (of this batch, or
+        `scale`: the dynamics stage's dataset mean, steadier than a batch's)."""
+        if scale is None:
+            scale = ((g1 - g0) ** 2).sum(-1).mean() + 1e-8
+        return ((self.step(g0, action) - g1) ** 2).sum(-1).mean() / scale
+
     def predict(self, g: torch.Tensor, actions: torch.Tensor) -> list[torch.Tensor]:
         return unroll(self.step, g, actions)
 
@@ -187,9 +195,7 @@ class ImplicitForwardModel(WeightsFileModule, nn.Module):
         pred_img = weighted_l1(self.decode(pred), small_t1)
         if c.relative_feature_loss:  # trains the dynamics only: through the encoder, a ratio
             # to the true change would reward features that do not change (it diverged so)
-            g0, g1 = g_t.detach(), g_t1.detach()
-            feat = ((self.step(g0, action) - g1) ** 2).sum(-1).mean() / (
-                ((g1 - g0) ** 2).sum(-1).mean() + 1e-8)
+            feat = self.relative_feature_error(g_t.detach(), action, g_t1.detach())
         else:
             feat = ((pred - g_t1) ** 2).sum(-1).mean()
         total = c.weight_recon * recon + c.weight_pred_image * pred_img + c.weight_feature * feat
