@@ -5,8 +5,8 @@
 domain (`ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`), and on exit sends SIGINT, then SIGTERM, then
 SIGKILL — also when this process is sent SIGTERM (a timeout, `kill`): the nodes run in sessions of
 their own, so nothing else would stop them. A domain is claimed with a lock file, so two graphs
-started on one machine (a test run beside a recording, say) never share one. No rclpy here: the demo, the graph tests and users'
-scripts share it.
+started on one machine (a test run beside a recording, say) never share one. No rclpy here: the
+demo, the graph tests and users' scripts share it.
 """
 
 from __future__ import annotations
