@@ -16,6 +16,7 @@ breaks a joint limit is logged and refused, nothing moves), publishes /joint_sta
 /ocmpc/push are then the push executor's to answer. The arm's physics and joint states run on a
 `RealTimeLoop` thread, so they keep time while a Kinect-size frame renders on the executor's
 thread (from a snapshot of the world, stamped when it was taken); one lock guards the world.
+(The finger's frames are stamped when ready: its world is at rest between pushes.)
 """
 
 from __future__ import annotations
@@ -249,19 +250,21 @@ class SimBridgeNode(Node):
 
     # ---- publishing ---------------------------------------------------------------------------
     def _render_and_publish(self):
-        """Render the world as it is now (a snapshot: the arm's thread may go on meanwhile) and
-        publish it stamped with the moment it was taken."""
+        """Render the world as it is now and publish it. With the arm, whose world goes on moving
+        on its own thread while a frame renders, from a snapshot stamped when it was taken (a frame
+        stamped after the arm parked then shows the world after it parked); the finger's world is
+        at rest between pushes: stamped when the frame is ready, as a Kinect driver stamps
+        frames on arrival."""
         with self._world:
             world = self._cell.snapshot()
-            stamp = self.get_clock().now().to_msg()
+            taken = self.get_clock().now().to_msg() if self._loop is not None else None
             states = self._cell.object_states()
         self._frame = self._cell.render(depth=True, segmentation=False, of=world)
         self._truth = (np.array([[*s.xy, s.z] for s in states]), np.array([s.yaw for s in states]))
-        return self._publish_frame(stamp)
+        return self._publish_frame(taken)
 
     def _publish_frame(self, stamp=None):
-        """The latest render with fresh sensor noise, stamped `stamp` (default now: the finger's
-        world is at rest between pushes)."""
+        """The latest render with fresh sensor noise, stamped `stamp` (default: now)."""
         header = Header(stamp=stamp or self.get_clock().now().to_msg(),
                         frame_id=topics.CAMERA_FRAME)
         rgb, depth = self._camera.sensor_frame(self._frame.rgb, self._frame.depth, self._rng)
