@@ -319,3 +319,17 @@ def test_train_cli_under_torchrun_ddp(tiny_folder, tmp_path):
     assert '"world_size": 2' in out.with_suffix(".json").read_text()
     assert "x2" in out.with_suffix(".md").read_text()
     assert ForwardModel.load(out).config.feature_dim == 8
+
+
+def test_weights_resolve_by_path_without_ros_installed(tmp_path, monkeypatch):
+    """A GPU box without ROS runs the benchmark from the sources: no ament index to ask."""
+    import sys
+
+    from ocmpc_core.weights_file import resolve_weights
+
+    ForwardModel(TINY).save(tmp_path / "m")
+    monkeypatch.setitem(sys.modules, "ament_index_python", None)  # importing it fails
+    monkeypatch.setitem(sys.modules, "ament_index_python.packages", None)
+    assert resolve_weights(str(tmp_path / "m"), "ocmpc_planner") == tmp_path / "m"
+    with pytest.raises(WeightsError, match="not found"):
+        resolve_weights(str(tmp_path / "missing"), "ocmpc_planner")

@@ -153,7 +153,7 @@ def resolve_weights(name_or_path: str, package: str) -> Path:
         from ament_index_python.packages import get_package_share_directory
 
         candidates.append(Path(get_package_share_directory(package)) / "models" / given.name)
-    except (LookupError, OSError, ValueError):
+    except (ImportError, LookupError, OSError, ValueError):  # no ROS here, or not installed
         pass
     for stem in candidates:
         if (
