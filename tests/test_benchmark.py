@@ -227,3 +227,9 @@ def test_an_episode_log_resumes_a_run_and_refuses_other_settings(tmp_path, capsy
     assert len(log.read_text().splitlines()) == 3 and log.read_text().endswith("\n")
     with pytest.raises(SystemExit, match="other settings: steps 2 there, 3 now"):
         benchmark.main([*args[:4], "--steps", "3", *args[6:], "--episodes", "2"])
+    lines = log.read_text().splitlines()  # the weights retrained since: another digest
+    settings = json.loads(lines[0])
+    settings["settings"]["weights"]["correction"] = "0" * 16
+    log.write_text("\n".join([json.dumps(settings), *lines[1:]]) + "\n")
+    with pytest.raises(SystemExit, match="other settings: weights"):
+        benchmark.main([*args, "--episodes", "2"])
