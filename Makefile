@@ -9,7 +9,7 @@ WS := source ros_ws/install/setup.bash
 export MUJOCO_GL := egl
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: all bootstrap build lint test demo train-recorded bench bench-report bench-flow bench-arm bench-camera bench-demo bench-cell bench-perception bench-cem bench-ik train clean
+.PHONY: all bootstrap build lint test demo train-recorded bench bench-report bench-flow bench-recorded bench-arm bench-camera bench-demo bench-cell bench-perception bench-cem bench-ik train clean
 all: test
 
 bootstrap: $(VENV)/.installed
@@ -81,6 +81,22 @@ train-recorded: build
 	$(RUN) ocmpc_evaluation eval_forward --data $(REC_TEST) --model models/forward_in --model-label "sim only" \
 	  --also "fine-tuned=models/forward_in_recorded" --json docs/eval_forward_recorded.json \
 	  --figure docs/eval_forward_recorded.png --doc docs/eval_forward_recorded.md --card models/forward_in_recorded.md
+	$(MAKE) bench-recorded
+
+# The closed loop with the fine-tuned weights beside the sim-only ones, same seeds, through the
+# Kinect V2 qhd camera with sensor noise (the view the pushes were recorded in): two sections of
+# docs/recording.md (~12 min here).
+QHD = --scenario $(BENCH_SCENARIOS) --method ocmpc --camera kinect2_qhd --noise kinect2 \
+  --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --no-progress
+bench-recorded: build
+	@mkdir -p out/bench
+	$(RUN) ocmpc_evaluation benchmark $(QHD) --json out/bench/qhd_sim_only.json
+	$(RUN) ocmpc_evaluation benchmark $(QHD) --forward-model models/forward_in_recorded \
+	  --json out/bench/qhd_fine_tuned.json
+	$(RUN) ocmpc_evaluation results_report --json out/bench/qhd_sim_only.json --doc docs/recording.md \
+	  --section "closed_loop_sim_only=Closed loop, sim-only weights (models/forward_in)"
+	$(RUN) ocmpc_evaluation results_report --json out/bench/qhd_fine_tuned.json --doc docs/recording.md \
+	  --section "closed_loop_fine_tuned=Closed loop, fine-tuned weights (models/forward_in_recorded)"
 
 # The closed-loop benchmark (docs/results.md): the harder scenarios (three/four objects, around) and
 # the interaction probe on them (docs/interaction.md), seven more supplementary runs, then every

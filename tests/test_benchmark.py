@@ -147,6 +147,9 @@ def test_command_line_writes_rows_and_report(tmp_path, capsys):
     assert (tmp_path / "results_distance.png").stat().st_size > 1000
     with pytest.raises(SystemExit, match="unknown method"):
         benchmark.main(["--method", "ocmpc,magic"])
+    with pytest.raises(SystemExit, match="weights 'no/such' not found"):  # before any episode
+        benchmark.main(["--method", "ocmpc", "--forward-model", "no/such", "--no-progress"])
+    assert set(result["config"]["weights"]) == {"forward_in", "correction"}
 
 
 def test_greedy_push_starts_off_the_object_and_heads_through_its_centre_to_the_goal(cell):

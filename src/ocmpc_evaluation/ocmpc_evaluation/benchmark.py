@@ -457,6 +457,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--robot", choices=("finger", "sawyer"), default="finger",
                     help="who executes the pushes: the floating finger (default, fast) or the "
                     "simulated Sawyer (IK, joint trajectory, physics: ~0.3 s a push)")
+    ap.add_argument("--forward-model", default=BenchmarkConfig.forward_model, metavar="STEM",
+                    help="the forward model ocmpc and no_correction plan with (e.g. "
+                    "models/forward_in_recorded, fine-tuned on pushes recorded through the graph)")
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     ap.add_argument(
         "--threads",
@@ -529,6 +532,7 @@ def main(argv: list[str] | None = None) -> None:
         torch_threads=a.threads,
         robot=a.robot,
         device=a.device,
+        forward_model=a.forward_model,
     )
     # seed-major: a run stopped part-way has the same seeds in every (scenario, method) cell
     jobs = [
@@ -537,13 +541,18 @@ def main(argv: list[str] | None = None) -> None:
         for s in scenarios
         for m in methods
     ]
+    from ocmpc_core.weights_file import WeightsError
+
+    try:  # every weights file the methods plan with, before any episode starts
+        weights = ModelBank(config).digests(methods)
+    except WeightsError as e:
+        raise SystemExit(f"benchmark: {e}") from None
     log = None
     if a.episode_log:
         from .episode_log import EpisodeLog
 
         try:
-            settings = {**config.__dict__, "shapes": list(shapes),
-                        "weights": ModelBank(config).digests(methods)}
+            settings = {**config.__dict__, "shapes": list(shapes), "weights": weights}
             log = EpisodeLog(a.episode_log, settings)
         except ValueError as e:
             raise SystemExit(f"benchmark: {e}") from None
@@ -600,6 +609,7 @@ def main(argv: list[str] | None = None) -> None:
             "workers": a.workers,
             "wall_time_s": round(wall, 1),  # this run's; episodes from the log not counted
             "episodes_from_log": len(logged) if log is not None else 0,
+            "weights": weights,  # sha256 prefixes of the weights files planned with
             "cpu_count": os.cpu_count(),
             "command": shlex.join(["benchmark", *(argv if argv is not None else sys.argv[1:])]),
         },
