@@ -85,9 +85,12 @@ train-recorded: build
 
 # The closed loop with the fine-tuned weights beside the sim-only ones, same seeds, through the
 # Kinect V2 qhd camera with sensor noise (the view the pushes were recorded in): two sections of
-# docs/recording.md (~12 min here).
+# docs/recording.md (~30 min here), then with the arm (~30 min).
 QHD = --scenario $(BENCH_SCENARIOS) --method ocmpc --camera kinect2_qhd --noise kinect2 \
   --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --no-progress
+# then the same with the simulated Sawyer pushing (the pushes' source), ARM_EPISODES seeds
+QHD_ARM = --scenario $(BENCH_SCENARIOS) --method ocmpc --camera kinect2_qhd --noise kinect2 \
+  --robot sawyer --episodes $(ARM_EPISODES) --seed $(BENCH_SEED) --no-progress
 bench-recorded: build
 	@mkdir -p out/bench
 	$(RUN) ocmpc_evaluation benchmark $(QHD) --json out/bench/qhd_sim_only.json
@@ -97,6 +100,13 @@ bench-recorded: build
 	  --section "closed_loop_sim_only=Closed loop, sim-only weights (models/forward_in)"
 	$(RUN) ocmpc_evaluation results_report --json out/bench/qhd_fine_tuned.json --doc docs/recording.md \
 	  --section "closed_loop_fine_tuned=Closed loop, fine-tuned weights (models/forward_in_recorded)"
+	$(RUN) ocmpc_evaluation benchmark $(QHD_ARM) --json out/bench/qhd_arm_sim_only.json
+	$(RUN) ocmpc_evaluation benchmark $(QHD_ARM) --forward-model models/forward_in_recorded \
+	  --json out/bench/qhd_arm_fine_tuned.json
+	$(RUN) ocmpc_evaluation results_report --json out/bench/qhd_arm_sim_only.json --doc docs/recording.md \
+	  --section "closed_loop_arm_sim_only=The simulated Sawyer pushing, sim-only weights"
+	$(RUN) ocmpc_evaluation results_report --json out/bench/qhd_arm_fine_tuned.json --doc docs/recording.md \
+	  --section "closed_loop_arm_fine_tuned=The simulated Sawyer pushing, fine-tuned weights"
 
 # The closed-loop benchmark (docs/results.md): the harder scenarios (three/four objects, around) and
 # the interaction probe on them (docs/interaction.md), seven more supplementary runs, then every
