@@ -89,24 +89,22 @@ train-recorded: build
 QHD = --scenario $(BENCH_SCENARIOS) --method ocmpc --camera kinect2_qhd --noise kinect2 \
   --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --no-progress
 # then the same with the simulated Sawyer pushing (the pushes' source), ARM_EPISODES seeds
-QHD_ARM = --scenario $(BENCH_SCENARIOS) --method ocmpc --camera kinect2_qhd --noise kinect2 \
-  --robot sawyer --episodes $(ARM_EPISODES) --seed $(BENCH_SEED) --no-progress
+QHD_ARM = $(QHD) --robot sawyer --episodes $(ARM_EPISODES)  # the later --episodes counts
+# $(call weights_pair,ARGS VARIABLE,RUN NAME,SECTION,TITLE): the benchmark with the sim-only and the
+# fine-tuned weights, sections SECTION_sim_only / SECTION_fine_tuned of docs/recording.md
+define weights_pair
+	$(RUN) ocmpc_evaluation benchmark $($(1)) --json out/bench/$(2)_sim_only.json
+	$(RUN) ocmpc_evaluation benchmark $($(1)) --forward-model models/forward_in_recorded \
+	  --json out/bench/$(2)_fine_tuned.json
+	$(RUN) ocmpc_evaluation results_report --json out/bench/$(2)_sim_only.json --doc docs/recording.md \
+	  --section "$(3)_sim_only=$(4), sim-only weights (models/forward_in)"
+	$(RUN) ocmpc_evaluation results_report --json out/bench/$(2)_fine_tuned.json --doc docs/recording.md \
+	  --section "$(3)_fine_tuned=$(4), fine-tuned weights (models/forward_in_recorded)"
+endef
 bench-recorded: build
 	@mkdir -p out/bench
-	$(RUN) ocmpc_evaluation benchmark $(QHD) --json out/bench/qhd_sim_only.json
-	$(RUN) ocmpc_evaluation benchmark $(QHD) --forward-model models/forward_in_recorded \
-	  --json out/bench/qhd_fine_tuned.json
-	$(RUN) ocmpc_evaluation results_report --json out/bench/qhd_sim_only.json --doc docs/recording.md \
-	  --section "closed_loop_sim_only=Closed loop, sim-only weights (models/forward_in)"
-	$(RUN) ocmpc_evaluation results_report --json out/bench/qhd_fine_tuned.json --doc docs/recording.md \
-	  --section "closed_loop_fine_tuned=Closed loop, fine-tuned weights (models/forward_in_recorded)"
-	$(RUN) ocmpc_evaluation benchmark $(QHD_ARM) --json out/bench/qhd_arm_sim_only.json
-	$(RUN) ocmpc_evaluation benchmark $(QHD_ARM) --forward-model models/forward_in_recorded \
-	  --json out/bench/qhd_arm_fine_tuned.json
-	$(RUN) ocmpc_evaluation results_report --json out/bench/qhd_arm_sim_only.json --doc docs/recording.md \
-	  --section "closed_loop_arm_sim_only=The simulated Sawyer pushing, sim-only weights"
-	$(RUN) ocmpc_evaluation results_report --json out/bench/qhd_arm_fine_tuned.json --doc docs/recording.md \
-	  --section "closed_loop_arm_fine_tuned=The simulated Sawyer pushing, fine-tuned weights"
+	$(call weights_pair,QHD,qhd,closed_loop,Closed loop)
+	$(call weights_pair,QHD_ARM,qhd_arm,closed_loop_arm,The simulated Sawyer pushing)
 
 # The closed-loop benchmark (docs/results.md): the harder scenarios (three/four objects, around) and
 # the interaction probe on them (docs/interaction.md), seven more supplementary runs, then every
