@@ -93,21 +93,23 @@ class ModelBank:
     def __init__(self, config: BenchmarkConfig) -> None:
         self.config, self._loaded = config, {}
 
+    # name -> (BenchmarkConfig field with its path, package shipping it, model class)
+    WEIGHTS = {
+        "forward_in": ("forward_model", "ocmpc_planner", "ForwardModel"),
+        "forward_no_in": ("no_in_model", "ocmpc_planner", "ForwardModel"),
+        "correction": ("correction_model", "ocmpc_perception", "CorrectionModel"),
+        "imp_plan": ("implicit_model", "ocmpc_planner", "ImplicitForwardModel"),
+        "imp_inv": ("inverse_model", "ocmpc_planner", "ImplicitForwardModel"),
+        "flow": ("flow_model", "ocmpc_planner", "FlowModel"),
+        "flow_gt": ("flow_gt_model", "ocmpc_planner", "FlowModel"),
+    }
+
     def stem(self, name: str) -> Path:
         """Where the weights `name` are read from."""
         from ocmpc_core.weights_file import resolve_weights
 
-        c = self.config
-        stem, package = {
-            "forward_in": (c.forward_model, "ocmpc_planner"),
-            "forward_no_in": (c.no_in_model, "ocmpc_planner"),
-            "correction": (c.correction_model, "ocmpc_perception"),
-            "imp_plan": (c.implicit_model, "ocmpc_planner"),
-            "imp_inv": (c.inverse_model, "ocmpc_planner"),
-            "flow": (c.flow_model, "ocmpc_planner"),
-            "flow_gt": (c.flow_gt_model, "ocmpc_planner"),
-        }[name]
-        return resolve_weights(stem, package)
+        field, package, _ = self.WEIGHTS[name]
+        return resolve_weights(getattr(self.config, field), package)
 
     def digests(self, methods: list[str]) -> dict[str, str]:
         """sha256 (first 16 hex digits) of each weights file the methods plan with."""
@@ -126,10 +128,9 @@ class ModelBank:
             from ocmpc_planner.forward_model import ForwardModel
             from ocmpc_planner.implicit_model import ImplicitForwardModel
 
-            cls = {"forward_in": ForwardModel, "forward_no_in": ForwardModel,
-                   "correction": CorrectionModel, "imp_plan": ImplicitForwardModel,
-                   "imp_inv": ImplicitForwardModel, "flow": FlowModel, "flow_gt": FlowModel}[name]
-            self._loaded[name] = cls.load(self.stem(name))
+            classes = {c.__name__: c for c in (CorrectionModel, FlowModel, ForwardModel,
+                                                ImplicitForwardModel)}
+            self._loaded[name] = classes[self.WEIGHTS[name][2]].load(self.stem(name))
         return self._loaded[name]
 
 
