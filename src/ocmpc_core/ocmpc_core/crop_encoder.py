@@ -38,6 +38,21 @@ def crop_at(images: torch.Tensor, centres_px: torch.Tensor, size: int) -> torch.
     return out.reshape(B, N, C, size, size)
 
 
+class SubsampledPointwiseConv(nn.Conv2d):
+    """A 1x1 convolution with stride s computed as every s-th pixel, then a stride-1 1x1 conv:
+    the same function and parameters as `nn.Conv2d(c_in, c_out, 1, s)`, but never oneDNN's
+    strided 1x1 kernel, whose backward-weights pass hangs or writes past its workspace for
+    channels-last inputs with few input channels (oneDNN issue #6035: AVX2 CPUs hang, AVX-512
+    ones crash), whatever memory layout reaches it."""
+
+    def __init__(self, c_in: int, c_out: int, stride: int) -> None:
+        super().__init__(c_in, c_out, 1, stride, bias=False)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        s = self.stride
+        return F.conv2d(x[..., :: s[0], :: s[1]], self.weight, self.bias)
+
+
 class BasicBlock(nn.Module):
     def __init__(self, c_in: int, c_out: int, stride: int) -> None:
         super().__init__()
@@ -48,7 +63,7 @@ class BasicBlock(nn.Module):
         self.down = None
         if stride != 1 or c_in != c_out:
             self.down = nn.Sequential(
-                nn.Conv2d(c_in, c_out, 1, stride, bias=False), nn.BatchNorm2d(c_out)
+                SubsampledPointwiseConv(c_in, c_out, stride), nn.BatchNorm2d(c_out)
             )
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:

@@ -14,7 +14,8 @@ import torch
 def rgb_to_tensor(
     rgb: np.ndarray | torch.Tensor, device: torch.device | str | None = None
 ) -> torch.Tensor:
-    """uint8 RGB with channels last -> float in [0, 1], channels before H, W, on `device`.
+    """uint8 RGB with channels last -> float in [0, 1], channels before H, W, on `device`,
+    contiguous (NCHW memory, not only NCHW shape).
 
     A single (H, W, 3) image gets a batch axis: (1, 3, H, W). Any leading axes are kept:
     (B, H, W, 3) -> (B, 3, H, W), (B, T, H, W, 3) -> (B, T, 3, H, W).
@@ -28,4 +29,6 @@ def rgb_to_tensor(
         x = x.to(device)
     if x.ndim == 3:
         x = x[None]
-    return x.movedim(-1, -3).float() / 255.0
+    # contiguous: a moved axis alone leaves channels-last strides, which every conv downstream
+    # would inherit (and oneDNN's strided 1x1 backward hangs on those, issue 24)
+    return x.movedim(-1, -3).contiguous().float() / 255.0

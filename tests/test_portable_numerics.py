@@ -1,0 +1,50 @@
+"""Every model family trains on any x86-64 CPU: oneDNN's strided 1x1 backward hangs (AVX2) or
+crashes (AVX-512) on channels-last inputs with few channels (issue 24), so the networks never
+reach it. Shipped weights give the same outputs as before the change."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+from torch import nn
+
+from ocmpc_core.crop_encoder import SubsampledPointwiseConv
+from ocmpc_core.image_tensor import rgb_to_tensor
+
+SCRIPT = Path(__file__).with_name("train_every_family.py")
+FAMILIES = ("crop_encoder", "forward", "forward_no_in", "implicit", "flow", "correction",
+            "segmenter")
+
+
+def test_images_reach_the_networks_in_nchw_memory():
+    x = rgb_to_tensor(torch.zeros(2, 5, 7, 3, dtype=torch.uint8))
+    assert x.shape == (2, 3, 5, 7) and x.is_contiguous()
+
+
+@pytest.mark.parametrize("layout", [torch.contiguous_format, torch.channels_last])
+def test_the_subsampled_shortcut_is_the_strided_conv(layout):
+    torch.manual_seed(0)
+    ours = SubsampledPointwiseConv(4, 8, 2)
+    ref = nn.Conv2d(4, 8, 1, 2, bias=False)
+    ref.load_state_dict(ours.state_dict())  # same parameters, same names
+    x = torch.randn(3, 4, 9, 10).to(memory_format=layout)
+    torch.testing.assert_close(ours(x), ref(x), rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize("isa", ["AVX2", None], ids=["avx2", "native"])
+def test_every_family_trains_at_tiny_widths(tiny_folder, tmp_path, isa):
+    env = dict(os.environ)
+    env.pop("ONEDNN_MAX_CPU_ISA", None)
+    if isa:
+        env["ONEDNN_MAX_CPU_ISA"] = isa
+    run = subprocess.run(
+        [sys.executable, str(SCRIPT), str(tiny_folder / "train"), str(tiny_folder / "val"),
+         str(tmp_path)],
+        env=env, capture_output=True, text=True, timeout=150,
+    )
+    assert run.returncode == 0, run.stderr[-3000:]
+    trained = {line.split()[0] for line in run.stdout.splitlines() if " ok " in line}
+    assert trained == set(FAMILIES), run.stdout
