@@ -164,3 +164,70 @@ def test_compiling_before_serving_leaves_nothing_to_compile_in_the_first_plans(c
         mpc.plan()
     assert mpc.widened
     assert counters["stats"]["unique_graphs"] == graphs, "a plan compiled a new graph"
+
+
+def _scene_and_goal(cell, seed: int):
+    states = cell.reset(seed=seed, n_objects=2)
+    goal = cell.poses()
+    goal[:, 0] -= 0.06
+    goal_px = cell.camera.project(np.column_stack([goal[:, :2], [o.height for o in cell.objects]]))
+    return cell.render().rgb, np.array([s.pixel for s in states]), cell.goal_image(goal), goal_px
+
+
+def test_a_background_compile_takes_over_when_ready_with_the_same_pushes(cell):
+    """The planner node serves at once: plans run eager while the compiler works on its thread,
+    compiled once it is done, and the pushes are those of an MPC that never compiles."""
+    from ocmpc_planner.fast_rollout import BackgroundCompile
+    from ocmpc_planner.mpc import _searches
+
+    model = ForwardModel.load("models/forward_in")
+    config = MPCConfig(compile=True)
+    release = __import__("threading").Event()
+
+    def warm() -> bool:  # holds the compile back until the test has planned eager
+        release.wait(60)
+        return fast_rollout.warm_up(model.dynamics, model.config.feature_dim, _searches(config),
+                                    config.horizon_cost)
+
+    gate = BackgroundCompile(warm)
+    rgb, centres, goal_rgb, goal_px = _scene_and_goal(cell, seed=5)
+    served = ObjectCentricMPC(model, cell.camera, cell.config.envelope, None, config, seed=1,
+                              compile_gate=gate)
+    plain = ObjectCentricMPC(model, cell.camera, cell.config.envelope, None,
+                             MPCConfig(compile=False), seed=1)
+    for mpc in (served, plain):
+        mpc.start(rgb, centres, goal_rgb, goal_px)
+    paths = []
+    for k in range(4):
+        if k == 2:  # the compile finishes between the second and third plan
+            release.set()
+            assert gate.wait(600) and gate.compiled, gate.describe()
+        estimate = centres + 0.5 * k
+        pushes = []
+        for mpc in (served, plain):
+            mpc.set_observation(rgb, estimate)
+            pushes.append(mpc.plan()[0])
+        paths.append(served.rollout_path)
+        assert np.abs(pushes[0] - pushes[1]).max() < 1e-6, (k, paths)
+    assert paths == ["eager", "eager", "compiled", "compiled"]
+    assert plain.rollout_path == "eager"
+    assert "compiled in the background" in gate.describe()
+
+
+@pytest.mark.parametrize("outcome", ["raises", "unavailable"])
+def test_a_failed_background_compile_leaves_eager_with_one_warning(outcome, caplog):
+    from ocmpc_planner.fast_rollout import BackgroundCompile
+
+    def warm() -> bool:
+        if outcome == "raises":
+            raise RuntimeError("no C++ compiler found")
+        return False
+
+    with caplog.at_level(logging.WARNING):
+        gate = BackgroundCompile(warm)
+        assert gate.wait(10)
+    wrapped = CompiledOrEager(lambda x: 2 * x, compile=True, gate=gate)
+    assert wrapped(torch.ones(1)).item() == 2.0 and wrapped.last_path == "eager"
+    assert not gate.use_compiled and "planning stays eager" in gate.describe()
+    warnings = [r for r in caplog.records if "no C++ compiler found" in r.getMessage()]
+    assert len(warnings) == (1 if outcome == "raises" else 0)

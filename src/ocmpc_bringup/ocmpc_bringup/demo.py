@@ -205,7 +205,8 @@ def run_episode(
         values = {kv.key: kv.value for kv in st.values}
         if "image_to_push_ms" in values:
             per_step[values["step"]] = (float(values["image_to_push_ms"]),
-                                        float(values.get("plan_ms", "nan")))
+                                        float(values.get("plan_ms", "nan")),
+                                        values.get("rollout", "unknown"))
     latencies = [v[0] for v in per_step.values()]
     summary = {
         # ground truth: every object within 2 cm of its goal; the planner's own verdict beside it
@@ -218,6 +219,8 @@ def run_episode(
         "image_to_push_ms_median": float(np.median(latencies)) if latencies else None,
         "image_to_push_ms": latencies,
         "plan_ms": [v[1] for v in per_step.values()],
+        # which rollout scored each push's plan: eager until the background compile is ready
+        "rollout": [v[2] for v in per_step.values()],
         "initial_distance_m": distances[0] if distances else None,
         "final_distance_m": distances[-1] if distances else None,
         "distance_m": distances,
@@ -268,6 +271,11 @@ def run_episode(
            f"{summary['arm_trajectories_rejected']}), arm link contacts "
            f"{summary['arm_link_contacts']}")
     )
+    paths = summary["rollout"]
+    if paths:
+        counts = ", ".join(f"{paths.count(p)} {p}" for p in dict.fromkeys(paths))
+        print(f"demo: rollout per push: {counts} (push {paths.index('compiled') + 1} first "
+              "compiled)" if "compiled" in paths else f"demo: rollout per push: {counts}")
     return 0 if goal_ok and distances else 1
 
 

@@ -14,12 +14,17 @@ The profile that motivated it: the IN was 75-85 % of a plan (issue 15).
 
 `compile=True` runs it through `torch.compile` with dynamic batch sizes (the CEM uses 200 or 400
 samples, the loop baseline 1); where the compiler cannot run (no C++ toolchain, unsupported
-backend) it falls back to eager with one warning.
+backend) it falls back to eager with one warning. `BackgroundCompile` does the compiling on a
+thread of its own, so a planner serves with the eager rollout until the compiled one is ready
+(the compiler takes ~1.5 min on a 2-core CPU; an eager plan ~30 ms).
 """
 
 from __future__ import annotations
 
 import logging
+import threading
+import time
+from collections.abc import Callable
 
 import torch
 from torch import nn
@@ -199,13 +204,58 @@ class RolloutCost(nn.Module):
         return cost
 
 
+class BackgroundCompile:
+    """Runs `warm` (a compile of the rollout ahead of its use, e.g. `warm_up`; returns whether it
+    compiled) on a daemon thread. `CompiledOrEager(..., gate=this)` runs eager until `ready`, then
+    compiled if it compiled; an exception in `warm` leaves eager in place with one warning."""
+
+    def __init__(self, warm: Callable[[], bool], name: str = "rollout-compile") -> None:
+        self.ready = threading.Event()
+        self.compiled: bool | None = None  # None while compiling
+        self.seconds: float | None = None
+        self.error: str | None = None
+        self._thread = threading.Thread(target=self._run, args=(warm,), name=name, daemon=True)
+        self._thread.start()
+
+    def _run(self, warm: Callable[[], bool]) -> None:
+        t0 = time.perf_counter()
+        try:
+            self.compiled = bool(warm())
+        except Exception as exc:  # noqa: BLE001 - any compiler trouble means: stay eager
+            self.compiled, self.error = False, f"{type(exc).__name__}: {exc}"
+            _log.warning("compiling the rollout failed (%s); planning stays eager", self.error)
+        self.seconds = time.perf_counter() - t0
+        self.ready.set()
+
+    def wait(self, timeout: float | None = None) -> bool:
+        """Block until the compile has finished (True) or `timeout` passed (False)."""
+        return self.ready.wait(timeout)
+
+    @property
+    def use_compiled(self) -> bool:
+        return self.ready.is_set() and bool(self.compiled)
+
+    def describe(self) -> str:
+        """One log line: where the compile stands."""
+        if not self.ready.is_set():
+            return "compiling the planning rollout in the background; planning eager meanwhile"
+        if self.compiled:
+            return (f"planning rollout compiled in the background in {self.seconds:.1f} s; "
+                    "the compiled rollout plans from now on")
+        why = f" ({self.error})" if self.error else ""
+        return f"torch.compile is unavailable here{why}: planning stays eager (same plans)"
+
+
 class CompiledOrEager:
     """`fn` through `torch.compile(dynamic=True)` when asked and possible, else `fn` itself; a
     compiler failure at the first call is logged once and the eager function is used from then
-    on (the same results, slower)."""
+    on (the same results, slower). With a `gate` (BackgroundCompile), the compiled function is
+    called only once the gate's compile has succeeded, so no call waits for the compiler.
+    `last_path` says which one ran the last call: "compiled" or "eager"."""
 
-    def __init__(self, fn, compile: bool) -> None:
-        self.eager, self.compiled = fn, None
+    def __init__(self, fn, compile: bool, gate: BackgroundCompile | None = None) -> None:
+        self.eager, self.compiled, self.gate = fn, None, gate
+        self.last_path = "eager"
         if compile:
             try:
                 self.compiled = torch.compile(fn, dynamic=True)
@@ -217,14 +267,17 @@ class CompiledOrEager:
         return self.compiled is not None
 
     def __call__(self, *args):
-        if self.compiled is not None:
+        if self.compiled is not None and (self.gate is None or self.gate.use_compiled):
             try:
-                return self.compiled(*args)
+                out = self.compiled(*args)
+                self.last_path = "compiled"
+                return out
             except Exception as exc:  # noqa: BLE001
                 _log.warning(
                     "torch.compile failed (%s: %s); planning runs eager", type(exc).__name__, exc
                 )
                 self.compiled = None
+        self.last_path = "eager"
         return self.eager(*args)
 
 

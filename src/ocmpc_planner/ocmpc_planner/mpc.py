@@ -24,7 +24,7 @@ from ocmpc_perception.segmentation import SegmentationConfig
 from ocmpc_perception.tracker import ObjectTracker, TrackerConfig
 
 from .cem import CEMConfig, CEMResult, CrossEntropyPlanner
-from .fast_rollout import CompiledOrEager, RolloutCost, warm_up
+from .fast_rollout import BackgroundCompile, CompiledOrEager, RolloutCost, warm_up
 from .forward_model import ForwardModel, ObjectStates
 from .table_plane import TablePlane, occupancy, starts_on_objects
 from .tracked_state import TrackedState
@@ -75,7 +75,10 @@ class ObjectCentricMPC(TrackedState):
         seed: int = 0,
         tracker_config: TrackerConfig | None = None,
         device: str = "cpu",
+        compile_gate: BackgroundCompile | None = None,
     ) -> None:
+        """`compile_gate`: a compile running in the background (`compile_in_background`); plans
+        run eager until it is ready."""
         self.device = torch.device(device)
         model = model.to(self.device)
         require_view_camera(camera, model.config.image_size)
@@ -93,7 +96,7 @@ class ObjectCentricMPC(TrackedState):
         self.fast = RolloutCost(
             model.dynamics, self.plane.homography(), c.feature_weight, c.horizon_cost
         ).to(self.device)
-        self.fast_cost = CompiledOrEager(self.fast, compile=c.compile)
+        self.fast_cost = CompiledOrEager(self.fast, compile=c.compile, gate=compile_gate)
         self._encoded: tuple | None = None  # (image key, b, (state, occupancy)) of the last plan
 
     # ---- geometry ------------------------------------------------------------------------------
@@ -234,14 +237,32 @@ class ObjectCentricMPC(TrackedState):
     def goal_pixels(self) -> np.ndarray:
         return self.goal.b[0].cpu().numpy()
 
+    @property
+    def rollout_path(self) -> str:
+        """Which rollout scored the last plan: "compiled", "eager" (the fast rollout uncompiled)
+        or "reference" (`ForwardModel.predict`)."""
+        return self.fast_cost.last_path if self.config.rollout == "fast" else "reference"
+
+
+def _searches(config: MPCConfig) -> list[tuple[int, int]]:
+    return sorted({(c.samples, c.horizon) for c in (config.cem, config.stall_cem)})
+
 
 def compile_rollout(model: ForwardModel, config: MPCConfig, device: str = "cpu") -> str:
-    """Compile the fast rollout for every search `config` will run (before the first plan);
-    returns a line for the log."""
+    """Compile the fast rollout for every search `config` will run, blocking (the benchmark does
+    this before its episodes); returns a line for the log."""
     t0 = time.perf_counter()
-    searches = sorted({(c.samples, c.horizon) for c in (config.cem, config.stall_cem)})
-    ok = warm_up(model.dynamics, model.config.feature_dim, searches, config.horizon_cost,
+    ok = warm_up(model.dynamics, model.config.feature_dim, _searches(config), config.horizon_cost,
                  device=device)
     if not ok:
         return "torch.compile is unavailable here: planning runs eager (slower, same plans)"
     return f"planning rollout compiled in {time.perf_counter() - t0:.1f} s"
+
+
+def compile_in_background(model: ForwardModel, config: MPCConfig,
+                          device: str = "cpu") -> BackgroundCompile:
+    """Compile the fast rollout for every search `config` will run on a thread of its own: pass
+    the result as `ObjectCentricMPC(compile_gate=...)`, which plans eager until it is ready."""
+    return BackgroundCompile(lambda: warm_up(model.dynamics, model.config.feature_dim,
+                                             _searches(config), config.horizon_cost,
+                                             device=device))

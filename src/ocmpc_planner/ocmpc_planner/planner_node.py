@@ -3,6 +3,8 @@ Plumbing around `ObjectCentricMPC` (CEM over the forward model) and `PushEpisode
 which frame to observe, done / failed), in the model view of the camera images."""
 from __future__ import annotations
 
+import time
+
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseArray
 from rclpy.node import Node
@@ -21,7 +23,7 @@ from ocmpc_core.weights_file import resolve_weights
 
 from .episode import ERROR, FAILED, PLANNING, PushEpisode, Report
 from .forward_model import ForwardModel
-from .mpc import ObjectCentricMPC, compile_rollout
+from .mpc import ObjectCentricMPC, compile_in_background
 from .planner_messages import log_line, plan_markers, prediction_message, status_message
 from .planner_parameters import declare_planner_parameters
 
@@ -32,8 +34,14 @@ class PlannerNode(Node):
         s = self.settings = declare_planner_parameters(self)
         self.model = ForwardModel.load(resolve_weights(s.forward_model, "ocmpc_planner"))
         self.envelope, self.mpc_config = s.envelope, s.mpc
-        if s.mpc.compile:  # before serving, so that no plan waits for the compiler
-            self.get_logger().info(compile_rollout(self.model, s.mpc, s.device))
+        # the compiler works on a thread of its own; plans run eager until it is done, so the
+        # first plan needs no more than a frame and a goal
+        self.gate = compile_in_background(self.model, s.mpc, s.device) if s.mpc.compile else None
+        self.compile_reported = self.gate is None
+        if self.gate is not None:
+            self.get_logger().info(self.gate.describe())
+        self.started_s = time.perf_counter()
+        self.inputs_since_s: float | None = None  # when frame, tracked objects and goal were in
         self.episode: PushEpisode | None = None
         # camera frames, and the detections the estimate is checked against, by stamp
         self.frames, self.detections = StampBuffer(10), StampBuffer(10)
@@ -79,6 +87,10 @@ class PlannerNode(Node):
             self._observe_and_plan(msg)
 
     def _watchdog(self) -> None:
+        if not self.compile_reported and self.gate.ready.is_set():
+            log = self.get_logger().info if self.gate.compiled else self.get_logger().warning
+            log(self.gate.describe())
+            self.compile_reported = True
         if self.episode is None:
             self._try_start()
         elif self.episode.timed_out(self._now()):
@@ -97,7 +109,9 @@ class PlannerNode(Node):
             self._report(Report(FAILED, ERROR, f"image rejected: {exc}", 0))
             return
         s, cam = self.settings, self.view.view_camera
-        mpc = ObjectCentricMPC(self.model, cam, s.envelope, None, s.mpc, s.seed, device=s.device)
+        self.inputs_since_s = time.perf_counter()
+        mpc = ObjectCentricMPC(self.model, cam, s.envelope, None, s.mpc, s.seed, device=s.device,
+                               compile_gate=self.gate)
         self.cam, self.episode = cam, PushEpisode(mpc, s.episode)
         tracked, goal = msg_to_poses(self.tracked)[0], msg_to_poses(self.goal_objects)[0]
         self.goal_xy, self.plan_from_s = goal[:, :2], seconds(self.tracked.header.stamp)
@@ -132,10 +146,19 @@ class PlannerNode(Node):
         header = Header(stamp=self.get_clock().now().to_msg(), frame_id=topics.BASE_FRAME)
         self.pub_pred.publish(prediction_message(outcome, self.cam, self.mpc_config, header))
         self.pub_markers.publish(plan_markers(outcome.push, outcome.record, self.goal_xy, header))
+        rollout = getattr(self.episode.controller, "rollout_path", "eager")
         self.last_push = {"image_to_push_ms": 1000 * (seconds(header.stamp) - self.plan_from_s),
                           "plan_ms": outcome.plan_ms,
-                          "frames_behind": self.frames.count_newer(self.plan_from_s)}
+                          "frames_behind": self.frames.count_newer(self.plan_from_s),
+                          "rollout": rollout}
         self.pub_push.publish(push_to_msg(*outcome.push, self.mpc_config.table_z, header))
+        if self.inputs_since_s is not None:  # the episode's first push
+            now = time.perf_counter()
+            self.get_logger().info(
+                f"first push planned {now - self.inputs_since_s:.2f} s after the planner had a "
+                f"frame, the tracked objects and the goal ({now - self.started_s:.1f} s after "
+                f"the node started), {rollout} rollout")
+            self.inputs_since_s = None
 
     def _report(self, report: Report) -> None:
         self.pub_status.publish(status_message(report, self.last_push))
