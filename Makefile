@@ -2,10 +2,22 @@
 SHELL := /bin/bash
 .SHELLFLAGS := -eo pipefail -c
 PYTHON ?= python3.11
-VENV := .venv
+PYTHON_EXE := $(shell scripts/find-python $(PYTHON) 2>/dev/null)
+PYVER := $(shell $(PYTHON_EXE) -c 'import sys; print("%d.%d" % sys.version_info[:2])' 2>/dev/null)
+# one venv and one colcon tree per Python (3.11: .venv, ros_ws/install; 3.12: .venv-py3.12,
+# ros_ws/install-py3.12), so the builds sit side by side
+SUFFIX := $(if $(filter 3.11,$(PYVER)),,-py$(PYVER))
+VENV := .venv$(SUFFIX)
 PY := $(VENV)/bin/python
+INSTALL := ros_ws/install$(SUFFIX)
+# torch: on Python 3.11 pip takes the CPU build (a wheel on this machine's disk); on other Pythons
+# PyPI's build (CUDA-enabled, ~5 GB with its libraries, runs on CPUs too). TORCH_INDEX (e.g.
+# https://download.pytorch.org/whl/cpu, where reachable) installs the pinned torch from that
+# index first: the CPU build, ~10x smaller.
+TORCH_INDEX ?=
+TORCH_PIN := $(shell grep -m1 '^torch==' requirements.txt)
 SOURCES := $(shell find src -type f \( -name '*.py' -o -name package.xml -o -name setup.cfg \) -not -path '*/__pycache__/*') $(wildcard models/*.safetensors models/*.json)
-WS := source ros_ws/install/setup.bash
+WS := source $(INSTALL)/setup.bash
 export MUJOCO_GL := egl
 export PYTHONDONTWRITEBYTECODE := 1
 
@@ -14,14 +26,16 @@ all: test
 
 bootstrap: $(VENV)/.installed
 $(VENV)/.installed: requirements.txt constraints.txt
-	@command -v $(PYTHON) >/dev/null || { echo "need $(PYTHON) (Python 3.11) on PATH" >&2; exit 1; }
-	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	@test -n "$(PYTHON_EXE)" || { echo "need $(PYTHON) (Python 3.11 or 3.12) on PATH or in pyenv" >&2; exit 1; }
+	@test -x $(PY) || $(PYTHON_EXE) -m venv $(VENV)
+	$(if $(TORCH_INDEX),$(PY) -m pip install --quiet --disable-pip-version-check "$(TORCH_PIN)" --index-url $(TORCH_INDEX))
 	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt -c constraints.txt
 	@touch $@
 
-build: ros_ws/install/.built
-ros_ws/install/.built: $(VENV)/.installed $(SOURCES)
-	cd ros_ws && ../$(VENV)/bin/colcon build --event-handlers console_stderr-
+build: $(INSTALL)/.built
+$(INSTALL)/.built: $(VENV)/.installed $(SOURCES)
+	cd ros_ws && ../$(VENV)/bin/colcon build --build-base build$(SUFFIX) --install-base install$(SUFFIX) \
+	  --event-handlers console_stderr-
 	@touch $@
 
 lint: bootstrap
@@ -213,4 +227,4 @@ bench-cem: build
 	$(WS) && scripts/ros2run ocmpc_evaluation bench_cem --doc docs/speed.md
 
 clean:
-	rm -rf ros_ws/build ros_ws/install ros_ws/log out
+	rm -rf ros_ws/build ros_ws/install ros_ws/build-py* ros_ws/install-py* ros_ws/log out

@@ -231,3 +231,24 @@ def test_a_failed_background_compile_leaves_eager_with_one_warning(outcome, capl
     assert not gate.use_compiled and "planning stays eager" in gate.describe()
     warnings = [r for r in caplog.records if "no C++ compiler found" in r.getMessage()]
     assert len(warnings) == (1 if outcome == "raises" else 0)
+
+
+def test_compiling_in_a_process_that_has_rendered_does_not_crash():
+    """CUDA builds of torch bring triton, whose LLVM crashed a process where Mesa's EGL had
+    loaded its own (issue 24: a segfault at the first torch.compile after a render). In a fresh
+    process: render a frame, compile, render again."""
+    import subprocess
+    import sys
+
+    code = (
+        "import numpy as np, torch\n"
+        "from ocmpc_sim_bridge.push_cell import PushCell\n"
+        "cell = PushCell(); cell.reset(seed=0, n_objects=1); first = cell.render().rgb\n"
+        "f = torch.compile(lambda x: (2 * x).sin().sum(), dynamic=True)\n"
+        "assert abs(f(torch.ones(3)).item() - 3 * np.sin(2.0)) < 1e-5\n"
+        "assert np.array_equal(cell.render().rgb, first) and first.std() > 0\n"
+        "print('ok')\n"
+    )
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300)
+    assert run.returncode == 0 and run.stdout.strip().endswith("ok"), run.stderr[-2000:]

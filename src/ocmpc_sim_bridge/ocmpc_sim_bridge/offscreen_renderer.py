@@ -8,8 +8,21 @@ MUJOCO_GL=egl headless.
 
 from __future__ import annotations
 
+import importlib.util
+import sys
+
 import mujoco
 import numpy as np
+
+
+def load_compiler_llvm_first() -> None:
+    """Import triton, where installed (CUDA builds of torch bring it), before the first GL
+    context. Mesa's EGL loads its own libLLVM; triton's library links another LLVM whose static
+    initialisers, run after Mesa's, crash the process (a segfault in `import triton`, e.g. at the
+    first `torch.compile` in a process that has rendered). Loaded in this order both work
+    (test_fast_rollout). Without triton this is one module look-up."""
+    if "triton" not in sys.modules and importlib.util.find_spec("triton") is not None:
+        import triton  # noqa: F401
 
 
 class OffscreenRenderer:
@@ -17,6 +30,7 @@ class OffscreenRenderer:
 
     def __init__(self, width: int, height: int) -> None:
         self.width, self.height = int(width), int(height)
+        load_compiler_llvm_first()
         self._gl = mujoco.GLContext(self.width, self.height)
         self._gl.make_current()
         self._ctx: mujoco.MjrContext | None = None
