@@ -178,7 +178,7 @@ def test_a_background_compile_takes_over_when_ready_with_the_same_pushes(cell):
     """The planner node serves at once: plans run eager while the compiler works on its thread,
     compiled once it is done, and the pushes are those of an MPC that never compiles."""
     from ocmpc_planner.fast_rollout import BackgroundCompile
-    from ocmpc_planner.mpc import _searches
+    from ocmpc_planner.mpc import searches_of
 
     model = ForwardModel.load("models/forward_in")
     config = MPCConfig(compile=True)
@@ -186,7 +186,7 @@ def test_a_background_compile_takes_over_when_ready_with_the_same_pushes(cell):
 
     def warm() -> bool:  # holds the compile back until the test has planned eager
         release.wait(60)
-        return fast_rollout.warm_up(model.dynamics, model.config.feature_dim, _searches(config),
+        return fast_rollout.warm_up(model.dynamics, model.config.feature_dim, searches_of(config),
                                     config.horizon_cost)
 
     gate = BackgroundCompile(warm)

@@ -109,3 +109,34 @@ class CropEncoder(nn.Module):
             raise ValueError(f"input gives a {tuple(x.shape[-2:])} map, the head reads "
                              f"{self.map_hw} x {self.map_hw}")
         return self.head(x.flatten(1)).reshape(*lead, -1)
+
+
+def _fold_into(conv: nn.Conv2d, bn: nn.BatchNorm2d) -> None:
+    """conv <- bn(conv(.)) with bn's running statistics (eval mode)."""
+    scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)
+    bias = conv.bias if conv.bias is not None else torch.zeros_like(bn.running_mean)
+    conv.weight = nn.Parameter(conv.weight * scale[:, None, None, None])
+    conv.bias = nn.Parameter(bn.bias + (bias - bn.running_mean) * scale)
+
+
+@torch.no_grad()
+def fold_batch_norm(encoder: CropEncoder) -> CropEncoder:
+    """An inference copy of `encoder` with every BatchNorm folded into the convolution before
+    it: the same function in eval mode (to float rounding, ~1e-6), without the 17 normalisation
+    passes; what the planner encodes with (the model itself keeps its BatchNorms for training)."""
+    import copy
+
+    folded = copy.deepcopy(encoder).eval()
+    pairs = [(folded.stem, 0, 1)]
+    for block in folded.stages:
+        pairs += [(block, "conv1", "bn1"), (block, "conv2", "bn2")]
+        if block.down is not None:
+            pairs.append((block.down, 0, 1))
+    for owner, conv, bn in pairs:
+        get = (lambda o, k: o[k]) if isinstance(conv, int) else getattr
+        _fold_into(get(owner, conv), get(owner, bn))
+        if isinstance(bn, int):
+            owner[bn] = nn.Identity()
+        else:
+            setattr(owner, bn, nn.Identity())
+    return folded.requires_grad_(False)

@@ -214,6 +214,7 @@ class BackgroundCompile:
         self.compiled: bool | None = None  # None while compiling
         self.seconds: float | None = None
         self.error: str | None = None
+        self._told = False
         self._thread = threading.Thread(target=self._run, args=(warm,), name=name, daemon=True)
         self._thread.start()
 
@@ -234,6 +235,14 @@ class BackgroundCompile:
     @property
     def use_compiled(self) -> bool:
         return self.ready.is_set() and bool(self.compiled)
+
+    def news(self) -> str | None:
+        """`describe()` once, the first time it is asked after the compile finished; else
+        None (for a node's periodic check)."""
+        if not self.ready.is_set() or self._told:
+            return None
+        self._told = True
+        return self.describe()
 
     def describe(self) -> str:
         """One log line: where the compile stands."""

@@ -17,7 +17,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from ocmpc_core.crop_encoder import CropEncoder, crop_at
+from ocmpc_core.crop_encoder import CropEncoder, crop_at, fold_batch_norm
 from ocmpc_core.weights_file import WeightsFileModule
 
 from .interaction_network import InteractionNetwork
@@ -87,6 +87,16 @@ class ForwardModel(WeightsFileModule, nn.Module):
         self.decoder = ObjectDecoder(
             c.feature_dim, c.decoder_size, c.decoder_patch, c.decoder_width, c.image_size
         )
+
+    def for_planning(self) -> "ForwardModel":
+        """An eval-mode copy whose encoder has its BatchNorms folded into its convolutions: the
+        same outputs (to ~1e-6) in fewer passes, for the planner, which encodes after every push.
+        The model itself keeps its BatchNorms (training, fine-tuning, saving)."""
+        import copy
+
+        planning = copy.deepcopy(self).eval()
+        planning.encoder = fold_batch_norm(self.encoder)
+        return planning
 
     # ---- the three parts ------------------------------------------------------------------------
     def encode(self, images: torch.Tensor, b: torch.Tensor, mask: torch.Tensor) -> ObjectStates:

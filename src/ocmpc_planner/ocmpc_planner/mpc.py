@@ -80,9 +80,10 @@ class ObjectCentricMPC(TrackedState):
         """`compile_gate`: a compile running in the background (`compile_in_background`); plans
         run eager until it is ready."""
         self.device = torch.device(device)
-        model = model.to(self.device)
         require_view_camera(camera, model.config.image_size)
-        self.model, self.camera, self.envelope = model.eval(), camera, envelope
+        # BatchNorms folded into the encoder's convolutions: the same features, faster
+        self.model = model.to(self.device).for_planning()
+        self.camera, self.envelope = camera, envelope
         self.config = config or MPCConfig()
         self.cem = CrossEntropyPlanner(envelope, self.config.cem, seed)
         self.stall_cem = CrossEntropyPlanner(envelope, self.config.stall_cem, seed + 1)
@@ -244,7 +245,8 @@ class ObjectCentricMPC(TrackedState):
         return self.fast_cost.last_path if self.config.rollout == "fast" else "reference"
 
 
-def _searches(config: MPCConfig) -> list[tuple[int, int]]:
+def searches_of(config: MPCConfig) -> list[tuple[int, int]]:
+    """(samples, horizon) of every search `config` runs: the paper's and the wider one."""
     return sorted({(c.samples, c.horizon) for c in (config.cem, config.stall_cem)})
 
 
@@ -252,7 +254,7 @@ def compile_rollout(model: ForwardModel, config: MPCConfig, device: str = "cpu")
     """Compile the fast rollout for every search `config` will run, blocking (the benchmark does
     this before its episodes); returns a line for the log."""
     t0 = time.perf_counter()
-    ok = warm_up(model.dynamics, model.config.feature_dim, _searches(config), config.horizon_cost,
+    ok = warm_up(model.dynamics, model.config.feature_dim, searches_of(config), config.horizon_cost,
                  device=device)
     if not ok:
         return "torch.compile is unavailable here: planning runs eager (slower, same plans)"
@@ -264,5 +266,5 @@ def compile_in_background(model: ForwardModel, config: MPCConfig,
     """Compile the fast rollout for every search `config` will run on a thread of its own: pass
     the result as `ObjectCentricMPC(compile_gate=...)`, which plans eager until it is ready."""
     return BackgroundCompile(lambda: warm_up(model.dynamics, model.config.feature_dim,
-                                             _searches(config), config.horizon_cost,
+                                             searches_of(config), config.horizon_cost,
                                              device=device))

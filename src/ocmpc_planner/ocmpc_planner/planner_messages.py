@@ -5,6 +5,8 @@ Message types only (diagnostic_msgs, visualization_msgs); no rclpy, so they are 
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PoseArray
@@ -48,6 +50,15 @@ def prediction_message(planned: PlannedPush, camera: CameraModel, config: MPCCon
     """/ocmpc/objects/predicted: the model's centres after the push, lifted to the centre plane."""
     plane_z = config.table_z + config.centre_height_m
     return poses_to_msg(camera.pixel_to_plane(planned.predicted_px, plane_z), None, header)
+
+
+def first_push_line(inputs_since_s: float, started_s: float, rollout: str) -> str:
+    """The log line of an episode's first push: how long after the planner had everything it
+    needs (perf_counter seconds) and after the node started, and which rollout planned it."""
+    now = time.perf_counter()
+    return (f"first push planned {now - inputs_since_s:.2f} s after the planner had a frame, "
+            f"the tracked objects and the goal ({now - started_s:.1f} s after the node "
+            f"started), {rollout} rollout")
 
 
 def log_line(report: Report) -> str:

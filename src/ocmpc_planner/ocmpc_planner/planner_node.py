@@ -24,7 +24,13 @@ from ocmpc_core.weights_file import resolve_weights
 from .episode import ERROR, FAILED, PLANNING, PushEpisode, Report
 from .forward_model import ForwardModel
 from .mpc import ObjectCentricMPC, compile_in_background
-from .planner_messages import log_line, plan_markers, prediction_message, status_message
+from .planner_messages import (
+    first_push_line,
+    log_line,
+    plan_markers,
+    prediction_message,
+    status_message,
+)
 from .planner_parameters import declare_planner_parameters
 
 
@@ -34,14 +40,9 @@ class PlannerNode(Node):
         s = self.settings = declare_planner_parameters(self)
         self.model = ForwardModel.load(resolve_weights(s.forward_model, "ocmpc_planner"))
         self.envelope, self.mpc_config = s.envelope, s.mpc
-        # the compiler works on a thread of its own; plans run eager until it is done, so the
-        # first plan needs no more than a frame and a goal
+        # compiled on a thread of its own; plans run eager until it is done (serves at once)
         self.gate = compile_in_background(self.model, s.mpc, s.device) if s.mpc.compile else None
-        self.compile_reported = self.gate is None
-        if self.gate is not None:
-            self.get_logger().info(self.gate.describe())
-        self.started_s = time.perf_counter()
-        self.inputs_since_s: float | None = None  # when frame, tracked objects and goal were in
+        self.started_s, self.inputs_since_s = time.perf_counter(), None  # None: first push sent
         self.episode: PushEpisode | None = None
         # camera frames, and the detections the estimate is checked against, by stamp
         self.frames, self.detections = StampBuffer(10), StampBuffer(10)
@@ -87,10 +88,8 @@ class PlannerNode(Node):
             self._observe_and_plan(msg)
 
     def _watchdog(self) -> None:
-        if not self.compile_reported and self.gate.ready.is_set():
-            log = self.get_logger().info if self.gate.compiled else self.get_logger().warning
-            log(self.gate.describe())
-            self.compile_reported = True
+        if self.gate is not None and (news := self.gate.news()):
+            self.get_logger().info(news)
         if self.episode is None:
             self._try_start()
         elif self.episode.timed_out(self._now()):
@@ -146,18 +145,14 @@ class PlannerNode(Node):
         header = Header(stamp=self.get_clock().now().to_msg(), frame_id=topics.BASE_FRAME)
         self.pub_pred.publish(prediction_message(outcome, self.cam, self.mpc_config, header))
         self.pub_markers.publish(plan_markers(outcome.push, outcome.record, self.goal_xy, header))
-        rollout = getattr(self.episode.controller, "rollout_path", "eager")
         self.last_push = {"image_to_push_ms": 1000 * (seconds(header.stamp) - self.plan_from_s),
                           "plan_ms": outcome.plan_ms,
                           "frames_behind": self.frames.count_newer(self.plan_from_s),
-                          "rollout": rollout}
+                          "rollout": self.episode.controller.rollout_path}
         self.pub_push.publish(push_to_msg(*outcome.push, self.mpc_config.table_z, header))
         if self.inputs_since_s is not None:  # the episode's first push
-            now = time.perf_counter()
-            self.get_logger().info(
-                f"first push planned {now - self.inputs_since_s:.2f} s after the planner had a "
-                f"frame, the tracked objects and the goal ({now - self.started_s:.1f} s after "
-                f"the node started), {rollout} rollout")
+            self.get_logger().info(first_push_line(self.inputs_since_s, self.started_s,
+                                                   self.last_push["rollout"]))
             self.inputs_since_s = None
 
     def _report(self, report: Report) -> None:
