@@ -254,8 +254,8 @@ def compile_rollout(model: ForwardModel, config: MPCConfig, device: str = "cpu")
     """Compile the fast rollout for every search `config` will run, blocking (the benchmark does
     this before its episodes); returns a line for the log."""
     t0 = time.perf_counter()
-    ok = warm_up(model.dynamics, model.config.feature_dim, searches_of(config), config.horizon_cost,
-                 device=device)
+    ok = warm_up(model.dynamics, model.config.feature_dim, searches_of(config),
+                 config.horizon_cost, device=device)
     if not ok:
         return "torch.compile is unavailable here: planning runs eager (slower, same plans)"
     return f"planning rollout compiled in {time.perf_counter() - t0:.1f} s"
