@@ -252,3 +252,20 @@ def test_compiling_in_a_process_that_has_rendered_does_not_crash():
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=300)
     assert run.returncode == 0 and run.stdout.strip().endswith("ok"), run.stderr[-2000:]
+
+
+@pytest.mark.parametrize("n", [1, 4])
+def test_the_planners_encoder_gives_the_trained_encoders_features(n):
+    """for_planning folds the BatchNorms into the convolutions (channels-last): features equal to
+    1e-5; the trained model keeps its BatchNorms and its training mode."""
+    model = ForwardModel.load("models/forward_in").train()
+    planning = model.for_planning()
+    g = torch.Generator().manual_seed(n)
+    images, b = torch.rand(2, 3, 128, 128, generator=g), torch.rand(2, n, 2, generator=g) * 100
+    mask = torch.ones(2, n, dtype=torch.bool)
+    with torch.no_grad():
+        got = planning.encode(images, b + 14, mask).f
+        want = model.eval().encode(images, b + 14, mask).f
+    torch.testing.assert_close(got, want, rtol=0, atol=1e-5)
+    assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in planning.encoder.modules())
+    assert any(isinstance(m, torch.nn.BatchNorm2d) for m in model.encoder.modules())

@@ -115,6 +115,12 @@ def main(argv: list[str] | None = None) -> None:
                 for k in PATHS
             ) + f"; x{np.median(loop) / med['compiled']:.0f} vs the loop"
 
+        encode_ms = _encode_times(model, rgb, b, a.device, a.repeats)
+        log.print(
+            f"  {n} object(s), state encoding (crops + encoder): as trained "
+            f"{encode_ms['trained']:.2f} ms, folded BN + channels-last (what the planner runs) "
+            f"{encode_ms['planning']:.2f} ms x{encode_ms['trained'] / encode_ms['planning']:.2f}"
+        )
         log.print(
             f"  {n} object(s), replan of one observation: {row(same)}\n"
             f"  {n} object(s), plan from a new frame (state encoded): {row(new)}\n"
@@ -126,6 +132,27 @@ def main(argv: list[str] | None = None) -> None:
         )
     cell.close()
     log.write(a.doc)
+
+
+def _encode_times(model, rgb, b, device: str, repeats: int) -> dict[str, float]:
+    """Median ms of one state encoding with the model as trained and as the planner runs it
+    (`ForwardModel.for_planning`), interleaved."""
+    import torch
+
+    from ocmpc_core.image_tensor import rgb_to_tensor
+
+    encoders = {"trained": model.eval(), "planning": model.for_planning()}
+    centres = torch.from_numpy(b).float()[None].to(device)
+    mask = torch.ones(1, len(b), dtype=torch.bool, device=device)
+    times: dict[str, list[float]] = {k: [] for k in encoders}
+    with torch.no_grad():
+        for r in range(5 * repeats + 5):
+            for name, m in encoders.items():
+                t0 = time.perf_counter()
+                m.encode(rgb_to_tensor(rgb, device), centres, mask)
+                if r >= 5:  # warm-up
+                    times[name].append(1000 * (time.perf_counter() - t0))
+    return {k: float(np.median(v)) for k, v in times.items()}
 
 
 if __name__ == "__main__":
