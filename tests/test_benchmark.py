@@ -3,6 +3,7 @@ method's episode.
 """
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -95,9 +96,13 @@ def test_metrics_on_a_hand_made_trajectory():
 
 @pytest.mark.parametrize("method", benchmark.METHODS)
 def test_every_method_runs_a_short_episode(cell, method):
-    bank = benchmark.ModelBank(CONFIG)
-    scenario = make_scenario(cell, "two_objects", 3, CONFIG.distance_m)
-    controller = benchmark.build_controller(method, cell, CONFIG, 0, bank)
+    # eager rollouts (the benchmark's compiled one runs in the command-line test's workers);
+    # the Flow pair's conv-net CEM with 20 samples, not 200 (~10 s a plan here)
+    config = replace(CONFIG, compile=False,
+                     samples=20 if method in ("flow", "flow_gt") else CONFIG.samples)
+    bank = benchmark.ModelBank(config)
+    scenario = make_scenario(cell, "two_objects", 3, config.distance_m)
+    controller = benchmark.build_controller(method, cell, config, 0, bank)
     record, extras = benchmark.run_episode(
         cell, scenario, method, controller, steps=3, stop_m=0.01, keep_frames=True
     )

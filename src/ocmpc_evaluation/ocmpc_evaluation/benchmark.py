@@ -67,6 +67,7 @@ class BenchmarkConfig:
     feature_weight: float = 100.0
     horizon_cost: str = "all_steps"
     fresh_fraction: float = 0.5
+    samples: int = 200  # CEM samples per iteration (the paper's; fewer: a quick look)
     stall_steps: int = 3  # plans without progress before the wider search (0: never)
     turn_goals: bool = False  # goal yaw drawn at random instead of kept
     # the tracker also snaps estimates to segmentation detections (as the node can)
@@ -196,7 +197,7 @@ def build_controller(method: str, cell, config: BenchmarkConfig, seed: int, bank
     sensor = sensor or CellSensor(cell, sim_camera(config), seed)
     env, cam = cell.config.envelope, sensor.camera
     mpc_config = MPCConfig(
-        CEMConfig(fresh_fraction=config.fresh_fraction),
+        CEMConfig(samples=config.samples, fresh_fraction=config.fresh_fraction),
         feature_weight=config.feature_weight,
         horizon_cost=config.horizon_cost,
         stall_steps=config.stall_steps,

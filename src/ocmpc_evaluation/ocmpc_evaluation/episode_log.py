@@ -22,6 +22,9 @@ from .episode_metrics import EpisodeRecord
 # how the work is spread, not what it measures: may differ between the parts of one log
 NOT_RESULT_SETTINGS = ("device", "torch_threads", "compile")
 
+# settings added after logs were written, with the value every earlier run had
+IMPLIED_SETTINGS = {"samples": 200}
+
 Key = tuple[str, str, int]  # scenario, method, seed
 
 
@@ -56,6 +59,7 @@ class EpisodeLog:
         except (json.JSONDecodeError, KeyError, TypeError) as e:
             raise ValueError(f"{self.path}: first line is not an episode log header ({e})") from e
         header = {k: tuple(v) if isinstance(v, list) else v for k, v in header.items()}
+        header = {**{k: v for k, v in IMPLIED_SETTINGS.items() if k in self.settings}, **header}
         mine = {k: tuple(v) if isinstance(v, list) else v for k, v in self.settings.items()}
         differ = sorted(k for k in header.keys() | mine.keys() if header.get(k) != mine.get(k))
         if differ:
