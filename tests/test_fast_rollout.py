@@ -269,3 +269,26 @@ def test_the_planners_encoder_gives_the_trained_encoders_features(n):
     torch.testing.assert_close(got, want, rtol=0, atol=1e-5)
     assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in planning.encoder.modules())
     assert any(isinstance(m, torch.nn.BatchNorm2d) for m in model.encoder.modules())
+
+
+def test_a_process_stopped_while_compiling_exits_with_its_own_code(tmp_path):
+    """Finalizing the interpreter under a running compile aborted the planner (SIGABRT) when a
+    graph stopped it in its first minute; `exit_now_if_compiling` ends it with its code."""
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, time\n"
+        "from ocmpc_planner.fast_rollout import BackgroundCompile, exit_now_if_compiling\n"
+        "from ocmpc_planner.forward_model import ForwardModel\n"
+        "from ocmpc_planner.mpc import MPCConfig, compile_in_background\n"
+        "gate = compile_in_background(ForwardModel.load('models/forward_in'), MPCConfig())\n"
+        "time.sleep(2)\n"
+        "assert not gate.ready.is_set(), 'the compile finished: nothing tested'\n"
+        "sys.exit(exit_now_if_compiling(3))\n"
+    )
+    env = dict(os.environ, TORCHINDUCTOR_CACHE_DIR=str(tmp_path))  # cold: still compiling
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120, env=env)
+    assert run.returncode == 3, run.stderr[-2000:]

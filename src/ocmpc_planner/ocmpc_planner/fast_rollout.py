@@ -22,6 +22,8 @@ thread of its own, so a planner serves with the eager rollout until the compiled
 from __future__ import annotations
 
 import logging
+import os
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -207,7 +209,13 @@ class RolloutCost(nn.Module):
 class BackgroundCompile:
     """Runs `warm` (a compile of the rollout ahead of its use, e.g. `warm_up`; returns whether it
     compiled) on a daemon thread. `CompiledOrEager(..., gate=this)` runs eager until `ready`, then
-    compiled if it compiled; an exception in `warm` leaves eager in place with one warning."""
+    compiled if it compiled; an exception in `warm` leaves eager in place with one warning.
+
+    The compiler cannot be interrupted, and finalizing the interpreter while it runs aborts the
+    process (SIGABRT in torch's dispatch state): a process that may still be compiling ends
+    through `exit_now_if_compiling`."""
+
+    _running: set[BackgroundCompile] = set()
 
     def __init__(self, warm: Callable[[], bool], name: str = "rollout-compile") -> None:
         self.ready = threading.Event()
@@ -220,13 +228,16 @@ class BackgroundCompile:
 
     def _run(self, warm: Callable[[], bool]) -> None:
         t0 = time.perf_counter()
+        BackgroundCompile._running.add(self)
         try:
             self.compiled = bool(warm())
         except Exception as exc:  # noqa: BLE001 - any compiler trouble means: stay eager
             self.compiled, self.error = False, f"{type(exc).__name__}: {exc}"
             _log.warning("compiling the rollout failed (%s); planning stays eager", self.error)
-        self.seconds = time.perf_counter() - t0
-        self.ready.set()
+        finally:
+            self.seconds = time.perf_counter() - t0
+            self.ready.set()
+            BackgroundCompile._running.discard(self)
 
     def wait(self, timeout: float | None = None) -> bool:
         """Block until the compile has finished (True) or `timeout` passed (False)."""
@@ -253,6 +264,18 @@ class BackgroundCompile:
                     "the compiled rollout plans from now on")
         why = f" ({self.error})" if self.error else ""
         return f"torch.compile is unavailable here{why}: planning stays eager (same plans)"
+
+
+def exit_now_if_compiling(code: int) -> int:
+    """End the process with `code` at once (streams flushed, no interpreter finalization) if a
+    background compile is still running, so a node stopped in its first minute exits cleanly
+    instead of aborting; else return `code`."""
+    if BackgroundCompile._running:
+        logging.shutdown()
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    return code
 
 
 class CompiledOrEager:

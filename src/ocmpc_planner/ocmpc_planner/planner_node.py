@@ -21,16 +21,11 @@ from ocmpc_core.pose_messages import msg_to_poses, push_to_msg
 from ocmpc_core.stamps import StampBuffer, seconds, status_stamp
 from ocmpc_core.weights_file import resolve_weights
 
+from . import planner_messages as messages
 from .episode import ERROR, FAILED, PLANNING, PushEpisode, Report
+from .fast_rollout import exit_now_if_compiling
 from .forward_model import ForwardModel
 from .mpc import ObjectCentricMPC, compile_in_background
-from .planner_messages import (
-    first_push_line,
-    log_line,
-    plan_markers,
-    prediction_message,
-    status_message,
-)
 from .planner_parameters import declare_planner_parameters
 
 
@@ -143,25 +138,27 @@ class PlannerNode(Node):
             return
         self.envelope.check(*outcome.push)  # CEM samples inside the envelope: this is a tripwire
         header = Header(stamp=self.get_clock().now().to_msg(), frame_id=topics.BASE_FRAME)
-        self.pub_pred.publish(prediction_message(outcome, self.cam, self.mpc_config, header))
-        self.pub_markers.publish(plan_markers(outcome.push, outcome.record, self.goal_xy, header))
+        self.pub_pred.publish(messages.prediction_message(outcome, self.cam, self.mpc_config,
+                                                          header))
+        self.pub_markers.publish(messages.plan_markers(outcome.push, outcome.record, self.goal_xy,
+                                                       header))
         self.last_push = {"image_to_push_ms": 1000 * (seconds(header.stamp) - self.plan_from_s),
                           "plan_ms": outcome.plan_ms,
                           "frames_behind": self.frames.count_newer(self.plan_from_s),
                           "rollout": self.episode.controller.rollout_path}
         self.pub_push.publish(push_to_msg(*outcome.push, self.mpc_config.table_z, header))
         if self.inputs_since_s is not None:  # the episode's first push
-            self.get_logger().info(first_push_line(self.inputs_since_s, self.started_s,
+            self.get_logger().info(messages.first_push_line(self.inputs_since_s, self.started_s,
                                                    self.last_push["rollout"]))
             self.inputs_since_s = None
 
     def _report(self, report: Report) -> None:
-        self.pub_status.publish(status_message(report, self.last_push))
-        self.get_logger().info(log_line(report))
+        self.pub_status.publish(messages.status_message(report, self.last_push))
+        self.get_logger().info(messages.log_line(report))
 
 
 def main(args=None) -> int:
-    return run_node(PlannerNode, "planner", args)
+    return exit_now_if_compiling(run_node(PlannerNode, "planner", args))
 
 
 if __name__ == "__main__":
