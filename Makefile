@@ -21,7 +21,7 @@ WS := source $(INSTALL)/setup.bash
 export MUJOCO_GL := egl
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: all bootstrap build lint test demo train-recorded bench bench-report bench-flow bench-recorded bench-arm bench-camera bench-demo bench-cell bench-perception bench-cem bench-ik train clean
+.PHONY: all bootstrap build lint test test-fast demo train-recorded bench bench-report bench-flow bench-recorded bench-arm bench-camera bench-demo bench-cell bench-perception bench-cem bench-ik train clean
 all: test
 
 bootstrap: $(VENV)/.installed
@@ -41,8 +41,14 @@ $(INSTALL)/.built: $(VENV)/.installed $(SOURCES)
 lint: bootstrap
 	$(VENV)/bin/ruff check .
 
+# the whole suite, two tests at a time (graph tests claim ROS domains of their own)
 test: build lint
-	$(WS) && $(PY) -m pytest tests
+	$(WS) && $(PY) -m pytest tests -n 2
+
+# quick feedback on the pure cores: lint + every test that starts no ROS graph, trains no model
+# and compiles nothing (markers `graph`, `slow`; tests/conftest.py)
+test-fast: build lint
+	$(WS) && $(PY) -m pytest tests -q -m "not graph and not slow" -n 2
 
 demo: build
 	$(WS) && scripts/ros2run ocmpc_bringup demo --out out/demo

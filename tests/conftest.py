@@ -5,6 +5,10 @@ setting.
 import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    # two test processes share the cores: one torch (OpenMP) thread each, in the processes they
+    # start too; spinning OpenMP teams of two per process on two cores slowed tests ~3x
+    os.environ["OMP_NUM_THREADS"] = "1"
 
 import pytest  # noqa: E402
 
@@ -13,6 +17,25 @@ from ocmpc_bringup.demo_graph import dds_environment  # noqa: E402
 # this process's own rclpy participants (probes, in-process nodes) load the graph's Fast DDS
 # profile at their first creation, as the node processes do
 os.environ.update(dds_environment())
+
+
+# what `make test-fast` leaves out besides the `graph` tests: a test that trains on collected data
+# is `slow` by its fixtures; one that trains, compiles or collects otherwise says so itself
+TRAINING_FIXTURES = {"tiny_folder", "tiny_data", "annotated"}
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if TRAINING_FIXTURES & set(getattr(item, "fixturenames", ())):
+            item.add_marker(pytest.mark.slow)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _one_torch_thread_per_worker():
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        import torch
+
+        torch.set_num_threads(1)
 
 
 @pytest.fixture(scope="session")

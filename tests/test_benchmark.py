@@ -119,6 +119,7 @@ def test_every_method_runs_a_short_episode(cell, method):
         assert len(extras["cem"]) == 3  # the CEM record of the first plan, for the samples figure
 
 
+@pytest.mark.slow
 def test_command_line_writes_rows_and_report(tmp_path, capsys):
     out = tmp_path / "bench.json"
     benchmark.main(

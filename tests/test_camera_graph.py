@@ -18,6 +18,8 @@ from ocmpc_sim_bridge.goal_publisher_node import SIM_GOAL_POSES
 from ros_probe import Probe, isolated_test_env
 
 pytestmark = pytest.mark.graph
+# the planner's background compile is test_full_graph's subject; here it would only take CPU
+EAGER = {"compile": False}
 
 
 def _state(status) -> str:
@@ -37,7 +39,8 @@ def _watch(probe):
 
 def test_the_graph_reaches_the_goal_at_the_kinect_sd_resolution(tmp_path, cell):
     """512x424 (Kinect V2 sd) with noise: the ground truth reaches the goal via the model view."""
-    graph = demo_graph(seed=3, n_objects=1, goal_distance_m=0.06, max_steps=15, robot="finger")
+    graph = demo_graph(seed=3, n_objects=1, goal_distance_m=0.06, max_steps=15, robot="finger",
+                       planner=EAGER)
     for spec in graph:
         if spec.executable in ("sim_bridge", "goal_publisher"):
             spec.parameters["camera"] = "kinect2_sd"
@@ -77,7 +80,8 @@ def test_a_belief_the_camera_contradicts_never_ends_as_done(tmp_path):
         goal_distance_m=0.05,
         max_steps=15,
         tracker={"correction_model": ""},
-        planner={"success_m": 0.02},  # the open-loop estimate reaches 2 cm sooner than 1 cm
+        # the open-loop estimate reaches 2 cm sooner than 1 cm
+        planner={"success_m": 0.02, **EAGER},
         robot="finger",  # the finger bridge's fault_ignore_pushes: a lying executor
     )
     graph[0].parameters["fault_ignore_pushes"] = True

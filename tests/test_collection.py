@@ -121,6 +121,7 @@ def _read_all(folder):
     return {k: np.concatenate(v) for k, v in data.items()}
 
 
+@pytest.mark.slow
 def test_killed_collection_resumes_without_broken_or_duplicate_records(tmp_path):
     env = dict(os.environ, MUJOCO_GL="egl")
     killed = tmp_path / "killed"

@@ -77,6 +77,7 @@ def test_rollout_cost_equals_the_forward_models_rollout(cell, horizon_cost):
     assert ((fast - ref).abs() / ref.abs()).max() < COST_REL_TOL
 
 
+@pytest.mark.slow
 def test_compiled_rollout_matches_eager_for_each_model_and_batch_size():
     """One process, two models: each compiled rollout uses its own weights (not the first one's
     baked in), and a new batch size does not break it."""
@@ -142,6 +143,7 @@ def test_fast_and_eager_paths_plan_the_same_pushes_and_encode_once_per_observati
         assert abs(rec_f.cost - rec_e.cost) <= COST_REL_TOL * abs(rec_e.cost)
 
 
+@pytest.mark.slow
 def test_compiling_before_serving_leaves_nothing_to_compile_in_the_first_plans(cell):
     """The planner node compiles at start (compile_rollout); its first plan, and the first wider
     search, must not wait for the compiler (each new graph there is seconds on this CPU)."""
@@ -174,6 +176,7 @@ def _scene_and_goal(cell, seed: int):
     return cell.render().rgb, np.array([s.pixel for s in states]), cell.goal_image(goal), goal_px
 
 
+@pytest.mark.slow
 def test_a_background_compile_takes_over_when_ready_with_the_same_pushes(cell):
     """The planner node serves at once: plans run eager while the compiler works on its thread,
     compiled once it is done, and the pushes are those of an MPC that never compiles."""
@@ -233,6 +236,7 @@ def test_a_failed_background_compile_leaves_eager_with_one_warning(outcome, capl
     assert len(warnings) == (1 if outcome == "raises" else 0)
 
 
+@pytest.mark.slow
 def test_compiling_in_a_process_that_has_rendered_does_not_crash():
     """CUDA builds of torch bring triton, whose LLVM crashed a process where Mesa's EGL had
     loaded its own (issue 24: a segfault at the first torch.compile after a render). In a fresh
@@ -271,6 +275,7 @@ def test_the_planners_encoder_gives_the_trained_encoders_features(n):
     assert any(isinstance(m, torch.nn.BatchNorm2d) for m in model.encoder.modules())
 
 
+@pytest.mark.slow
 def test_a_process_stopped_while_compiling_exits_with_its_own_code(tmp_path):
     """Finalizing the interpreter under a running compile aborted the planner (SIGABRT) when a
     graph stopped it in its first minute; `exit_now_if_compiling` ends it with its code."""

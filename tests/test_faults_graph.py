@@ -40,7 +40,9 @@ def _start_graph(
     )
     g.start("segmentation", "ocmpc_perception", "segmentation")
     g.start("tracker", "ocmpc_perception", "tracker")
-    g.start("planner", "ocmpc_planner", "planner", ros_args=planner_args)
+    # eager: the background compile is test_full_graph's subject; here it would only take CPU
+    g.start("planner", "ocmpc_planner", "planner",
+            ros_args=[*planner_args, "-p", "compile:=false"])
     if goal:
         _start_goal(g)
 

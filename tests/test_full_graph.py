@@ -67,6 +67,13 @@ def test_closed_loop_through_the_graph(tmp_path, cell):
             assert (before - after).max() > 0.02, (
                 f"no object got 2 cm closer: {before} -> {after}\n{logs()}"
             )
+            # the planner served before its background compile was done: every push's status
+            # says which rollout planned it, and the first push logged its latency
+            rollouts = [{kv.key: kv.value for kv in st.values}.get("rollout")
+                        for st in probe.history[topics.PLANNER_STATUS]]
+            rollouts = [r for r in rollouts if r is not None]
+            assert rollouts and set(rollouts) <= {"eager", "compiled"}, rollouts
+            assert "first push planned" in g.log("planner"), logs()
         finally:
             probe.close()
         codes = g.stop_all()

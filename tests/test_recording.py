@@ -153,6 +153,7 @@ def _pushing_dataset(cell, folder: Path, pushes: int = 4) -> list[np.ndarray]:
     return truth
 
 
+@pytest.mark.slow
 def test_a_pushing_dataset_folder_imports_into_shards_that_train(cell, tmp_path, capsys):
     from ocmpc_recording.import_pushing_dataset import main as import_pushing_dataset
 

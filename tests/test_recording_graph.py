@@ -29,7 +29,7 @@ from ocmpc_core.transition_data import TransitionData
 from ros_probe import Probe, isolated_test_env
 
 pytestmark = pytest.mark.graph
-FAST = ["--camera", "model", "--noise", "none", "--robot", "finger"]
+FAST = ["--camera", "model", "--noise", "none", "--robot", "finger", "--no-compile"]
 # what segmentation and the tracker publish: left out of the replay, computed afresh
 REDONE = [topics.DETECTED_OBJECTS, topics.GOAL_OBJECTS, topics.VIEW_IMAGE, topics.VIEW_INFO,
           topics.GOAL_VIEW_IMAGE, topics.PERCEPTION_STATUS, topics.TRACKED_OBJECTS]

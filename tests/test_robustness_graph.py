@@ -58,7 +58,7 @@ def graph(tmp_path_factory, cell):
     )
     g.start("segmentation", "ocmpc_perception", "segmentation", ros_args=["-p", "method:=depth"])
     g.start("tracker", "ocmpc_perception", "tracker")
-    g.start("planner", "ocmpc_planner", "planner")
+    g.start("planner", "ocmpc_planner", "planner", ros_args=["-p", "compile:=false"])
     probe = Probe(g.domain_id)
     probe.watch_all(
         [

@@ -91,6 +91,7 @@ def test_joint_trajectories_are_timed_from_the_velocity_limits_and_checked_like_
         check_trajectory(list(JOINT_NAMES), times[::-1], path, start)
 
 
+@pytest.mark.slow
 def test_the_simulated_arm_strokes_where_it_is_asked_without_touching_anything_else():
     """50 free strokes by the Sawyer in the cell (issue 13's accuracy row): the simulated finger
     tip at the stroke's start and end within 5 mm of the requested points; no link but the finger

@@ -110,6 +110,7 @@ def run_episode(
     camera: dict | None = None,
     robot: str = "sawyer",
     record: bool = False,
+    compile: bool = True,
 ) -> int:
     import shutil
 
@@ -142,6 +143,7 @@ def run_episode(
                 goal_distance_m=goal_distance,
                 max_steps=max_steps,
                 tracker=tracker,
+                planner=None if compile else {"compile": False},
                 camera=camera,
                 robot=robot,
                 record=str(bag) if bag is not None else None,
@@ -365,6 +367,9 @@ def main(argv: list[str] | None = None) -> int:
                     "real cell; finger: the bridge's floating finger (fast)")
     ap.add_argument("--record", action="store_true",
                     help="record every topic of the episode to --out/episode_bag (rosbag2 MCAP)")
+    ap.add_argument("--compile", action=argparse.BooleanOptionalAction, default=True,
+                    help="the planner compiles its rollout in the background (default; it plans "
+                    "eager meanwhile); --no-compile: eager throughout (same pushes)")
     a = ap.parse_args(argv)
     out = Path(a.out).resolve()
     try:
@@ -375,7 +380,7 @@ def main(argv: list[str] | None = None) -> int:
         if a.image_size:
             camera.update(image_width=a.image_size[0], image_height=a.image_size[1])
         return run_episode(out, a.seed, a.goal_distance, a.max_steps, a.timeout, tracker, camera,
-                           a.robot, a.record)
+                           a.robot, a.record, a.compile)
     except TimeoutError as exc:
         print(f"demo: {exc}", file=sys.stderr)
         return 1
