@@ -54,11 +54,15 @@ def test_the_graph_reaches_the_goal_at_the_kinect_sd_resolution(tmp_path, cell):
             cell.reset(seed=3, n_objects=1)
             before = np.linalg.norm(cell.poses()[:, :2] - goal[:, :2], axis=1)
             status = lambda: probe.latest.get(topics.PLANNER_STATUS)  # noqa: E731
-            probe.spin_until(
-                lambda: status() is not None and _state(status()) in ("done", "failed"),
-                240,
-                "the planner to finish",
-            )
+            try:
+                probe.spin_until(
+                    lambda: status() is not None and _state(status()) in ("done", "failed"),
+                    240,
+                    "the planner to finish",
+                )
+            except AssertionError as exc:
+                tails = "\n".join(f"--- {n}\n{g.log(n)[-2000:]}" for n in g.procs)
+                raise AssertionError(f"{exc}\n{tails}") from None
             probe.spin(1.0)
             end, _ = msg_to_poses(probe.latest[topics.SIM_OBJECT_POSES])
             after = np.linalg.norm(end[:, :2] - goal[:, :2], axis=1)
