@@ -288,7 +288,8 @@ def test_a_process_stopped_while_compiling_exits_with_its_own_code(tmp_path):
         "from ocmpc_planner.fast_rollout import BackgroundCompile, exit_now_if_compiling\n"
         "from ocmpc_planner.forward_model import ForwardModel\n"
         "from ocmpc_planner.mpc import MPCConfig, compile_in_background\n"
-        "gate = compile_in_background(ForwardModel.load('models/forward_in'), MPCConfig())\n"
+        "model = ForwardModel.load('models/forward_in')\n"
+        "gate = compile_in_background(model, MPCConfig(compile=True))\n"
         "time.sleep(2)\n"
         "assert not gate.ready.is_set(), 'the compile finished: nothing tested'\n"
         "sys.exit(exit_now_if_compiling(3))\n"
@@ -297,3 +298,7 @@ def test_a_process_stopped_while_compiling_exits_with_its_own_code(tmp_path):
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=120, env=env)
     assert run.returncode == 3, run.stderr[-2000:]
+    # its compile child (inductor's cache filled in a process of its own) went with it
+    children = subprocess.run(["pgrep", "-f", "ocmpc_planner.mpc"], capture_output=True,
+                              text=True).stdout.split()
+    assert not children, f"compile child left running: {children}"

@@ -23,6 +23,8 @@ from __future__ import annotations
 
 import logging
 import os
+import signal
+import subprocess
 import sys
 import threading
 import time
@@ -217,14 +219,28 @@ class BackgroundCompile:
 
     _running: set[BackgroundCompile] = set()
 
-    def __init__(self, warm: Callable[[], bool], name: str = "rollout-compile") -> None:
+    def __init__(self, warm: Callable[[], bool], name: str = "rollout-compile",
+                 start: bool = True) -> None:
+        """`start=False`: compile only once `start()` is called (the planner node starts it
+        after its first push: the compiler holds the GIL most of the time and would halve the
+        speed of the first plan)."""
         self.ready = threading.Event()
-        self.compiled: bool | None = None  # None while compiling
+        self.compiled: bool | None = None  # None while compiling (or not started)
         self.seconds: float | None = None
         self.error: str | None = None
         self._told = False
         self._thread = threading.Thread(target=self._run, args=(warm,), name=name, daemon=True)
-        self._thread.start()
+        if start:
+            self.start()
+
+    def start(self) -> None:
+        """Start compiling (once; later calls do nothing)."""
+        if self._thread.ident is None:
+            self._thread.start()
+
+    @property
+    def started(self) -> bool:
+        return self._thread.ident is not None
 
     def _run(self, warm: Callable[[], bool]) -> None:
         t0 = time.perf_counter()
@@ -257,6 +273,8 @@ class BackgroundCompile:
 
     def describe(self) -> str:
         """One log line: where the compile stands."""
+        if not self.started:
+            return "the planning rollout compiles after the first push; planning eager until then"
         if not self.ready.is_set():
             return "compiling the planning rollout in the background; planning eager meanwhile"
         if self.compiled:
@@ -266,11 +284,38 @@ class BackgroundCompile:
         return f"torch.compile is unavailable here{why}: planning stays eager (same plans)"
 
 
+_children: set[subprocess.Popen] = set()  # compile children still running
+
+
+def run_compile_child(args: list[str], timeout_s: float) -> bool:
+    """Run `python ARGS` (a compile that fills inductor's on-disk cache) in a session of its own,
+    output discarded; True if it succeeded. `exit_now_if_compiling` kills it with its compiler
+    workers if this process ends first."""
+    try:
+        proc = subprocess.Popen([sys.executable, *args], stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL, start_new_session=True)
+    except OSError:
+        return False
+    _children.add(proc)
+    try:
+        return proc.wait(timeout_s) == 0
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        return False
+    finally:
+        _children.discard(proc)
+
+
 def exit_now_if_compiling(code: int) -> int:
-    """End the process with `code` at once (streams flushed, no interpreter finalization) if a
-    background compile is still running, so a node stopped in its first minute exits cleanly
-    instead of aborting; else return `code`."""
+    """End the process with `code` at once (compile children killed, streams flushed, no
+    interpreter finalization) if a background compile is still running, so a node stopped in
+    its first minute exits cleanly instead of aborting; else return `code`."""
     if BackgroundCompile._running:
+        for proc in list(_children):
+            try:
+                os.killpg(proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
         logging.shutdown()
         sys.stdout.flush()
         sys.stderr.flush()

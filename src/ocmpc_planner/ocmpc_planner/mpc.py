@@ -24,8 +24,14 @@ from ocmpc_perception.segmentation import SegmentationConfig
 from ocmpc_perception.tracker import ObjectTracker, TrackerConfig
 
 from .cem import CEMConfig, CEMResult, CrossEntropyPlanner
-from .fast_rollout import BackgroundCompile, CompiledOrEager, RolloutCost, warm_up
-from .forward_model import ForwardModel, ObjectStates
+from .fast_rollout import (
+    BackgroundCompile,
+    CompiledOrEager,
+    RolloutCost,
+    run_compile_child,
+    warm_up,
+)
+from .forward_model import ForwardModel, ForwardModelConfig, ObjectStates
 from .table_plane import TablePlane, occupancy, starts_on_objects
 from .tracked_state import TrackedState
 
@@ -77,8 +83,9 @@ class ObjectCentricMPC(TrackedState):
         device: str = "cpu",
         compile_gate: BackgroundCompile | None = None,
     ) -> None:
-        """`compile_gate`: a compile running in the background (`compile_in_background`); plans
-        run eager until it is ready."""
+        """`compile_gate`: a compile in the background (`compile_in_background`); plans run eager
+        until it is ready. One made with `start=False` starts after this MPC's first plan (the
+        compiler holds the GIL most of the time and would slow the first plan ~2x)."""
         self.device = torch.device(device)
         require_view_camera(camera, model.config.image_size)
         # BatchNorms folded into the encoder's convolutions: the same features, faster
@@ -98,6 +105,7 @@ class ObjectCentricMPC(TrackedState):
             model.dynamics, self.plane.homography(), c.feature_weight, c.horizon_cost
         ).to(self.device)
         self.fast_cost = CompiledOrEager(self.fast, compile=c.compile, gate=compile_gate)
+        self.compile_gate = compile_gate
         self._encoded: tuple | None = None  # (image key, b, (state, occupancy)) of the last plan
 
     # ---- geometry ------------------------------------------------------------------------------
@@ -192,6 +200,8 @@ class ObjectCentricMPC(TrackedState):
         anchors = self.pixels_to_metres(self.tracker.b)
         result = self._search().plan(cost, anchors=anchors, mean=mean)
         self.last = result
+        if self.compile_gate is not None:  # a gate not started yet starts after the first plan
+            self.compile_gate.start()
         push = result.actions[0]
         push_px = self.pushes_to_pixels(torch.from_numpy(push).float())[None]
         if fast:
@@ -261,10 +271,41 @@ def compile_rollout(model: ForwardModel, config: MPCConfig, device: str = "cpu")
     return f"planning rollout compiled in {time.perf_counter() - t0:.1f} s"
 
 
-def compile_in_background(model: ForwardModel, config: MPCConfig,
-                          device: str = "cpu") -> BackgroundCompile:
-    """Compile the fast rollout for every search `config` will run on a thread of its own: pass
-    the result as `ObjectCentricMPC(compile_gate=...)`, which plans eager until it is ready."""
-    return BackgroundCompile(lambda: warm_up(model.dynamics, model.config.feature_dim,
-                                             searches_of(config), config.horizon_cost,
-                                             device=device))
+def compile_in_background(model: ForwardModel, config: MPCConfig, device: str = "cpu",
+                          start: bool = True) -> BackgroundCompile | None:
+    """Compile the fast rollout for every search `config` will run on a thread of its own (now,
+    or at `start()` with `start=False`): pass the result as `ObjectCentricMPC(compile_gate=...)`,
+    which plans eager until it is ready. None where `config.compile` is off."""
+    if not config.compile:
+        return None
+    def warm() -> bool:
+        _warm_cache_in_subprocess(model.config, config, device)
+        return warm_up(model.dynamics, model.config.feature_dim, searches_of(config),
+                       config.horizon_cost, device=device)
+
+    return BackgroundCompile(warm, start=start)
+
+
+def _warm_cache_in_subprocess(model_config, config: MPCConfig, device: str) -> bool:
+    """Compile the same graphs first in a child process, with a randomly initialised model of
+    the same shapes (the compiled code takes the weights as inputs, so it does not depend on
+    their values): that fills inductor's on-disk cache, and the compile in this process is then
+    mostly cache hits (here ~9 s instead of ~50 s), holding this process's GIL, which the
+    planner's eager plans need meanwhile, that much shorter. False if the child failed (the
+    compile here then does all the work)."""
+    import json
+    from dataclasses import asdict
+
+    job = {"model": asdict(model_config), "searches": searches_of(config),
+           "horizon_cost": config.horizon_cost, "device": device}
+    return run_compile_child(["-m", "ocmpc_planner.mpc", json.dumps(job)], timeout_s=900)
+
+
+if __name__ == "__main__":  # the child of `_warm_cache_in_subprocess`
+    import json
+    import sys
+
+    job = json.loads(sys.argv[1])
+    net = ForwardModel(ForwardModelConfig(**job["model"])).dynamics
+    sys.exit(0 if warm_up(net, job["model"]["feature_dim"], [tuple(s) for s in job["searches"]],
+                          job["horizon_cost"], device=job["device"]) else 1)

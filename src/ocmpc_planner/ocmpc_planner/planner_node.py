@@ -35,8 +35,8 @@ class PlannerNode(Node):
         s = self.settings = declare_planner_parameters(self)
         self.model = ForwardModel.load(resolve_weights(s.forward_model, "ocmpc_planner"))
         self.envelope, self.mpc_config = s.envelope, s.mpc
-        # compiled on a thread of its own; plans run eager until it is done (serves at once)
-        self.gate = compile_in_background(self.model, s.mpc, s.device) if s.mpc.compile else None
+        # compiled on a thread of its own after the first plan; plans run eager until it is done
+        self.gate = compile_in_background(self.model, s.mpc, s.device, start=False)
         self.started_s, self.inputs_since_s = time.perf_counter(), None  # None: first push sent
         self.episode: PushEpisode | None = None
         # camera frames, and the detections the estimate is checked against, by stamp
