@@ -333,17 +333,26 @@ class CompiledOrEager:
     def __init__(self, fn, compile: bool, gate: BackgroundCompile | None = None) -> None:
         self.eager, self.compiled, self.gate = fn, None, gate
         self.last_path = "eager"
-        if compile:
-            try:
-                self.compiled = torch.compile(fn, dynamic=True)
-            except Exception as exc:  # noqa: BLE001 - any compiler trouble means: run eager
-                _log.warning("torch.compile unavailable (%s); planning runs eager", exc)
+        self._wanted = compile
+        if compile and gate is None:
+            self._wrap()
+        # with a gate, torch.compile is called once the gate's compile succeeded: importing the
+        # compiler stack alone takes seconds, which the first (eager) plan must not wait for
+
+    def _wrap(self) -> None:
+        self._wanted = False
+        try:
+            self.compiled = torch.compile(self.eager, dynamic=True)
+        except Exception as exc:  # noqa: BLE001 - any compiler trouble means: run eager
+            _log.warning("torch.compile unavailable (%s); planning runs eager", exc)
 
     @property
     def is_compiled(self) -> bool:
-        return self.compiled is not None
+        return self.compiled is not None or (self._wanted and self.gate is not None)
 
     def __call__(self, *args):
+        if self._wanted and self.gate is not None and self.gate.use_compiled:
+            self._wrap()
         if self.compiled is not None and (self.gate is None or self.gate.use_compiled):
             try:
                 out = self.compiled(*args)
