@@ -303,7 +303,11 @@ def _warm_cache_in_subprocess(model_config, config: MPCConfig, device: str) -> b
 
 if __name__ == "__main__":  # the child of `_warm_cache_in_subprocess`
     import json
+    import os
     import sys
+
+    # the cell's nodes come first: lowest CPU priority (inherited by the compiler's g++ runs)
+    os.nice(19)
 
     job = json.loads(sys.argv[1])
     net = ForwardModel(ForwardModelConfig(**job["model"])).dynamics
