@@ -180,7 +180,7 @@ def _scene_and_goal(cell, seed: int):
 def test_a_background_compile_takes_over_when_ready_with_the_same_pushes(cell):
     """The planner node serves at once: plans run eager while the compiler works on its thread,
     compiled once it is done, and the pushes are those of an MPC that never compiles."""
-    from ocmpc_planner.fast_rollout import BackgroundCompile
+    from ocmpc_planner.background_compile import BackgroundCompile
     from ocmpc_planner.mpc import searches_of
 
     model = ForwardModel.load("models/forward_in")
@@ -219,7 +219,7 @@ def test_a_background_compile_takes_over_when_ready_with_the_same_pushes(cell):
 
 @pytest.mark.parametrize("outcome", ["raises", "unavailable"])
 def test_a_failed_background_compile_leaves_eager_with_one_warning(outcome, caplog):
-    from ocmpc_planner.fast_rollout import BackgroundCompile
+    from ocmpc_planner.background_compile import BackgroundCompile
 
     def warm() -> bool:
         if outcome == "raises":
@@ -285,7 +285,7 @@ def test_a_process_stopped_while_compiling_exits_with_its_own_code(tmp_path):
 
     code = (
         "import sys, time\n"
-        "from ocmpc_planner.fast_rollout import BackgroundCompile, exit_now_if_compiling\n"
+        "from ocmpc_planner.background_compile import BackgroundCompile, exit_now_if_compiling\n"
         "from ocmpc_planner.forward_model import ForwardModel\n"
         "from ocmpc_planner.mpc import MPCConfig, compile_in_background\n"
         "model = ForwardModel.load('models/forward_in')\n"

@@ -14,26 +14,19 @@ The profile that motivated it: the IN was 75-85 % of a plan (issue 15).
 
 `compile=True` runs it through `torch.compile` with dynamic batch sizes (the CEM uses 200 or 400
 samples, the loop baseline 1); where the compiler cannot run (no C++ toolchain, unsupported
-backend) it falls back to eager with one warning. `BackgroundCompile` does the compiling on a
-thread of its own, so a planner serves with the eager rollout until the compiled one is ready
-(the compiler takes ~1.5 min on a 2-core CPU; an eager plan ~30 ms).
+backend) it falls back to eager with one warning. With a `background_compile.BackgroundCompile`
+gate it runs eager until the compile on that thread is ready, so a planner serves at once.
 """
 
 from __future__ import annotations
 
 import logging
-import os
-import signal
-import subprocess
-import sys
-import threading
-import time
-from collections.abc import Callable
 
 import torch
 from torch import nn
 from torch.nn import functional as F
 
+from .background_compile import BackgroundCompile
 from .interaction_network import InteractionNetwork
 from .table_plane import table_to_pixels
 
@@ -206,121 +199,6 @@ class RolloutCost(nn.Module):
                 cost = cost + ((b - goal_b) ** 2).sum((1, 2))
                 cost = cost + self.lam * ((f - goal_f) ** 2).sum((1, 2))
         return cost
-
-
-class BackgroundCompile:
-    """Runs `warm` (a compile of the rollout ahead of its use, e.g. `warm_up`; returns whether it
-    compiled) on a daemon thread. `CompiledOrEager(..., gate=this)` runs eager until `ready`, then
-    compiled if it compiled; an exception in `warm` leaves eager in place with one warning.
-
-    The compiler cannot be interrupted, and finalizing the interpreter while it runs aborts the
-    process (SIGABRT in torch's dispatch state): a process that may still be compiling ends
-    through `exit_now_if_compiling`."""
-
-    _running: set[BackgroundCompile] = set()
-
-    def __init__(self, warm: Callable[[], bool], name: str = "rollout-compile",
-                 start: bool = True) -> None:
-        """`start=False`: compile only once `start()` is called (the planner node starts it
-        after its first push: the compiler holds the GIL most of the time and would halve the
-        speed of the first plan)."""
-        self.ready = threading.Event()
-        self.compiled: bool | None = None  # None while compiling (or not started)
-        self.seconds: float | None = None
-        self.error: str | None = None
-        self._told = False
-        self._thread = threading.Thread(target=self._run, args=(warm,), name=name, daemon=True)
-        if start:
-            self.start()
-
-    def start(self) -> None:
-        """Start compiling (once; later calls do nothing)."""
-        if self._thread.ident is None:
-            self._thread.start()
-
-    @property
-    def started(self) -> bool:
-        return self._thread.ident is not None
-
-    def _run(self, warm: Callable[[], bool]) -> None:
-        t0 = time.perf_counter()
-        BackgroundCompile._running.add(self)
-        try:
-            self.compiled = bool(warm())
-        except Exception as exc:  # noqa: BLE001 - any compiler trouble means: stay eager
-            self.compiled, self.error = False, f"{type(exc).__name__}: {exc}"
-            _log.warning("compiling the rollout failed (%s); planning stays eager", self.error)
-        finally:
-            self.seconds = time.perf_counter() - t0
-            self.ready.set()
-            BackgroundCompile._running.discard(self)
-
-    def wait(self, timeout: float | None = None) -> bool:
-        """Block until the compile has finished (True) or `timeout` passed (False)."""
-        return self.ready.wait(timeout)
-
-    @property
-    def use_compiled(self) -> bool:
-        return self.ready.is_set() and bool(self.compiled)
-
-    def news(self) -> str | None:
-        """`describe()` once, the first time it is asked after the compile finished; else
-        None (for a node's periodic check)."""
-        if not self.ready.is_set() or self._told:
-            return None
-        self._told = True
-        return self.describe()
-
-    def describe(self) -> str:
-        """One log line: where the compile stands."""
-        if not self.started:
-            return "the planning rollout compiles after the first push; planning eager until then"
-        if not self.ready.is_set():
-            return "compiling the planning rollout in the background; planning eager meanwhile"
-        if self.compiled:
-            return (f"planning rollout compiled in the background in {self.seconds:.1f} s; "
-                    "the compiled rollout plans from now on")
-        why = f" ({self.error})" if self.error else ""
-        return f"torch.compile is unavailable here{why}: planning stays eager (same plans)"
-
-
-_children: set[subprocess.Popen] = set()  # compile children still running
-
-
-def run_compile_child(args: list[str], timeout_s: float) -> bool:
-    """Run `python ARGS` (a compile that fills inductor's on-disk cache) in a session of its own,
-    output discarded; True if it succeeded. `exit_now_if_compiling` kills it with its compiler
-    workers if this process ends first."""
-    try:
-        proc = subprocess.Popen([sys.executable, *args], stdout=subprocess.DEVNULL,
-                                stderr=subprocess.DEVNULL, start_new_session=True)
-    except OSError:
-        return False
-    _children.add(proc)
-    try:
-        return proc.wait(timeout_s) == 0
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        return False
-    finally:
-        _children.discard(proc)
-
-
-def exit_now_if_compiling(code: int) -> int:
-    """End the process with `code` at once (compile children killed, streams flushed, no
-    interpreter finalization) if a background compile is still running, so a node stopped in
-    its first minute exits cleanly instead of aborting; else return `code`."""
-    if BackgroundCompile._running:
-        for proc in list(_children):
-            try:
-                os.killpg(proc.pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-        logging.shutdown()
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(code)
-    return code
 
 
 class CompiledOrEager:

@@ -23,14 +23,9 @@ from ocmpc_perception.correction_model import CorrectionModel
 from ocmpc_perception.segmentation import SegmentationConfig
 from ocmpc_perception.tracker import ObjectTracker, TrackerConfig
 
+from .background_compile import BackgroundCompile, run_compile_child
 from .cem import CEMConfig, CEMResult, CrossEntropyPlanner
-from .fast_rollout import (
-    BackgroundCompile,
-    CompiledOrEager,
-    RolloutCost,
-    run_compile_child,
-    warm_up,
-)
+from .fast_rollout import CompiledOrEager, RolloutCost, warm_up
 from .forward_model import ForwardModel, ForwardModelConfig, ObjectStates
 from .table_plane import TablePlane, occupancy, starts_on_objects
 from .tracked_state import TrackedState

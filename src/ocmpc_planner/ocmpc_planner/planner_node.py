@@ -22,8 +22,8 @@ from ocmpc_core.stamps import StampBuffer, seconds, status_stamp
 from ocmpc_core.weights_file import resolve_weights
 
 from . import planner_messages as messages
+from .background_compile import exit_now_if_compiling
 from .episode import ERROR, FAILED, PLANNING, PushEpisode, Report
-from .fast_rollout import exit_now_if_compiling
 from .forward_model import ForwardModel
 from .mpc import ObjectCentricMPC, compile_in_background
 from .planner_parameters import declare_planner_parameters
