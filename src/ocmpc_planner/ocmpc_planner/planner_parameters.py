@@ -96,9 +96,9 @@ def declare_planner_parameters(node: Node) -> PlannerSettings:
         description="'fast' (the forward model's rollout rearranged, same outputs) or 'eager' "
                     "(the model as trained: the reference)"))
     declare("compile", True, ParameterDescriptor(
-        description="torch.compile the fast rollout on a background thread (~1.5 min on a "
-                    "2-core CPU); plans run eager until it is ready, then compiled (same "
-                    "pushes); stays eager where it cannot compile"))
+        description="torch.compile the fast rollout on a background thread from the first "
+                    "plan on (~1.5 min on a 2-core CPU); plans run eager until it is ready, then "
+                    "compiled (same pushes); stays eager where it cannot compile"))
     declare_torch_threads(node, 0)  # torch's own choice: the planner is the graph's heavy part
     envelope = declare_push_envelope(node)
     p = lambda n: node.get_parameter(n).value  # noqa: E731
