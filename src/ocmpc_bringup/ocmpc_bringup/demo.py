@@ -72,6 +72,16 @@ class DemoObserver:
         return next((m for m in self.history.get(self.topics.PUSH_STATUS, [])
                      if abs((status_stamp(m, PUSH_STAMP) or -1.0) - push_stamp_s) < 1e-6), None)
 
+    def wait_for_subscriber(self, node_name: str, topic: str, timeout_s: float) -> bool:
+        """Spin until `node_name` subscribes to `topic` (True) or `timeout_s` passes (False)."""
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            infos = self.node.get_subscriptions_info_by_topic(topic)
+            if any(i.node_name == node_name for i in infos):
+                return True
+            self.executor.spin_once(timeout_sec=0.05)
+        return False
+
     def spin(self, seconds: float) -> None:
         end = time.monotonic() + seconds
         while time.monotonic() < end:
@@ -137,20 +147,25 @@ def run_episode(
     final_per_object = None
     frames, distances, push_log, answers = [], [], [], []
     with ProcessGraph(out / "logs", env) as graph:
-        graph.start_all(
-            demo_graph(
-                seed=seed,
-                goal_distance_m=goal_distance,
-                max_steps=max_steps,
-                tracker=tracker,
-                planner=None if compile else {"compile": False},
-                camera=camera,
-                robot=robot,
-                record=str(bag) if bag is not None else None,
-            )
+        specs = demo_graph(
+            seed=seed,
+            goal_distance_m=goal_distance,
+            max_steps=max_steps,
+            tracker=tracker,
+            planner=None if compile else {"compile": False},
+            camera=camera,
+            robot=robot,
+            record=str(bag) if bag is not None else None,
         )
         rec = DemoObserver(graph.domain_id)
         t = rec.topics
+        if bag is not None:  # the recorder first: subscribed before the planner's first push
+            graph.start_all(specs[:1])
+            if not rec.wait_for_subscriber(specs[0].name, t.PUSH, 60):
+                print("demo: the episode recorder has not subscribed after 60 s; going on",
+                      file=sys.stderr)
+            specs = specs[1:]
+        graph.start_all(specs)
         state = "timeout"
         try:
             deadline = time.monotonic() + timeout
