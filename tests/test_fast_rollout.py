@@ -282,15 +282,22 @@ def test_a_process_stopped_while_compiling_exits_with_its_own_code(tmp_path):
     import os
     import subprocess
     import sys
+    import time
+    from pathlib import Path
 
     code = (
         "import sys, time\n"
-        "from ocmpc_planner.background_compile import BackgroundCompile, exit_now_if_compiling\n"
+        "from ocmpc_planner.background_compile import exit_now_if_compiling\n"
         "from ocmpc_planner.forward_model import ForwardModel\n"
         "from ocmpc_planner.mpc import MPCConfig, compile_in_background\n"
         "model = ForwardModel.load('models/forward_in')\n"
+        "from ocmpc_planner import background_compile\n"
         "gate = compile_in_background(model, MPCConfig(compile=True))\n"
-        "time.sleep(2)\n"
+        "end = time.monotonic() + 30\n"
+        "while not background_compile._children and time.monotonic() < end:\n"
+        "    time.sleep(0.05)\n"
+        "print([p.pid for p in background_compile._children], flush=True)\n"
+        "time.sleep(1)\n"
         "assert not gate.ready.is_set(), 'the compile finished: nothing tested'\n"
         "sys.exit(exit_now_if_compiling(3))\n"
     )
@@ -299,6 +306,8 @@ def test_a_process_stopped_while_compiling_exits_with_its_own_code(tmp_path):
                          timeout=120, env=env)
     assert run.returncode == 3, run.stderr[-2000:]
     # its compile child (inductor's cache filled in a process of its own) went with it
-    children = subprocess.run(["pgrep", "-f", "ocmpc_planner.mpc"], capture_output=True,
-                              text=True).stdout.split()
-    assert not children, f"compile child left running: {children}"
+    children = [int(p) for p in run.stdout.strip().strip("[]").split(",") if p.strip()]
+    assert len(children) == 1, run.stdout
+    time.sleep(0.5)  # SIGKILL delivered; the orphan is reaped by init
+    assert not Path(f"/proc/{children[0]}").exists() or \
+        "zombie" in Path(f"/proc/{children[0]}/status").read_text().lower(), children
