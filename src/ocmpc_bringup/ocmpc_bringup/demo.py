@@ -82,6 +82,20 @@ class DemoObserver:
             self.executor.spin_once(timeout_sec=0.05)
         return False
 
+    def wait_for_last_push_outcome(self, timeout_s: float) -> None:
+        """Spin until the last push has its answer and a ground-truth pose message after the
+        frame that answer names (the summary's last step), or `timeout_s` passes."""
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            pushes = self.history.get(self.topics.PUSH, [])
+            if not pushes:
+                return
+            answer = self.answer(seconds(pushes[-1].header.stamp))
+            after = status_stamp(answer) if answer is not None else None
+            if after is not None and self.after(self.topics.SIM_OBJECT_POSES, after - 1e-6):
+                return
+            self.executor.spin_once(timeout_sec=0.05)
+
     def spin(self, seconds: float) -> None:
         end = time.monotonic() + seconds
         while time.monotonic() < end:
@@ -176,6 +190,7 @@ def run_episode(
                     if value in ("done", "failed"):
                         state = value
             rec.spin(0.5)  # the last frames
+            rec.wait_for_last_push_outcome(5.0)  # its answer and the world after it
         finally:
             rec.close()
     from ocmpc_core.image_codec import decode_rgb
