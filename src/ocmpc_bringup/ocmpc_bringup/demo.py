@@ -82,6 +82,15 @@ class DemoObserver:
             self.executor.spin_once(timeout_sec=0.05)
         return False
 
+    def outcome_of(self, push_msg) -> tuple[object, float]:
+        """The executor's answer to a push (None: none came) and the stamp after which the
+        world shows its result: the frame the answer names (the arm moves in real time: frames
+        right after the push message still show the scene before it), else the push's own."""
+        stamp = seconds(push_msg.header.stamp)
+        answer = self.answer(stamp)
+        after = status_stamp(answer) if answer is not None else None
+        return answer, stamp if after is None else after - 1e-6
+
     def wait_for_last_push_outcome(self, timeout_s: float) -> None:
         """Spin until the last push has its answer and a ground-truth pose message after the
         frame that answer names (the summary's last step), or `timeout_s` passes."""
@@ -90,9 +99,8 @@ class DemoObserver:
             pushes = self.history.get(self.topics.PUSH, [])
             if not pushes:
                 return
-            answer = self.answer(seconds(pushes[-1].header.stamp))
-            after = status_stamp(answer) if answer is not None else None
-            if after is not None and self.after(self.topics.SIM_OBJECT_POSES, after - 1e-6):
+            answer, after = self.outcome_of(pushes[-1])
+            if answer is not None and self.after(self.topics.SIM_OBJECT_POSES, after):
                 return
             self.executor.spin_once(timeout_sec=0.05)
 
@@ -209,13 +217,8 @@ def run_episode(
         )
         print(f"step 0: mean distance to goal {distances[0]:.3f} m")
         for k, push_msg in enumerate(pushes, 1):
-            stamp = seconds(push_msg.header.stamp)
-            answer = rec.answer(stamp)
+            answer, after = rec.outcome_of(push_msg)
             answers.append(answer)
-            # the world after the push is the frame the executor names (the arm moves in real
-            # time: frames right after the push message still show the scene before it)
-            after = status_stamp(answer) if answer is not None else None
-            after = stamp if after is None else after - 1e-6
             truth, image = rec.after(t.SIM_OBJECT_POSES, after), rec.after(t.VIEW_IMAGE, after)
             if truth is None:
                 break

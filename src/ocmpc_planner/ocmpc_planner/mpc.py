@@ -100,7 +100,6 @@ class ObjectCentricMPC(TrackedState):
             model.dynamics, self.plane.homography(), c.feature_weight, c.horizon_cost
         ).to(self.device)
         self.fast_cost = CompiledOrEager(self.fast, compile=c.compile, gate=compile_gate)
-        self.compile_gate = compile_gate
         self._encoded: tuple | None = None  # (image key, b, (state, occupancy)) of the last plan
 
     # ---- geometry ------------------------------------------------------------------------------
@@ -195,8 +194,8 @@ class ObjectCentricMPC(TrackedState):
         anchors = self.pixels_to_metres(self.tracker.b)
         result = self._search().plan(cost, anchors=anchors, mean=mean)
         self.last = result
-        if self.compile_gate is not None:  # a gate not started yet starts after the first plan
-            self.compile_gate.start()
+        if self.fast_cost.gate is not None:  # a gate not started yet starts after the first plan
+            self.fast_cost.gate.start()
         push = result.actions[0]
         push_px = self.pushes_to_pixels(torch.from_numpy(push).float())[None]
         if fast:
@@ -256,8 +255,8 @@ def searches_of(config: MPCConfig) -> list[tuple[int, int]]:
 
 
 def compile_rollout(model: ForwardModel, config: MPCConfig, device: str = "cpu") -> str:
-    """Compile the fast rollout for every search `config` will run, blocking (the benchmark does
-    this before its episodes); returns a line for the log."""
+    """Compile the fast rollout for every search `config` will run, blocking (before a first plan
+    that must not wait); returns a line for the log."""
     t0 = time.perf_counter()
     ok = warm_up(model.dynamics, model.config.feature_dim, searches_of(config),
                  config.horizon_cost, device=device)
@@ -273,6 +272,7 @@ def compile_in_background(model: ForwardModel, config: MPCConfig, device: str = 
     which plans eager until it is ready. None where `config.compile` is off."""
     if not config.compile:
         return None
+
     def warm() -> bool:
         _warm_cache_in_subprocess(model.config, config, device)
         return warm_up(model.dynamics, model.config.feature_dim, searches_of(config),
