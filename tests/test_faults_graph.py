@@ -15,6 +15,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseArray
 from std_srvs.srv import Trigger
 
+from ocmpc_bringup.demo import sees_planner
 from ocmpc_bringup.process_graph import ProcessGraph
 from ocmpc_core import topics
 from ocmpc_planner.forward_model import ForwardModel
@@ -29,9 +30,10 @@ def _state(status: DiagnosticStatus) -> dict:
     return {kv.key: kv.value for kv in status.values}
 
 
-def _start_graph(
-    g: ProcessGraph, planner_args: list[str], rate_hz: float = 2.0, goal: bool = True
-) -> None:
+def _start_graph(g: ProcessGraph, probe: Probe, planner_args: list[str], rate_hz: float = 2.0,
+                 goal: bool = True) -> None:
+    """The cell and the graph; the goal (it starts the episode) once `probe` has discovered the
+    planner, so it receives every push and status (`goal=False`: the test starts it)."""
     g.start(
         "sim_bridge",
         "ocmpc_sim_bridge",
@@ -44,11 +46,11 @@ def _start_graph(
     g.start("planner", "ocmpc_planner", "planner",
             ros_args=[*planner_args, "-p", "compile:=false"])
     if goal:
-        _start_goal(g)
+        _start_goal(g, probe)
 
 
-def _start_goal(g: ProcessGraph) -> None:
-    """The goal starts the episode: a test that counts pushes starts it once its probe listens."""
+def _start_goal(g: ProcessGraph, probe: Probe) -> None:
+    probe.spin_until(lambda: sees_planner(probe.node), 60, "the planner's endpoints")
     g.start(
         "goal_publisher",
         "ocmpc_sim_bridge",
@@ -69,9 +71,6 @@ def test_a_model_that_outputs_nan_never_gets_a_push_published(tmp_path):
     model.save(tmp_path / "nan_model")
     env = isolated_test_env()
     with ProcessGraph(tmp_path, env) as g:
-        _start_graph(
-            g, ["-p", f"forward_model:={tmp_path / 'nan_model'}", "-p", "max_plan_failures:=3"]
-        )
         probe = Probe(g.domain_id)
         try:
             probe.watch_all(
@@ -80,6 +79,8 @@ def test_a_model_that_outputs_nan_never_gets_a_push_published(tmp_path):
                     (DiagnosticStatus, topics.PLANNER_STATUS, topics.RELIABLE_QOS),
                 ]
             )
+            _start_graph(g, probe, ["-p", f"forward_model:={tmp_path / 'nan_model'}",
+                                    "-p", "max_plan_failures:=3"])
             try:
                 probe.spin_until(
                     lambda: (
@@ -144,6 +145,36 @@ def _bad_files(tmp_path) -> dict[str, tuple[str, str]]:
     return cases
 
 
+def test_the_episode_waits_until_every_push_subscriber_it_was_told_of_has_matched(tmp_path):
+    """push_subscribers:=2 (the bridge's finger and a monitor): with the monitor absent the
+    planner has frame, estimate and goal but pushes nothing and says why; once the monitor
+    subscribes, it receives the episode's every push from the first on."""
+    with ProcessGraph(tmp_path, isolated_test_env()) as g:
+        probe = Probe(g.domain_id)
+        try:
+            probe.watch(DiagnosticStatus, topics.PLANNER_STATUS, topics.RELIABLE_QOS)
+            _start_graph(g, probe, ["-p", "push_subscribers:=2", "-p", "max_steps:=3"])
+            waiting = "waiting for the push executor: 1 of 2 subscription(s)"
+            probe.spin_until(lambda: waiting in g.log("planner"), 90,
+                             "the planner to wait:\n" + _logs(g))
+            probe.spin(2.0)
+            assert topics.PLANNER_STATUS not in probe.latest, "an episode started without it"
+            probe.watch(PoseArray, topics.PUSH, topics.RELIABLE_QOS)  # the monitor subscribes
+            try:
+                probe.spin_until(
+                    lambda: _state(probe.latest.get(topics.PLANNER_STATUS, DiagnosticStatus())
+                                   ).get("state") in ("done", "failed"), 120, "the episode's end")
+            except AssertionError as exc:
+                raise AssertionError(f"{exc}\n{_logs(g)}") from None
+            steps = [_state(m) for m in probe.history[topics.PLANNER_STATUS]]
+            pushed = [st for st in steps if "image_to_push_ms" in st]
+            assert len(pushed) >= 1 and len(probe.history[topics.PUSH]) == len(pushed), steps
+        finally:
+            probe.close()
+        codes = g.stop_all()
+    assert all(c == 0 for c in codes.values()), codes
+
+
 def test_bad_model_files_stop_the_planner_with_the_file_named_and_pickles_never_run(tmp_path):
     env = isolated_test_env()
     with ProcessGraph(tmp_path / "logs", env) as g:
@@ -178,8 +209,8 @@ def test_bad_model_files_stop_the_planner_with_the_file_named_and_pickles_never_
 def test_graph_rides_out_a_30_hz_camera_a_killed_tracker_and_a_reset_during_a_push(tmp_path):
     env = isolated_test_env()
     with ProcessGraph(tmp_path, env) as g:
-        _start_graph(g, ["-p", "max_steps:=10"], rate_hz=30.0, goal=False)
         probe = Probe(g.domain_id)
+        _start_graph(g, probe, ["-p", "max_steps:=10"], rate_hz=30.0, goal=False)
         try:
             probe.watch_all(
                 [
@@ -190,13 +221,7 @@ def test_graph_rides_out_a_30_hz_camera_a_killed_tracker_and_a_reset_during_a_pu
             )
             # pushes come ~0.15 s apart at 128 px: one the probe missed while discovering the
             # planner would let the episode run out of pushes before the tracker is restarted
-            probe.spin_until(
-                lambda: probe.node.count_publishers(topics.PUSH) >= 1,
-                60,
-                "the planner's push publisher",
-            )
-            probe.spin(0.5)  # and the planner has matched the probe's subscription
-            _start_goal(g)
+            _start_goal(g, probe)
             pushes = lambda: len(probe.history.get(topics.PUSH, []))  # noqa: E731
             ages: dict[str, list[float]] = {
                 topics.DETECTED_OBJECTS: [],

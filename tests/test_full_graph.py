@@ -8,6 +8,7 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseArray
 
+from ocmpc_bringup.demo import sees_planner
 from ocmpc_bringup.demo_graph import demo_graph
 from ocmpc_bringup.process_graph import ProcessGraph
 from ocmpc_core import topics
@@ -22,7 +23,6 @@ pytestmark = pytest.mark.graph
 def test_closed_loop_through_the_graph(tmp_path, cell):
     env = isolated_test_env()
     with ProcessGraph(tmp_path, env) as g:
-        g.start_all(demo_graph(seed=3, n_objects=2, goal_distance_m=0.08, max_steps=8))
         probe = Probe(g.domain_id)
         try:
             probe.watch_all(
@@ -32,15 +32,16 @@ def test_closed_loop_through_the_graph(tmp_path, cell):
                     (DiagnosticStatus, topics.PLANNER_STATUS, topics.RELIABLE_QOS),
                 ]
             )
+            g.start_goal_last(demo_graph(seed=3, n_objects=2, goal_distance_m=0.08, max_steps=8),
+                              lambda: sees_planner(probe.node))
             probe.spin_until(
                 lambda: {topics.SIM_OBJECT_POSES, SIM_GOAL_POSES} <= set(probe.latest),
                 60,
                 "the scene",
             )
             goal, _ = msg_to_poses(probe.latest[SIM_GOAL_POSES])
-            # the bridge's first scene, reproduced here: the planner may already have pushed by the
-            # time
-            # this probe hears the first /sim/object_poses
+            # the bridge's first scene, reproduced here: the bridge may have answered a push by
+            # the time this probe hears its first /sim/object_poses
             cell.reset(seed=3, n_objects=2)
             start = cell.poses()
 

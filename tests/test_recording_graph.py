@@ -51,9 +51,6 @@ def _tracked_by_stamp(messages) -> dict[tuple[int, int], np.ndarray]:
     return {stamp_key(m.header.stamp): msg_to_poses(m)[0][:, :2] for m in messages}
 
 
-# one rerun: since the planner pushes ~0.1 s after its inputs (no compile first), the demo's
-# summary and the bag disagreed by one push in 2 of 4 suite runs (not yet traced: see the notes)
-@pytest.mark.flaky(reruns=1)
 def test_a_demo_episode_bag_holds_the_graph_and_replays_to_the_same_tracking(tmp_path):
     out = tmp_path / "demo"
     demo = resolve_executable("ocmpc_bringup", "demo")

@@ -95,6 +95,11 @@ class PlannerNode(Node):
             return
         if (frame := self.frames.get(self.tracked.header.stamp)) is None:
             return
+        wanted, matched = self.settings.push_subscribers, self.pub_push.get_subscription_count()
+        if matched < wanted:  # a push now would reach no executor (or not every recorder)
+            self.get_logger().info(messages.waiting_for_subscribers(matched, wanted),
+                                   throttle_duration_sec=10.0)
+            return
         try:
             camera, size = self.camera.model(), self.model.config.image_size
             self.view, rgb = to_view(camera, decode_rgb(frame), size)

@@ -29,6 +29,7 @@ class PlannerSettings:
     envelope: PushEnvelope
     seed: int
     device: str
+    push_subscribers: int  # the episode starts once this many have matched /ocmpc/push
 
 
 def declare_planner_parameters(node: Node) -> PlannerSettings:
@@ -99,6 +100,9 @@ def declare_planner_parameters(node: Node) -> PlannerSettings:
         description="torch.compile the fast rollout on a background thread from the first "
                     "plan on (~1.5 min on a 2-core CPU); plans run eager until it is ready, then "
                     "compiled (same pushes); stays eager where it cannot compile"))
+    declare("push_subscribers", 1, int_range(
+        "the episode starts once this many subscriptions have matched /ocmpc/push: the executor, "
+        "plus one per recorder or monitor that must see every push (0: no wait)", 0, 64))
     declare_torch_threads(node, 0)  # torch's own choice: the planner is the graph's heavy part
     envelope = declare_push_envelope(node)
     p = lambda n: node.get_parameter(n).value  # noqa: E731
@@ -126,4 +130,5 @@ def declare_planner_parameters(node: Node) -> PlannerSettings:
     episode = EpisodeConfig(p("success_m"), p("max_steps"), p("max_plan_failures"),
                             p("push_timeout_s"), str(p("on_disagreement")),
                             done_needs_detections=bool(p("done_needs_detections")))
-    return PlannerSettings(str(p("forward_model")), mpc, episode, envelope, int(p("seed")), device)
+    return PlannerSettings(str(p("forward_model")), mpc, episode, envelope, int(p("seed")), device,
+                           int(p("push_subscribers")))
