@@ -7,7 +7,6 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseArray, PoseStamped
 from sensor_msgs.msg import CameraInfo, Image
 
-from ocmpc_bringup.demo import sees_planner
 from ocmpc_bringup.demo_graph import demo_graph
 from ocmpc_bringup.process_graph import ProcessGraph
 from ocmpc_core import image_codec, topics
@@ -19,8 +18,10 @@ from ocmpc_sim_bridge.goal_publisher_node import SIM_GOAL_POSES
 from ros_probe import Probe, isolated_test_env
 
 pytestmark = pytest.mark.graph
-# the planner's background compile is test_full_graph's subject; here it would only take CPU
-EAGER = {"compile": False}
+# the planner's background compile is test_full_graph's subject; here it would only take CPU.
+# Two push subscribers (the bridge's finger and the probe): the episode starts once the probe
+# has matched the planner, so it sees every status (discovery takes seconds on a loaded machine)
+EAGER = {"compile": False, "push_subscribers": 2}
 
 
 def _state(status) -> str:
@@ -31,6 +32,7 @@ def _watch(probe):
     probe.watch_all(
         [
             (PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS),
+            (PoseArray, topics.PUSH, topics.RELIABLE_QOS),
             (PoseArray, SIM_GOAL_POSES, topics.LATCHED_QOS),
             (DiagnosticStatus, topics.PLANNER_STATUS, topics.RELIABLE_QOS),
             (DiagnosticStatus, topics.PERCEPTION_STATUS, topics.RELIABLE_QOS),
@@ -46,10 +48,10 @@ def test_the_graph_reaches_the_goal_at_the_kinect_sd_resolution(tmp_path, cell):
         if spec.executable in ("sim_bridge", "goal_publisher"):
             spec.parameters["camera"] = "kinect2_sd"
     with ProcessGraph(tmp_path, isolated_test_env()) as g:
+        g.start_all(graph)
         probe = Probe(g.domain_id)
         try:
             _watch(probe)
-            g.start_goal_last(graph, lambda: sees_planner(probe.node))
             probe.spin_until(lambda: SIM_GOAL_POSES in probe.latest, 60, "the goal")
             goal, _ = msg_to_poses(probe.latest[SIM_GOAL_POSES])
             cell.reset(seed=3, n_objects=1)
@@ -91,10 +93,10 @@ def test_a_belief_the_camera_contradicts_never_ends_as_done(tmp_path):
     )
     graph[0].parameters["fault_ignore_pushes"] = True
     with ProcessGraph(tmp_path, isolated_test_env()) as g:
+        g.start_all(graph)
         probe = Probe(g.domain_id)
         try:
             _watch(probe)
-            g.start_goal_last(graph, lambda: sees_planner(probe.node))
             status = lambda: probe.latest.get(topics.PLANNER_STATUS)  # noqa: E731
             probe.spin_until(
                 lambda: status() is not None and _state(status()) in ("done", "failed"),

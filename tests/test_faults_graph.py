@@ -15,7 +15,6 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseArray
 from std_srvs.srv import Trigger
 
-from ocmpc_bringup.demo import sees_planner
 from ocmpc_bringup.process_graph import ProcessGraph
 from ocmpc_core import topics
 from ocmpc_planner.forward_model import ForwardModel
@@ -30,10 +29,10 @@ def _state(status: DiagnosticStatus) -> dict:
     return {kv.key: kv.value for kv in status.values}
 
 
-def _start_graph(g: ProcessGraph, probe: Probe, planner_args: list[str], rate_hz: float = 2.0,
-                 goal: bool = True) -> None:
-    """The cell and the graph; the goal (it starts the episode) once `probe` has discovered the
-    planner, so it receives every push and status (`goal=False`: the test starts it)."""
+def _start_graph(g: ProcessGraph, planner_args: list[str], rate_hz: float = 2.0) -> None:
+    """The cell and the graph. Two push subscribers, the bridge's finger and the test's probe:
+    the episode starts once the probe has matched the planner and sees its every push and status
+    (discovery between processes started together takes seconds on a loaded machine)."""
     g.start(
         "sim_bridge",
         "ocmpc_sim_bridge",
@@ -44,13 +43,7 @@ def _start_graph(g: ProcessGraph, probe: Probe, planner_args: list[str], rate_hz
     g.start("tracker", "ocmpc_perception", "tracker")
     # eager: the background compile is test_full_graph's subject; here it would only take CPU
     g.start("planner", "ocmpc_planner", "planner",
-            ros_args=[*planner_args, "-p", "compile:=false"])
-    if goal:
-        _start_goal(g, probe)
-
-
-def _start_goal(g: ProcessGraph, probe: Probe) -> None:
-    probe.spin_until(lambda: sees_planner(probe.node), 60, "the planner's endpoints")
+            ros_args=["-p", "push_subscribers:=2", *planner_args, "-p", "compile:=false"])
     g.start(
         "goal_publisher",
         "ocmpc_sim_bridge",
@@ -79,8 +72,8 @@ def test_a_model_that_outputs_nan_never_gets_a_push_published(tmp_path):
                     (DiagnosticStatus, topics.PLANNER_STATUS, topics.RELIABLE_QOS),
                 ]
             )
-            _start_graph(g, probe, ["-p", f"forward_model:={tmp_path / 'nan_model'}",
-                                    "-p", "max_plan_failures:=3"])
+            _start_graph(g, ["-p", f"forward_model:={tmp_path / 'nan_model'}",
+                             "-p", "max_plan_failures:=3"])
             try:
                 probe.spin_until(
                     lambda: (
@@ -146,14 +139,14 @@ def _bad_files(tmp_path) -> dict[str, tuple[str, str]]:
 
 
 def test_the_episode_waits_until_every_push_subscriber_it_was_told_of_has_matched(tmp_path):
-    """push_subscribers:=2 (the bridge's finger and a monitor): with the monitor absent the
+    """push_subscribers:=2 (the bridge's finger and a monitor): with the monitor absent, the
     planner has frame, estimate and goal but pushes nothing and says why; once the monitor
     subscribes, it receives the episode's every push from the first on."""
     with ProcessGraph(tmp_path, isolated_test_env()) as g:
         probe = Probe(g.domain_id)
         try:
             probe.watch(DiagnosticStatus, topics.PLANNER_STATUS, topics.RELIABLE_QOS)
-            _start_graph(g, probe, ["-p", "push_subscribers:=2", "-p", "max_steps:=3"])
+            _start_graph(g, ["-p", "max_steps:=3"])
             waiting = "waiting for the push executor: 1 of 2 subscription(s)"
             probe.spin_until(lambda: waiting in g.log("planner"), 90,
                              "the planner to wait:\n" + _logs(g))
@@ -209,8 +202,8 @@ def test_bad_model_files_stop_the_planner_with_the_file_named_and_pickles_never_
 def test_graph_rides_out_a_30_hz_camera_a_killed_tracker_and_a_reset_during_a_push(tmp_path):
     env = isolated_test_env()
     with ProcessGraph(tmp_path, env) as g:
+        _start_graph(g, ["-p", "max_steps:=10"], rate_hz=30.0)
         probe = Probe(g.domain_id)
-        _start_graph(g, probe, ["-p", "max_steps:=10"], rate_hz=30.0, goal=False)
         try:
             probe.watch_all(
                 [
@@ -219,9 +212,6 @@ def test_graph_rides_out_a_30_hz_camera_a_killed_tracker_and_a_reset_during_a_pu
                     (DiagnosticStatus, topics.PUSH_STATUS, topics.RELIABLE_QOS),
                 ]
             )
-            # pushes come ~0.15 s apart at 128 px: one the probe missed while discovering the
-            # planner would let the episode run out of pushes before the tracker is restarted
-            _start_goal(g, probe)
             pushes = lambda: len(probe.history.get(topics.PUSH, []))  # noqa: E731
             ages: dict[str, list[float]] = {
                 topics.DETECTED_OBJECTS: [],

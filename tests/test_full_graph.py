@@ -8,7 +8,6 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseArray
 
-from ocmpc_bringup.demo import sees_planner
 from ocmpc_bringup.demo_graph import demo_graph
 from ocmpc_bringup.process_graph import ProcessGraph
 from ocmpc_core import topics
@@ -23,17 +22,19 @@ pytestmark = pytest.mark.graph
 def test_closed_loop_through_the_graph(tmp_path, cell):
     env = isolated_test_env()
     with ProcessGraph(tmp_path, env) as g:
+        # two push subscribers, the executor and this probe: the episode waits for the probe
+        g.start_all(demo_graph(seed=3, n_objects=2, goal_distance_m=0.08, max_steps=8,
+                               planner={"push_subscribers": 2}))
         probe = Probe(g.domain_id)
         try:
             probe.watch_all(
                 [
                     (PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS),
+                    (PoseArray, topics.PUSH, topics.RELIABLE_QOS),
                     (PoseArray, SIM_GOAL_POSES, topics.LATCHED_QOS),
                     (DiagnosticStatus, topics.PLANNER_STATUS, topics.RELIABLE_QOS),
                 ]
             )
-            g.start_goal_last(demo_graph(seed=3, n_objects=2, goal_distance_m=0.08, max_steps=8),
-                              lambda: sees_planner(probe.node))
             probe.spin_until(
                 lambda: {topics.SIM_OBJECT_POSES, SIM_GOAL_POSES} <= set(probe.latest),
                 60,

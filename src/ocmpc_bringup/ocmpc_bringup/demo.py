@@ -25,17 +25,6 @@ from .demo_graph import PROFILE_VARIABLES, demo_graph
 from .process_graph import ProcessGraph, isolated_ros_env
 
 
-def sees_planner(node) -> bool:
-    """`node` (an rclpy node) has discovered the planner's goal subscription and push publisher:
-    its own subscriptions now receive every push of an episode the goal starts."""
-    from ocmpc_core import topics
-
-    names = lambda infos: {i.node_name for i in infos}  # noqa: E731
-    subscribed = names(node.get_subscriptions_info_by_topic(topics.GOAL_VIEW_IMAGE))
-    pushing = names(node.get_publishers_info_by_topic(topics.PUSH))
-    return "planner" in subscribed & pushing
-
-
 class DemoObserver:
     """Follows the episode over DDS: frames, tracked estimates, pushes, ground truth, planner
     status.
@@ -82,13 +71,6 @@ class DemoObserver:
         """The executor's status for the push stamped `push_stamp_s` (None: none came)."""
         return next((m for m in self.history.get(self.topics.PUSH_STATUS, [])
                      if abs((status_stamp(m, PUSH_STAMP) or -1.0) - push_stamp_s) < 1e-6), None)
-
-    def listening(self, recorder: str | None = None) -> bool:
-        """Spin once; True once this node has discovered the planner (`sees_planner`) and
-        `recorder` (a node name; None: none) has subscribed to the pushes."""
-        self.executor.spin_once(timeout_sec=0.05)
-        return sees_planner(self.node) and (recorder is None or recorder in {
-            i.node_name for i in self.node.get_subscriptions_info_by_topic(self.topics.PUSH)})
 
     def outcome_of(self, push_msg) -> tuple[object, float]:
         """The executor's answer to a push (None: none came) and the stamp after which the
@@ -182,7 +164,8 @@ def run_episode(
             goal_distance_m=goal_distance,
             max_steps=max_steps,
             tracker=tracker,
-            # every push reaches the executor, this observer and the recorder (if recording)
+            # the episode starts once its pushes reach the executor, this observer and the
+            # recorder (if recording): discovery between processes started together takes seconds
             planner={"push_subscribers": 2 + (bag is not None), **({} if compile else
                                                                     {"compile": False})},
             camera=camera,
@@ -191,10 +174,7 @@ def run_episode(
         )
         rec = DemoObserver(graph.domain_id)
         t = rec.topics
-        recorder = specs[0].name if bag is not None else None
-        if not graph.start_goal_last(specs, lambda: rec.listening(recorder), 60):
-            print("demo: the planner (or the episode recorder) is not discovered after 60 s; "
-                  "going on", file=sys.stderr)
+        graph.start_all(specs)  # the first push waits for this observer and the recorder
         state = "timeout"
         try:
             deadline = time.monotonic() + timeout

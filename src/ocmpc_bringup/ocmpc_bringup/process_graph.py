@@ -160,19 +160,6 @@ class ProcessGraph:
         for spec in specs:
             self.start(spec.name, spec.package, spec.executable, ros_args=spec.ros_args() or None)
 
-    def start_goal_last(self, specs, listening, timeout_s: float = 60.0) -> bool:
-        """Start a demo graph with its goal publisher last, once `listening()` holds (whoever
-        watches the episode has discovered the planner). The goal starts the episode and the
-        planner pushes ~0.1 s after it, sooner than DDS discovery between processes started
-        together (seconds on a loaded machine): a watcher started beside it misses the first
-        pushes. False if `listening` did not hold within `timeout_s` (the goal is started
-        anyway)."""
-        goal = [s for s in specs if s.executable == "goal_publisher"]
-        self.start_all([s for s in specs if s not in goal])
-        ok = wait_until(listening, timeout_s)
-        self.start_all(goal)
-        return ok
-
     def log(self, name: str) -> str:
         path = self.log_dir / f"{name}.log"
         return path.read_text(errors="replace") if path.exists() else ""

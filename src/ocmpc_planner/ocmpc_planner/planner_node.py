@@ -47,10 +47,11 @@ class PlannerNode(Node):
         self.last_push: dict[str, float] = {}  # its timings, for the status
         self.plan_from_s = 0.0  # stamp of the frame the current plan starts from
         qos = topics.RELIABLE_QOS
-        self.pub_push = self.create_publisher(PoseArray, topics.PUSH, qos)
+        # pushes last: writers are announced in order, a match on it implies the three before
+        self.pub_status = self.create_publisher(DiagnosticStatus, topics.PLANNER_STATUS, qos)
         self.pub_pred = self.create_publisher(PoseArray, topics.PREDICTED_OBJECTS, qos)
         self.pub_markers = self.create_publisher(MarkerArray, topics.PLAN_MARKERS, qos)
-        self.pub_status = self.create_publisher(DiagnosticStatus, topics.PLANNER_STATUS, qos)
+        self.pub_push = self.create_publisher(PoseArray, topics.PUSH, qos)
         keep = lambda name: lambda m: setattr(self, name, m)  # noqa: E731
         store = lambda buffer: lambda m: buffer.put(m.header.stamp, m)  # noqa: E731
         for msg_type, topic, callback, topic_qos in (
