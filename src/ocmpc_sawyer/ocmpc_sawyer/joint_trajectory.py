@@ -64,15 +64,27 @@ def check_trajectory(
         )
 
 
+class TimedPath:
+    """A joint trajectory from `start_q` at 0 through `positions` at `times_s`, prepared once: a
+    simulated controller samples it every physics step (500 times a simulated second)."""
+
+    def __init__(self, times_s: np.ndarray, positions: np.ndarray, start_q: np.ndarray) -> None:
+        self.ts = np.concatenate([[0.0], np.asarray(times_s, dtype=np.float64)])
+        self.qs = np.vstack([np.asarray(start_q, dtype=np.float64)[None], positions])
+        self.velocities = np.diff(self.qs, axis=0) / np.diff(self.ts)[:, None]
+
+    def at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """The joint target and velocity at time t (linear between points; at rest before 0 and
+        after the last point)."""
+        if t <= 0.0 or t >= self.ts[-1]:
+            return (self.qs[0] if t <= 0.0 else self.qs[-1]).copy(), np.zeros(self.qs.shape[1])
+        i = int(np.searchsorted(self.ts, t, side="right")) - 1
+        v = self.velocities[i]
+        return self.qs[i] + v * (t - self.ts[i]), v.copy()
+
+
 def sample(
     times_s: np.ndarray, positions: np.ndarray, start_q: np.ndarray, t: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The trajectory's joint target and velocity at time t (linear between points, from
-    `start_q` at 0; at rest before 0 and after the last point)."""
-    ts = np.concatenate([[0.0], np.asarray(times_s, dtype=np.float64)])
-    qs = np.vstack([np.asarray(start_q, dtype=np.float64)[None], positions])
-    if t <= 0.0 or t >= ts[-1]:
-        return (qs[0] if t <= 0.0 else qs[-1]).copy(), np.zeros(qs.shape[1])
-    i = int(np.searchsorted(ts, t, side="right")) - 1
-    v = (qs[i + 1] - qs[i]) / (ts[i + 1] - ts[i])
-    return qs[i] + v * (t - ts[i]), v
+    """The trajectory's joint target and velocity at time t (`TimedPath.at`, for one sample)."""
+    return TimedPath(times_s, positions, start_q).at(t)

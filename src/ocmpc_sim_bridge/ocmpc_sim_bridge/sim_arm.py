@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 from ocmpc_sawyer.finger_ik import FingerIK
-from ocmpc_sawyer.joint_trajectory import check_trajectory, sample
+from ocmpc_sawyer.joint_trajectory import TimedPath, check_trajectory
 from ocmpc_sawyer.push_execution import park_pose, push_motion
 from ocmpc_sawyer.push_path import PushPathConfig
 from ocmpc_sawyer.sawyer_kinematics import JOINT_NAMES
@@ -40,14 +40,16 @@ class SimArm:
         finger = model.geom("finger").id
         arm_bodies = {model.body(f"right_l{i}").id for i in range(7)}
         arm_bodies |= {model.body("right_arm_base_link").id, model.body("right_hand").id}
-        self.link_geoms = {g for g in range(model.ngeom)
-                           if model.geom_bodyid[g] in arm_bodies and g != finger}
+        # per geom: an arm link other than the finger (a lookup table: contacts are checked
+        # every physics step, and a Python loop over them was 60 % of a simulated push)
+        self.is_link = np.array([model.geom_bodyid[g] in arm_bodies and g != finger
+                                 for g in range(model.ngeom)], dtype=bool)
         # position servos: force = kp (ctrl - q) - kv qdot; ctrl = q* + (kv / kp) v* makes it a PD
         # on the velocity error too (the velocity feed-forward a trajectory controller applies)
         self.lead_s = -model.actuator_biasprm[self.actuators, 2] / model.actuator_gainprm[
             self.actuators, 0]
         self.park_q = park_pose(ik)
-        self.active: tuple | None = None  # (times, positions, start q, hold s) being tracked
+        self.active: tuple | None = None  # (times, TimedPath, hold s) being tracked
         self.elapsed_s, self.execution = 0.0, Execution(0.0, 0)
 
     def q(self) -> np.ndarray:
@@ -69,7 +71,8 @@ class SimArm:
         would: TrajectoryRejected, nothing moves); `advance` then tracks it."""
         start = self.q()
         check_trajectory(list(names), times_s, positions, start)
-        self.active = (np.asarray(times_s, float), np.asarray(positions, float), start, hold_s)
+        times_s = np.asarray(times_s, float)
+        self.active = (times_s, TimedPath(times_s, np.asarray(positions, float), start), hold_s)
         self.elapsed_s, self.execution = 0.0, Execution(float(times_s[-1]) + hold_s, 0)
 
     def advance(self, seconds: float) -> bool:
@@ -77,13 +80,13 @@ class SimArm:
         feed-forward); True once it and its hold are over (or none is active)."""
         if self.active is None:
             return True
-        times, positions, start, hold = self.active
+        times, path, hold = self.active
         m, d, ex = self.model, self.data, self.execution
         dt, t_end = m.opt.timestep, float(times[-1])
         marks = {int(round(t / dt)): i for i, t in enumerate(times)}
         for _ in range(max(1, int(round(seconds / dt)))):
             step = int(round(self.elapsed_s / dt))
-            q_ref, v_ref = sample(times, positions, start, self.elapsed_s)
+            q_ref, v_ref = path.at(self.elapsed_s)
             d.ctrl[self.actuators] = q_ref + self.lead_s * v_ref
             mujoco.mj_step(m, d)
             self.elapsed_s += dt
@@ -111,8 +114,8 @@ class SimArm:
         return self.follow(times, q_path), stroke
 
     def _link_touching(self) -> int:
-        d = self.data
-        for c in d.contact[: d.ncon]:
-            if (c.geom1 in self.link_geoms) != (c.geom2 in self.link_geoms):
-                return 1
-        return 0
+        """1 if an arm link touches something that is not the arm in this step, else 0."""
+        if self.data.ncon == 0:
+            return 0
+        link = self.is_link[self.data.contact.geom]  # (ncon, 2)
+        return int(np.any(link[:, 0] != link[:, 1]))
