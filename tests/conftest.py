@@ -28,6 +28,10 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if TRAINING_FIXTURES & set(getattr(item, "fixturenames", ())):
             item.add_marker(pytest.mark.slow)
+    # the long tests first (graphs, then training), so two workers finish together: xdist hands
+    # out tests in this order
+    items.sort(key=lambda item: 0 if item.get_closest_marker("graph") else
+               1 if item.get_closest_marker("slow") else 2)
 
 
 @pytest.fixture(scope="session", autouse=True)

@@ -128,13 +128,14 @@ def executor_graph(tmp_path, bridge_args: list[str], executor_args: list[str]):
                              (JointTrajectory, topics.JOINT_TRAJECTORY, topics.RELIABLE_QOS),
                              (JointState, topics.JOINT_STATES, topics.SENSOR_QOS)])
             publisher = probe.node.create_publisher(PoseArray, topics.PUSH, topics.RELIABLE_QOS)
-            # the executor listens, and this probe has matched every publisher it asserts on
-            probe.spin_until(lambda: probe.node.count_subscribers(topics.PUSH) >= 1
+            # the executor takes pushes (it subscribes once it has joint states and depth) and
+            # this probe's push publisher has matched it; the probe has matched every publisher
+            # it asserts on
+            probe.spin_until(lambda: publisher.get_subscription_count() >= 1
                              and topics.SIM_OBJECT_POSES in probe.latest
                              and probe.node.count_publishers(topics.SIM_ARM_STATUS) >= 1
                              and probe.node.count_publishers(topics.PUSH_STATUS) >= 1, 90,
                              "the executor:\n" + g.log("push_executor") + g.log("sim_bridge"))
-            probe.spin(1.5)  # joint states and a depth frame reach the executor
 
             def push(start, end, during=None):
                 header = Header(stamp=probe.node.get_clock().now().to_msg(),

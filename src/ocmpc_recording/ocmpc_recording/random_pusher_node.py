@@ -59,6 +59,9 @@ class RandomPusherNode(Node):
         d("wait_for_recorder", True, ParameterDescriptor(
             description="push only once a push_recorder reports frames (nothing goes unrecorded)"))
         d("reset_every", 0, int_range("answered pushes between resets (0: never)", 0, 100000))
+        d("push_subscribers", 2, int_range(
+            "push only once this many subscriptions matched /ocmpc/push: the executor and "
+            "push_recorder (an executor subscribes once it can execute)", 0, 64))
         self.envelope = declare_push_envelope(self)
         p = lambda n: self.get_parameter(n).value  # noqa: E731
         self.budget = int(p("pushes"))
@@ -71,6 +74,7 @@ class RandomPusherNode(Node):
         self.table_z = float(p("table_z"))
         self.rng = np.random.default_rng(int(p("seed")))
         self.recorder_ready = not p("wait_for_recorder")
+        self.push_subscribers = int(p("push_subscribers"))
         self.reset_every = int(p("reset_every"))
         self.reset = None
         if p("reset_service") and self.reset_every:
@@ -183,6 +187,10 @@ class RandomPusherNode(Node):
         if not self.recorder_ready:
             self._say(DiagnosticStatus.WARN, "waiting for push_recorder to see frames "
                       "(wait_for_recorder:=false pushes without it)")
+            return
+        if (matched := self.pub_push.get_subscription_count()) < self.push_subscribers:
+            self._say(DiagnosticStatus.WARN, f"waiting: {matched} of {self.push_subscribers} "
+                      f"subscription(s) on {topics.PUSH} matched (the executor, push_recorder)")
             return
         if self.depth is None or self._depth_s() + 1e-6 < self.after_s or not self.camera.ready:
             return

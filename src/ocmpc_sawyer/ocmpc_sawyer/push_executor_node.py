@@ -10,7 +10,8 @@ watched until the arm is parked. Answers on
 `frame_stamp` of the first colour frame taken after the arm parked), `WARN not executed: …`
 (a start on an object, unreachable, the arm did not arrive in time, joint states went stale:
 nothing further is sent) or `ERROR rejected: …` (envelope, busy, no fresh joint state or depth
-frame: nothing was sent).
+frame: nothing was sent). It subscribes to /ocmpc/push only once it has joint states (and a
+depth frame with its camera, for the start check): a push that reaches it can be executed.
 """
 
 from __future__ import annotations
@@ -79,14 +80,16 @@ class PushExecutorNode(Node):
                                                     topics.RELIABLE_QOS)
         self.pub_status = self.create_publisher(DiagnosticStatus, topics.PUSH_STATUS,
                                                 topics.RELIABLE_QOS)
-        self.create_subscription(PoseArray, topics.PUSH, self._on_push, topics.RELIABLE_QOS)
+        self.push_subscription = None  # created by _watch once a push could be executed
+        self.needs_depth = check is not None
         self.create_subscription(JointState, topics.JOINT_STATES, self._on_joints,
                                  topics.SENSOR_QOS)
         self.create_subscription(Image, topics.COLOR_IMAGE, self._on_frame, topics.SENSOR_QOS)
         if check is not None:
             self.create_subscription(Image, topics.DEPTH_IMAGE, self._on_depth, topics.SENSOR_QOS)
         self.create_timer(0.05, self._watch)
-        self.get_logger().info(f"push executor ready: {config}")
+        self.get_logger().info(f"push executor started: {config}; takes pushes once it has "
+                               f"joint states{' and a depth frame' if check else ''}")
 
     def _age(self) -> float:
         return time.monotonic() - self.q_at if self.q is not None else float("inf")
@@ -135,7 +138,20 @@ class PushExecutorNode(Node):
         self.pub_trajectory.publish(
             trajectory_to_msg(list(JOINT_NAMES), motion.times, motion.positions, header))
 
+    def _take_pushes_when_ready(self) -> None:
+        """Subscribe to /ocmpc/push once a push could be executed (joint states, and the depth
+        frame the start check needs): the planner starts no episode before its pushes reach an
+        executor (push_subscribers), so none is refused for a driver still being discovered."""
+        if self.push_subscription is not None or self.q is None:
+            return
+        if self.needs_depth and (self.depth is None or not self.depth_camera.ready):
+            return
+        self.push_subscription = self.create_subscription(PoseArray, topics.PUSH, self._on_push,
+                                                          topics.RELIABLE_QOS)
+        self.get_logger().info(f"push executor ready: taking pushes on {topics.PUSH}")
+
     def _watch(self) -> None:
+        self._take_pushes_when_ready()
         outcome = self.execution.check(self.q, self._age(), time.monotonic())
         if outcome == "done":
             self.parked_at = seconds(self.get_clock().now().to_msg())
