@@ -41,10 +41,10 @@ $(INSTALL)/.built: $(VENV)/.installed $(SOURCES)
 lint: bootstrap
 	$(VENV)/bin/ruff check .
 
-# the whole suite: the tests that start no graph two at a time, then the graph tests one at a time
-# (two graphs side by side stalled a planner in 2 of ~7 suite runs here; not yet understood)
+# the whole suite, two tests at a time (graph tests each in a ROS domain of their own; their
+# observers are waited for by the nodes, push_subscribers, not by sleeps)
 test: build lint
-	$(WS) && $(PY) -m pytest tests -m "not graph" -n 2 && $(PY) -m pytest tests -m graph
+	$(WS) && $(PY) -m pytest tests -n 2
 
 # quick feedback on the pure cores: lint + every test that starts no ROS graph, trains no model
 # and compiles nothing (markers `graph`, `slow`; tests/conftest.py)
