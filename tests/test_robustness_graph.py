@@ -93,7 +93,8 @@ def graph(tmp_path_factory, cell):
         )
         probe.spin_until(
             # camera frames go to segmentation only (tracker and planner take its views)
-            lambda: probe.color_pub.get_subscription_count() >= 1, 20, "image subscribers"
+            lambda: min(pub.get_subscription_count() for pub in (
+                probe.color_pub, probe.depth_pub, probe.goal_pub)) >= 1, 20, "image subscribers"
         )
         yield g, probe, logs
     finally:
