@@ -7,7 +7,6 @@ from __future__ import annotations
 import hashlib
 import json
 import subprocess
-import time
 from pathlib import Path
 
 import numpy as np
@@ -92,7 +91,8 @@ def test_a_demo_episode_bag_holds_the_graph_and_replays_to_the_same_tracking(tmp
             probe.spin_until(lambda: node.count_subscribers(topics.COLOR_IMAGE) >= 1
                              and node.count_subscribers(topics.VIEW_IMAGE) >= 1, 60,
                              "segmentation and tracker:\n" + g.log("tracker"))
-            time.sleep(2.0)  # the tracker loads its correction model after subscribing
+            probe.spin_until(lambda: "correction model" in g.log("tracker"), 60,  # after that
+                             "the tracker's correction model:\n" + g.log("tracker"))
             replay = subprocess.Popen(
                 [str(resolve_executable("ocmpc_recording", "replay")), str(bag), "--exclude",
                  *REDONE], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
