@@ -13,7 +13,6 @@ import cv2
 import h5py
 import numpy as np
 import pytest
-from ocmpc_recording.appendix_a import appendix_a_push
 
 from ocmpc_core.push_dataset import (
     DatasetError,
@@ -25,6 +24,7 @@ from ocmpc_core.push_dataset import (
     write_shard,
 )
 from ocmpc_perception.background_subtraction import foreground_mask
+from ocmpc_recording.appendix_a import appendix_a_push
 from ocmpc_sim_bridge.push_sampling import random_push
 
 

@@ -233,3 +233,18 @@ def test_the_planner_node_stays_plumbing():
     imported = {m for m, _ in imports_of("ocmpc_planner.planner_node", node)}
     assert "ocmpc_planner.episode" in imported
 
+
+
+def test_every_package_is_on_the_test_path_and_first_party_to_the_linter():
+    """pytest.ini's pythonpath and ruff.toml's first-party list name every package under src/."""
+    import configparser
+    import tomllib
+
+    packages = {p.name for p in (ROOT / "src").iterdir() if (p / "package.xml").exists()}
+    ini = configparser.ConfigParser()
+    ini.read(ROOT / "pytest.ini")
+    on_path = {Path(p).name for p in ini["pytest"]["pythonpath"].split()}
+    ruff = tomllib.loads((ROOT / "ruff.toml").read_text())
+    first_party = set(ruff["lint"]["isort"]["known-first-party"])
+    assert packages - on_path == set(), "missing from pytest.ini's pythonpath"
+    assert packages - first_party == set(), "missing from ruff.toml's known-first-party"

@@ -7,9 +7,6 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseArray
-from ocmpc_sawyer.push_execution import ExecutorConfig, NotStarted, PushExecution
-from ocmpc_sawyer.push_path import Unreachable
-from ocmpc_sawyer.start_check import StartOnObject, StartUnknown, check_start, occupied_share
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory
@@ -19,6 +16,9 @@ from ocmpc_core import topics
 from ocmpc_core.pose_messages import push_to_msg
 from ocmpc_core.push_envelope import PushEnvelope, PushRejected
 from ocmpc_core.stamps import FRAME_STAMP, PUSH_STAMP
+from ocmpc_sawyer.push_execution import ExecutorConfig, NotStarted, PushExecution
+from ocmpc_sawyer.push_path import Unreachable
+from ocmpc_sawyer.start_check import StartOnObject, StartUnknown, check_start, occupied_share
 
 from ros_probe import FAST_CAMERA, Probe, isolated_test_env
 

@@ -8,13 +8,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from ocmpc_recording.appendix_a import appendix_a_push, depth_object_mask
-from ocmpc_recording.video_recorder import RecordedFrame, RecordingFolder, VideoRecorder
 
 from ocmpc_core.camera_model import CameraModel
 from ocmpc_core.push_dataset import DatasetError, complete_shards, open_shard
 from ocmpc_core.push_envelope import PushEnvelope
 from ocmpc_core.transition_data import TransitionData
+from ocmpc_recording.appendix_a import appendix_a_push, depth_object_mask
+from ocmpc_recording.video_recorder import RecordedFrame, RecordingFolder, VideoRecorder
 
 SIZE = 32
 
@@ -155,9 +155,8 @@ def _pushing_dataset(cell, folder: Path, pushes: int = 4) -> list[np.ndarray]:
 
 @pytest.mark.slow
 def test_a_pushing_dataset_folder_imports_into_shards_that_train(cell, tmp_path, capsys):
-    from ocmpc_recording.import_pushing_dataset import main as import_pushing_dataset
-
     from ocmpc_planner.train_forward import main as train_forward
+    from ocmpc_recording.import_pushing_dataset import main as import_pushing_dataset
 
     src, out = tmp_path / "pushing", tmp_path / "shards"
     truth = _pushing_dataset(cell, src)

@@ -13,7 +13,6 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseArray
-from ocmpc_recording.episode_bag import bag_messages
 from rclpy.serialization import deserialize_message
 
 from ocmpc_bringup.demo_graph import demo_graph, recording_graph
@@ -24,6 +23,7 @@ from ocmpc_core.pose_messages import msg_to_poses
 from ocmpc_core.push_dataset import complete_shards, open_shard
 from ocmpc_core.stamps import stamp_key
 from ocmpc_core.transition_data import TransitionData
+from ocmpc_recording.episode_bag import bag_messages
 
 from ros_probe import Probe, isolated_test_env
 

@@ -6,16 +6,16 @@ import time
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
-from ocmpc_sawyer.finger_ik import FingerIK
-from ocmpc_sawyer.joint_messages import joint_positions, trajectory_to_msg
-from ocmpc_sawyer.joint_trajectory import time_path
-from ocmpc_sawyer.sawyer_kinematics import JOINT_NAMES, UPPER
 from sensor_msgs.msg import CameraInfo, JointState
 from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory
 
 from ocmpc_bringup.process_graph import ProcessGraph
 from ocmpc_core import topics
+from ocmpc_sawyer.finger_ik import FingerIK
+from ocmpc_sawyer.joint_messages import joint_positions, trajectory_to_msg
+from ocmpc_sawyer.joint_trajectory import time_path
+from ocmpc_sawyer.sawyer_kinematics import JOINT_NAMES, UPPER
 
 from ros_probe import FAST_CAMERA, Probe, isolated_test_env
 

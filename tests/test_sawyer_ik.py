@@ -2,10 +2,10 @@
 
 import numpy as np
 import pytest
-from ocmpc_sawyer.finger_ik import FingerIK
-from ocmpc_sawyer.sawyer_kinematics import CHAIN, JOINT_NAMES, LOWER, UPPER, VELOCITY_LIMITS
 
 from ocmpc_core.push_envelope import PushEnvelope
+from ocmpc_sawyer.finger_ik import FingerIK
+from ocmpc_sawyer.sawyer_kinematics import CHAIN, JOINT_NAMES, LOWER, UPPER, VELOCITY_LIMITS
 
 
 def test_the_chain_carries_the_urdf_limits():
@@ -97,7 +97,6 @@ def test_the_simulated_arm_strokes_where_it_is_asked_without_touching_anything_e
     tip at the stroke's start and end within 5 mm of the requested points; no link but the finger
     touches the table or an object."""
     from ocmpc_sawyer.push_path import PushPathConfig
-
     from ocmpc_sim_bridge.push_cell import CellConfig, PushCell
 
     cell = PushCell(CellConfig(robot="sawyer"))

@@ -98,7 +98,6 @@ def test_the_arm_in_view_is_never_detected_as_an_object(tip_z):
     """The Sawyer's red links are as saturated as the objects: with depth, what reaches higher
     than height_max_m (the hand above the finger) is the robot; off, the arm shows up."""
     from ocmpc_sawyer.finger_ik import FingerIK
-
     from ocmpc_sim_bridge.camera_presets import cell_config
     from ocmpc_sim_bridge.push_cell import CellConfig, PushCell
 

@@ -24,10 +24,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--doc", default=None, help="also write the results into this markdown page")
     a = ap.parse_args(argv)
+    from ocmpc_core.push_envelope import PushEnvelope
     from ocmpc_sawyer.finger_ik import FingerIK
     from ocmpc_sawyer.push_path import PushPathConfig, Unreachable, solve_path, tip_path
-
-    from ocmpc_core.push_envelope import PushEnvelope
 
     log = MeasurementLog("bench_ik", "Sawyer finger-tip IK over the push envelope "
                          "(`make bench-ik`)", argv)

@@ -19,7 +19,6 @@ from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
-from ocmpc_recording.appendix_a import appendix_a_push
 
 from ocmpc_core.push_dataset import (
     DatasetError,
@@ -29,6 +28,7 @@ from ocmpc_core.push_dataset import (
     write_shard,
 )
 from ocmpc_perception.background_subtraction import foreground_mask
+from ocmpc_recording.appendix_a import appendix_a_push
 
 from .cell_scene import SHAPES
 from .push_cell import CellConfig, PushCell

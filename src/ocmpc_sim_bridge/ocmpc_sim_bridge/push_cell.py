@@ -15,12 +15,12 @@ from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
-from ocmpc_sawyer.finger_ik import FingerIK
-from ocmpc_sawyer.push_path import PushPathConfig, Unreachable
-from ocmpc_sawyer.sawyer_kinematics import arm_mjcf
 
 from ocmpc_core.camera_model import CameraModel
 from ocmpc_core.push_envelope import PushEnvelope, PushRejected
+from ocmpc_sawyer.finger_ik import FingerIK
+from ocmpc_sawyer.push_path import PushPathConfig, Unreachable
+from ocmpc_sawyer.sawyer_kinematics import arm_mjcf
 
 from .cell_scene import ObjectRanges, ObjectSpec, build_mjcf, sample_objects
 from .offscreen_renderer import OffscreenRenderer

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
+
 from ocmpc_sawyer.finger_ik import FingerIK
 from ocmpc_sawyer.joint_trajectory import TimedPath, check_trajectory
 from ocmpc_sawyer.push_execution import park_pose, push_motion

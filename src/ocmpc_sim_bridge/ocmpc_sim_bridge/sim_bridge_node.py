@@ -26,9 +26,6 @@ import threading
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, Quaternion
-from ocmpc_sawyer.joint_messages import joint_state_msg, trajectory_from_msg
-from ocmpc_sawyer.joint_trajectory import TrajectoryRejected
-from ocmpc_sawyer.sawyer_kinematics import JOINT_NAMES
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, JointState
@@ -43,6 +40,9 @@ from ocmpc_core.node_runtime import float_range, int_range, run_node
 from ocmpc_core.pose_messages import PushMessageError, poses_to_msg, push_from_msg
 from ocmpc_core.push_envelope import PushRejected
 from ocmpc_core.stamps import FRAME_STAMP, PUSH_STAMP, stamp_value
+from ocmpc_sawyer.joint_messages import joint_state_msg, trajectory_from_msg
+from ocmpc_sawyer.joint_trajectory import TrajectoryRejected
+from ocmpc_sawyer.sawyer_kinematics import JOINT_NAMES
 
 from .camera_parameters import declare_camera_parameters, read_camera_parameters
 from .cell_scene import SHAPES
