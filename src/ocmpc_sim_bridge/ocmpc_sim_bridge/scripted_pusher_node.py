@@ -75,6 +75,8 @@ class ScriptedPusherNode(Node):
     def _step(self) -> None:
         if self.done or not self.camera.ready or None in (self.image, self.truth):
             return
+        if self.pub_push.get_subscription_count() == 0:
+            return  # no executor has matched the pushes yet (discovery takes seconds)
         if self.records and self.status is None:
             return  # push in flight
         if (
