@@ -177,6 +177,28 @@ def test_after_a_push_only_frames_from_the_executors_frame_stamp_on_are_observed
     )
 
 
+@pytest.mark.parametrize(
+    ("answer_names", "ends_the_push"),
+    [
+        (20.0, True),  # the push in flight's own answer
+        (20.0 + 5e-7, True),  # the same stamp through a decimal string
+        (10.0, False),  # a late answer to an earlier push (it timed out)
+        (25.0, False),  # another executor's, for a push this planner never sent
+        (None, True),  # an answer that names no push: taken as this one's
+    ],
+)
+def test_only_the_answer_naming_the_push_in_flight_ends_it(answer_names, ends_the_push):
+    episode = PushEpisode(ScriptedController([0.3, 0.2]), EpisodeConfig(push_timeout_s=5.0))
+    episode.start(IMG, PX[:1], IMG, PX[:1])
+    episode.plan(now_s=20.0)
+    episode.push_sent(20.0)
+    assert episode.push_answered(21.0, now_s=21.0, push_stamp_s=answer_names) == ends_the_push
+    assert episode.phase == (OBSERVING if ends_the_push else EXECUTING)
+    if not ends_the_push:  # the push in flight still takes its own answer afterwards
+        assert episode.push_answered(22.0, now_s=22.0, push_stamp_s=20.0)
+        assert not episode.wants(21.9) and episode.wants(22.0)
+
+
 def test_without_an_answer_the_timeout_observes_frames_after_the_push():
     episode = PushEpisode(ScriptedController([0.3]), EpisodeConfig(push_timeout_s=5.0))
     episode.start(IMG, PX[:1], IMG, PX[:1])

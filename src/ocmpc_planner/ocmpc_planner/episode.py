@@ -117,6 +117,7 @@ class PushEpisode:
         self.plan_failures = 0
         self.mean_distances_m: list[float] = []  # after the start and after every observation
         self.sent_at_s: float | None = None
+        self.push_stamp_s: float | None = None  # the stamp the push in flight went out with
         self.observe_after_s: float | None = None
 
     @property
@@ -181,19 +182,33 @@ class PushEpisode:
             )
         self.plan_failures = 0
         self.step += 1
-        self.phase, self.sent_at_s = EXECUTING, now_s
+        self.phase, self.sent_at_s, self.push_stamp_s = EXECUTING, now_s, None
         plan_ms = 1000 * (time.perf_counter() - t0)
         return PlannedPush(np.asarray(push, float), predicted_px, record, plan_ms)
 
-    def push_answered(self, frame_stamp_s: float | None, now_s: float = 0.0) -> bool:
+    def push_sent(self, push_stamp_s: float) -> None:
+        """The header stamp the planned push was published with: from now on only an answer
+        naming it (or naming none) ends the push."""
+        self.push_stamp_s = push_stamp_s
+
+    def push_answered(self, frame_stamp_s: float | None, now_s: float = 0.0,
+                      push_stamp_s: float | None = None) -> bool:
         """The executor answered (done, not executed or rejected): observe the first frame from
-        `frame_stamp_s` on (now, if it named none). False if no push was waiting for an answer.
+        `frame_stamp_s` on (now, if it named none). False if no push was waiting for an answer, or
+        the answer names another push than the one in flight (`push_stamp_s`: a late answer to a
+        push that timed out, another executor's): the push in flight goes on waiting.
         """
-        if self.phase != EXECUTING:
+        if self.phase != EXECUTING or not self.answers_the_push_in_flight(push_stamp_s):
             return False
         self.phase = OBSERVING
         self.observe_after_s = frame_stamp_s if frame_stamp_s is not None else now_s
         return True
+
+    def answers_the_push_in_flight(self, push_stamp_s: float | None) -> bool:
+        """Whether an answer naming `push_stamp_s` can be the push in flight's (an answer that
+        names no push is taken as it, as before executors named their push)."""
+        return (push_stamp_s is None or self.push_stamp_s is None
+                or abs(push_stamp_s - self.push_stamp_s) < 1e-6)
 
     def timed_out(self, now_s: float) -> bool:
         """No answer within the timeout: observe any frame taken after the push was sent."""

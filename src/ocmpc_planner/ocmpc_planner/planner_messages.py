@@ -61,6 +61,12 @@ def first_push_line(inputs_since_s: float, started_s: float, rollout: str) -> st
             f"started), {rollout} rollout")
 
 
+def foreign_answer(message: str, push_stamp_s: float | None) -> str:
+    """A push status that names another push than the one in flight."""
+    return (f"ignored a push status for another push (push_stamp {push_stamp_s:.6f}: "
+            f"'{message}'): a late answer or another executor's; still waiting for this push's")
+
+
 def waiting_for_subscribers(matched: int, wanted: int) -> str:
     """Why the episode has not started although frame, tracked objects and goal are there."""
     return (f"waiting for the push executor: {matched} of {wanted} subscription(s) on "

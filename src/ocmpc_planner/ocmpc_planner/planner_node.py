@@ -18,7 +18,7 @@ from ocmpc_core.image_codec import ImageDecodeError, decode_rgb
 from ocmpc_core.model_view import ModelView, ModelViewError, to_view
 from ocmpc_core.node_runtime import CameraSubscription, run_node
 from ocmpc_core.pose_messages import msg_to_poses, push_to_msg
-from ocmpc_core.stamps import StampBuffer, seconds, status_stamp
+from ocmpc_core.stamps import PUSH_STAMP, StampBuffer, seconds, status_stamp
 from ocmpc_core.weights_file import resolve_weights
 
 from . import planner_messages as messages
@@ -71,9 +71,11 @@ class PlannerNode(Node):
         return seconds(self.get_clock().now().to_msg())
 
     def _on_push_status(self, msg: DiagnosticStatus) -> None:
-        if self.episode is None or not self.episode.push_answered(status_stamp(msg), self._now()):
-            return
-        if msg.level == DiagnosticStatus.ERROR:
+        ep, pushed = self.episode, status_stamp(msg, PUSH_STAMP)
+        if ep is not None and not ep.answers_the_push_in_flight(pushed):
+            self.get_logger().warning(messages.foreign_answer(msg.message, pushed))
+        elif ep is not None and ep.push_answered(status_stamp(msg), self._now(), pushed) \
+                and msg.level == DiagnosticStatus.ERROR:
             self.get_logger().error(f"push refused by the executor: {msg.message}; replanning")
 
     def _on_tracked(self, msg: PoseArray) -> None:
@@ -153,6 +155,7 @@ class PlannerNode(Node):
                           "frames_behind": self.frames.count_newer(self.plan_from_s),
                           "rollout": self.episode.controller.rollout_path}
         self.pub_push.publish(push_to_msg(*outcome.push, self.mpc_config.table_z, header))
+        self.episode.push_sent(seconds(header.stamp))
         if self.inputs_since_s is not None:  # the episode's first push
             self.get_logger().info(messages.first_push_line(self.inputs_since_s, self.started_s,
                                                    self.last_push["rollout"]))
