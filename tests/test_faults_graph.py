@@ -168,6 +168,58 @@ def test_the_episode_waits_until_every_push_subscriber_it_was_told_of_has_matche
     assert all(c == 0 for c in codes.values()), codes
 
 
+def test_a_late_answer_to_an_earlier_push_does_not_end_the_push_in_flight(tmp_path):
+    """The probe is the executor (the bridge's arm idles): it leaves push 1 unanswered past the
+    planner's timeout, answers it while push 2 is in flight, then answers push 2. The planner
+    ignores the first answer (and says so): push 3 comes only after push 2's own answer."""
+    from ocmpc_core.stamps import FRAME_STAMP, PUSH_STAMP, seconds, stamp_value
+
+    with ProcessGraph(tmp_path, isolated_test_env()) as g:
+        probe = Probe(g.domain_id)
+        try:
+            probe.watch(PoseArray, topics.PUSH, topics.RELIABLE_QOS)
+            answers = probe.node.create_publisher(DiagnosticStatus, topics.PUSH_STATUS,
+                                                  topics.RELIABLE_QOS)
+            g.start("sim_bridge", "ocmpc_sim_bridge", "sim_bridge",
+                    ros_args=SCENE + ["-p", "robot:=sawyer", "-p", "publish_rate_hz:=5.0"])
+            g.start("segmentation", "ocmpc_perception", "segmentation")
+            g.start("tracker", "ocmpc_perception", "tracker",
+                    ros_args=["-p", "push_timeout_s:=1.0"])
+            # push 1 times out after 6 s; push 2 then waits 6 s, long enough to be answered
+            g.start("planner", "ocmpc_planner", "planner", ros_args=[
+                "-p", "compile:=false", "-p", "push_timeout_s:=6.0", "-p", "max_steps:=4"])
+            g.start("goal_publisher", "ocmpc_sim_bridge", "goal_publisher",
+                    ros_args=SCENE + ["-p", "goal_distance_m:=0.08"])
+            pushes = lambda: probe.history.get(topics.PUSH, [])  # noqa: E731
+
+            def answer(push: PoseArray) -> float:
+                probe.spin_until(lambda: answers.get_subscription_count() >= 2, 30, "listeners")
+                now = probe.node.get_clock().now().to_msg()
+                answers.publish(DiagnosticStatus(
+                    level=DiagnosticStatus.OK, name="probe/push", message="done",
+                    values=[stamp_value(PUSH_STAMP, push.header.stamp),
+                            stamp_value(FRAME_STAMP, now)]))
+                return seconds(now)
+
+            try:
+                probe.spin_until(lambda: len(pushes()) >= 2, 120,
+                                 "push 1, its timeout, push 2:\n" + _logs(g))
+                late_at = answer(pushes()[0])  # push 1's answer, while push 2 is in flight
+                probe.spin_until(lambda: "ignored a push status" in g.log("planner"), 10,
+                                 "the planner ignoring it:\n" + g.log("planner"))
+                probe.spin(2.0)
+                assert len(pushes()) == 2, "push 1's late answer ended push 2"
+                answered_at = answer(pushes()[1])
+                probe.spin_until(lambda: len(pushes()) >= 3, 60, "push 3:\n" + _logs(g))
+            except AssertionError as exc:
+                raise AssertionError(f"{exc}\n{_logs(g)}") from None
+            assert seconds(pushes()[2].header.stamp) > answered_at > late_at
+        finally:
+            probe.close()
+        codes = g.stop_all()
+    assert all(c == 0 for c in codes.values()), codes
+
+
 def test_bad_model_files_stop_the_planner_with_the_file_named_and_pickles_never_run(tmp_path):
     env = isolated_test_env()
     with ProcessGraph(tmp_path / "logs", env) as g:
