@@ -99,9 +99,12 @@ def test_the_launch_file_starts_the_demo_graph(monkeypatch):
         "max_steps": "40",
         "robot": "sawyer",
         "record": "false",
+        "push_subscribers": "1",
     }
     nodes = [a.kwargs for a in actions if "executable" in a.kwargs]
-    expected = demo_graph(**{k: LaunchConfiguration(k) for k in declared if k != "record"},
+    expected = demo_graph(**{k: LaunchConfiguration(k) for k in declared
+                             if k not in ("record", "push_subscribers")},
+                          planner={"push_subscribers": LaunchConfiguration("push_subscribers")},
                           record="out/episode_bag")
     assert [(n["name"], n["package"], n["executable"]) for n in nodes] == [
         (s.name, s.package, s.executable) for s in expected

@@ -14,7 +14,10 @@ from ocmpc_bringup.demo_graph import dds_environment, demo_graph
 
 ARGUMENTS = {"seed": "0", "n_objects": "2", "goal_distance_m": "0.15", "max_steps": "40",
              "robot": "sawyer",  # robot:=finger: the bridge's floating finger, no push_executor
-             "record": "false"}  # record:=true: every topic to the bag folder out/episode_bag
+             "record": "false",  # record:=true: every topic to the bag folder out/episode_bag
+             # the planner's first push waits for this many subscribers: the executor, + 1 with
+             # record:=true (or any monitor that must see every push)
+             "push_subscribers": "1"}
 
 
 def generate_launch_description() -> LaunchDescription:
@@ -31,7 +34,9 @@ def generate_launch_description() -> LaunchDescription:
                 additional_env=dds_environment(),  # Kinect frames through shared memory
                 condition=LaunchConfigurationEquals(*spec.when) if spec.when else None,
             )
-            for spec in demo_graph(**{k: v for k, v in values.items() if k != "record"},
+            for spec in demo_graph(**{k: v for k, v in values.items()
+                                      if k not in ("record", "push_subscribers")},
+                                   planner={"push_subscribers": values["push_subscribers"]},
                                    record="out/episode_bag")
         ]
     )
