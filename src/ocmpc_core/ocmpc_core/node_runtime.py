@@ -90,6 +90,26 @@ def declare_torch_threads(node: Node, default: int) -> int:
     return threads
 
 
+def declare_push_subscribers(node: Node, default: int, who: str) -> int:
+    """`push_subscribers`: a node that sends pushes sends none until this many subscriptions
+    have matched its /ocmpc/push publisher (`who`: which they are, for the description).
+    Discovery between processes started together takes seconds, a push ~0.1 s."""
+    node.declare_parameter("push_subscribers", default, int_range(
+        f"push only once this many subscriptions matched {topics.PUSH}: {who} (0: no wait)",
+        0, 64))
+    return int(node.get_parameter("push_subscribers").value)
+
+
+def missing_push_subscribers(publisher, wanted: int) -> str | None:
+    """None once `wanted` subscriptions have matched `publisher` (DDS matching, not discovery),
+    else the line saying what a pusher waits for."""
+    matched = publisher.get_subscription_count()
+    if matched >= wanted:
+        return None
+    return (f"waiting for the push executor: {matched} of {wanted} subscription(s) on "
+            f"{topics.PUSH} matched (parameter push_subscribers)")
+
+
 class CameraSubscription:
     """A camera's CameraInfo (the colour camera's, or `info_topic`: the model view's) and the
     optical frame's extrinsics (latched), as every node needs them.

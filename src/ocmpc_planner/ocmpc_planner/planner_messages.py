@@ -67,12 +67,6 @@ def foreign_answer(message: str, push_stamp_s: float | None) -> str:
             f"'{message}'): a late answer or another executor's; still waiting for this push's")
 
 
-def waiting_for_subscribers(matched: int, wanted: int) -> str:
-    """Why the episode has not started although frame, tracked objects and goal are there."""
-    return (f"waiting for the push executor: {matched} of {wanted} subscription(s) on "
-            f"/ocmpc/push matched (parameter push_subscribers); the episode starts once all have")
-
-
 def log_line(report: Report) -> str:
     """The planner's log line for a report (graph tests and users grep these)."""
     d = report.distances_m

@@ -16,7 +16,7 @@ from visualization_msgs.msg import MarkerArray
 from ocmpc_core import topics
 from ocmpc_core.image_codec import ImageDecodeError, decode_rgb
 from ocmpc_core.model_view import ModelView, ModelViewError, to_view
-from ocmpc_core.node_runtime import CameraSubscription, run_node
+from ocmpc_core.node_runtime import CameraSubscription, missing_push_subscribers, run_node
 from ocmpc_core.pose_messages import msg_to_poses, push_to_msg
 from ocmpc_core.stamps import PUSH_STAMP, StampBuffer, seconds, status_stamp
 from ocmpc_core.weights_file import resolve_weights
@@ -98,10 +98,8 @@ class PlannerNode(Node):
             return
         if (frame := self.frames.get(self.tracked.header.stamp)) is None:
             return
-        wanted, matched = self.settings.push_subscribers, self.pub_push.get_subscription_count()
-        if matched < wanted:  # a push now would reach no executor (or not every recorder)
-            self.get_logger().info(messages.waiting_for_subscribers(matched, wanted),
-                                   throttle_duration_sec=10.0)
+        if waiting := missing_push_subscribers(self.pub_push, self.settings.push_subscribers):
+            self.get_logger().info(waiting, throttle_duration_sec=10.0)  # no executor yet
             return
         try:
             camera, size = self.camera.model(), self.model.config.image_size

@@ -13,7 +13,12 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 
 from ocmpc_core.envelope_parameters import declare_push_envelope
-from ocmpc_core.node_runtime import declare_torch_threads, float_range, int_range
+from ocmpc_core.node_runtime import (
+    declare_push_subscribers,
+    declare_torch_threads,
+    float_range,
+    int_range,
+)
 from ocmpc_core.push_envelope import PushEnvelope
 
 from .cem import CEMConfig
@@ -100,9 +105,8 @@ def declare_planner_parameters(node: Node) -> PlannerSettings:
         description="torch.compile the fast rollout on a background thread from the first "
                     "plan on (~1.5 min on a 2-core CPU); plans run eager until it is ready, then "
                     "compiled (same pushes); stays eager where it cannot compile"))
-    declare("push_subscribers", 1, int_range(
-        "the episode starts once this many subscriptions have matched /ocmpc/push: the executor, "
-        "plus one per recorder or monitor that must see every push (0: no wait)", 0, 64))
+    push_subscribers = declare_push_subscribers(
+        node, 1, "the executor, plus one per recorder or monitor that must see every push")
     declare_torch_threads(node, 0)  # torch's own choice: the planner is the graph's heavy part
     envelope = declare_push_envelope(node)
     p = lambda n: node.get_parameter(n).value  # noqa: E731
@@ -131,4 +135,4 @@ def declare_planner_parameters(node: Node) -> PlannerSettings:
                             p("push_timeout_s"), str(p("on_disagreement")),
                             done_needs_detections=bool(p("done_needs_detections")))
     return PlannerSettings(str(p("forward_model")), mpc, episode, envelope, int(p("seed")), device,
-                           int(p("push_subscribers")))
+                           push_subscribers)

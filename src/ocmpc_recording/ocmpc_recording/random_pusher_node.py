@@ -28,7 +28,14 @@ from ocmpc_core import image_codec, topics
 from ocmpc_core.envelope_parameters import declare_push_envelope
 from ocmpc_core.image_codec import ImageDecodeError
 from ocmpc_core.model_view import ModelView, ModelViewError
-from ocmpc_core.node_runtime import CameraSubscription, float_range, int_range, run_node
+from ocmpc_core.node_runtime import (
+    CameraSubscription,
+    declare_push_subscribers,
+    float_range,
+    int_range,
+    missing_push_subscribers,
+    run_node,
+)
 from ocmpc_core.pose_messages import push_to_msg
 from ocmpc_core.stamps import PUSH_STAMP, seconds, status_stamp
 
@@ -59,9 +66,6 @@ class RandomPusherNode(Node):
         d("wait_for_recorder", True, ParameterDescriptor(
             description="push only once a push_recorder reports frames (nothing goes unrecorded)"))
         d("reset_every", 0, int_range("answered pushes between resets (0: never)", 0, 100000))
-        d("push_subscribers", 2, int_range(
-            "push only once this many subscriptions matched /ocmpc/push: the executor and "
-            "push_recorder (an executor subscribes once it can execute)", 0, 64))
         self.envelope = declare_push_envelope(self)
         p = lambda n: self.get_parameter(n).value  # noqa: E731
         self.budget = int(p("pushes"))
@@ -74,7 +78,7 @@ class RandomPusherNode(Node):
         self.table_z = float(p("table_z"))
         self.rng = np.random.default_rng(int(p("seed")))
         self.recorder_ready = not p("wait_for_recorder")
-        self.push_subscribers = int(p("push_subscribers"))
+        self.push_subscribers = declare_push_subscribers(self, 2, "the executor, push_recorder")
         self.reset_every = int(p("reset_every"))
         self.reset = None
         if p("reset_service") and self.reset_every:
@@ -188,9 +192,8 @@ class RandomPusherNode(Node):
             self._say(DiagnosticStatus.WARN, "waiting for push_recorder to see frames "
                       "(wait_for_recorder:=false pushes without it)")
             return
-        if (matched := self.pub_push.get_subscription_count()) < self.push_subscribers:
-            self._say(DiagnosticStatus.WARN, f"waiting: {matched} of {self.push_subscribers} "
-                      f"subscription(s) on {topics.PUSH} matched (the executor, push_recorder)")
+        if waiting := missing_push_subscribers(self.pub_push, self.push_subscribers):
+            self._say(DiagnosticStatus.WARN, waiting)
             return
         if self.depth is None or self._depth_s() + 1e-6 < self.after_s or not self.camera.ready:
             return

@@ -23,7 +23,12 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import Header
 
 from ocmpc_core import image_codec, topics
-from ocmpc_core.node_runtime import CameraSubscription, int_range, run_node
+from ocmpc_core.node_runtime import (
+    CameraSubscription,
+    int_range,
+    missing_push_subscribers,
+    run_node,
+)
 from ocmpc_core.pose_messages import msg_to_poses, push_to_msg
 from ocmpc_core.push_envelope import PushEnvelope
 from ocmpc_core.stamps import seconds, status_stamp
@@ -75,8 +80,8 @@ class ScriptedPusherNode(Node):
     def _step(self) -> None:
         if self.done or not self.camera.ready or None in (self.image, self.truth):
             return
-        if self.pub_push.get_subscription_count() == 0:
-            return  # no executor has matched the pushes yet (discovery takes seconds)
+        if missing_push_subscribers(self.pub_push, 1):
+            return  # no executor has matched the pushes yet
         if self.records and self.status is None:
             return  # push in flight
         if (

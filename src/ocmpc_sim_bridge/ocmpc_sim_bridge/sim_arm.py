@@ -50,7 +50,7 @@ class SimArm:
         self.lead_s = -model.actuator_biasprm[self.actuators, 2] / model.actuator_gainprm[
             self.actuators, 0]
         self.park_q = park_pose(ik)
-        self.active: tuple | None = None  # (times, TimedPath, hold s) being tracked
+        self.active: tuple | None = None  # (TimedPath, {step: point index}, hold s) tracked
         self.elapsed_s, self.execution = 0.0, Execution(0.0, 0)
 
     def q(self) -> np.ndarray:
@@ -72,19 +72,20 @@ class SimArm:
         would: TrajectoryRejected, nothing moves); `advance` then tracks it."""
         start = self.q()
         check_trajectory(list(names), times_s, positions, start)
-        times_s = np.asarray(times_s, float)
-        self.active = (times_s, TimedPath(times_s, np.asarray(positions, float), start), hold_s)
-        self.elapsed_s, self.execution = 0.0, Execution(float(times_s[-1]) + hold_s, 0)
+        path = TimedPath(times_s, np.asarray(positions, float), start)
+        dt = self.model.opt.timestep  # physics step -> index of the point reached there
+        marks = {int(round(t / dt)): i for i, t in enumerate(path.ts[1:])}
+        self.active = (path, marks, hold_s)
+        self.elapsed_s, self.execution = 0.0, Execution(float(path.ts[-1]) + hold_s, 0)
 
     def advance(self, seconds: float) -> bool:
         """Step the physics `seconds` along the active trajectory (servo targets with velocity
         feed-forward); True once it and its hold are over (or none is active)."""
         if self.active is None:
             return True
-        times, path, hold = self.active
+        path, marks, hold = self.active
         m, d, ex = self.model, self.data, self.execution
-        dt, t_end = m.opt.timestep, float(times[-1])
-        marks = {int(round(t / dt)): i for i, t in enumerate(times)}
+        dt, t_end = m.opt.timestep, float(path.ts[-1])
         for _ in range(max(1, int(round(seconds / dt)))):
             step = int(round(self.elapsed_s / dt))
             q_ref, v_ref = path.at(self.elapsed_s)
