@@ -36,13 +36,19 @@ class Probe:
         self.executor.add_node(self.node)
         self.latest: dict[str, object] = {}
         self.history: dict[str, list] = {}
+        self.subscriptions: dict[str, object] = {}
 
     def watch(self, msg_type, topic: str, qos) -> None:
         def store(msg, topic=topic):
             self.latest[topic] = msg
             self.history.setdefault(topic, []).append(msg)
 
-        self.node.create_subscription(msg_type, topic, store, qos)
+        self.subscriptions[topic] = self.node.create_subscription(msg_type, topic, store, qos)
+
+    def matched(self, topic: str) -> int:
+        """Publishers matched with this probe's subscription to `topic` (DDS matching: a
+        one-shot message published after this is received)."""
+        return self.subscriptions[topic].get_publisher_count()
 
     def watch_all(self, subscriptions: list[tuple]) -> None:
         """watch() each (msg_type, topic, qos)."""

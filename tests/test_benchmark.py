@@ -139,6 +139,7 @@ def test_command_line_writes_rows_and_report(tmp_path, capsys):
             "--figures",
             str(tmp_path),
             "--no-progress",
+            "--no-compile",  # the same plans (test_fast_rollout); compiling in 2 workers: ~40 s
         ]
     )
     result = json.loads(out.read_text())

@@ -164,3 +164,13 @@ def test_the_demo_summary_counts_what_the_executor_did():
     assert abs(s["push_wall_s_median"] - 5.5) < 1e-6
     assert (s["arm_trajectories"], s["arm_link_contacts"]) == (3, 2)
     assert execution_summary([], [])["arm_link_contacts"] is None  # the finger: no arm status
+
+
+def test_a_saved_goal_takes_the_goal_publishers_place():
+    graph = demo_graph(goal_image="/cell/goal.png")
+    names = [s.name for s in graph]
+    assert "goal_publisher" not in names and names[-1] == "goal_image"
+    spec = graph[-1]
+    assert (spec.package, spec.executable, spec.arguments) == (
+        "ocmpc_bringup", "goal_image", ("publish", "/cell/goal.png"))
+    assert all(s.arguments == () for s in demo_graph())  # the default graph passes none

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from ocmpc_perception.segmentation import SegmentationConfig, detect_objects, match_by_appearance
+from ocmpc_perception.goal_match import match_goal
+from ocmpc_perception.segmentation import SegmentationConfig, detect_objects
 from ocmpc_sim_bridge.cell_scene import SHAPES
 
 
@@ -80,7 +81,7 @@ def test_goal_objects_are_matched_when_permuted(cell):
         ]  # every object goes where another one was
         goal_poses[:, 2] = rng.uniform(-np.pi, np.pi, n)
         goal = detect_objects(cell.goal_image(goal_poses), SegmentationConfig())
-        match = match_by_appearance(current, goal)
+        match = match_goal(current, goal).goal_of
         for i, det in enumerate(current):
             k = int(np.argmin([np.linalg.norm(det.pixel - s.pixel) for s in cell.object_states()]))
             cell_goal_px = cell.camera.project(
@@ -89,8 +90,8 @@ def test_goal_objects_are_matched_when_permuted(cell):
             assert np.linalg.norm(goal[match[i]].pixel - cell_goal_px) < 2.0, (
                 f"seed {seed}: object {k} mismatched"
             )
-    with pytest.raises(ValueError, match="goal shows 1 object"):
-        match_by_appearance(current, goal[:1])
+    missing = match_goal(current, goal[:1])
+    assert not missing.usable and sum(g is None for g in missing.goal_of) == len(current) - 1
 
 
 @pytest.mark.parametrize("tip_z", [0.15, 0.006])

@@ -38,6 +38,7 @@ def graph(tmp_path_factory):
             (PoseArray, topics.GOAL_OBJECTS, topics.LATCHED_QOS),
             (PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS),
             (DiagnosticStatus, topics.PERCEPTION_STATUS, topics.RELIABLE_QOS),
+            (Image, topics.GOAL_MATCH_IMAGE, topics.LATCHED_QOS),
         ]
     )
     probe.goal_pub = probe.node.create_publisher(Image, topics.GOAL_IMAGE, topics.RELIABLE_QOS)
@@ -95,6 +96,12 @@ def test_goal_image_in_goal_objects_out_in_the_current_order(graph, cell):
         assert np.linalg.norm(goal[i, :2] - goal_poses[k, :2]) < 0.015, (
             f"goal of object {i} is {goal[i]}"
         )
+    # the match is drawn for the user: the view, 4x, with a circle per object and its arrow
+    picture = image_codec.decode_rgb(probe.spin_until(
+        lambda: probe.latest.get(topics.GOAL_MATCH_IMAGE), 10, "the goal match picture"))
+    assert picture.shape == (512, 512, 3)
+    drawn = (picture == (0, 190, 0)).all(-1)  # the "matched" colour, exactly (not antialiased)
+    assert drawn.sum() > 300, "no object, goal and arrow drawn as matched"
 
 
 def test_goal_with_the_wrong_object_count_is_refused(graph, cell):
@@ -114,7 +121,8 @@ def test_goal_with_the_wrong_object_count_is_refused(graph, cell):
         20,
         "a goal refusal",
     )
-    assert (
-        status.level == DiagnosticStatus.ERROR
-        and "goal shows 1 object(s) but the scene has 3" in status.message
-    )
+    assert status.level == DiagnosticStatus.ERROR and (
+        "the goal shows 1 object(s), the table 3" in status.message
+    ), status.message
+    # which: the two objects the goal photo misses, by id, colour and place
+    assert status.message.count("has no goal object") == 2, status.message

@@ -24,6 +24,7 @@ setup(
     entry_points={
         'console_scripts': [
             'demo = ocmpc_bringup.demo:main',
+            'goal_image = ocmpc_bringup.goal_image_node:main',
             'record_pushes = ocmpc_bringup.record_pushes:main',
         ],
     },

@@ -30,6 +30,7 @@ def generate_launch_description() -> LaunchDescription:
                 executable=spec.executable,
                 name=spec.name,
                 parameters=[spec.parameters],
+                arguments=list(spec.arguments),
                 output="screen",
                 additional_env=dds_environment(),  # Kinect frames through shared memory
                 condition=LaunchConfigurationEquals(*spec.when) if spec.when else None,

@@ -1,11 +1,12 @@
 """`ros2 run ocmpc_bringup demo`: one closed-loop episode of the whole graph on the simulated cell.
 
-Starts sim_bridge, segmentation, tracker, planner and goal_publisher as separate processes in an
-isolated ROS domain (no ros2 launch needed), follows the episode from this process (a recorder
-node), prints the distance to the goal after every push (ground truth), and writes
-`summary.json`, `episode.gif` (frames with tracked centres, goal markers and the executed push)
-and `distance.png` to --out, with every node's log in `--out/logs`. `--scripted` runs the
-earlier scripted-push smoke demo.
+Starts sim_bridge, segmentation, tracker, planner and goal_publisher (or, with `--goal-image`,
+`goal_image publish` of a saved goal) as separate processes in an isolated ROS domain (no ros2
+launch needed), follows the episode from this process (a recorder node), prints the distance to
+the goal after every push (ground truth), and writes `summary.json`, `episode.gif` (frames with
+tracked centres, goal markers and the executed push), `distance.png` and `goal_match.png`
+(segmentation's goal match picture) to --out, with every node's log in `--out/logs`.
+`--scripted` runs the earlier scripted-push smoke demo.
 """
 
 from __future__ import annotations
@@ -55,6 +56,7 @@ class DemoObserver:
             (DiagnosticStatus, topics.PLANNER_STATUS, topics.RELIABLE_QOS),
             (DiagnosticStatus, topics.PUSH_STATUS, topics.RELIABLE_QOS),
             (DiagnosticStatus, topics.SIM_ARM_STATUS, topics.RELIABLE_QOS),
+            (Image, topics.GOAL_MATCH_IMAGE, topics.LATCHED_QOS),
         ]
         for msg_type, topic, qos in subs:
             self.node.create_subscription(
@@ -133,6 +135,7 @@ def run_episode(
     robot: str = "sawyer",
     record: bool = False,
     compile: bool = True,
+    goal_image: Path | None = None,
 ) -> int:
     import shutil
 
@@ -140,6 +143,18 @@ def run_episode(
     from ocmpc_core.pose_messages import msg_to_poses
     from ocmpc_sim_bridge.camera_presets import DEFAULT_PRESET, cell_config
 
+    from .goal_file import GoalFileError, load_goal
+
+    saved_goal = None
+    if goal_image is not None:
+        try:
+            saved_goal = load_goal(goal_image)  # refused before any node starts
+        except GoalFileError as exc:
+            print(f"demo: {exc}", file=sys.stderr)
+            return 2
+        if saved_goal.true_poses is None:
+            print(f"demo: {goal_image} has no simulator poses beside it: distances and success "
+                  "by ground truth are not known, the planner's verdict is reported")
     out.mkdir(parents=True, exist_ok=True)
     env = isolated_ros_env()
     os.environ.update({k: env[k] for k in PROFILE_VARIABLES if k in env})  # for the recorder
@@ -171,6 +186,7 @@ def run_episode(
             camera=camera,
             robot=robot,
             record=str(bag) if bag is not None else None,
+            goal_image=None if goal_image is None else str(Path(goal_image).resolve()),
         )
         rec = DemoObserver(graph.domain_id)
         t = rec.topics
@@ -194,8 +210,12 @@ def run_episode(
         rec.history.get("/sim/goal_poses", []),
         rec.history.get(t.SIM_OBJECT_POSES, []),
     )
-    if goal_msgs and truth_msgs:
+    goal = None  # the goal's true object positions (N, 3)
+    if saved_goal is not None:
+        goal = None if saved_goal.true_poses is None else saved_goal.true_poses[:, :3]
+    elif goal_msgs:
         goal = msg_to_poses(goal_msgs[-1])[0]
+    if goal is not None and truth_msgs:
         pushes = rec.history.get(t.PUSH, [])
         distances.append(
             float(
@@ -221,7 +241,13 @@ def run_episode(
                     msg_to_poses(tracked)[0] if tracked is not None else msg_to_poses(truth)[0]
                 )
                 frames.append(_draw(decode_rgb(image), view.view_camera, centres, goal, push))
-    goal_ok = bool(goal_msgs)
+    goal_ok = bool(goal_msgs) or saved_goal is not None
+    match = rec.history.get(t.GOAL_MATCH_IMAGE, [])
+    if match:  # segmentation's picture of the goal match: the task (first) and the end (last)
+        import cv2
+
+        for name, msg in (("goal_match.png", match[0]), ("goal_match_end.png", match[-1])):
+            cv2.imwrite(str(out / name), decode_rgb(msg)[:, :, ::-1])
     per_step = {}  # the status after push k carries push k's timings (camera frame -> push, plan)
     for st in rec.history.get(t.PLANNER_STATUS, []):
         values = {kv.key: kv.value for kv in st.values}
@@ -232,7 +258,9 @@ def run_episode(
     latencies = [v[0] for v in per_step.values()]
     summary = {
         # ground truth: every object within 2 cm of its goal; the planner's own verdict beside it
-        "success": final_per_object is not None and bool(final_per_object.max() < 0.02),
+        # (None: a saved goal without the simulator's poses, no ground truth to measure against)
+        "success": None if goal is None else (
+            final_per_object is not None and bool(final_per_object.max() < 0.02)),
         "final_distance_per_object_m": None
         if final_per_object is None
         else final_per_object.tolist(),
@@ -250,6 +278,7 @@ def run_episode(
         **execution_summary(answers, rec.history.get(t.SIM_ARM_STATUS, [])),
         "goal_distance_per_object_m": goal_distance,
         "seed": seed,
+        "goal_image": None if goal_image is None else str(goal_image),
         "episode_bag": str(bag) if bag is not None and (bag / "metadata.yaml").is_file() else None,
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
@@ -273,11 +302,13 @@ def run_episode(
         fig.tight_layout()
         fig.savefig(out / "distance.png", dpi=90)
         plt.close(fig)
+    verdict = {None: "no ground truth", True: "SUCCESS", False: "no success"}[summary["success"]]
+    metres = lambda v: "n/a" if v is None else f"{v:.3f}"  # noqa: E731
     print(
-        f"demo: {'SUCCESS' if summary['success'] else 'no success'} by ground truth (planner: "
+        f"demo: {verdict} by ground truth (planner: "
         f"{state}) after {len(push_log)} pushes, mean distance "
-        f"{summary['initial_distance_m']:.3f} -> "
-        f"{summary['final_distance_m']:.3f} m, camera frame -> push median "
+        f"{metres(summary['initial_distance_m'])} -> "
+        f"{metres(summary['final_distance_m'])} m, camera frame -> push median "
         f"{_ms(summary['image_to_push_ms_median'])}; wrote {out}/summary.json, episode.gif, "
         "distance.png" + (f", the episode's bag {summary['episode_bag']}"
                           if summary["episode_bag"] else "")
@@ -298,6 +329,8 @@ def run_episode(
         counts = ", ".join(f"{paths.count(p)} {p}" for p in dict.fromkeys(paths))
         print(f"demo: rollout per push: {counts} (push {paths.index('compiled') + 1} first "
               "compiled)" if "compiled" in paths else f"demo: rollout per push: {counts}")
+    if saved_goal is not None and goal is None:
+        return 0 if state == "done" else 1
     return 0 if goal_ok and distances else 1
 
 
@@ -390,6 +423,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--compile", action=argparse.BooleanOptionalAction, default=True,
                     help="the planner compiles its rollout in the background (default; it plans "
                     "eager meanwhile); --no-compile: eager throughout (same pushes)")
+    ap.add_argument("--goal-image", type=Path, default=None,
+                    help="a saved goal (goal_image capture) instead of a rendered one; its YAML's "
+                    "simulator poses, if any, measure success")
     a = ap.parse_args(argv)
     out = Path(a.out).resolve()
     try:
@@ -400,7 +436,7 @@ def main(argv: list[str] | None = None) -> int:
         if a.image_size:
             camera.update(image_width=a.image_size[0], image_height=a.image_size[1])
         return run_episode(out, a.seed, a.goal_distance, a.max_steps, a.timeout, tracker, camera,
-                           a.robot, a.record, a.compile)
+                           a.robot, a.record, a.compile, a.goal_image)
     except TimeoutError as exc:
         print(f"demo: {exc}", file=sys.stderr)
         return 1

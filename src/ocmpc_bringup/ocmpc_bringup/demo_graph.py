@@ -17,6 +17,7 @@ class NodeSpec:
     package: str
     executable: str
     parameters: dict[str, object] = field(default_factory=dict)
+    arguments: tuple[str, ...] = ()  # command-line arguments before --ros-args
     # (launch argument, value): started only when the argument has this value (ros2 launch)
     when: tuple[str, str] | None = None
 
@@ -60,13 +61,15 @@ def demo_graph(
     camera: dict[str, object] | None = None,
     robot: object = "sawyer",
     record: object = None,
+    goal_image: str | None = None,
 ) -> list[NodeSpec]:
     """The simulated cell and the whole ocmpc graph. Values may be launch substitutions.
     `camera`: the sim camera's parameters (camera, image_width, noise, ...) for the bridge and the
     goal publisher alike (default: the nodes' own, Kinect V2 qhd with noise). `robot` "sawyer"
     (default): the bridge simulates the arm and `push_executor` drives it, as on the real cell;
     "finger": the bridge's floating finger executes pushes itself (fast). `record`: a bag folder
-that episode_recorder writes every topic of the episode to (None: no recording)."""
+that episode_recorder writes every topic of the episode to (None: no recording). `goal_image`: a
+saved goal (`goal_image capture`) published instead of the goal publisher's rendered goal."""
     scene = {"seed": seed, "n_objects": n_objects, **(camera or {})}
     executor = NodeSpec("push_executor", "ocmpc_sawyer", "push_executor", when=("robot", "sawyer"))
     arm = [] if robot == "finger" else [executor]  # a substitution: the launch file decides
@@ -87,6 +90,8 @@ that episode_recorder writes every topic of the episode to (None: no recording).
             "ocmpc_sim_bridge",
             "goal_publisher",
             {**scene, "goal_distance_m": goal_distance_m},
+        ) if goal_image is None else NodeSpec(
+            "goal_image", "ocmpc_bringup", "goal_image", arguments=("publish", str(goal_image))
         ),
     ]
 

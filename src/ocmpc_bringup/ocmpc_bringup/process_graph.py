@@ -158,7 +158,8 @@ class ProcessGraph:
         parameters).
         """
         for spec in specs:
-            self.start(spec.name, spec.package, spec.executable, ros_args=spec.ros_args() or None)
+            self.start(spec.name, spec.package, spec.executable, args=list(spec.arguments),
+                       ros_args=spec.ros_args() or None)
 
     def log(self, name: str) -> str:
         path = self.log_dir / f"{name}.log"

@@ -37,6 +37,9 @@ GOAL_OBJECTS = "/ocmpc/goal/objects"
 VIEW_IMAGE = "/ocmpc/view/image_raw"
 VIEW_INFO = "/ocmpc/view/camera_info"
 GOAL_VIEW_IMAGE = "/ocmpc/goal/view_image"
+# sensor_msgs/Image rgb8, latched: the goal match drawn on the current view (segmentation)
+GOAL_MATCH_IMAGE = "/ocmpc/goal/match_image"
+GOAL_IMAGE_REPUBLISH = "/ocmpc/goal_image/republish"  # std_srvs/Trigger: publish the goal again
 TRACKED_OBJECTS = "/ocmpc/objects/tracked"  # geometry_msgs/PoseArray: the tracker's estimate
 PREDICTED_OBJECTS = "/ocmpc/objects/predicted"  # geometry_msgs/PoseArray: the planner's prediction
 PLAN_MARKERS = "/ocmpc/plan/markers"  # visualization_msgs/MarkerArray for RViz
@@ -74,6 +77,7 @@ GRAPH_TOPICS: dict[str, tuple[str, bool]] = {
     VIEW_IMAGE: ("sensor_msgs/msg/Image", False),
     VIEW_INFO: ("sensor_msgs/msg/CameraInfo", False),
     GOAL_VIEW_IMAGE: ("sensor_msgs/msg/Image", True),
+    GOAL_MATCH_IMAGE: ("sensor_msgs/msg/Image", True),
     TRACKED_OBJECTS: ("geometry_msgs/msg/PoseArray", False),
     PREDICTED_OBJECTS: ("geometry_msgs/msg/PoseArray", False),
     PLAN_MARKERS: ("visualization_msgs/msg/MarkerArray", False),

@@ -220,7 +220,7 @@ def detect_objects(
     return sorted(detections, key=lambda d: d.pixel[0])
 
 
-def _appearance_cost(a: list[Detection], b: list[Detection]) -> np.ndarray:
+def appearance_cost(a: list[Detection], b: list[Detection]) -> np.ndarray:
     """Distance of mean colours in CIE Lab plus a small relative-area term."""
 
     def lab(d: Detection) -> np.ndarray:
@@ -252,7 +252,7 @@ def assign_by_appearance(
         )
     if not reference or not observed:
         return [None] * len(reference)
-    cost = _appearance_cost(reference, observed)
+    cost = appearance_cost(reference, observed)
     if len(observed) >= len(reference):
         best = min(
             itertools.permutations(range(len(observed)), len(reference)),
@@ -267,17 +267,6 @@ def assign_by_appearance(
     for obs, ref in enumerate(best):
         out[ref] = obs
     return out
-
-
-def match_by_appearance(current: list[Detection], goal: list[Detection]) -> list[int]:
-    """For each current object, the index of the goal object that looks the same.
-
-    Raises ValueError when the counts differ: a goal needs exactly the objects that are on the
-    table.
-    """
-    if len(current) != len(goal):
-        raise ValueError(f"the goal shows {len(goal)} object(s) but the scene has {len(current)}")
-    return [int(i) for i in assign_by_appearance(current, goal)]
 
 
 class AppearanceRegistry:

@@ -1,16 +1,17 @@
 """`ros2 run ocmpc_perception segmentation`: camera frames -> object centres; a goal image -> goal
 objects.
 
-Every colour frame is segmented together with the depth frame of the same stamp; the detections are
-put in a stable order by appearance (ids fixed by the first non-empty frame;
-/ocmpc/perception/reset
-forgets them) and published on /ocmpc/objects/detected, one pose per object id (NaN position: that
-object was not seen). A goal image on /ocmpc/goal_image is segmented by colour only and published
-on
-/ocmpc/goal/objects in the same id order; a goal with another object count is refused with a
-status. The models' view of every frame (and of the goal image) goes out on /ocmpc/view/* (and
-/ocmpc/goal/view_image) with the same stamp: the one place camera images are cut to the models'
-input. Bad frames are logged and skipped; the node keeps serving.
+Every colour frame is segmented together with the depth frame of the same stamp; the detections
+are put in a stable order by appearance (ids fixed by the first non-empty frame;
+/ocmpc/perception/reset forgets them) and published on /ocmpc/objects/detected, one pose per
+object id (NaN position: that object was not seen). A goal image on /ocmpc/goal_image is
+segmented by colour only and published on /ocmpc/goal/objects in the same id order
+(`goal_match`); a goal where an object on the table has no goal object, or a goal object matches
+none on the table, is refused with a status naming them. /ocmpc/goal/match_image draws the match
+on the current view (objects, their goals, arrows), on each goal and then once per
+`match_image_period_s`. The models' view of every frame (and of the goal image) goes out on
+/ocmpc/view/* (and /ocmpc/goal/view_image) with the same stamp: the one place camera images are
+cut to the models' input. Bad frames are logged and skipped; the node keeps serving.
 """
 
 from __future__ import annotations
@@ -33,13 +34,13 @@ from ocmpc_core.node_runtime import CameraSubscription, float_range, int_range, 
 from ocmpc_core.pose_messages import poses_to_msg
 from ocmpc_core.stamps import seconds
 
+from .goal_match import GoalMatch, draw_goal_match, match_goal
 from .segmentation import (
     METHODS,
     AppearanceRegistry,
     Detection,
     SegmentationConfig,
     detect_objects,
-    match_by_appearance,
 )
 
 
@@ -97,7 +98,11 @@ class SegmentationNode(Node):
             0.005,
             float_range("colour and depth frames this close in time are one frame", 0.0, 1.0),
         )
+        self.declare_parameter("match_image_period_s", 1.0, float_range(
+            f"re-draw {topics.GOAL_MATCH_IMAGE} on frames this far apart (0: on goals only)",
+            0.0, 3600.0))
         p = lambda n: self.get_parameter(n).value  # noqa: E731
+        self.match_period_s = float(p("match_image_period_s"))
         self.config = SegmentationConfig(
             method=p("method"),
             saturation_min=p("saturation_min"),
@@ -139,6 +144,11 @@ class SegmentationNode(Node):
         self.goal_key: tuple | None = None  # the goal image last answered
         # objects in the previous frame: a change is reported once
         self.last_count: int | None = None
+        # the goal being served (its objects and match) and the newest view + detections by id,
+        # for the match picture
+        self.goal: tuple[list[Detection], GoalMatch] | None = None
+        self.last_frame: tuple[np.ndarray, list[Detection | None]] | None = None
+        self.match_drawn_s = -np.inf
         self.pub_detected = self.create_publisher(
             PoseArray, topics.DETECTED_OBJECTS, topics.RELIABLE_QOS
         )
@@ -147,6 +157,9 @@ class SegmentationNode(Node):
         self.pub_view_info = self.create_publisher(CameraInfo, topics.VIEW_INFO, topics.SENSOR_QOS)
         self.pub_goal_view = self.create_publisher(
             Image, topics.GOAL_VIEW_IMAGE, topics.LATCHED_QOS
+        )
+        self.pub_match = self.create_publisher(
+            Image, topics.GOAL_MATCH_IMAGE, topics.LATCHED_QOS
         )
         self.pub_status = self.create_publisher(
             DiagnosticStatus, topics.PERCEPTION_STATUS, topics.RELIABLE_QOS
@@ -299,6 +312,12 @@ class SegmentationNode(Node):
                 self._status(DiagnosticStatus.OK, f"{len(dets)} object(s) detected")
             self.last_count = len(dets)
         self._publish(self.pub_detected, ordered, msg.header.stamp)
+        self.last_frame = (view_rgb, ordered)
+        now_s = seconds(msg.header.stamp)
+        if self.goal is not None and self.match_period_s > 0 and (
+            now_s - self.match_drawn_s >= self.match_period_s
+        ):
+            self._draw_match(msg.header)
         if self.pending_goal is not None and self.registry.reference is not None:
             goal, self.pending_goal = self.pending_goal, None
             self._on_goal(goal)
@@ -332,14 +351,36 @@ class SegmentationNode(Node):
                 self.table_z,
                 self.learned,
             )
-            match = match_by_appearance(self.registry.reference, goal)
         except ValueError as exc:
             self._status(DiagnosticStatus.ERROR, f"goal refused: {exc}")
             return
-        self.pub_goal_view.publish(image_codec.encode(view_rgb, "rgb8", msg.header))
-        self._publish(self.pub_goal, [goal[i] for i in match], msg.header.stamp)
+        table = self.registry.reference
+        match = match_goal(table, goal)
         self.goal_key = key
-        self._status(DiagnosticStatus.OK, f"goal with {len(goal)} object(s) published")
+        self.goal = (goal, match)
+        self._draw_match(msg.header)
+        problems = match.problems(table, goal)
+        if not match.usable:
+            self.goal = None  # nothing to serve: the picture stays as drawn
+            self._status(DiagnosticStatus.ERROR, (
+                f"goal refused: the goal shows {len(goal)} object(s), the table {len(table)}: "
+                + "; ".join(problems)))
+            return
+        self.pub_goal_view.publish(image_codec.encode(view_rgb, "rgb8", msg.header))
+        self._publish(self.pub_goal, [goal[i] for i in match.goal_of], msg.header.stamp)
+        if problems:
+            self._status(DiagnosticStatus.WARN, f"goal with {len(goal)} object(s) published; "
+                         + "; ".join(problems))
+        else:
+            self._status(DiagnosticStatus.OK, f"goal with {len(goal)} object(s) published")
+
+    def _draw_match(self, header: Header) -> None:
+        """The goal match on the newest view (the ids' first frame if none came since)."""
+        goal, match = self.goal
+        view_rgb, table = self.last_frame
+        picture = draw_goal_match(view_rgb, table, goal, match)
+        self.pub_match.publish(image_codec.encode(picture, "rgb8", header))
+        self.match_drawn_s = seconds(header.stamp)
 
 
 def main(args=None) -> int:
