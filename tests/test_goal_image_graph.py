@@ -1,6 +1,7 @@
 """A goal saved from the camera and replayed, as a user does it on the cell: `goal_image capture`,
 scramble the table, `goal_image publish`, the episode reaches the saved arrangement (ground
-truth). A goal file that misses an object is refused naming it, and nothing moves. Real
+truth). A goal file that misses an object, or has one too many, is refused naming it, and
+nothing moves. Real
 processes over DDS."""
 
 import subprocess
@@ -60,6 +61,9 @@ def test_a_captured_goal_is_reached_after_the_table_is_scrambled(tmp_path, cell)
             hidden = cell.poses()
             hidden[1, :2] = (3.0, 3.0)
             save_goal(GoalImage(cell.goal_image(hidden), tmp_path / "missing.png"))
+            # and one with an extra object: the same scene drawn with three (the first two alike)
+            cell.reset(seed=SEED, n_objects=3)
+            save_goal(GoalImage(cell.render().rgb, tmp_path / "extra.png"))
             # and one of another aspect ratio: refused naming the file, before anything starts
             save_goal(GoalImage(np.zeros((64, 128, 3), np.uint8), tmp_path / "wide.png"))
             run = goal_image(env, "publish", str(tmp_path / "wide.png"), timeout_s=60)
@@ -94,11 +98,19 @@ def test_a_captured_goal_is_reached_after_the_table_is_scrambled(tmp_path, cell)
             picture = probe.spin_until(lambda: probe.latest.get(topics.GOAL_MATCH_IMAGE), 10,
                                        "the match picture of the refused goal")
             assert (picture.width, picture.height) == (512, 512)
-            probe.spin(4.0)
+            assert g.stop("goal_missing") == 0
+            g.start("goal_extra", "ocmpc_bringup", "goal_image",
+                    args=["publish", str(tmp_path / "extra.png")])
+            refusal = probe.spin_until(lambda: next(
+                (s for s in probe.history.get(topics.PERCEPTION_STATUS, [])
+                 if "matches no object on the table" in s.message), None), 60,
+                "the refusal of a goal with an extra object")
+            assert "the goal shows 3 object(s), the table 2" in refusal.message, refusal.message
+            probe.spin(3.0)
             assert topics.PUSH not in probe.latest, "a push followed a refused goal"
             still = msg_to_poses(probe.latest[topics.SIM_OBJECT_POSES])[0]
             np.testing.assert_allclose(still, scrambled, atol=1e-6)
-            assert g.stop("goal_missing") == 0
+            assert g.stop("goal_extra") == 0
 
             # 4. the captured goal: the episode reaches it
             g.start("goal_image", "ocmpc_bringup", "goal_image", args=["publish", str(png)])
