@@ -146,12 +146,13 @@ def test_the_demo_summary_counts_what_the_executor_did():
     from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 
     from ocmpc_bringup.demo import execution_summary
+    from ocmpc_core.push_answer import PushAnswer
 
     def status(level, push_s, frame_s=None):
         values = [KeyValue(key="push_stamp", value=f"{push_s:.9f}")]
         if frame_s is not None:
             values.append(KeyValue(key="frame_stamp", value=f"{frame_s:.9f}"))
-        return DiagnosticStatus(level=level, values=values)
+        return PushAnswer.from_status(DiagnosticStatus(level=level, values=values))
 
     answers = [status(DiagnosticStatus.OK, 10.0, 15.0), status(DiagnosticStatus.OK, 20.0, 26.0),
                status(DiagnosticStatus.WARN, 30.0), status(DiagnosticStatus.ERROR, 31.0), None]

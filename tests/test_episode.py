@@ -5,6 +5,7 @@ simulator.
 import numpy as np
 import pytest
 
+from ocmpc_core.push_answer import Outcome, PushAnswer, Verdict
 from ocmpc_planner.episode import (
     DONE,
     ERROR,
@@ -161,41 +162,49 @@ def test_a_planner_exception_for_all_infinite_costs_counts_as_a_non_finite_plan(
     assert report.state == FAILED and "every sampled sequence" in report.message
 
 
+def answer(frame_s: float | None, push_s: float | None = None,
+           outcome: Outcome = Outcome.DONE) -> PushAnswer:
+    return PushAnswer(outcome, push_s, frame_s, outcome.value)
+
+
 def test_after_a_push_only_frames_from_the_executors_frame_stamp_on_are_observed():
     episode = PushEpisode(ScriptedController([0.3]), EpisodeConfig(push_timeout_s=5.0))
     episode.start(IMG, PX[:1], IMG, PX[:1])
-    assert not episode.push_answered(1.0)  # nothing was sent: a stray status is ignored
+    assert episode.push_answered(answer(1.0), 1.0) is Verdict.IGNORED  # nothing was sent
     episode.plan(now_s=10.0)
+    episode.push_sent(10.0, now_s=10.0)
     assert not episode.wants(11.0)  # still executing
-    assert episode.push_answered(frame_stamp_s=12.5, now_s=11.0) and episode.phase == OBSERVING
-    assert not episode.push_answered(13.0)  # one answer per push
+    assert episode.push_answered(answer(12.5, 10.0), 11.0) is Verdict.ANSWERED
+    assert episode.phase == OBSERVING
+    assert episode.push_answered(answer(13.0, 10.0), 13.0) is Verdict.IGNORED  # one per push
     assert not episode.wants(12.4) and episode.wants(12.5) and episode.wants(20.0)
     episode.set_observation(IMG, PX[:1])
     episode.plan(now_s=30.0)
-    assert (
-        episode.push_answered(None, now_s=31.0) and not episode.wants(30.9) and episode.wants(31.0)
-    )
+    episode.push_sent(30.0, now_s=30.0)
+    assert episode.push_answered(answer(None), 31.0) is Verdict.ANSWERED  # names no frame
+    assert not episode.wants(30.9) and episode.wants(31.0)
 
 
 @pytest.mark.parametrize(
-    ("answer_names", "ends_the_push"),
+    ("answer_names", "verdict"),
     [
-        (20.0, True),  # the push in flight's own answer
-        (20.0 + 5e-7, True),  # the same stamp through a decimal string
-        (10.0, False),  # a late answer to an earlier push (it timed out)
-        (25.0, False),  # another executor's, for a push this planner never sent
-        (None, True),  # an answer that names no push: taken as this one's
+        (20.0, Verdict.ANSWERED),  # the push in flight's own answer
+        (20.0 + 5e-7, Verdict.ANSWERED),  # the same stamp through a decimal string
+        (10.0, Verdict.IGNORED),  # a late answer to an earlier push (it timed out)
+        (25.0, Verdict.HELD),  # another executor's, for a push this planner never sent
+        (None, Verdict.ANSWERED),  # an answer that names no push: taken as this one's
     ],
 )
-def test_only_the_answer_naming_the_push_in_flight_ends_it(answer_names, ends_the_push):
+def test_only_the_answer_naming_the_push_in_flight_ends_it(answer_names, verdict):
     episode = PushEpisode(ScriptedController([0.3, 0.2]), EpisodeConfig(push_timeout_s=5.0))
     episode.start(IMG, PX[:1], IMG, PX[:1])
     episode.plan(now_s=20.0)
-    episode.push_sent(20.0)
-    assert episode.push_answered(21.0, now_s=21.0, push_stamp_s=answer_names) == ends_the_push
+    episode.push_sent(20.0, now_s=20.0)
+    assert episode.push_answered(answer(21.0, answer_names), 21.0) is verdict
+    ends_the_push = verdict is Verdict.ANSWERED
     assert episode.phase == (OBSERVING if ends_the_push else EXECUTING)
     if not ends_the_push:  # the push in flight still takes its own answer afterwards
-        assert episode.push_answered(22.0, now_s=22.0, push_stamp_s=20.0)
+        assert episode.push_answered(answer(22.0, 20.0), 22.0) is Verdict.ANSWERED
         assert not episode.wants(21.9) and episode.wants(22.0)
 
 
@@ -203,10 +212,13 @@ def test_without_an_answer_the_timeout_observes_frames_after_the_push():
     episode = PushEpisode(ScriptedController([0.3]), EpisodeConfig(push_timeout_s=5.0))
     episode.start(IMG, PX[:1], IMG, PX[:1])
     episode.plan(now_s=100.0)
+    episode.push_sent(100.0, now_s=100.0)
     assert not episode.timed_out(104.9) and episode.phase == EXECUTING
     assert episode.timed_out(105.1) and episode.phase == OBSERVING
     assert not episode.wants(99.0) and episode.wants(100.0)
     assert not episode.timed_out(200.0)  # only once
+    # the late answer to the push that timed out changes nothing
+    assert episode.push_answered(answer(106.0, 100.0), 106.0) is Verdict.IGNORED
 
 
 def test_events_out_of_order_are_refused():
@@ -299,7 +311,8 @@ def test_a_widened_search_is_said_in_the_running_status():
     episode = PushEpisode(controller, EpisodeConfig(success_m=0.01, max_steps=3))
     episode.start(IMG, PX, IMG, PX)
     episode.plan()
-    episode.push_answered(None)
+    episode.push_sent(1.0, now_s=1.0)
+    episode.push_answered(answer(None), 1.0)
     controller.widened = True  # as ObjectCentricMPC reports after a stall
     report = episode.set_observation(IMG, PX)
     assert report.state == "running" and "searched wider" in report.message

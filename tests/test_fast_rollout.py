@@ -311,3 +311,24 @@ def test_a_process_stopped_while_compiling_exits_with_its_own_code(tmp_path):
     time.sleep(0.5)  # SIGKILL delivered; the orphan is reaped by init
     assert not Path(f"/proc/{children[0]}").exists() or \
         "zombie" in Path(f"/proc/{children[0]}/status").read_text().lower(), children
+
+
+def test_kernels_left_broken_by_a_killed_compile_are_removed_so_they_compile_again(tmp_path):
+    """A compile killed while linking leaves an empty .so; inductor then fails to load it in every
+    later process (measured: the planner stayed eager, "file too short"), so warm_up removes
+    such files first; a kernel still being written (recent) and whole kernels are kept."""
+    import os
+    import time
+
+    from ocmpc_planner.background_compile import discard_broken_kernels
+
+    old = time.time() - 600
+    broken, partial, whole, young = (tmp_path / d / "k.main.so" for d in "abcd")
+    for path, data, mtime in ((broken, b"", old), (partial, b"\x7fE", old),
+                              (whole, b"\x7fELF" + bytes(60), old), (young, b"", None)):
+        path.parent.mkdir()
+        path.write_bytes(data)
+        if mtime is not None:
+            os.utime(path, (mtime, mtime))
+    assert sorted(discard_broken_kernels(root=tmp_path)) == sorted([broken, partial])
+    assert whole.exists() and young.exists() and not broken.exists()

@@ -172,7 +172,8 @@ def test_a_late_answer_to_an_earlier_push_does_not_end_the_push_in_flight(tmp_pa
     """The probe is the executor (the bridge's arm idles): it leaves push 1 unanswered past the
     planner's timeout, answers it while push 2 is in flight, then answers push 2. The planner
     ignores the first answer (and says so): push 3 comes only after push 2's own answer."""
-    from ocmpc_core.stamps import FRAME_STAMP, PUSH_STAMP, seconds, stamp_value
+    from ocmpc_core.push_answer import answer_values
+    from ocmpc_core.stamps import seconds
 
     with ProcessGraph(tmp_path, isolated_test_env()) as g:
         probe = Probe(g.domain_id)
@@ -197,8 +198,7 @@ def test_a_late_answer_to_an_earlier_push_does_not_end_the_push_in_flight(tmp_pa
                 now = probe.node.get_clock().now().to_msg()
                 answers.publish(DiagnosticStatus(
                     level=DiagnosticStatus.OK, name="probe/push", message="done",
-                    values=[stamp_value(PUSH_STAMP, push.header.stamp),
-                            stamp_value(FRAME_STAMP, now)]))
+                    values=answer_values(push.header.stamp, now)))
                 return seconds(now)
 
             try:

@@ -14,8 +14,8 @@ from trajectory_msgs.msg import JointTrajectory
 from ocmpc_bringup.process_graph import ProcessGraph
 from ocmpc_core import topics
 from ocmpc_core.pose_messages import push_to_msg
+from ocmpc_core.push_answer import FRAME_STAMP, PUSH_STAMP
 from ocmpc_core.push_envelope import PushEnvelope, PushRejected
-from ocmpc_core.stamps import FRAME_STAMP, PUSH_STAMP
 from ocmpc_sawyer.push_execution import ExecutorConfig, NotStarted, PushExecution
 from ocmpc_sawyer.push_path import Unreachable
 from ocmpc_sawyer.start_check import StartOnObject, StartUnknown, check_start, occupied_share

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from ocmpc_core.camera_model import CameraModel
+from ocmpc_core.push_answer import Outcome, PushAnswer
 from ocmpc_core.push_dataset import DatasetError, complete_shards, open_shard
 from ocmpc_core.push_envelope import PushEnvelope
 from ocmpc_core.transition_data import TransitionData
@@ -38,11 +39,11 @@ def test_a_video_takes_the_frame_before_each_push_and_the_one_its_answer_names()
     assert rec.frame(_frame(1.0)) == (None, None)
     assert rec.push(1.5, (0.6, 0.0), (0.62, 0.0), now_s=0) is None
     rec.frame(_frame(2.0))  # the arm is moving: not an after-frame
-    rec.answered(1.5, True, frame_stamp_s=3.0)
+    rec.answered(PushAnswer(Outcome.DONE, 1.5, 3.0))
     rec.frame(_frame(2.5))  # still before the named frame
     assert rec.frame(_frame(3.0)) == (None, None)
     rec.push(3.5, (0.62, 0.0), (0.6, 0.0), now_s=1)
-    rec.answered(3.5, False, frame_stamp_s=None)  # not executed: the next frame is the after
+    rec.answered(PushAnswer(Outcome.NOT_EXECUTED, 3.5, None))  # not executed: the next frame
     video, reason = rec.frame(_frame(3.7))
     assert reason is None and video is not None
     assert video["images"][:, 0, 0, 0].tolist() == [10, 30, 37]  # frames at 1.0, 3.0, 3.7
@@ -56,13 +57,13 @@ def test_a_push_sent_before_the_last_ones_after_frame_waits_and_needs_a_frame_be
     rec = VideoRecorder(3, _camera())
     rec.frame(_frame(1.0))
     rec.push(1.5, (0.6, 0.0), (0.62, 0.0), now_s=0)
-    rec.answered(1.5, True, 2.0)
+    rec.answered(PushAnswer(Outcome.DONE, 1.5, 2.0))
     rec.push(2.2, (0.6, 0.0), (0.62, 0.0), now_s=0)  # segmentation still busy with frame 2.0
-    rec.answered(2.2, True, 3.0)
+    rec.answered(PushAnswer(Outcome.DONE, 2.2, 3.0))
     rec.frame(_frame(2.0))  # push 1's after-frame (before push 2): kept
     assert len(rec.pushes) == 1 and rec.pending.stamp_s == 2.2
     rec.push(3.2, (0.6, 0.0), (0.62, 0.0), now_s=0)
-    rec.answered(3.2, True, 4.0)
+    rec.answered(PushAnswer(Outcome.DONE, 3.2, 4.0))
     # push 2's after-frame never came before push 3 was sent: what push 2 did is unknown
     video, reason = rec.frame(_frame(3.5))
     assert video is None and "no frame between" in reason and rec.pushes == []
@@ -88,7 +89,7 @@ def test_the_folder_numbers_videos_on_and_drops_a_killed_write(tmp_path):
         rec.frame(_frame(10 * k + 1.0))
         for i in range(2):
             rec.push(10 * k + 1.5 + i, (0.6, 0.0), (0.62, 0.0), now_s=0)
-            rec.answered(10 * k + 1.5 + i, True, 10 * k + 2.0 + i)
+            rec.answered(PushAnswer(Outcome.DONE, 10 * k + 1.5 + i, 10 * k + 2.0 + i))
             video, _ = rec.frame(_frame(10 * k + 2.0 + i, (0.6 + 0.01 * i, 0.0)))
         folder.write(video, _camera(), 0.0, env, source=_camera())
     (tmp_path / "shard-00002.h5.partial").write_bytes(b"half a video")
@@ -267,7 +268,7 @@ def test_object_ids_continue_through_a_video_when_segmentation_swaps_them():
                       np.array([[20.0, 16.0], [28.0, 16.0]]))
     rec.last = a
     rec.push(1.5, (0.6, 0.0), (0.62, 0.0), now_s=0)
-    rec.answered(1.5, True, 2.0)
+    rec.answered(PushAnswer(Outcome.DONE, 1.5, 2.0))
     b = RecordedFrame(2.0, a.rgb, None, a.centres_m[::-1] + 0.001, a.centres_px[::-1] + 1.0)
     rec.frame(b)  # segmentation gave the ids the other way round
     assert np.allclose(rec.frames[1].centres_px, a.centres_px + 1.0)

@@ -14,7 +14,8 @@ from std_srvs.srv import Trigger
 from ocmpc_bringup.process_graph import ProcessGraph, isolated_ros_env
 from ocmpc_core import image_codec, topics
 from ocmpc_core.pose_messages import camera_from_msgs, msg_to_poses, push_to_msg
-from ocmpc_core.stamps import seconds, status_stamp
+from ocmpc_core.push_answer import PushAnswer
+from ocmpc_core.stamps import seconds
 
 from ros_probe import FAST_CAMERA, Probe, isolated_test_env
 
@@ -126,7 +127,7 @@ def test_a_push_changes_the_image_where_the_object_was(graph):
     start = target[:2] - 0.065 * direction
     status = _send_push(probe, start, start + 0.05 * direction)
     assert status.level == DiagnosticStatus.OK and status.message == "done", status.message
-    frame_stamp = status_stamp(status)
+    frame_stamp = PushAnswer.from_status(status).frame_s
     after = image_codec.decode_rgb(_frame_after(probe, frame_stamp)).astype(int)
     u, v = np.rint(cam.project(target)[0]).astype(int)
     r = 6

@@ -69,13 +69,14 @@ def test_a_frame_without_any_detection_keeps_the_estimates_and_says_so():
 
 # ---- the push window: no frames while the robot moves ------------------------------------------
 def test_push_window_holds_frames_until_the_push_is_done_then_gives_the_prediction_once():
+    from ocmpc_core.push_answer import Outcome, PushAnswer
     from ocmpc_perception.push_window import PushWindow
 
     w, pred = PushWindow(timeout_s=30.0), np.array([[0.6, 0.0, 0.035]])
     assert w.frame(1.0, 1.0) == (True, None)  # no push: every frame is used
     w.push_sent(2.0, pred, now_s=2.0)
     assert w.holding and w.frame(2.5, 2.5) == (False, None)  # the arm is in view
-    w.answered(2.0, executed=True, frame_stamp_s=7.0, now_s=7.1)
+    w.answered(PushAnswer(Outcome.DONE, 2.0, 7.0), now_s=7.1)
     assert w.frame(6.9, 7.1) == (False, None)  # taken before the arm parked
     use, p = w.frame(7.0, 7.2)
     assert use and np.array_equal(p, pred)
@@ -83,21 +84,23 @@ def test_push_window_holds_frames_until_the_push_is_done_then_gives_the_predicti
 
 
 def test_push_window_drops_the_prediction_of_a_push_not_executed_and_matches_stamps():
+    from ocmpc_core.push_answer import Outcome, PushAnswer
     from ocmpc_perception.push_window import PushWindow
 
     w, pred = PushWindow(timeout_s=30.0), np.zeros((2, 3))
     w.push_sent(2.0, pred, now_s=2.0)
-    w.answered(1.0, executed=True, frame_stamp_s=1.5, now_s=2.1)  # an older push's answer
+    w.answered(PushAnswer(Outcome.DONE, 1.0, 1.5), now_s=2.1)  # an older push's answer
     assert w.holding
-    w.answered(2.0, executed=False, frame_stamp_s=None, now_s=3.0)  # unreachable: resume now
+    w.answered(PushAnswer(Outcome.NOT_EXECUTED, 2.0, None), now_s=3.0)  # unreachable: resume now
     assert w.frame(2.9, 3.1) == (False, None) and w.frame(3.0, 3.1) == (True, None)
 
 
 def test_push_window_takes_an_answer_that_came_before_its_prediction_and_times_out():
+    from ocmpc_core.push_answer import Outcome, PushAnswer
     from ocmpc_perception.push_window import PushWindow
 
     w, pred = PushWindow(timeout_s=5.0), np.ones((1, 3))
-    w.answered(4.0, executed=True, frame_stamp_s=4.2, now_s=4.3)  # two topics, no order
+    w.answered(PushAnswer(Outcome.DONE, 4.0, 4.2), now_s=4.3)  # two topics, no order
     w.push_sent(4.0, pred, now_s=4.4)
     assert not w.holding and w.frame(4.2, 4.5)[1] is not None
     w.push_sent(10.0, pred, now_s=10.0)  # never answered

@@ -9,7 +9,8 @@ from std_msgs.msg import Header
 from ocmpc_bringup.process_graph import ProcessGraph
 from ocmpc_core import topics
 from ocmpc_core.pose_messages import msg_to_poses, push_to_msg
-from ocmpc_core.stamps import seconds, status_stamp
+from ocmpc_core.push_answer import PushAnswer
+from ocmpc_core.stamps import seconds
 
 from ros_probe import Probe, isolated_test_env
 
@@ -70,7 +71,7 @@ def test_tracked_objects_follow_pushes_with_their_identities(tmp_path):
                     20,
                     "push status",
                 )
-                frame_t = status_stamp(status)
+                frame_t = PushAnswer.from_status(status).frame_s
                 probe.spin_until(
                     lambda: (
                         seconds(probe.latest[topics.TRACKED_OBJECTS].header.stamp)

@@ -20,7 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ocmpc_core.stamps import PUSH_STAMP, seconds, status_stamp
+from ocmpc_core.push_answer import Outcome, PushAnswer, at_or_after
+from ocmpc_core.stamps import seconds
 
 from .demo_graph import PROFILE_VARIABLES, demo_graph
 from .process_graph import ProcessGraph, isolated_ros_env
@@ -63,25 +64,24 @@ class DemoObserver:
                 msg_type, topic, lambda m, t=topic: self.history.setdefault(t, []).append(m), qos
             )
 
-    def after(self, topic: str, stamp_s: float):
-        """The first message on `topic` stamped after `stamp_s` (None if there is none)."""
-        return next(
-            (m for m in self.history.get(topic, []) if seconds(m.header.stamp) > stamp_s), None
-        )
+    def first_from(self, topic: str, stamp_s: float):
+        """The first message on `topic` stamped `stamp_s` or later (None if there is none)."""
+        return next((m for m in self.history.get(topic, [])
+                     if at_or_after(seconds(m.header.stamp), stamp_s)), None)
 
-    def answer(self, push_stamp_s: float):
-        """The executor's status for the push stamped `push_stamp_s` (None: none came)."""
-        return next((m for m in self.history.get(self.topics.PUSH_STATUS, [])
-                     if abs((status_stamp(m, PUSH_STAMP) or -1.0) - push_stamp_s) < 1e-6), None)
+    def answer(self, push_stamp_s: float) -> PushAnswer | None:
+        """The executor's answer to the push stamped `push_stamp_s` (None: none came)."""
+        statuses = self.history.get(self.topics.PUSH_STATUS, [])
+        answers = (PushAnswer.from_status(m) for m in statuses)
+        return next((a for a in answers if a.push_s is not None and a.answers(push_stamp_s)), None)
 
-    def outcome_of(self, push_msg) -> tuple[object, float]:
-        """The executor's answer to a push (None: none came) and the stamp after which the
+    def outcome_of(self, push_msg) -> tuple[PushAnswer | None, float]:
+        """The executor's answer to a push (None: none came) and the stamp from which the
         world shows its result: the frame the answer names (the arm moves in real time: frames
         right after the push message still show the scene before it), else the push's own."""
         stamp = seconds(push_msg.header.stamp)
         answer = self.answer(stamp)
-        after = status_stamp(answer) if answer is not None else None
-        return answer, stamp if after is None else after - 1e-6
+        return answer, stamp if answer is None or answer.frame_s is None else answer.frame_s
 
     def wait_for_last_push_outcome(self, timeout_s: float) -> None:
         """Spin until the last push has its answer and a ground-truth pose message after the
@@ -92,7 +92,7 @@ class DemoObserver:
             if not pushes:
                 return
             answer, after = self.outcome_of(pushes[-1])
-            if answer is not None and self.after(self.topics.SIM_OBJECT_POSES, after):
+            if answer is not None and self.first_from(self.topics.SIM_OBJECT_POSES, after):
                 return
             self.executor.spin_once(timeout_sec=0.05)
 
@@ -226,7 +226,8 @@ def run_episode(
         for k, push_msg in enumerate(pushes, 1):
             answer, after = rec.outcome_of(push_msg)
             answers.append(answer)
-            truth, image = rec.after(t.SIM_OBJECT_POSES, after), rec.after(t.VIEW_IMAGE, after)
+            truth = rec.first_from(t.SIM_OBJECT_POSES, after)
+            image = rec.first_from(t.VIEW_IMAGE, after)
             if truth is None:
                 break
             final_per_object = np.linalg.norm(msg_to_poses(truth)[0][:, :2] - goal[:, :2], axis=1)
@@ -236,7 +237,7 @@ def run_episode(
             push_log.append(push.tolist())
             print(f"step {k}: mean distance to goal {d:.3f} m")
             if image is not None and (image.width, image.height) == (view.size, view.size):
-                tracked = rec.after(t.TRACKED_OBJECTS, seconds(image.header.stamp) - 1e-6)
+                tracked = rec.first_from(t.TRACKED_OBJECTS, seconds(image.header.stamp))
                 centres = (
                     msg_to_poses(tracked)[0] if tracked is not None else msg_to_poses(truth)[0]
                 )
@@ -338,17 +339,15 @@ def execution_summary(answers: list, arm_statuses: list) -> dict:
     """What the executor did: pushes executed / not / rejected / unanswered, seconds from each
     push message to the frame after it (the arm's whole motion), and the simulated arm's link
     contacts (other than the finger's; none with the floating finger)."""
-    from diagnostic_msgs.msg import DiagnosticStatus
-
-    levels = [None if a is None else a.level for a in answers]
-    walls = [status_stamp(a) - status_stamp(a, PUSH_STAMP) for a in answers
-             if a is not None and a.level == DiagnosticStatus.OK and status_stamp(a) is not None]
+    outcomes = [None if a is None else a.outcome for a in answers]
+    walls = [a.frame_s - a.push_s for a in answers
+             if a is not None and a.executed and None not in (a.frame_s, a.push_s)]
     arm = {kv.key: int(kv.value) for kv in arm_statuses[-1].values} if arm_statuses else {}
     return {
-        "pushes_executed": levels.count(DiagnosticStatus.OK),
-        "pushes_not_executed": levels.count(DiagnosticStatus.WARN),
-        "pushes_rejected": levels.count(DiagnosticStatus.ERROR),
-        "pushes_unanswered": levels.count(None),
+        "pushes_executed": outcomes.count(Outcome.DONE),
+        "pushes_not_executed": outcomes.count(Outcome.NOT_EXECUTED),
+        "pushes_rejected": outcomes.count(Outcome.REJECTED),
+        "pushes_unanswered": outcomes.count(None),
         "push_wall_s_median": float(np.median(walls)) if walls else None,
         "arm_trajectories": arm.get("trajectories"),
         "arm_trajectories_rejected": arm.get("rejected"),

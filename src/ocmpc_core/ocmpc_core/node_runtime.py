@@ -20,6 +20,7 @@ from sensor_msgs.msg import CameraInfo
 from . import topics
 from .camera_model import CameraModel
 from .pose_messages import camera_from_msgs
+from .push_answer import PUSH_TIMEOUT_S
 
 
 def int_range(description: str, lo: int, hi: int) -> ParameterDescriptor:
@@ -108,6 +109,14 @@ def missing_push_subscribers(publisher, wanted: int) -> str | None:
         return None
     return (f"waiting for the push executor: {matched} of {wanted} subscription(s) on "
             f"{topics.PUSH} matched (parameter push_subscribers)")
+
+
+def declare_push_timeout(node: Node, on_timeout: str) -> float:
+    """`push_timeout_s`: how long a node waits for a push's /ocmpc/push/status before it does
+    `on_timeout` (its own decision); one default and range for every node that waits."""
+    node.declare_parameter("push_timeout_s", PUSH_TIMEOUT_S, float_range(
+        f"no status for a push this long (s): {on_timeout}", 0.5, 600.0))
+    return float(node.get_parameter("push_timeout_s").value)
 
 
 class CameraSubscription:

@@ -1,10 +1,8 @@
-"""Message stamps: seconds, a stamp-keyed buffer, and the push status's `push_stamp` /
-`frame_stamp`.
+"""Message stamps: seconds, and a stamp-keyed buffer.
 
 The graph never trusts arrival order: a tracked estimate is matched to the camera frame with its
-stamp, and an executor says which frame first shows the world after a push (`frame_stamp` in its
-/ocmpc/push/status), so consumers wait for that frame instead of using an older one. Message types
-only (builtin_interfaces, diagnostic_msgs); no rclpy.
+stamp (`StampBuffer`). What a push status says about stamps (`push_stamp`, `frame_stamp`) is
+`push_answer`'s. Message types only (builtin_interfaces); no rclpy.
 """
 
 from __future__ import annotations
@@ -13,10 +11,6 @@ from collections import OrderedDict
 from typing import Generic, TypeVar
 
 from builtin_interfaces.msg import Time
-from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-
-PUSH_STAMP = "push_stamp"  # the stamp of the /ocmpc/push message the status answers
-FRAME_STAMP = "frame_stamp"  # the stamp of the first camera frame taken after the push
 
 T = TypeVar("T")
 
@@ -29,22 +23,6 @@ def seconds(stamp: Time) -> float:
 def stamp_key(stamp: Time) -> tuple[int, int]:
     """An exact, hashable key for a stamp (floats would round two stamps together)."""
     return (stamp.sec, stamp.nanosec)
-
-
-def stamp_value(key: str, stamp: Time) -> KeyValue:
-    """A status value carrying a stamp exactly: 'sec.nanosec' with nine digits."""
-    return KeyValue(key=key, value=f"{stamp.sec}.{stamp.nanosec:09d}")
-
-
-def status_stamp(status: DiagnosticStatus, key: str = FRAME_STAMP) -> float | None:
-    """The stamp (seconds) under `key` in a status, None if it has none or it is not a number."""
-    for kv in status.values:
-        if kv.key == key:
-            try:
-                return float(kv.value)
-            except ValueError:
-                return None
-    return None
 
 
 class StampBuffer(Generic[T]):

@@ -14,62 +14,49 @@ No rclpy here; times are seconds.
 
 from __future__ import annotations
 
-from collections import deque
-from dataclasses import dataclass
-
 import numpy as np
 
-
-@dataclass
-class _Pending:
-    push_stamp_s: float
-    predicted: np.ndarray  # (N, 3) in base
-    received_s: float
-    resume_s: float | None = None  # frames from here on may be used (the push was answered)
-    keep_prediction: bool = True
+from ocmpc_core.push_answer import PUSH_TIMEOUT_S, PendingPush, PushAnswer, Verdict, at_or_after
 
 
 class PushWindow:
-    def __init__(self, timeout_s: float = 30.0) -> None:
-        if timeout_s <= 0:
-            raise ValueError(f"timeout_s must be positive, got {timeout_s}")
+    def __init__(self, timeout_s: float = PUSH_TIMEOUT_S) -> None:
+        self.pending = PendingPush(timeout_s)  # matches the answer to the push by its stamp
         self.timeout_s = timeout_s
-        self.pending: _Pending | None = None
-        # answers that came before their prediction (two topics, no order between them)
-        self._early: deque[tuple[float, bool, float | None]] = deque(maxlen=5)
+        self.predicted: np.ndarray | None = None  # (N, 3) in base
+        self.resume_s: float | None = None  # frames from here on may be used (answered)
+        self.keep_prediction = True
 
     @property
     def holding(self) -> bool:
         """A push is under way: frames are not to be used."""
-        return self.pending is not None and self.pending.resume_s is None
+        return self.pending.push_s is not None and self.resume_s is None
 
     def push_sent(self, push_stamp_s: float, predicted: np.ndarray, now_s: float) -> None:
         """The planner's prediction for the push stamped `push_stamp_s` (a new push replaces an
         unanswered one: the planner has given up on it)."""
-        self.pending = _Pending(push_stamp_s, np.asarray(predicted, dtype=np.float64), now_s)
-        for stamp, executed, frame_s in list(self._early):
-            if abs(stamp - push_stamp_s) < 1e-6:
-                self._early.remove((stamp, executed, frame_s))
-                self.answered(stamp, executed, frame_s, now_s)
+        self.predicted, self.resume_s = np.asarray(predicted, dtype=np.float64), None
+        early = self.pending.sent(push_stamp_s, now_s)  # its answer may have come first
+        if early is not None:
+            self._answered(early, now_s)
 
-    def answered(self, push_stamp_s: float, executed: bool, frame_stamp_s: float | None,
-                 now_s: float) -> None:
-        """The executor's status for the push stamped `push_stamp_s`: `executed` for `done`."""
-        p = self.pending
-        if p is None or abs(p.push_stamp_s - push_stamp_s) > 1e-6:
-            self._early.append((push_stamp_s, executed, frame_stamp_s))
-            return
-        p.resume_s = frame_stamp_s if frame_stamp_s is not None else now_s
-        p.keep_prediction = executed
+    def answered(self, answer: PushAnswer, now_s: float) -> None:
+        """The executor's status: used if it answers the push whose prediction is held."""
+        if self.pending.offer(answer, now_s) is Verdict.ANSWERED:
+            self._answered(answer, now_s)
+
+    def _answered(self, answer: PushAnswer, now_s: float) -> None:
+        self.resume_s, self.keep_prediction = answer.observe_from(now_s), answer.executed
 
     def frame(self, frame_stamp_s: float, now_s: float) -> tuple[bool, np.ndarray | None]:
         """For the frame stamped `frame_stamp_s`: (use it?, the prediction to start from)."""
-        p = self.pending
-        if p is None:
+        if self.pending.push_s is None:
             return True, None
-        if p.resume_s is None and now_s - p.received_s > self.timeout_s:
-            p.resume_s = -np.inf  # never answered: go on, as the planner does
-        if p.resume_s is None or frame_stamp_s + 1e-6 < p.resume_s:
+        if self.resume_s is None and self.pending.expired(now_s):
+            self.resume_s = -np.inf  # never answered: go on, as the planner does
+        if self.resume_s is None or not at_or_after(frame_stamp_s, self.resume_s):
             return False, None
-        self.pending = None
-        return True, (p.predicted if p.keep_prediction else None)
+        predicted = self.predicted if self.keep_prediction else None
+        self.pending.clear()
+        self.predicted, self.resume_s = None, None
+        return True, predicted

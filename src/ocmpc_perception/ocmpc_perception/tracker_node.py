@@ -27,12 +27,14 @@ from ocmpc_core.image_codec import ImageDecodeError
 from ocmpc_core.model_view import MODEL_SIZE, ModelView, ModelViewError
 from ocmpc_core.node_runtime import (
     CameraSubscription,
+    declare_push_timeout,
     declare_torch_threads,
     float_range,
     run_node,
 )
 from ocmpc_core.pose_messages import msg_to_poses, poses_to_msg
-from ocmpc_core.stamps import PUSH_STAMP, StampBuffer, seconds, status_stamp
+from ocmpc_core.push_answer import PushAnswer
+from ocmpc_core.stamps import StampBuffer, seconds
 from ocmpc_core.weights_file import WeightsError, resolve_weights
 
 from .correction_model import CorrectionModel
@@ -75,8 +77,7 @@ class TrackerNode(Node):
         self.declare_parameter(
             "table_z", 0.0, float_range("table plane height in base (m)", -2.0, 2.0)
         )
-        self.declare_parameter("push_timeout_s", 30.0, float_range(
-            "no push status this long after a prediction: track again anyway (s)", 0.5, 600.0))
+        push_timeout_s = declare_push_timeout(self, "track again from the next frame anyway")
         declare_torch_threads(self, 1)  # one small CNN per frame; leaves the cores to the planner
         p = lambda n: self.get_parameter(n).value  # noqa: E731
         correction = None
@@ -97,7 +98,7 @@ class TrackerNode(Node):
         self.early: StampBuffer[PoseArray] = StampBuffer(
             5
         )  # detections that arrived before their frame
-        self.window = PushWindow(float(p("push_timeout_s")))
+        self.window = PushWindow(push_timeout_s)
         self.held: deque[PoseArray] = deque(maxlen=5)  # detections of frames skipped in a push
         self.camera = CameraSubscription(self, topics.VIEW_INFO)
         self.pub = self.create_publisher(PoseArray, topics.TRACKED_OBJECTS, topics.RELIABLE_QOS)
@@ -131,10 +132,7 @@ class TrackerNode(Node):
         self.window.push_sent(seconds(msg.header.stamp), msg_to_poses(msg)[0], self._now())
 
     def _on_push_status(self, msg: DiagnosticStatus) -> None:
-        push_stamp = status_stamp(msg, PUSH_STAMP)
-        if push_stamp is not None:
-            self.window.answered(push_stamp, msg.level == DiagnosticStatus.OK,
-                                 status_stamp(msg), self._now())
+        self.window.answered(PushAnswer.from_status(msg), self._now())
         if not self.window.holding:  # the frame the status names may have come before it
             held, self.held = list(self.held), deque(maxlen=self.held.maxlen)
             for detections in held:

@@ -1,7 +1,8 @@
 """Compiling the planning rollout while the planner already serves: a thread that compiles
 (`BackgroundCompile`, the gate `fast_rollout.CompiledOrEager` waits on), a child process that fills
 inductor's on-disk cache first (`run_compile_child`), and a clean exit while either still runs
-(`exit_now_if_compiling`). docs/platforms.md has the measurements behind each choice.
+(`exit_now_if_compiling`), and the cache kept loadable after such an exit
+(`discard_broken_kernels`). docs/platforms.md has the measurements behind each choice.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 _log = logging.getLogger(__name__)
 
@@ -92,6 +94,48 @@ class BackgroundCompile:
                     "the compiled rollout plans from now on")
         why = f" ({self.error})" if self.error else ""
         return f"torch.compile is unavailable here{why}: planning stays eager (same plans)"
+
+
+def inductor_cache_dir() -> Path:
+    """Where torch.compile keeps compiled kernels (TORCHINDUCTOR_CACHE_DIR, else
+    /tmp/torchinductor_$USER)."""
+    try:
+        from torch._inductor.runtime.cache_dir_utils import cache_dir
+
+        return Path(cache_dir())
+    except ImportError:  # another torch layout: the documented default
+        import getpass
+        import tempfile
+
+        return Path(os.environ.get("TORCHINDUCTOR_CACHE_DIR")
+                    or Path(tempfile.gettempdir()) / f"torchinductor_{getpass.getuser()}")
+
+
+def discard_broken_kernels(min_age_s: float = 120.0, root: Path | None = None) -> list[Path]:
+    """Remove compiled kernels (.so) in the cache that are not whole ELF files, older than
+    `min_age_s` (a build still linking is left alone); returns what was removed.
+
+    A compile killed while linking (a node stopped in its first minute, `exit_now_if_compiling`,
+    or any kill) leaves an empty .so behind; inductor then fails to load that kernel in every
+    later process ("file too short") instead of building it again, and planning on this machine
+    stays eager until the file is gone. Removed, the kernel is simply compiled again."""
+    removed = []
+    now = time.time()
+    for so in (root or inductor_cache_dir()).rglob("*.so"):
+        try:
+            if now - so.stat().st_mtime < min_age_s:
+                continue
+            with open(so, "rb") as fh:
+                whole = fh.read(4) == b"\x7fELF"
+            if not whole:
+                so.unlink()
+                removed.append(so)
+        except OSError:  # gone meanwhile, or not ours to read
+            continue
+    if removed:
+        _log.warning("removed %d broken compiled kernel(s) from %s (a compile was killed while "
+                     "linking); they are compiled again", len(removed), removed[0].parent.parent)
+    return removed
 
 
 _children: set[subprocess.Popen] = set()  # compile children still running

@@ -21,6 +21,8 @@ from typing import Protocol
 
 import numpy as np
 
+from ocmpc_core.push_answer import PUSH_TIMEOUT_S, PendingPush, PushAnswer, Verdict, at_or_after
+
 PLANNING, EXECUTING, OBSERVING, DONE, FAILED = (
     "planning",
     "executing",
@@ -65,7 +67,7 @@ class EpisodeConfig:
     success_m: float = 0.01
     max_steps: int = 60  # push budget
     max_plan_failures: int = 5  # non-finite plans in a row before the episode ends as failed
-    push_timeout_s: float = 30.0  # no answer from the executor within this: observe anyway
+    push_timeout_s: float = PUSH_TIMEOUT_S  # no answer from the executor within this: observe
     # the estimate says done but a detection disagrees by more than success_m: "keep_planning"
     # (default) or "reinitialise" (take the detections as the estimate, then judge again)
     on_disagreement: str = "keep_planning"
@@ -77,7 +79,7 @@ class EpisodeConfig:
             self.success_m < 0
             or self.max_steps < 1
             or self.max_plan_failures < 1
-            or self.push_timeout_s <= 0
+            or not self.push_timeout_s > 0
         ):
             raise ValueError(f"invalid episode config {self}")
         if self.on_disagreement not in ("keep_planning", "reinitialise"):
@@ -116,8 +118,7 @@ class PushEpisode:
         self.step = 0
         self.plan_failures = 0
         self.mean_distances_m: list[float] = []  # after the start and after every observation
-        self.sent_at_s: float | None = None
-        self.push_stamp_s: float | None = None  # the stamp the push in flight went out with
+        self.pending = PendingPush(self.config.push_timeout_s)  # the push sent last, its answer
         self.observe_after_s: float | None = None
 
     @property
@@ -182,48 +183,48 @@ class PushEpisode:
             )
         self.plan_failures = 0
         self.step += 1
-        self.phase, self.sent_at_s, self.push_stamp_s = EXECUTING, now_s, None
+        self.phase = EXECUTING
+        self.pending.clear()
         plan_ms = 1000 * (time.perf_counter() - t0)
         return PlannedPush(np.asarray(push, float), predicted_px, record, plan_ms)
 
-    def push_sent(self, push_stamp_s: float) -> None:
-        """The header stamp the planned push was published with: from now on only an answer
-        naming it (or naming none) ends the push."""
-        self.push_stamp_s = push_stamp_s
+    def push_sent(self, push_stamp_s: float, now_s: float) -> None:
+        """The planned push went out stamped `push_stamp_s` at `now_s`: from now on only an answer
+        naming it (or naming none) ends it, or `push_timeout_s` without one."""
+        early = self.pending.sent(push_stamp_s, now_s)
+        if early is not None:
+            self._answered(early, now_s)
 
-    def push_answered(self, frame_stamp_s: float | None, now_s: float = 0.0,
-                      push_stamp_s: float | None = None) -> bool:
-        """The executor answered (done, not executed or rejected): observe the first frame from
-        `frame_stamp_s` on (now, if it named none). False if no push was waiting for an answer, or
-        the answer names another push than the one in flight (`push_stamp_s`: a late answer to a
-        push that timed out, another executor's): the push in flight goes on waiting.
-        """
-        if self.phase != EXECUTING or not self.answers_the_push_in_flight(push_stamp_s):
-            return False
-        self.phase = OBSERVING
-        self.observe_after_s = frame_stamp_s if frame_stamp_s is not None else now_s
-        return True
+    @property
+    def last_push_s(self) -> float | None:
+        """The stamp of the push sent last (None before the first)."""
+        return self.pending.push_s
 
-    def answers_the_push_in_flight(self, push_stamp_s: float | None) -> bool:
-        """Whether an answer naming `push_stamp_s` can be the push in flight's (an answer that
-        names no push is taken as it, as before executors named their push)."""
-        return (push_stamp_s is None or self.push_stamp_s is None
-                or abs(push_stamp_s - self.push_stamp_s) < 1e-6)
+    def push_answered(self, answer: PushAnswer, now_s: float) -> Verdict:
+        """The executor answered (done, not executed or rejected): if it is the answer to the
+        push in flight, observe the first frame from its `frame_stamp` on (now, if it named
+        none); a late answer to a push that timed out, a duplicate or another executor's leaves
+        the push in flight waiting."""
+        if self.phase != EXECUTING:
+            return Verdict.IGNORED
+        verdict = self.pending.offer(answer, now_s)
+        if verdict is Verdict.ANSWERED:
+            self._answered(answer, now_s)
+        return verdict
+
+    def _answered(self, answer: PushAnswer, now_s: float) -> None:
+        self.phase, self.observe_after_s = OBSERVING, answer.observe_from(now_s)
 
     def timed_out(self, now_s: float) -> bool:
         """No answer within the timeout: observe any frame taken after the push was sent."""
-        if (
-            self.phase != EXECUTING
-            or self.sent_at_s is None
-            or now_s - self.sent_at_s <= self.config.push_timeout_s
-        ):
+        if self.phase != EXECUTING or not self.pending.expired(now_s):
             return False
-        self.phase, self.observe_after_s = OBSERVING, self.sent_at_s
+        self.phase, self.observe_after_s = OBSERVING, self.pending.sent_s
         return True
 
     def wants(self, stamp_s: float) -> bool:
         """Whether an estimate of the frame stamped `stamp_s` is the one to observe now."""
-        return self.phase == OBSERVING and stamp_s + 1e-6 >= (self.observe_after_s or 0.0)
+        return self.phase == OBSERVING and at_or_after(stamp_s, self.observe_after_s or 0.0)
 
     def observe(self, rgb: np.ndarray, predicted_px: np.ndarray | None,
                 detections_px: np.ndarray | None = None, check: bool = False) -> Report:

@@ -26,7 +26,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from .background_compile import BackgroundCompile
+from .background_compile import BackgroundCompile, discard_broken_kernels
 from .interaction_network import InteractionNetwork
 from .table_plane import table_to_pixels
 
@@ -257,6 +257,7 @@ def warm_up(
     one object and several (two code paths), so no plan waits for the compiler. The
     compiled code is reused by every later `CompiledOrEager(RolloutCost(...))` in this process.
     Returns whether it compiled (False: planning will run eager)."""
+    discard_broken_kernels()  # what an earlier process killed mid-compile left behind
     rollout = RolloutCost(net, torch.eye(3), 1.0, horizon_cost).to(device)
     compiled = CompiledOrEager(rollout, compile=True)
     with torch.no_grad():

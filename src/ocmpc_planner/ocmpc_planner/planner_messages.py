@@ -15,6 +15,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from ocmpc_core.camera_model import CameraModel
 from ocmpc_core.pose_messages import poses_to_msg
+from ocmpc_core.push_answer import PushAnswer
 
 from .episode import ERROR, OK, WARN, PlannedPush, Report
 from .mpc import MPCConfig
@@ -61,10 +62,11 @@ def first_push_line(inputs_since_s: float, started_s: float, rollout: str) -> st
             f"started), {rollout} rollout")
 
 
-def foreign_answer(message: str, push_stamp_s: float | None) -> str:
+def foreign_answer(answer: PushAnswer) -> str:
     """A push status that names another push than the one in flight."""
-    return (f"ignored a push status for another push (push_stamp {push_stamp_s:.6f}: "
-            f"'{message}'): a late answer or another executor's; still waiting for this push's")
+    return (f"ignored a push status for another push (push_stamp {answer.push_s:.6f}: "
+            f"'{answer.message}'): a late answer or another executor's; still waiting for this "
+            "push's")
 
 
 def log_line(report: Report) -> str:

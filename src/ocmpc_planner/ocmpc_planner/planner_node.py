@@ -18,7 +18,8 @@ from ocmpc_core.image_codec import ImageDecodeError, decode_rgb
 from ocmpc_core.model_view import ModelView, ModelViewError, to_view
 from ocmpc_core.node_runtime import CameraSubscription, missing_push_subscribers, run_node
 from ocmpc_core.pose_messages import msg_to_poses, push_to_msg
-from ocmpc_core.stamps import PUSH_STAMP, StampBuffer, seconds, status_stamp
+from ocmpc_core.push_answer import Outcome, PushAnswer, Verdict
+from ocmpc_core.stamps import StampBuffer, seconds
 from ocmpc_core.weights_file import resolve_weights
 
 from . import planner_messages as messages
@@ -71,12 +72,14 @@ class PlannerNode(Node):
         return seconds(self.get_clock().now().to_msg())
 
     def _on_push_status(self, msg: DiagnosticStatus) -> None:
-        ep, pushed = self.episode, status_stamp(msg, PUSH_STAMP)
-        if ep is not None and not ep.answers_the_push_in_flight(pushed):
-            self.get_logger().warning(messages.foreign_answer(msg.message, pushed))
-        elif ep is not None and ep.push_answered(status_stamp(msg), self._now(), pushed) \
-                and msg.level == DiagnosticStatus.ERROR:
-            self.get_logger().error(f"push refused by the executor: {msg.message}; replanning")
+        if (ep := self.episode) is None:
+            return
+        answer = PushAnswer.from_status(msg)
+        if ep.push_answered(answer, self._now()) is Verdict.ANSWERED:
+            if answer.outcome is Outcome.REJECTED:
+                self.get_logger().error(f"push refused by the executor: {msg.message}; replanning")
+        elif ep.last_push_s is not None and not answer.answers(ep.last_push_s):
+            self.get_logger().warning(messages.foreign_answer(answer))
 
     def _on_tracked(self, msg: PoseArray) -> None:
         self.tracked = msg
@@ -153,7 +156,7 @@ class PlannerNode(Node):
                           "frames_behind": self.frames.count_newer(self.plan_from_s),
                           "rollout": self.episode.controller.rollout_path}
         self.pub_push.publish(push_to_msg(*outcome.push, self.mpc_config.table_z, header))
-        self.episode.push_sent(seconds(header.stamp))
+        self.episode.push_sent(seconds(header.stamp), self._now())
         if self.inputs_since_s is not None:  # the episode's first push
             self.get_logger().info(messages.first_push_line(self.inputs_since_s, self.started_s,
                                                    self.last_push["rollout"]))

@@ -15,6 +15,7 @@ from rclpy.node import Node
 from ocmpc_core.envelope_parameters import declare_push_envelope
 from ocmpc_core.node_runtime import (
     declare_push_subscribers,
+    declare_push_timeout,
     declare_torch_threads,
     float_range,
     int_range,
@@ -79,11 +80,7 @@ def declare_planner_parameters(node: Node) -> PlannerSettings:
     declare("max_steps", ep.max_steps, int_range("push budget", 1, 10000))
     declare("seed", 0, int_range("CEM seed", 0, 2**31 - 1))
     declare("device", "cpu", ParameterDescriptor(description="torch device: cpu or cuda[:k]"))
-    declare(
-        "push_timeout_s",
-        ep.push_timeout_s,
-        float_range("replan if no push status arrives", 1.0, 600.0),
-    )
+    push_timeout_s = declare_push_timeout(node, "observe the next frame and replan")
     declare(
         "max_plan_failures",
         ep.max_plan_failures,
@@ -132,7 +129,7 @@ def declare_planner_parameters(node: Node) -> PlannerSettings:
         compile=bool(p("compile")) and str(p("rollout")) == "fast",
     )
     episode = EpisodeConfig(p("success_m"), p("max_steps"), p("max_plan_failures"),
-                            p("push_timeout_s"), str(p("on_disagreement")),
+                            push_timeout_s, str(p("on_disagreement")),
                             done_needs_detections=bool(p("done_needs_detections")))
     return PlannerSettings(str(p("forward_model")), mpc, episode, envelope, int(p("seed")), device,
                            push_subscribers)

@@ -26,9 +26,16 @@ from ocmpc_core import image_codec, topics
 from ocmpc_core.envelope_parameters import declare_push_envelope
 from ocmpc_core.image_codec import ImageDecodeError
 from ocmpc_core.model_view import ModelView, ModelViewError
-from ocmpc_core.node_runtime import CameraSubscription, float_range, int_range, run_node
+from ocmpc_core.node_runtime import (
+    CameraSubscription,
+    declare_push_timeout,
+    float_range,
+    int_range,
+    run_node,
+)
 from ocmpc_core.pose_messages import PushMessageError, msg_to_poses, push_from_msg
-from ocmpc_core.stamps import PUSH_STAMP, StampBuffer, seconds, status_stamp
+from ocmpc_core.push_answer import PushAnswer
+from ocmpc_core.stamps import StampBuffer, seconds
 
 from .video_recorder import RecordedFrame, RecordingFolder, VideoRecorder
 
@@ -41,14 +48,13 @@ class PushRecorderNode(Node):
             description="dataset folder (created; resumed when it exists)", read_only=True))
         d("pushes_per_video", 10, int_range("pushes per video (one shard each)", 1, 1000))
         d("record_depth", True, ParameterDescriptor(description="store the view's depth too"))
-        d("push_timeout_s", 60.0, float_range("unanswered this long: video discarded", 1.0, 600))
         d("sync_tolerance_s", 0.02, float_range("depth and colour stamps this close match", 0, 1))
         d("table_z", 0.0, float_range("table top height in base (m)", -1.0, 2.0))
         self.envelope = declare_push_envelope(self)
         p = lambda n: self.get_parameter(n).value  # noqa: E731
         self.per_video = int(p("pushes_per_video"))
         self.record_depth = bool(p("record_depth"))
-        self.timeout_s = float(p("push_timeout_s"))
+        self.timeout_s = declare_push_timeout(self, "the video in progress is discarded")
         self.sync_tol = float(p("sync_tolerance_s"))
         self.table_z = float(p("table_z"))
         self.folder = RecordingFolder(str(p("out_dir")), {
@@ -161,10 +167,8 @@ class PushRecorderNode(Node):
             self._say(DiagnosticStatus.WARN, reason)
 
     def _on_status(self, msg: DiagnosticStatus) -> None:
-        push_s = status_stamp(msg, PUSH_STAMP)
-        if self.recorder is None or push_s is None:
-            return
-        self.recorder.answered(push_s, msg.level == DiagnosticStatus.OK, status_stamp(msg))
+        if self.recorder is not None:
+            self.recorder.answered(PushAnswer.from_status(msg))
 
     def _on_pusher(self, msg: DiagnosticStatus) -> None:
         scene = next((kv.value for kv in msg.values if kv.key == topics.SCENE_KEY), None)

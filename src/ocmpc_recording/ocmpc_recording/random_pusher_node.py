@@ -31,13 +31,15 @@ from ocmpc_core.model_view import ModelView, ModelViewError
 from ocmpc_core.node_runtime import (
     CameraSubscription,
     declare_push_subscribers,
+    declare_push_timeout,
     float_range,
     int_range,
     missing_push_subscribers,
     run_node,
 )
 from ocmpc_core.pose_messages import push_to_msg
-from ocmpc_core.stamps import PUSH_STAMP, seconds, status_stamp
+from ocmpc_core.push_answer import PendingPush, PushAnswer, Verdict, at_or_after
+from ocmpc_core.stamps import seconds
 
 from .appendix_a import appendix_a_push, depth_object_mask
 
@@ -58,7 +60,6 @@ class RandomPusherNode(Node):
         d("clearance_m", 0.02, float_range("start at least this far off every object", 0.0, 0.1))
         d("settle_s", 0.5, float_range("after a push, decide on frames this much later (s): "
                                        "objects at rest, a recorder has seen the outcome", 0, 30))
-        d("status_timeout_s", 60.0, float_range("no push status this long: go on", 1.0, 600.0))
         d("table_z", 0.0, float_range("table top height in base (m)", -1.0, 2.0))
         d("seed", 0, int_range("random seed", 0, 2**31 - 1))
         d("reset_service", "", ParameterDescriptor(
@@ -73,7 +74,7 @@ class RandomPusherNode(Node):
         self.count_range = (int(p("min_objects")), int(p("max_objects")))
         self.heights = (float(p("object_height_m")), float(p("robot_height_m")))
         self.clearance_m = float(p("clearance_m"))
-        self.timeout_s = float(p("status_timeout_s"))
+        self.pending = PendingPush(declare_push_timeout(self, "counted unanswered, go on"))
         self.settle_s = float(p("settle_s"))
         self.table_z = float(p("table_z"))
         self.rng = np.random.default_rng(int(p("seed")))
@@ -97,7 +98,7 @@ class RandomPusherNode(Node):
         self.view_key: tuple | None = None
         self.depth: Image | None = None
         self.after_s = -np.inf  # decide only on frames from here on
-        self.in_flight: tuple[PoseArray, float] | None = None  # push, monotonic send time
+        # the push in flight (times: time.monotonic())
         self.counts = {"sent": 0, "done": 0, "not executed": 0, "rejected": 0, "unanswered": 0}
         self.finished = False
         self.pub_push = self.create_publisher(PoseArray, topics.PUSH, topics.RELIABLE_QOS)
@@ -127,17 +128,13 @@ class RandomPusherNode(Node):
         self.depth = msg
 
     def _on_status(self, msg: DiagnosticStatus) -> None:
-        if self.in_flight is None:
-            return
-        answered = status_stamp(msg, PUSH_STAMP)
-        if answered is None or abs(answered - seconds(self.in_flight[0].header.stamp)) > 1e-6:
+        answer = PushAnswer.from_status(msg)
+        if answer.push_s is None or self.pending.offer(answer, time.monotonic()) \
+                is not Verdict.ANSWERED:
             return  # an answer to someone else's push
-        key = {DiagnosticStatus.OK: "done", DiagnosticStatus.WARN: "not executed"}.get(
-            msg.level, "rejected")
-        self.counts[key] += 1
-        frame_s = status_stamp(msg)
-        self.after_s = (frame_s if frame_s is not None else self._depth_s()) + self.settle_s
-        self.in_flight = None
+        self.counts[answer.outcome.value] += 1
+        self.after_s = answer.observe_from(self._depth_s()) + self.settle_s
+        self.pending.clear()
         self._maybe_due()
 
     def _maybe_due(self) -> None:
@@ -173,12 +170,13 @@ class RandomPusherNode(Node):
     def _step(self) -> None:
         if self.finished:
             return
-        if self.in_flight is not None:
-            if time.monotonic() - self.in_flight[1] > self.timeout_s:
+        if self.pending.in_flight:
+            if self.pending.expired(time.monotonic()):
                 self.counts["unanswered"] += 1
                 self._say(DiagnosticStatus.WARN, f"no status for the push within "
-                          f"{self.timeout_s:.0f} s; going on")
-                self.after_s, self.in_flight = self._depth_s() + 1e-6, None
+                          f"{self.pending.timeout_s:.0f} s; going on")
+                self.after_s = np.nextafter(self._depth_s(), np.inf)  # a later frame
+                self.pending.clear()
                 self._maybe_due()
             return
         if self._resetting():
@@ -195,7 +193,8 @@ class RandomPusherNode(Node):
         if waiting := missing_push_subscribers(self.pub_push, self.push_subscribers):
             self._say(DiagnosticStatus.WARN, waiting)
             return
-        if self.depth is None or self._depth_s() + 1e-6 < self.after_s or not self.camera.ready:
+        if self.depth is None or not at_or_after(self._depth_s(), self.after_s) \
+                or not self.camera.ready:
             return
         msg, self.depth = self.depth, None  # each frame is looked at once
         try:
@@ -223,7 +222,7 @@ class RandomPusherNode(Node):
         header = Header(stamp=self.get_clock().now().to_msg(), frame_id=topics.BASE_FRAME)
         out = push_to_msg(push[0], push[1], self.table_z, header)
         self.pub_push.publish(out)
-        self.in_flight = (out, time.monotonic())
+        self.pending.sent(seconds(out.header.stamp), time.monotonic())
         self.counts["sent"] += 1
         self._say(DiagnosticStatus.OK, f"push {self.counts['sent']}/{self.budget} sent")
 

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from ocmpc_core.camera_model import CameraModel
+from ocmpc_core.push_answer import PUSH_TIMEOUT_S, PushAnswer, at_or_after
 from ocmpc_core.push_dataset import complete_shards, shard_path, write_meta, write_shard
 
 PROTOCOL = "graph_recording"
@@ -69,7 +70,7 @@ class VideoRecorder:
     pushes_per_video: int
     camera: CameraModel  # the view's camera: pushes are projected into its pixels
     table_z: float = 0.0
-    timeout_s: float = 60.0
+    timeout_s: float = PUSH_TIMEOUT_S
     frames: list[RecordedFrame] = field(default_factory=list)
     pushes: list[_Push] = field(default_factory=list)
     last: RecordedFrame | None = None
@@ -96,19 +97,21 @@ class VideoRecorder:
         if self.pending is not None:
             reason = f"a new push came before the answer to the last; {self.discard()} pushes lost"
         if not self.frames:
-            if self.last is None or self.last.stamp_s > stamp_s + 1e-6:
+            if self.last is None or not at_or_after(stamp_s, self.last.stamp_s):
                 return reason or "push ignored: no frame before it yet"
             self.frames = [self.last]
         self.pending = new
         return reason
 
-    def answered(self, push_stamp_s: float, executed: bool, frame_stamp_s: float | None) -> None:
+    def answered(self, answer: PushAnswer) -> None:
+        """An executor's status: used if it answers the push held (the queued one first)."""
         p = self.queued if self.queued is not None else self.pending
-        if p is None or abs(p.stamp_s - push_stamp_s) > 1e-6 or p.resume_s is not None:
+        if p is None or answer.push_s is None or not answer.answers(p.stamp_s) \
+                or p.resume_s is not None:
             return  # not the push we hold
         newest = self.last.stamp_s if self.last is not None else -np.inf
-        p.resume_s = frame_stamp_s if frame_stamp_s is not None else newest + 1e-6
-        p.executed = executed
+        p.resume_s = answer.frame_s if answer.frame_s is not None else np.nextafter(newest, np.inf)
+        p.executed = answer.executed
 
     def tick(self, now_s: float) -> str | None:
         """Why the video was discarded, if its push went unanswered for `timeout_s`."""
@@ -123,7 +126,7 @@ class VideoRecorder:
         arrays, why the video in progress was discarded), either None."""
         self.last = frame
         p = self.pending
-        if p is None or p.resume_s is None or frame.stamp_s + 1e-6 < p.resume_s:
+        if p is None or p.resume_s is None or not at_or_after(frame.stamp_s, p.resume_s):
             return None, None
         q = self.queued
         if q is not None and frame.stamp_s > q.stamp_s:

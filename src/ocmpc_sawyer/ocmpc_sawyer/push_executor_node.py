@@ -32,8 +32,9 @@ from ocmpc_core.envelope_parameters import declare_push_envelope
 from ocmpc_core.image_codec import ImageDecodeError
 from ocmpc_core.node_runtime import CameraSubscription, float_range, run_node
 from ocmpc_core.pose_messages import PushMessageError, push_from_msg
+from ocmpc_core.push_answer import answer_values
 from ocmpc_core.push_envelope import PushRejected
-from ocmpc_core.stamps import FRAME_STAMP, PUSH_STAMP, seconds, stamp_value
+from ocmpc_core.stamps import seconds
 
 from .joint_messages import joint_positions, trajectory_to_msg
 from .push_execution import ExecutorConfig, NotStarted, PushExecution
@@ -166,9 +167,7 @@ class PushExecutorNode(Node):
             self.push = self.parked_at = None
 
     def _answer(self, push: PoseArray, level: bytes, message: str, frame_stamp=None) -> None:
-        values = [stamp_value(PUSH_STAMP, push.header.stamp)]
-        if frame_stamp is not None:
-            values.append(stamp_value(FRAME_STAMP, frame_stamp))
+        values = answer_values(push.header.stamp, frame_stamp)
         self.pub_status.publish(DiagnosticStatus(level=level, name="push_executor/push",
                                                  message=message, hardware_id="sawyer",
                                                  values=values))

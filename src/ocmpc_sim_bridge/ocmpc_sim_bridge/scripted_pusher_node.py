@@ -30,8 +30,9 @@ from ocmpc_core.node_runtime import (
     run_node,
 )
 from ocmpc_core.pose_messages import msg_to_poses, push_to_msg
+from ocmpc_core.push_answer import PushAnswer, at_or_after
 from ocmpc_core.push_envelope import PushEnvelope
-from ocmpc_core.stamps import seconds, status_stamp
+from ocmpc_core.stamps import seconds
 
 START_BEHIND_M = 0.065  # start this far behind the object's centre: off any object of default size
 
@@ -74,7 +75,7 @@ class ScriptedPusherNode(Node):
         if not self.records or self.status is not None:
             return  # not an answer to our push in flight
         self.status = msg
-        self.waiting_since = status_stamp(msg) or 0.0
+        self.waiting_since = PushAnswer.from_status(msg).frame_s or 0.0
         self.records[-1]["status"] = msg.message
 
     def _step(self) -> None:
@@ -84,10 +85,9 @@ class ScriptedPusherNode(Node):
             return  # no executor has matched the pushes yet
         if self.records and self.status is None:
             return  # push in flight
-        if (
-            self.waiting_since is not None
-            and min(seconds(self.image.header.stamp), seconds(self.truth.header.stamp)) + 1e-6
-            < self.waiting_since
+        if self.waiting_since is not None and not at_or_after(
+            min(seconds(self.image.header.stamp), seconds(self.truth.header.stamp)),
+            self.waiting_since,
         ):
             return  # the frame after the push has not arrived yet
         self._record_frame()

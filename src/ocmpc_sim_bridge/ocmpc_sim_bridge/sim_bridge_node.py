@@ -38,8 +38,8 @@ from ocmpc_core.camera_model import quaternion_from_rotation
 from ocmpc_core.envelope_parameters import declare_push_envelope
 from ocmpc_core.node_runtime import float_range, int_range, run_node
 from ocmpc_core.pose_messages import PushMessageError, poses_to_msg, push_from_msg
+from ocmpc_core.push_answer import answer_values
 from ocmpc_core.push_envelope import PushRejected
-from ocmpc_core.stamps import FRAME_STAMP, PUSH_STAMP, stamp_value
 from ocmpc_sawyer.joint_messages import joint_state_msg, trajectory_from_msg
 from ocmpc_sawyer.joint_trajectory import TrajectoryRejected
 from ocmpc_sawyer.sawyer_kinematics import JOINT_NAMES
@@ -235,9 +235,7 @@ class SimBridgeNode(Node):
             values=[KeyValue(key=k, value=str(v)) for k, v in self._arm_counts.items()]))
 
     def _answer(self, push: PoseArray, level: bytes, message: str, frame_stamp) -> None:
-        values = [stamp_value(PUSH_STAMP, push.header.stamp)]
-        if frame_stamp is not None:
-            values.append(stamp_value(FRAME_STAMP, frame_stamp))
+        values = answer_values(push.header.stamp, frame_stamp)
         self._pub_status.publish(
             DiagnosticStatus(
                 level=level,
