@@ -243,3 +243,16 @@ def test_an_episode_log_resumes_a_run_and_refuses_other_settings(tmp_path, capsy
     log.write_text("\n".join([json.dumps(settings), *lines[1:]]) + "\n")
     with pytest.raises(SystemExit, match="other settings: weights"):
         benchmark.main([*args, "--episodes", "2"])
+
+
+def test_one_registry_names_each_methods_weights_and_the_cli_reads_it(capsys):
+    from ocmpc_evaluation.methods import METHODS, WEIGHTS, ModelBank
+
+    bank = ModelBank(benchmark.BenchmarkConfig())
+    for name, method in METHODS.items():  # the episode log's digests: exactly what it plans with
+        assert set(bank.digests([name])) == set(method.weights) <= set(WEIGHTS), name
+    assert [m for m, spec in METHODS.items() if spec.oracle] == ["analytic_oracle"]
+    with pytest.raises(SystemExit):
+        benchmark.main(["--help"])
+    help_text = " ".join(capsys.readouterr().out.split())
+    assert all(f"{name} ({m.summary})" in help_text for name, m in METHODS.items())

@@ -26,18 +26,9 @@ import numpy as np
 from ocmpc_sim_bridge.cell_scene import SHAPES
 
 from .episode_metrics import EpisodeRecord, summarise
+from .methods import METHODS, ModelBank, Setting
 from .results_report import format_table, load_supplements, write_report
 from .scenarios import SCENARIOS, Scenario, make_scenario
-
-METHODS = ("ocmpc", "analytic", "analytic_oracle", "no_interaction", "no_correction", "imp_plan",
-           "imp_inv", "flow", "flow_gt")
-# the ModelBank weights each method plans with (an episode log records their digests)
-METHOD_MODELS = {
-    "ocmpc": ("forward_in", "correction"), "no_interaction": ("forward_no_in", "correction"),
-    "no_correction": ("forward_in",), "analytic": ("correction",),
-    "analytic_oracle": ("correction",), "imp_plan": ("imp_plan",), "imp_inv": ("imp_inv",),
-    "flow": ("flow",), "flow_gt": ("flow_gt",),
-}
 
 
 @dataclass(frozen=True)
@@ -84,55 +75,6 @@ class Job:
     method: str
     seed: int
     keep_frames: bool = False  # for the figures: every frame and the first CEM record
-
-
-class ModelBank:
-    """The benchmark's weights, each loaded on first use (a worker running only baselines loads
-    none).
-    """
-
-    def __init__(self, config: BenchmarkConfig) -> None:
-        self.config, self._loaded = config, {}
-
-    # name -> (BenchmarkConfig field with its path, package shipping it, model class)
-    WEIGHTS = {
-        "forward_in": ("forward_model", "ocmpc_planner", "ForwardModel"),
-        "forward_no_in": ("no_in_model", "ocmpc_planner", "ForwardModel"),
-        "correction": ("correction_model", "ocmpc_perception", "CorrectionModel"),
-        "imp_plan": ("implicit_model", "ocmpc_planner", "ImplicitForwardModel"),
-        "imp_inv": ("inverse_model", "ocmpc_planner", "ImplicitForwardModel"),
-        "flow": ("flow_model", "ocmpc_planner", "FlowModel"),
-        "flow_gt": ("flow_gt_model", "ocmpc_planner", "FlowModel"),
-    }
-
-    def stem(self, name: str) -> Path:
-        """Where the weights `name` are read from."""
-        from ocmpc_core.weights_file import resolve_weights
-
-        field, package, _ = self.WEIGHTS[name]
-        return resolve_weights(getattr(self.config, field), package)
-
-    def digests(self, methods: list[str]) -> dict[str, str]:
-        """sha256 (first 16 hex digits) of each weights file the methods plan with."""
-        import hashlib
-
-        from ocmpc_core.weights_file import weights_paths
-
-        names = sorted({n for m in methods for n in METHOD_MODELS[m]})
-        return {n: hashlib.sha256(weights_paths(self.stem(n))[0].read_bytes()).hexdigest()[:16]
-                for n in names}
-
-    def get(self, name: str):
-        if name not in self._loaded:
-            from ocmpc_perception.correction_model import CorrectionModel
-            from ocmpc_planner.flow_model import FlowModel
-            from ocmpc_planner.forward_model import ForwardModel
-            from ocmpc_planner.implicit_model import ImplicitForwardModel
-
-            classes = {c.__name__: c for c in (CorrectionModel, FlowModel, ForwardModel,
-                                                ImplicitForwardModel)}
-            self._loaded[name] = classes[self.WEIGHTS[name][2]].load(self.stem(name))
-        return self._loaded[name]
 
 
 def make_cell(config: BenchmarkConfig):
@@ -187,15 +129,14 @@ def _init_worker(config: BenchmarkConfig) -> None:
 
 def build_controller(method: str, cell, config: BenchmarkConfig, seed: int, bank: ModelBank,
                      sensor: CellSensor | None = None):
-    """The controller for `method`, over the cell's camera and push envelope."""
-    from ocmpc_perception.tracker import TrackerConfig
+    """The controller for `method` (the `methods.METHODS` registry), over the cell's camera and
+    push envelope."""
     from ocmpc_planner.cem import CEMConfig
-    from ocmpc_planner.greedy_push import GreedyPushPlanner
-    from ocmpc_planner.implicit_mpc import ImplicitMPC
-    from ocmpc_planner.mpc import MPCConfig, ObjectCentricMPC
+    from ocmpc_planner.mpc import MPCConfig
 
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
     sensor = sensor or CellSensor(cell, sim_camera(config), seed)
-    env, cam = cell.config.envelope, sensor.camera
     mpc_config = MPCConfig(
         CEMConfig(samples=config.samples, fresh_fraction=config.fresh_fraction),
         feature_weight=config.feature_weight,
@@ -203,31 +144,8 @@ def build_controller(method: str, cell, config: BenchmarkConfig, seed: int, bank
         stall_steps=config.stall_steps,
         compile=config.compile,
     )
-    if method in ("ocmpc", "no_interaction", "no_correction"):
-        model = bank.get("forward_no_in" if method == "no_interaction" else "forward_in")
-        correction = None if method == "no_correction" else bank.get("correction")
-        return ObjectCentricMPC(
-            model,
-            cam,
-            env,
-            correction,
-            mpc_config,
-            seed,
-            tracker_config=TrackerConfig(associate=config.associate),
-        )
-    if method in ("analytic", "analytic_oracle"):
-        return GreedyPushPlanner(cam, env, bank.get("correction"))
-    if method == "imp_plan":
-        return ImplicitMPC(bank.get("imp_plan"), cam, env, mpc_config, seed)
-    if method == "imp_inv":
-        from ocmpc_planner.implicit_inverse import ImplicitInverse
-
-        return ImplicitInverse(bank.get("imp_inv"), cam, env, mpc_config)
-    if method in ("flow", "flow_gt"):
-        from ocmpc_planner.flow_mpc import FlowMPC
-
-        return FlowMPC(bank.get(method), cam, env, mpc_config, seed, device=config.device)
-    raise ValueError(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
+    return METHODS[method].build(Setting(sensor.camera, cell.config.envelope, mpc_config, seed,
+                                         bank, config))
 
 
 def run_episode(
@@ -250,7 +168,7 @@ def run_episode(
     from ocmpc_perception.segmentation import SegmentationConfig, detect_objects
     from ocmpc_planner.episode import EpisodeConfig, PlannedPush, PushEpisode, Report
 
-    oracle = method == "analytic_oracle"
+    oracle = METHODS[method].oracle
     heights = np.array([o.height for o in cell.objects])
     sensor = sensor or CellSensor(cell, sim_camera(BenchmarkConfig()), scenario.seed)
     cam = sensor.camera
@@ -388,7 +306,8 @@ def main(argv: list[str] | None = None) -> None:
         "--scenario", default="one_object", help=f"{'|'.join(SCENARIOS)}, comma-separated, or all"
     )
     ap.add_argument(
-        "--method", default="ocmpc", help=f"{'|'.join(METHODS)}, comma-separated, or all"
+        "--method", default="ocmpc", help="comma-separated, or all: " + "; ".join(
+            f"{name} ({m.summary})" for name, m in METHODS.items())
     )
     ap.add_argument("--episodes", type=int, default=10, help="episodes per (scenario, method)")
     ap.add_argument(
@@ -501,7 +420,7 @@ def main(argv: list[str] | None = None) -> None:
 
     supplements = load_supplements(a.supplement)
     scenarios = _choices(a.scenario, SCENARIOS, "scenario")
-    methods = _choices(a.method, METHODS, "method")
+    methods = _choices(a.method, tuple(METHODS), "method")
     shapes = tuple(_choices(a.shapes, SHAPES, "shape"))
     if (min(a.episodes, a.steps, a.workers, a.threads) < 1 or a.push_length <= 0
             or a.distance <= 0):
