@@ -332,3 +332,11 @@ def test_kernels_left_broken_by_a_killed_compile_are_removed_so_they_compile_aga
             os.utime(path, (mtime, mtime))
     assert sorted(discard_broken_kernels(root=tmp_path)) == sorted([broken, partial])
     assert whole.exists() and young.exists() and not broken.exists()
+    # the cache it scans by default is inductor's own
+    from pathlib import Path
+
+    from torch._inductor.runtime.cache_dir_utils import cache_dir
+
+    from ocmpc_planner.background_compile import inductor_cache_dir
+
+    assert inductor_cache_dir() == Path(cache_dir())

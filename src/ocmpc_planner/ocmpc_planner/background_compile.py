@@ -97,18 +97,17 @@ class BackgroundCompile:
 
 
 def inductor_cache_dir() -> Path:
-    """Where torch.compile keeps compiled kernels (TORCHINDUCTOR_CACHE_DIR, else
-    /tmp/torchinductor_$USER)."""
-    try:
-        from torch._inductor.runtime.cache_dir_utils import cache_dir
+    """Where torch.compile keeps compiled kernels: TORCHINDUCTOR_CACHE_DIR, else
+    <tmp>/torchinductor_<user> (inductor's documented default; importing inductor to ask it
+    takes ~2 s)."""
+    import getpass
+    import re
+    import tempfile
 
-        return Path(cache_dir())
-    except ImportError:  # another torch layout: the documented default
-        import getpass
-        import tempfile
-
-        return Path(os.environ.get("TORCHINDUCTOR_CACHE_DIR")
-                    or Path(tempfile.gettempdir()) / f"torchinductor_{getpass.getuser()}")
+    if os.environ.get("TORCHINDUCTOR_CACHE_DIR"):
+        return Path(os.environ["TORCHINDUCTOR_CACHE_DIR"]).absolute()
+    user = re.sub(r'[\\/:*?"<>|]', "_", getpass.getuser())
+    return Path(tempfile.gettempdir()) / f"torchinductor_{user}"
 
 
 def discard_broken_kernels(min_age_s: float = 120.0, root: Path | None = None) -> list[Path]:
