@@ -45,6 +45,7 @@ def test_a_captured_goal_is_reached_after_the_table_is_scrambled(tmp_path, cell)
                 (DiagnosticStatus, topics.PERCEPTION_STATUS, topics.RELIABLE_QOS),
                 (DiagnosticStatus, topics.PLANNER_STATUS, topics.RELIABLE_QOS),
                 (Image, topics.GOAL_MATCH_IMAGE, topics.LATCHED_QOS),
+                (Image, topics.GOAL_IMAGE, topics.LATCHED_QOS),
             ])
             probe.spin_until(lambda: topics.SIM_OBJECT_POSES in probe.latest, 60, "the bridge")
 
@@ -129,5 +130,26 @@ def test_a_captured_goal_is_reached_after_the_table_is_scrambled(tmp_path, cell)
                   f"{after.round(3)} m in {pushes} pushes")
             assert after.max() < 0.02, f"{before} -> {after} m in {pushes} pushes\n{logs()}"
             assert "published latched" in g.log("goal_image"), g.log("goal_image")
+            # re-published on request, with a new stamp: a new goal for every consumer
+            first = probe.latest[topics.GOAL_IMAGE].header.stamp
+            reply = probe.call(Trigger, topics.GOAL_IMAGE_REPUBLISH, Trigger.Request())
+            assert reply.success and "published again" in reply.message, reply.message
+            again = probe.spin_until(lambda: (m := probe.latest[topics.GOAL_IMAGE]).header.stamp
+                                     != first and m, 10, "the re-published goal")
+            assert (again.width, again.height) == (128, 128)
         finally:
             probe.close()
+
+
+def test_capture_without_a_camera_saves_nothing_and_says_what_is_missing(tmp_path):
+    from ocmpc_bringup.process_graph import release_ros_domain
+
+    env = isolated_test_env()  # a domain of its own: no camera in it
+    try:
+        run = goal_image(env, "capture", "--out", str(tmp_path / "goal.png"), "--timeout", "2")
+    finally:
+        release_ros_domain(int(env["ROS_DOMAIN_ID"]))
+    assert run.returncode == 1, run.stdout + run.stderr
+    for missing in (topics.COLOR_IMAGE, topics.COLOR_INFO, topics.CAMERA_POSE):
+        assert missing in run.stderr and "nothing saved" in run.stderr, run.stderr
+    assert not (tmp_path / "goal.png").exists() and not (tmp_path / "goal.yaml").exists()

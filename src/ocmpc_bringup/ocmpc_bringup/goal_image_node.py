@@ -76,12 +76,12 @@ def capture(out: Path, timeout_s: float, args: list[str] | None) -> int:
         while time.monotonic() < deadline and not (node.frame and node.camera.ready):
             rclpy.spin_once(node, timeout_sec=0.05)
         if node.frame is None or not node.camera.ready:
-            missing = [what for what, ok in ((f"a frame on {topics.COLOR_IMAGE}", node.frame),
+            missing = [what for what, ok in ((f"frame on {topics.COLOR_IMAGE}", node.frame),
                                              (f"CameraInfo on {topics.COLOR_INFO}",
                                               node.camera.info),
                                              (f"the camera pose on {topics.CAMERA_POSE}",
                                               node.camera.pose)) if ok is None]
-            print(f"goal_image capture: nothing saved: no {', no '.join(missing)} within "
+            print(f"goal_image capture: nothing saved: no {'; no '.join(missing)} within "
                   f"{timeout_s:.0f} s (is the camera driver running, in this ROS domain?)",
                   file=sys.stderr)
             return 1
