@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 import rclpy
+from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseArray
 from rclpy.node import Node
 from sensor_msgs.msg import Image
@@ -34,7 +35,7 @@ from std_srvs.srv import Trigger
 from ocmpc_core import image_codec, topics
 from ocmpc_core.image_codec import ImageDecodeError
 from ocmpc_core.model_view import ModelView, ModelViewError
-from ocmpc_core.node_runtime import CameraSubscription, run_node
+from ocmpc_core.node_runtime import CameraSubscription, NodeDiagnostics, run_node
 from ocmpc_core.pose_messages import msg_to_poses
 from ocmpc_core.stamps import seconds
 
@@ -138,6 +139,12 @@ class GoalImagePublisher(Node):
         self.pub = self.create_publisher(Image, topics.GOAL_IMAGE, topics.LATCHED_QOS)
         self.create_service(Trigger, topics.GOAL_IMAGE_REPUBLISH, self._on_republish)
         self.create_timer(0.1, self._check_camera)
+        NodeDiagnostics(self, self._health)
+
+    def _health(self):
+        if self.msg is None:
+            return DiagnosticStatus.WARN, "checking the goal against the live camera", {}
+        return DiagnosticStatus.OK, f"publishing {self.goal.path}", {}
 
     def _check_camera(self) -> None:
         if self.refusal is not None:

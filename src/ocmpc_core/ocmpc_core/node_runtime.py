@@ -7,15 +7,18 @@ a traceback, and always destroys the node and shuts the context down on Ctrl-C /
 from __future__ import annotations
 
 import sys
+import time
 from typing import Callable
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo
+from std_msgs.msg import Header
 
 from . import topics
 from .camera_model import CameraModel
@@ -146,3 +149,61 @@ class CameraSubscription:
 
     def model(self) -> CameraModel | None:
         return camera_from_msgs(self.info, self.pose) if self.ready else None
+
+
+# what a node says about its health: level (DiagnosticStatus.OK / WARN / ERROR), message, values
+Health = tuple[bytes, str, dict[str, object]]
+
+
+class NodeDiagnostics:
+    """This node's health on /diagnostics (diagnostic_msgs/DiagnosticArray) every `period_s`, as
+    ROS 2 tools expect it (rqt_robot_monitor, Foxglove, diagnostic_aggregator): one status named
+    after the node (its namespace included), with `hardware_id` and the level, message and key
+    values that `report()` gives (default: OK, "running"). A report that raises is published as
+    ERROR naming the exception; the node keeps serving."""
+
+    def __init__(self, node: Node, report: Callable[[], Health] | None = None,
+                 hardware_id: str = "", period_s: float = 0.5) -> None:
+        self.node, self.report, self.hardware_id = node, report, hardware_id
+        self.pub = node.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, topics.RELIABLE_QOS)
+        node.create_timer(period_s, self.publish)
+
+    def publish(self) -> None:
+        try:
+            level, message, values = self.report() if self.report else (
+                DiagnosticStatus.OK, "running", {})
+        except Exception as exc:  # noqa: BLE001 - a broken report must not stop the node
+            level, message, values = DiagnosticStatus.ERROR, f"health report failed: {exc!r}", {}
+        status = DiagnosticStatus(
+            level=level, name=self.node.get_fully_qualified_name().lstrip("/"), message=message,
+            hardware_id=self.hardware_id,
+            values=[KeyValue(key=k, value=_value_text(v)) for k, v in values.items()])
+        stamp = self.node.get_clock().now().to_msg()
+        self.pub.publish(DiagnosticArray(header=Header(stamp=stamp), status=[status]))
+
+
+def _value_text(value: object) -> str:
+    return f"{value:.3f}" if isinstance(value, float) else str(value)
+
+
+class StreamWatch:
+    """When a stream (camera frames, joint states) last delivered, by this process's monotonic
+    clock (a sender's stamps may come from another clock); its health for NodeDiagnostics."""
+
+    def __init__(self, what: str, stale_s: float) -> None:
+        self.what, self.stale_s = what, stale_s
+        self.last: float | None = None
+
+    def tick(self) -> None:
+        self.last = time.monotonic()
+
+    def age_s(self) -> float | None:
+        return None if self.last is None else time.monotonic() - self.last
+
+    def health(self, ok_message: str) -> tuple[bytes, str]:
+        age = self.age_s()
+        if age is None:
+            return DiagnosticStatus.WARN, f"waiting for {self.what}"
+        if age > self.stale_s:
+            return DiagnosticStatus.WARN, f"no {self.what} for {age:.1f} s (stalled?)"
+        return DiagnosticStatus.OK, ok_message

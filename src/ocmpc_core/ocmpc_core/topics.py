@@ -43,6 +43,7 @@ GOAL_IMAGE_REPUBLISH = "/ocmpc/goal_image/republish"  # std_srvs/Trigger: publis
 TRACKED_OBJECTS = "/ocmpc/objects/tracked"  # geometry_msgs/PoseArray: the tracker's estimate
 PREDICTED_OBJECTS = "/ocmpc/objects/predicted"  # geometry_msgs/PoseArray: the planner's prediction
 PLAN_MARKERS = "/ocmpc/plan/markers"  # visualization_msgs/MarkerArray for RViz
+DIAGNOSTICS = "/diagnostics"  # diagnostic_msgs/DiagnosticArray: every node's health, ~2 Hz
 PLANNER_STATUS = "/ocmpc/planner/status"  # diagnostic_msgs/DiagnosticStatus: step, distance, state
 PERCEPTION_STATUS = "/ocmpc/perception/status"  # diagnostic_msgs/DiagnosticStatus
 PERCEPTION_RESET = "/ocmpc/perception/reset"  # std_srvs/Trigger: forget object ids
@@ -82,6 +83,7 @@ GRAPH_TOPICS: dict[str, tuple[str, bool]] = {
     PREDICTED_OBJECTS: ("geometry_msgs/msg/PoseArray", False),
     PLAN_MARKERS: ("visualization_msgs/msg/MarkerArray", False),
     PLANNER_STATUS: ("diagnostic_msgs/msg/DiagnosticStatus", False),
+    DIAGNOSTICS: ("diagnostic_msgs/msg/DiagnosticArray", False),
     PERCEPTION_STATUS: ("diagnostic_msgs/msg/DiagnosticStatus", False),
     RANDOM_PUSHER_STATUS: ("diagnostic_msgs/msg/DiagnosticStatus", False),
     RECORDER_STATUS: ("diagnostic_msgs/msg/DiagnosticStatus", False),

@@ -30,7 +30,14 @@ from std_srvs.srv import Trigger
 from ocmpc_core import image_codec, topics
 from ocmpc_core.image_codec import ImageDecodeError
 from ocmpc_core.model_view import ModelView, ModelViewError
-from ocmpc_core.node_runtime import CameraSubscription, float_range, int_range, run_node
+from ocmpc_core.node_runtime import (
+    CameraSubscription,
+    NodeDiagnostics,
+    StreamWatch,
+    float_range,
+    int_range,
+    run_node,
+)
 from ocmpc_core.pose_messages import poses_to_msg
 from ocmpc_core.stamps import seconds
 
@@ -101,6 +108,8 @@ class SegmentationNode(Node):
         self.declare_parameter("match_image_period_s", 1.0, float_range(
             f"re-draw {topics.GOAL_MATCH_IMAGE} on frames this far apart (0: on goals only)",
             0.0, 3600.0))
+        self.declare_parameter("frame_timeout_s", 1.0, float_range(
+            f"no frame this long: WARN on {topics.DIAGNOSTICS} (a stalled camera)", 0.1, 60.0))
         p = lambda n: self.get_parameter(n).value  # noqa: E731
         self.match_period_s = float(p("match_image_period_s"))
         self.config = SegmentationConfig(
@@ -168,6 +177,9 @@ class SegmentationNode(Node):
         self.create_subscription(Image, topics.DEPTH_IMAGE, self._on_depth, topics.SENSOR_QOS)
         self.create_subscription(Image, topics.GOAL_IMAGE, self._on_goal, topics.RELIABLE_QOS)
         self.create_service(Trigger, topics.PERCEPTION_RESET, self._on_reset)
+        self.frames_seen = StreamWatch(f"camera frames on {topics.COLOR_IMAGE}",
+                                       float(p("frame_timeout_s")))
+        NodeDiagnostics(self, self._health, hardware_id="camera")
         self.get_logger().info(
             f"segmentation ready: method {self.config.method}, goal method "
             f"{self.goal_config.method}"
@@ -233,7 +245,17 @@ class SegmentationNode(Node):
         else:
             self.depths = (self.depths + [msg])[-5:]
 
+    def _health(self):
+        level, message = self.frames_seen.health(f"{self.last_count or 0} object(s) detected")
+        if level == DiagnosticStatus.OK and not self.camera.ready:
+            level, message = DiagnosticStatus.WARN, "waiting for camera_info and extrinsics"
+        age = self.frames_seen.age_s()
+        goal = "none" if self.goal_key is None else ("served" if self.goal else "refused")
+        return level, message, {"frame_age_s": -1.0 if age is None else age,
+                                "objects": self.last_count or 0, "goal": goal}
+
     def _on_color(self, msg: Image) -> None:
+        self.frames_seen.tick()
         depth = self._take(self.depths, msg.header.stamp)
         if depth is not None:
             self._process(msg, depth)

@@ -27,6 +27,8 @@ from ocmpc_core.image_codec import ImageDecodeError
 from ocmpc_core.model_view import MODEL_SIZE, ModelView, ModelViewError
 from ocmpc_core.node_runtime import (
     CameraSubscription,
+    NodeDiagnostics,
+    StreamWatch,
     declare_push_timeout,
     declare_torch_threads,
     float_range,
@@ -116,6 +118,20 @@ class TrackerNode(Node):
             DiagnosticStatus, topics.PUSH_STATUS, self._on_push_status, topics.RELIABLE_QOS
         )
         self.create_service(Trigger, topics.TRACKER_RESET, self._on_reset)
+        self.views_seen = StreamWatch(f"views on {topics.VIEW_IMAGE}", 2.0)
+        self.warnings: list[str] = []  # the last tracking step's
+        NodeDiagnostics(self, self._health, hardware_id="camera")
+
+    def _health(self):
+        tracking = self.tracker.initialised
+        level, message = self.views_seen.health(
+            ("tracking" if tracking else "waiting for a full detection to track from")
+            + (f"; {'; '.join(self.warnings)}" if self.warnings else ""))
+        if level == DiagnosticStatus.OK and (self.warnings or not tracking):
+            level = DiagnosticStatus.WARN
+        age = self.views_seen.age_s()
+        return level, message, {"frame_age_s": -1.0 if age is None else age,
+                                "holding_for_push": self.window.holding}
 
     def _on_reset(self, request, response):
         self.tracker = ObjectTracker(self.tracker.correction, self.tracker.config)
@@ -139,6 +155,7 @@ class TrackerNode(Node):
                 self._on_detected(detections, replay=True)
 
     def _on_image(self, msg: Image) -> None:
+        self.views_seen.tick()
         self.frames.put(msg.header.stamp, msg)
         early = self.early.pop(msg.header.stamp)
         if early is not None:  # its detections came first (they travel a different path)
@@ -182,6 +199,7 @@ class TrackerNode(Node):
             except ValueError as exc:
                 self.get_logger().error(f"tracking step skipped: {exc}")
                 return
+            self.warnings = list(state.warnings)
             if state.warnings:
                 self.get_logger().warning("; ".join(state.warnings), throttle_duration_sec=2.0)
         points = cam.pixel_to_plane(state.b, self.plane_z)

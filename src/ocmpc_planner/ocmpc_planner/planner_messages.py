@@ -17,7 +17,7 @@ from ocmpc_core.camera_model import CameraModel
 from ocmpc_core.pose_messages import poses_to_msg
 from ocmpc_core.push_answer import PushAnswer
 
-from .episode import ERROR, OK, WARN, PlannedPush, Report
+from .episode import ERROR, FAILED, OK, WARN, PlannedPush, PushEpisode, Report
 from .mpc import MPCConfig
 
 LEVELS = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN, ERROR: DiagnosticStatus.ERROR}
@@ -60,6 +60,19 @@ def first_push_line(inputs_since_s: float, started_s: float, rollout: str) -> st
     return (f"first push planned {now - inputs_since_s:.2f} s after the planner had a frame, "
             f"the tracked objects and the goal ({now - started_s:.1f} s after the node "
             f"started), {rollout} rollout")
+
+
+def health(episode: PushEpisode | None, last_push: dict, inputs: dict[str, bool]):
+    """The planner's entry on /diagnostics: its episode's phase and push count, the last push's
+    timings, or what it still waits for (`inputs`: name -> arrived)."""
+    values = dict(last_push)
+    if episode is None:
+        missing = [name for name, arrived in inputs.items() if not arrived]
+        return (DiagnosticStatus.OK, "waiting for " + ", ".join(missing) if missing else
+                "starting an episode", values)
+    values.update(state=episode.phase, pushes=episode.step)
+    level = DiagnosticStatus.ERROR if episode.phase == FAILED else DiagnosticStatus.OK
+    return level, f"episode {episode.phase} after {episode.step} push(es)", values
 
 
 def foreign_answer(answer: PushAnswer) -> str:

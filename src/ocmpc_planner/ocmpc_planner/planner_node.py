@@ -16,7 +16,12 @@ from visualization_msgs.msg import MarkerArray
 from ocmpc_core import topics
 from ocmpc_core.image_codec import ImageDecodeError, decode_rgb
 from ocmpc_core.model_view import ModelView, ModelViewError, to_view
-from ocmpc_core.node_runtime import CameraSubscription, missing_push_subscribers, run_node
+from ocmpc_core.node_runtime import (
+    CameraSubscription,
+    NodeDiagnostics,
+    missing_push_subscribers,
+    run_node,
+)
 from ocmpc_core.pose_messages import msg_to_poses, push_to_msg
 from ocmpc_core.push_answer import Outcome, PushAnswer, Verdict
 from ocmpc_core.stamps import StampBuffer, seconds
@@ -66,6 +71,9 @@ class PlannerNode(Node):
             self.create_subscription(msg_type, topic, callback, topic_qos)
         self.reset_tracker = self.create_client(Trigger, topics.TRACKER_RESET)
         self.create_timer(0.5, self._watchdog)
+        NodeDiagnostics(self, lambda: messages.health(self.episode, self.last_push, {
+            "the camera": self.camera.ready, "a goal": self.goal_objects is not None,
+            "tracked objects": self.tracked is not None}), hardware_id="planner")
         self.get_logger().info(f"planner ready: {self.mpc_config.cem}")
 
     def _now(self) -> float:

@@ -16,7 +16,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ocmpc_core import topics
-from ocmpc_core.node_runtime import float_range, run_node
+from ocmpc_core.node_runtime import NodeDiagnostics, float_range, run_node
 
 from .episode_bag import BagError, EpisodeBagWriter, message_class
 
@@ -38,6 +38,7 @@ class EpisodeRecorderNode(Node):
             if not self.only or topic in self.only:
                 self._subscribe(topic, msgtype, latched, best_effort=False)
         self.create_timer(float(self.get_parameter("discovery_period_s").value), self._discover)
+        NodeDiagnostics(self)
         self._discover()
         self.get_logger().info(f"recording {'all topics' if not self.only else sorted(self.only)}"
                                f" into {out}")

@@ -28,6 +28,7 @@ from ocmpc_core.image_codec import ImageDecodeError
 from ocmpc_core.model_view import ModelView, ModelViewError
 from ocmpc_core.node_runtime import (
     CameraSubscription,
+    NodeDiagnostics,
     declare_push_timeout,
     float_range,
     int_range,
@@ -82,6 +83,7 @@ class PushRecorderNode(Node):
         self.scene: str | None = None
         self.said_at = 0.0
         self.create_timer(0.5, self._tick)
+        NodeDiagnostics(self)
         self.get_logger().info(f"recording into {self.folder.folder} from video "
                                f"{self.folder.next_index} on, {self.per_video} pushes each")
 

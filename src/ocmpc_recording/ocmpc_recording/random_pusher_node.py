@@ -30,6 +30,7 @@ from ocmpc_core.image_codec import ImageDecodeError
 from ocmpc_core.model_view import ModelView, ModelViewError
 from ocmpc_core.node_runtime import (
     CameraSubscription,
+    NodeDiagnostics,
     declare_push_subscribers,
     declare_push_timeout,
     float_range,
@@ -110,6 +111,8 @@ class RandomPusherNode(Node):
         self.create_subscription(DiagnosticStatus, topics.RECORDER_STATUS, self._on_recorder,
                                  topics.RELIABLE_QOS)
         self.create_timer(0.1, self._step)
+        NodeDiagnostics(self, lambda: (DiagnosticStatus.OK, "finished" if self.finished else
+                                        f"{self.counts['sent']} push(es) sent", dict(self.counts)))
         self.get_logger().info(f"random pusher ready: {self.budget} pushes")
 
     def _say(self, level: bytes, message: str) -> None:

@@ -30,7 +30,7 @@ from trajectory_msgs.msg import JointTrajectory
 from ocmpc_core import image_codec, topics
 from ocmpc_core.envelope_parameters import declare_push_envelope
 from ocmpc_core.image_codec import ImageDecodeError
-from ocmpc_core.node_runtime import CameraSubscription, float_range, run_node
+from ocmpc_core.node_runtime import CameraSubscription, NodeDiagnostics, float_range, run_node
 from ocmpc_core.pose_messages import PushMessageError, push_from_msg
 from ocmpc_core.push_answer import answer_values
 from ocmpc_core.push_envelope import PushRejected
@@ -89,8 +89,21 @@ class PushExecutorNode(Node):
         if check is not None:
             self.create_subscription(Image, topics.DEPTH_IMAGE, self._on_depth, topics.SENSOR_QOS)
         self.create_timer(0.05, self._watch)
+        self.answers = {"done": 0, "not executed": 0, "rejected": 0}
+        self.last_answer = ""
+        NodeDiagnostics(self, self._health, hardware_id="sawyer")
         self.get_logger().info(f"push executor started: {config}; takes pushes once it has "
                                f"joint states{' and a depth frame' if check else ''}")
+
+    def _health(self):
+        age, stale = self._age(), self.execution.config.stale_s
+        values = {"joint_state_age_s": min(age, 1e9), "executing": self.push is not None,
+                  **self.answers, "last_answer": self.last_answer}
+        if self.q is None:
+            return DiagnosticStatus.WARN, f"waiting for {topics.JOINT_STATES}", values
+        if age > stale:
+            return DiagnosticStatus.WARN, f"joint states {age:.1f} s old (stalled?)", values
+        return DiagnosticStatus.OK, "executing a push" if self.push else "ready", values
 
     def _age(self) -> float:
         return time.monotonic() - self.q_at if self.q is not None else float("inf")
@@ -167,6 +180,10 @@ class PushExecutorNode(Node):
             self.push = self.parked_at = None
 
     def _answer(self, push: PoseArray, level: bytes, message: str, frame_stamp=None) -> None:
+        outcome = {DiagnosticStatus.OK: "done", DiagnosticStatus.WARN: "not executed"}.get(
+            level, "rejected")
+        self.answers[outcome] += 1
+        self.last_answer = message
         values = answer_values(push.header.stamp, frame_stamp)
         self.pub_status.publish(DiagnosticStatus(level=level, name="push_executor/push",
                                                  message=message, hardware_id="sawyer",

@@ -11,6 +11,7 @@ evaluation. A real user publishes a photo of the arranged table instead.
 from __future__ import annotations
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseArray
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
@@ -18,7 +19,7 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import Header
 
 from ocmpc_core import image_codec, topics
-from ocmpc_core.node_runtime import float_range, int_range, run_node
+from ocmpc_core.node_runtime import NodeDiagnostics, float_range, int_range, run_node
 from ocmpc_core.pose_messages import poses_to_msg
 
 from .camera_parameters import declare_camera_parameters, read_camera_parameters
@@ -72,6 +73,8 @@ class GoalPublisherNode(Node):
         self.pub = self.create_publisher(Image, topics.GOAL_IMAGE, topics.LATCHED_QOS)
         self.pub_poses = self.create_publisher(PoseArray, SIM_GOAL_POSES, topics.LATCHED_QOS)
         self.create_timer(float(p("period_s")), self._publish)
+        NodeDiagnostics(self, lambda: (DiagnosticStatus.OK, "publishing the goal image",
+                                        {"objects": len(self.poses.poses)}), hardware_id="mujoco")
         self._publish()
         self.get_logger().info(
             f"goal image published: {len(goal)} object(s), {p('goal_distance_m')} m away each"

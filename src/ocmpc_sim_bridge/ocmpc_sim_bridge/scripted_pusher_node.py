@@ -25,6 +25,7 @@ from std_msgs.msg import Header
 from ocmpc_core import image_codec, topics
 from ocmpc_core.node_runtime import (
     CameraSubscription,
+    NodeDiagnostics,
     int_range,
     missing_push_subscribers,
     run_node,
@@ -67,6 +68,7 @@ class ScriptedPusherNode(Node):
         )
         self.pub_push = self.create_publisher(PoseArray, topics.PUSH, topics.RELIABLE_QOS)
         self.create_timer(0.1, self._step)
+        NodeDiagnostics(self)
 
     def _on_image(self, msg: Image) -> None:
         self.image = msg

@@ -36,7 +36,7 @@ from trajectory_msgs.msg import JointTrajectory
 from ocmpc_core import image_codec, topics
 from ocmpc_core.camera_model import quaternion_from_rotation
 from ocmpc_core.envelope_parameters import declare_push_envelope
-from ocmpc_core.node_runtime import float_range, int_range, run_node
+from ocmpc_core.node_runtime import NodeDiagnostics, float_range, int_range, run_node
 from ocmpc_core.pose_messages import PushMessageError, poses_to_msg, push_from_msg
 from ocmpc_core.push_answer import answer_values
 from ocmpc_core.push_envelope import PushRejected
@@ -126,6 +126,9 @@ class SimBridgeNode(Node):
             self._owed_s = 0.0  # wall time not yet simulated (less than one physics step)
             self.create_timer(0.02, self._serve_frame_request)
         self.create_service(Trigger, topics.SIM_RESET, self._on_reset)
+        NodeDiagnostics(self, lambda: (
+            DiagnosticStatus.OK, f"simulating the cell (seed {self._cell.seed})",
+            {"objects": len(self._cell.objects), **self._arm_counts}), hardware_id="mujoco")
         self._frame_msgs: tuple = ()
         self._reset_scene()
         self._publish_camera_pose()
