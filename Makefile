@@ -16,7 +16,7 @@ INSTALL := ros_ws/install$(SUFFIX)
 # index first: the CPU build, ~10x smaller.
 TORCH_INDEX ?=
 TORCH_PIN := $(shell grep -m1 '^torch==' requirements.txt)
-SOURCES := $(shell find src -type f \( -name '*.py' -o -name package.xml -o -name setup.cfg \) -not -path '*/__pycache__/*') $(wildcard models/*.safetensors models/*.json)
+SOURCES := $(shell find src -type f \( -name '*.py' -o -name package.xml -o -name setup.cfg \) -not -path '*/__pycache__/*') $(wildcard src/*/models/*)
 WS := source $(INSTALL)/setup.bash
 export MUJOCO_GL := egl
 export PYTHONDONTWRITEBYTECODE := 1

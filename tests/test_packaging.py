@@ -248,3 +248,48 @@ def test_every_package_is_on_the_test_path_and_first_party_to_the_linter():
     first_party = set(ruff["lint"]["isort"]["known-first-party"])
     assert packages - on_path == set(), "missing from pytest.ini's pythonpath"
     assert packages - first_party == set(), "missing from ruff.toml's known-first-party"
+
+
+@pytest.mark.slow
+def test_a_workspace_of_src_alone_installs_the_weights_and_the_planner_finds_them(tmp_path):
+    """What a cell does: copy src/ into a fresh workspace, colcon build, `ros2 run ocmpc_planner
+    planner` from a directory without models/: the node loads its weights from its share/."""
+    import os
+    import shutil
+    import time
+
+    ws = tmp_path / "ws"
+    shutil.copytree(ROOT / "src", ws / "src", symlinks=True)
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("AMENT_PREFIX_PATH", "COLCON_PREFIX_PATH", "PYTHONPATH")}
+    build = subprocess.run([str(Path(sys.executable).parent / "colcon"), "build",
+                            "--packages-up-to", "ocmpc_planner"], cwd=ws, env=env,
+                           capture_output=True, text=True, timeout=300)
+    assert build.returncode == 0, build.stdout[-2000:] + build.stderr[-2000:]
+    share = ws / "install" / "ocmpc_planner" / "share" / "ocmpc_planner" / "models"
+    assert (share / "forward_in.safetensors").is_file() and (share / "forward_in.md").is_file()
+    assert (ws / "install" / "ocmpc_perception" / "share" / "ocmpc_perception" / "models"
+            / "correction.safetensors").is_file()
+    from ocmpc_bringup.process_graph import isolated_ros_env, release_ros_domain
+
+    run_env = isolated_ros_env()
+    for k in ("AMENT_PREFIX_PATH", "COLCON_PREFIX_PATH", "PYTHONPATH"):
+        run_env.pop(k, None)
+    log = tmp_path / "planner.log"
+    cwd = tmp_path / "elsewhere"
+    cwd.mkdir()
+    with open(log, "wb") as out:
+        proc = subprocess.Popen(
+            ["bash", "-c", f"source {ws}/install/setup.bash && exec "
+             f"{ws}/install/ocmpc_planner/lib/ocmpc_planner/planner --ros-args -p compile:=false"],
+            cwd=cwd, env=run_env, stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 90
+        while time.monotonic() < deadline and "planner ready" not in log.read_text() \
+                and proc.poll() is None:
+            time.sleep(0.2)
+        assert "planner ready" in log.read_text(), log.read_text()[-2000:]
+    finally:
+        os.killpg(proc.pid, 9)
+        proc.wait()
+        release_ros_domain(int(run_env["ROS_DOMAIN_ID"]))

@@ -11,14 +11,10 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        # shipped weights (top-level models/), so nodes find them by name from any directory
-        (
-            'share/' + package_name + '/models',
-            glob('../../models/correction*.safetensors')
-            + glob('../../models/correction*.json')
-            + glob('../../models/segmenter*.safetensors')
-            + glob('../../models/segmenter*.json'),
-        ),
+        # the shipped weights and their cards live in this package (models/, linked from the
+        # repository's top-level models/), so a workspace of src/ alone installs them and nodes
+        # find them by name from any directory
+        ('share/' + package_name + '/models', sorted(glob('models/*'))),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

@@ -27,10 +27,12 @@ def weights_paths(stem: Path | str) -> tuple[Path, Path]:
 
 
 def save_weights(stem: Path | str, state_dict: dict, config: dict) -> Path:
-    """Write `<stem>.safetensors` and `<stem>.json`; returns the safetensors path."""
+    """Write `<stem>.safetensors` and `<stem>.json`; returns the safetensors path. A file that
+    is a symlink (models/ links to the weights shipped in src/<package>/models) is written where
+    it points, so the link stays."""
     from safetensors.torch import save_file
 
-    tensors_path, config_path = weights_paths(stem)
+    tensors_path, config_path = (Path(os.path.realpath(p)) for p in weights_paths(stem))
     tensors_path.parent.mkdir(parents=True, exist_ok=True)
     tmp_t, tmp_c = (
         tensors_path.with_suffix(".safetensors.partial"),
