@@ -1,10 +1,14 @@
-"""/diagnostics over DDS: every node of the demo graph reports its health there, and a camera that
-stops turns segmentation's entry WARN within 2 s. Real processes."""
+"""Bring-up checks over DDS on the demo graph: every node reports its health on /diagnostics, and a
+camera that stops turns segmentation's entry WARN within 2 s; parameters set at runtime are either
+applied (the planner's CEM samples: the next plan searches with them) or refused with a reason.
+Real processes."""
 
 import time
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
 
 from ocmpc_bringup.demo_graph import demo_graph
 from ocmpc_bringup.process_graph import ProcessGraph
@@ -17,7 +21,7 @@ pytestmark = pytest.mark.graph
 
 def test_every_node_reports_on_diagnostics_and_a_stalled_camera_turns_warn(tmp_path):
     env = isolated_test_env()
-    specs = demo_graph(seed=1, max_steps=3, camera={"camera": "model", "noise": "none"},
+    specs = demo_graph(seed=1, max_steps=6, camera={"camera": "model", "noise": "none"},
                        planner={"compile": False})
     names = {s.name for s in specs}
     with ProcessGraph(tmp_path, env) as g:
@@ -31,8 +35,33 @@ def test_every_node_reports_on_diagnostics_and_a_stalled_camera_turns_warn(tmp_p
 
         probe.node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, store,
                                        topics.RELIABLE_QOS)
+        probe.watch(DiagnosticStatus, topics.PLANNER_STATUS, topics.RELIABLE_QOS)
         logs = lambda: "\n".join(f"--- {n}\n{g.log(n)[-800:]}" for n in g.procs)  # noqa: E731
         try:
+            # runtime parameters first, while the episode has barely begun
+            def set_(node: str, name: str, value: ParameterValue):
+                return probe.call(SetParameters, f"/{node}/set_parameters", SetParameters.Request(
+                    parameters=[Parameter(name=name, value=value)]), timeout_s=60).results[0]
+
+            integer = lambda v: ParameterValue(type=ParameterType.PARAMETER_INTEGER,  # noqa: E731
+                                               integer_value=v)
+            text = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value="other")
+            refused = set_("planner", "forward_model", text)
+            assert not refused.successful and "read-only while planner runs" in refused.reason
+            refused = set_("segmentation", "method", text)
+            assert not refused.successful and "read-only" in refused.reason, refused.reason
+            refused = set_("planner", "elites", integer(500))  # more elites than samples
+            assert not refused.successful and "elites <= samples" in refused.reason, refused
+            refused = set_("planner", "samples", integer(1))  # below the parameter's range
+            assert not refused.successful, refused
+            assert set_("planner", "samples", integer(64)).successful
+            n = len(probe.history.get(topics.PLANNER_STATUS, []))
+            searched = probe.spin_until(lambda: next(
+                (v["samples"] for s in probe.history.get(topics.PLANNER_STATUS, [])[n:]
+                 if "samples" in (v := {kv.key: kv.value for kv in s.values})), None), 90,
+                "a plan after the set")
+            assert searched == "64", searched  # the default searches 200
+
             probe.spin_until(lambda: names <= set(entries), 90,
                              f"an entry from each of {sorted(names)}")
             seg = lambda: entries["segmentation"][-1][1]  # noqa: E731

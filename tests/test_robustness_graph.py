@@ -320,3 +320,4 @@ def test_planner_refuses_a_goal_with_another_object_count(graph, cell):
         10,
         "the refusal in the log",
     )
+

@@ -13,7 +13,12 @@ from typing import Callable
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -57,6 +62,7 @@ def run_node(
     node = None
     try:
         node = make_node()
+        guard_parameters(node, getattr(node, "runtime_parameters", {}))
         if until is None:
             rclpy.spin(node)
         else:
@@ -77,6 +83,30 @@ def run_node(
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+# applied by rclpy itself at runtime
+ALWAYS_SETTABLE = ("use_sim_time",)
+
+
+def guard_parameters(node: Node, applied: dict[str, Callable[[object], str | None]]) -> None:
+    """Runtime parameter sets (`ros2 param set`, a parameter client): a parameter in `applied`
+    is handed to its function, which applies it or returns why it cannot; every other one was
+    read at start-up only, so a set is refused with that reason instead of being accepted and
+    silently ignored. Ranges are checked by rclpy from each descriptor first (`int_range`,
+    `float_range`). `run_node` installs this for every node (`node.runtime_parameters`)."""
+    def on_set(params):
+        for param in params:
+            if param.name not in applied and param.name not in ALWAYS_SETTABLE:
+                return SetParametersResult(successful=False, reason=(
+                    f"{param.name} is read-only while {node.get_name()} runs (read at start-up): "
+                    f"restart it with -p {param.name}:=..."))
+        for param in params:
+            if param.name in applied and (why := applied[param.name](param.value)):
+                return SetParametersResult(successful=False, reason=why)
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(on_set)
 
 
 def declare_torch_threads(node: Node, default: int) -> int:

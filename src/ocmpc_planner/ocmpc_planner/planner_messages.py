@@ -25,7 +25,8 @@ LEVELS = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN, ERROR: Diagnosti
 
 def status_message(report: Report, last_push: dict[str, float] | None = None) -> DiagnosticStatus:
     """/ocmpc/planner/status: state, step, distances (if known), the last push's timings
-    (image_to_push_ms: camera frame -> push sent; plan_ms: of that, planning; frames_behind)."""
+    (image_to_push_ms: camera frame -> push sent; plan_ms: of that, planning; frames_behind;
+    rollout; samples: the CEM's)."""
     values = [
         KeyValue(key="state", value=report.state),
         KeyValue(key="step", value=str(report.step)),
@@ -60,6 +61,14 @@ def first_push_line(inputs_since_s: float, started_s: float, rollout: str) -> st
     return (f"first push planned {now - inputs_since_s:.2f} s after the planner had a frame, "
             f"the tracked objects and the goal ({now - started_s:.1f} s after the node "
             f"started), {rollout} rollout")
+
+
+def searched_samples(controller) -> int | None:
+    """The CEM samples per iteration of the controller's last plan (the wider search's after a
+    stall; None: a controller without a CEM)."""
+    cem = getattr(controller, "stall_cem" if getattr(controller, "widened", False) else "cem",
+                  None)
+    return None if cem is None else cem.config.samples
 
 
 def health(episode: PushEpisode | None, last_push: dict, inputs: dict[str, bool]):

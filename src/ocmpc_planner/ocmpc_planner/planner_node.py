@@ -4,6 +4,7 @@ which frame to observe, done / failed), in the model view of the camera images."
 from __future__ import annotations
 
 import time
+from functools import partial
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseArray
@@ -32,7 +33,7 @@ from .background_compile import exit_now_if_compiling
 from .episode import ERROR, FAILED, PLANNING, PushEpisode, Report
 from .forward_model import ForwardModel
 from .mpc import ObjectCentricMPC, compile_in_background
-from .planner_parameters import declare_planner_parameters
+from .planner_parameters import CEM_RUNTIME, apply_cem_parameter, declare_planner_parameters
 
 
 class PlannerNode(Node):
@@ -71,10 +72,17 @@ class PlannerNode(Node):
             self.create_subscription(msg_type, topic, callback, topic_qos)
         self.reset_tracker = self.create_client(Trigger, topics.TRACKER_RESET)
         self.create_timer(0.5, self._watchdog)
+        self.runtime_parameters = {n: partial(self._set_cem, n) for n in CEM_RUNTIME}
         NodeDiagnostics(self, lambda: messages.health(self.episode, self.last_push, {
             "the camera": self.camera.ready, "a goal": self.goal_objects is not None,
             "tracked objects": self.tracked is not None}), hardware_id="planner")
         self.get_logger().info(f"planner ready: {self.mpc_config.cem}")
+
+    def _set_cem(self, name: str, value: int) -> str | None:
+        controller = self.episode.controller if self.episode is not None else None
+        self.settings, why = apply_cem_parameter(self.settings, controller, name, value)
+        self.mpc_config = self.settings.mpc
+        return why
 
     def _now(self) -> float:
         return seconds(self.get_clock().now().to_msg())
@@ -162,7 +170,8 @@ class PlannerNode(Node):
         self.last_push = {"image_to_push_ms": 1000 * (seconds(header.stamp) - self.plan_from_s),
                           "plan_ms": outcome.plan_ms,
                           "frames_behind": self.frames.count_newer(self.plan_from_s),
-                          "rollout": self.episode.controller.rollout_path}
+                          "rollout": self.episode.controller.rollout_path,
+                          "samples": messages.searched_samples(self.episode.controller)}
         self.pub_push.publish(push_to_msg(*outcome.push, self.mpc_config.table_z, header))
         self.episode.push_sent(seconds(header.stamp), self._now())
         if self.inputs_since_s is not None:  # the episode's first push

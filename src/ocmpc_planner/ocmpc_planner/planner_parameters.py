@@ -7,7 +7,7 @@ the pure cores; the parameter table in docs/interfaces.md lists the same names a
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
@@ -133,3 +133,25 @@ def declare_planner_parameters(node: Node) -> PlannerSettings:
                             done_needs_detections=bool(p("done_needs_detections")))
     return PlannerSettings(str(p("forward_model")), mpc, episode, envelope, int(p("seed")), device,
                            push_subscribers)
+
+
+# applied while the planner runs: the next plan searches with them (`apply_cem_parameter`)
+CEM_RUNTIME = ("samples", "elites", "iterations")
+
+
+def apply_cem_parameter(settings: PlannerSettings, controller, name: str,
+                        value: object) -> tuple[PlannerSettings, str | None]:
+    """A runtime set of the CEM's samples / elites / iterations: the settings for later episodes
+    and the running episode's controller (`controller.cem`, if any) take it from the next plan;
+    (the settings unchanged, why) if the combination is invalid (elites > samples)."""
+    try:
+        cem = replace(settings.mpc.cem, **{name: int(value)})
+        stall = settings.mpc.stall_cem
+        if name == "elites":
+            stall = replace(stall, elites=cem.elites)
+    except ValueError as exc:
+        return settings, f"{name} {value} refused: {exc}"
+    settings = replace(settings, mpc=replace(settings.mpc, cem=cem, stall_cem=stall))
+    if controller is not None and hasattr(controller, "cem"):
+        controller.cem.config, controller.stall_cem.config = cem, stall
+    return settings, None
