@@ -57,20 +57,25 @@ def test_the_graph_has_the_five_nodes_with_one_scene():
     assert arm[0].parameters["robot"] == "sawyer" and arm[1].when == ("robot", "sawyer")
 
 
-def test_the_launch_file_starts_the_demo_graph(monkeypatch):
-    """ros2 launch is not installable here: stand-ins record what the launch file builds."""
-    made = []
+class LaunchConfiguration:
+    """Stand-in for launch's LaunchConfiguration: equal when it names the same argument."""
+
+    def __init__(self, *args, **kwargs):
+        self.args, self.kwargs = args, kwargs
+
+    def __eq__(self, other):
+        return isinstance(other, LaunchConfiguration) and self.args == other.args
+
+    __hash__ = None
+
+
+def launch_description(monkeypatch, launch_file: str):
+    """ros2 launch is not installable here: stand-ins record what a launch file builds; returns
+    (declared arguments -> defaults, the Node actions' keyword arguments)."""
 
     class Recorded:
         def __init__(self, *args, **kwargs):
             self.args, self.kwargs = args, kwargs
-            made.append(self)
-
-    class LaunchConfiguration(Recorded):
-        def __eq__(self, other):
-            return isinstance(other, LaunchConfiguration) and self.args == other.args
-
-        __hash__ = None
 
     stubs = {
         "launch": {"LaunchDescription": Recorded},
@@ -84,14 +89,17 @@ def test_the_launch_file_starts_the_demo_graph(monkeypatch):
         for k, v in attrs.items():
             setattr(module, k, v)
         monkeypatch.setitem(sys.modules, name, module)
-    path = ROOT / "src" / "ocmpc_bringup" / "launch" / "sim_demo.launch.py"
+    path = ROOT / "src" / "ocmpc_bringup" / "launch" / launch_file
     namespace: dict = {}
     exec(compile(path.read_text(), str(path), "exec"), namespace)
-    description = namespace["generate_launch_description"]()
-    actions = description.args[0]
-    declared = {
-        a.args[0]: a.kwargs["default_value"] for a in actions if "default_value" in a.kwargs
-    }
+    actions = namespace["generate_launch_description"]().args[0]
+    declared = {a.args[0]: a.kwargs["default_value"] for a in actions
+                if "default_value" in a.kwargs}
+    return declared, [a.kwargs for a in actions if "executable" in a.kwargs]
+
+
+def test_the_launch_file_starts_the_demo_graph(monkeypatch):
+    declared, nodes = launch_description(monkeypatch, "sim_demo.launch.py")
     assert declared == {
         "seed": "0",
         "n_objects": "2",
@@ -101,7 +109,6 @@ def test_the_launch_file_starts_the_demo_graph(monkeypatch):
         "record": "false",
         "push_subscribers": "1",
     }
-    nodes = [a.kwargs for a in actions if "executable" in a.kwargs]
     expected = demo_graph(**{k: LaunchConfiguration(k) for k in declared
                              if k not in ("record", "push_subscribers")},
                           planner={"push_subscribers": LaunchConfiguration("push_subscribers")},
@@ -175,3 +182,28 @@ def test_a_saved_goal_takes_the_goal_publishers_place():
     assert (spec.package, spec.executable, spec.arguments) == (
         "ocmpc_bringup", "goal_image", ("publish", "/cell/goal.png"))
     assert all(s.arguments == () for s in demo_graph())  # the default graph passes none
+
+
+def test_the_cell_launch_file_starts_the_cell_graph_with_the_kinect_and_controller_remaps(
+        monkeypatch):
+    from ocmpc_bringup.demo_graph import cell_graph
+
+    declared, nodes = launch_description(monkeypatch, "cell.launch.py")
+    assert declared == {"namespace": "", "kinect": "/kinect2/qhd",
+                        "controller": "joint_trajectory_controller", "speed_ratio": "0.1",
+                        "max_steps": "40"}
+    assert [n["name"] for n in nodes] == ["segmentation", "tracker", "planner", "push_executor"]
+    assert all(n["namespace"] == LaunchConfiguration("namespace") for n in nodes)
+    kinect = LaunchConfiguration("kinect")
+    seg = dict(nodes[0]["remappings"])
+    assert seg["camera/color/image_raw"] == [kinect, "/image_color_rect"]
+    assert seg["camera/depth/image_raw"] == [kinect, "/image_depth_rect"]
+    executor = dict(nodes[3]["remappings"])
+    assert executor["joint_trajectory_controller/joint_trajectory"] == [
+        "/", LaunchConfiguration("controller"), "/joint_trajectory"]
+    # the same list without launch: what ProcessGraph passes on the command line
+    args = {s.name: s.ros_args() for s in cell_graph(namespace="/cell_a")}
+    assert args["segmentation"][-2:] == ["-r", "__ns:=/cell_a"]
+    assert "camera/color/image_raw:=/kinect2/qhd/image_color_rect" in args["segmentation"]
+    assert ("joint_trajectory_controller/joint_trajectory:=/joint_trajectory_controller/"
+            "joint_trajectory") in args["push_executor"]

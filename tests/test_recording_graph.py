@@ -59,7 +59,8 @@ def test_a_demo_episode_bag_holds_the_graph_and_replays_to_the_same_tracking(tmp
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
     pushes = json.loads((out / "summary.json").read_text())["steps"]
     bag = out / "episode_bag"
-    counts = _mcap_counts(bag)
+    # the bag holds full names (the graph's are relative; its nodes ran in the root namespace)
+    counts = {t.lstrip("/"): n for t, n in _mcap_counts(bag).items()}
     graph_topics = {topics.COLOR_IMAGE, topics.COLOR_INFO, topics.DEPTH_IMAGE, topics.DEPTH_INFO,
                     topics.CAMERA_POSE, topics.GOAL_IMAGE, topics.SIM_OBJECT_POSES, *REDONE,
                     topics.PUSH, topics.PUSH_STATUS, topics.PREDICTED_OBJECTS,
@@ -77,7 +78,7 @@ def test_a_demo_episode_bag_holds_the_graph_and_replays_to_the_same_tracking(tmp
 
     # replay everything but perception's own outputs into fresh segmentation + tracker nodes
     live = _tracked_by_stamp(deserialize_message(m.raw, PoseArray)
-                             for m in bag_messages(bag, {topics.TRACKED_OBJECTS}))
+                             for m in bag_messages(bag, {topics.resolved(topics.TRACKED_OBJECTS)}))
     env = isolated_test_env()
     specs = {s.name: s for s in demo_graph()}
     with ProcessGraph(tmp_path / "replay_logs", env) as g:

@@ -31,6 +31,7 @@ def generate_launch_description() -> LaunchDescription:
                 name=spec.name,
                 parameters=[spec.parameters],
                 arguments=list(spec.arguments),
+                namespace=spec.namespace,
                 output="screen",
                 additional_env=dds_environment(),  # Kinect frames through shared memory
                 condition=LaunchConfigurationEquals(*spec.when) if spec.when else None,

@@ -142,6 +142,7 @@ def run_episode(
     from ocmpc_core.model_view import ModelView
     from ocmpc_core.pose_messages import msg_to_poses
     from ocmpc_sim_bridge.camera_presets import DEFAULT_PRESET, cell_config
+    from ocmpc_sim_bridge.goal_publisher_node import SIM_GOAL_POSES
 
     from .goal_file import GoalFileError, load_goal
 
@@ -207,7 +208,7 @@ def run_episode(
     from ocmpc_core.image_codec import decode_rgb
 
     goal_msgs, truth_msgs = (
-        rec.history.get("/sim/goal_poses", []),
+        rec.history.get(SIM_GOAL_POSES, []),
         rec.history.get(t.SIM_OBJECT_POSES, []),
     )
     goal = None  # the goal's true object positions (N, 3)

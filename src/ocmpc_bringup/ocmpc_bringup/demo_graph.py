@@ -8,7 +8,7 @@ driver, the push executor and your goal image take their places. No rclpy here.
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 
 @dataclass(frozen=True)
@@ -20,12 +20,20 @@ class NodeSpec:
     arguments: tuple[str, ...] = ()  # command-line arguments before --ros-args
     # (launch argument, value): started only when the argument has this value (ros2 launch)
     when: tuple[str, str] | None = None
+    namespace: str = ""  # "" : the root namespace; the graph's topic names resolve in it
+    # (graph name, the cell's name): the name as a string, or parts to join (launch substitutions)
+    remaps: tuple[tuple[str, object], ...] = ()
 
     def ros_args(self) -> list[str]:
-        """The parameters as `--ros-args` items: ['-p', 'name:=value', ...]."""
-        return [
-            item for k, v in self.parameters.items() for item in ("-p", f"{k}:={_ros_value(v)}")
-        ]
+        """The parameters, remaps and namespace as `--ros-args` items: ['-p', 'name:=value',
+        ..., '-r', 'from:=to', ..., '-r', '__ns:=/ns']."""
+        items = [i for k, v in self.parameters.items() for i in ("-p", f"{k}:={_ros_value(v)}")]
+        items += [i for a, b in self.remaps for i in ("-r", f"{a}:={_joined(b)}")]
+        return items + (["-r", f"__ns:={self.namespace}"] if self.namespace else [])
+
+
+def _joined(parts: object) -> str:
+    return "".join(map(str, parts)) if isinstance(parts, (list, tuple)) else str(parts)
 
 
 def _ros_value(value: object) -> str:
@@ -62,6 +70,7 @@ def demo_graph(
     robot: object = "sawyer",
     record: object = None,
     goal_image: str | None = None,
+    namespace: str = "",
 ) -> list[NodeSpec]:
     """The simulated cell and the whole ocmpc graph. Values may be launch substitutions.
     `camera`: the sim camera's parameters (camera, image_width, noise, ...) for the bridge and the
@@ -69,14 +78,15 @@ def demo_graph(
     (default): the bridge simulates the arm and `push_executor` drives it, as on the real cell;
     "finger": the bridge's floating finger executes pushes itself (fast). `record`: a bag folder
 that episode_recorder writes every topic of the episode to (None: no recording). `goal_image`: a
-saved goal (`goal_image capture`) published instead of the goal publisher's rendered goal."""
+saved goal (`goal_image capture`) published instead of the goal publisher's rendered goal.
+`namespace`: every node in it (the graph's names are relative: two namespaces, two cells)."""
     scene = {"seed": seed, "n_objects": n_objects, **(camera or {})}
     executor = NodeSpec("push_executor", "ocmpc_sawyer", "push_executor", when=("robot", "sawyer"))
     arm = [] if robot == "finger" else [executor]  # a substitution: the launch file decides
     bag = [] if record in (None, False, "", "false") else [NodeSpec(
         "episode_recorder", "ocmpc_recording", "episode_recorder", {"out": record},
         when=("record", "true"))]
-    return [
+    specs = [
         *bag,  # first: it records from the first message on
         NodeSpec("sim_bridge", "ocmpc_sim_bridge", "sim_bridge", {**scene, "robot": robot}),
         *arm,
@@ -94,6 +104,39 @@ saved goal (`goal_image capture`) published instead of the goal publisher's rend
             "goal_image", "ocmpc_bringup", "goal_image", arguments=("publish", str(goal_image))
         ),
     ]
+    return [replace(spec, namespace=namespace) for spec in specs] if namespace else specs
+
+
+# iai_kinect2's streams under its prefix (e.g. /kinect2/qhd): registered colour and depth
+KINECT2_STREAMS = (("camera/color/image_raw", "/image_color_rect"),
+                   ("camera/color/camera_info", "/camera_info"),
+                   ("camera/depth/image_raw", "/image_depth_rect"),
+                   ("camera/depth/camera_info", "/camera_info"))
+
+
+def cell_graph(
+    kinect: object = "/kinect2/qhd",
+    controller: object = "joint_trajectory_controller",
+    speed_ratio: object = 0.1,
+    max_steps: object = 40,
+    namespace: object = "",
+) -> list[NodeSpec]:
+    """The ocmpc nodes on the real cell: segmentation (depth), tracker, planner and push_executor.
+    The cell brings the rest: the Kinect V2 driver (its streams under `kinect`), the Sawyer's
+    ros2_control `controller`, the camera extrinsics and the user's goal (`goal_image
+    publish`). Values may be launch substitutions (`launch/cell.launch.py`)."""
+    camera = tuple((ours, (kinect, suffix)) for ours, suffix in KINECT2_STREAMS)
+    trajectory = (("joint_trajectory_controller/joint_trajectory",
+                   ("/", controller, "/joint_trajectory")),)
+    specs = [
+        NodeSpec("segmentation", "ocmpc_perception", "segmentation", {"method": "depth"},
+                 remaps=camera),
+        NodeSpec("tracker", "ocmpc_perception", "tracker"),
+        NodeSpec("planner", "ocmpc_planner", "planner", {"max_steps": max_steps}),
+        NodeSpec("push_executor", "ocmpc_sawyer", "push_executor", {"speed_ratio": speed_ratio},
+                 remaps=camera + trajectory),
+    ]
+    return [replace(spec, namespace=namespace) for spec in specs]
 
 
 def recording_graph(
@@ -119,6 +162,6 @@ def recording_graph(
         NodeSpec("push_recorder", "ocmpc_recording", "push_recorder",
                  {"out_dir": out_dir, "pushes_per_video": pushes_per_video}),
         NodeSpec("random_pusher", "ocmpc_recording", "random_pusher",
-                 {"pushes": pushes, "seed": seed, "reset_service": "/sim/reset",
+                 {"pushes": pushes, "seed": seed, "reset_service": "sim/reset",
                   "reset_every": pushes_per_video}),
     ]

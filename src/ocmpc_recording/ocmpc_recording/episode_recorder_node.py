@@ -31,10 +31,12 @@ class EpisodeRecorderNode(Node):
         self.declare_parameter("discovery_period_s", 0.5,
                                float_range("how often new topics are looked for (s)", 0.05, 60))
         out = str(self.get_parameter("out").value)
-        self.only = {t for t in self.get_parameter("topics").value if t}
+        # full names (the graph's are relative: this node's namespace is the graph's)
+        self.only = {self.resolve_topic_name(t) for t in self.get_parameter("topics").value if t}
         self.bag = EpisodeBagWriter(out)  # BagError (a ValueError) if it exists: exit 2
         self.subs: dict[str, object] = {}
-        for topic, (msgtype, latched) in topics.GRAPH_TOPICS.items():
+        for name, (msgtype, latched) in topics.GRAPH_TOPICS.items():
+            topic = self.resolve_topic_name(name)
             if not self.only or topic in self.only:
                 self._subscribe(topic, msgtype, latched, best_effort=False)
         self.create_timer(float(self.get_parameter("discovery_period_s").value), self._discover)

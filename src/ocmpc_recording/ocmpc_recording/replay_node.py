@@ -20,6 +20,7 @@ from .episode_bag import BagError, bag_messages, bag_topics, message_class
 
 
 def replay(bag: str, exclude: set[str], rate: float, wait_s: float) -> dict[str, int]:
+    exclude = {n if n.startswith("/") else f"/{n}" for n in exclude}  # a bag has full names
     topics = [t for t in bag_topics(bag) if t.topic not in exclude]
     rclpy.init()
     node = rclpy.create_node("replay")

@@ -1,0 +1,44 @@
+"""`ros2 launch ocmpc_bringup cell.launch.py` — the ocmpc nodes on the real Sawyer + Kinect V2.
+
+Starts segmentation (depth), tracker, planner and push_executor (`ocmpc_bringup.demo_graph.
+cell_graph`) with the Kinect V2 driver's streams remapped onto the graph's camera topics and the
+executor's trajectories onto the Sawyer's ros2_control controller. The cell brings the driver, the
+controller, the camera extrinsics and the goal (`ros2 run ocmpc_bringup goal_image publish
+goal.png`). `namespace:=cell_a` puts every node (and so every graph topic) under /cell_a: two
+cells in one ROS domain each talk only to themselves. docs/real_cell.md walks through it.
+"""
+
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+from ocmpc_bringup.demo_graph import cell_graph, dds_environment
+
+ARGUMENTS = {
+    "namespace": "",  # "" : the root namespace
+    "kinect": "/kinect2/qhd",  # iai_kinect2's prefix: qhd registered colour + depth
+    "controller": "joint_trajectory_controller",  # the Sawyer's JointTrajectoryController
+    "speed_ratio": "0.1",  # share of the joint velocity limits: start slow on the real arm
+    "max_steps": "40",  # push budget per episode
+}
+
+
+def generate_launch_description() -> LaunchDescription:
+    values = {name: LaunchConfiguration(name) for name in ARGUMENTS}
+    return LaunchDescription(
+        [DeclareLaunchArgument(name, default_value=default) for name, default in ARGUMENTS.items()]
+        + [
+            Node(
+                package=spec.package,
+                executable=spec.executable,
+                name=spec.name,
+                namespace=spec.namespace,
+                parameters=[spec.parameters],
+                remappings=[(ours, list(theirs)) for ours, theirs in spec.remaps],
+                output="screen",
+                additional_env=dds_environment(),  # Kinect frames through shared memory
+            )
+            for spec in cell_graph(**values)
+        ]
+    )
