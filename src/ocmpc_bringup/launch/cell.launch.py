@@ -8,12 +8,8 @@ goal.png`). `namespace:=cell_a` puts every node (and so every graph topic) under
 cells in one ROS domain each talk only to themselves. docs/real_cell.md walks through it.
 """
 
-from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
-from launch.substitutions import LaunchConfiguration
-from launch_ros.actions import Node
-
-from ocmpc_bringup.demo_graph import cell_graph, dds_environment
+from ocmpc_bringup.demo_graph import cell_graph
+from ocmpc_bringup.launch_actions import launch_description
 
 ARGUMENTS = {
     "namespace": "",  # "" : the root namespace
@@ -24,21 +20,5 @@ ARGUMENTS = {
 }
 
 
-def generate_launch_description() -> LaunchDescription:
-    values = {name: LaunchConfiguration(name) for name in ARGUMENTS}
-    return LaunchDescription(
-        [DeclareLaunchArgument(name, default_value=default) for name, default in ARGUMENTS.items()]
-        + [
-            Node(
-                package=spec.package,
-                executable=spec.executable,
-                name=spec.name,
-                namespace=spec.namespace,
-                parameters=[spec.parameters],
-                remappings=[(ours, list(theirs)) for ours, theirs in spec.remaps],
-                output="screen",
-                additional_env=dds_environment(),  # Kinect frames through shared memory
-            )
-            for spec in cell_graph(**values)
-        ]
-    )
+def generate_launch_description():
+    return launch_description(ARGUMENTS, lambda values: cell_graph(**values))

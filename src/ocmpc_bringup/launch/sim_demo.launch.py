@@ -4,13 +4,8 @@ For machines with ROS 2 launch (a full apt install). Without it, `ros2 run ocmpc
 starts the same processes. Both take the node list from `ocmpc_bringup.demo_graph`.
 """
 
-from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
-from launch.conditions import LaunchConfigurationEquals
-from launch.substitutions import LaunchConfiguration
-from launch_ros.actions import Node
-
-from ocmpc_bringup.demo_graph import dds_environment, demo_graph
+from ocmpc_bringup.demo_graph import demo_graph
+from ocmpc_bringup.launch_actions import launch_description
 
 ARGUMENTS = {"seed": "0", "n_objects": "2", "goal_distance_m": "0.15", "max_steps": "40",
              "robot": "sawyer",  # robot:=finger: the bridge's floating finger, no push_executor
@@ -20,25 +15,7 @@ ARGUMENTS = {"seed": "0", "n_objects": "2", "goal_distance_m": "0.15", "max_step
              "push_subscribers": "1"}
 
 
-def generate_launch_description() -> LaunchDescription:
-    values = {name: LaunchConfiguration(name) for name in ARGUMENTS}
-    return LaunchDescription(
-        [DeclareLaunchArgument(name, default_value=default) for name, default in ARGUMENTS.items()]
-        + [
-            Node(
-                package=spec.package,
-                executable=spec.executable,
-                name=spec.name,
-                parameters=[spec.parameters],
-                arguments=list(spec.arguments),
-                namespace=spec.namespace,
-                output="screen",
-                additional_env=dds_environment(),  # Kinect frames through shared memory
-                condition=LaunchConfigurationEquals(*spec.when) if spec.when else None,
-            )
-            for spec in demo_graph(**{k: v for k, v in values.items()
-                                      if k not in ("record", "push_subscribers")},
-                                   planner={"push_subscribers": values["push_subscribers"]},
-                                   record="out/episode_bag")
-        ]
-    )
+def generate_launch_description():
+    return launch_description(ARGUMENTS, lambda values: demo_graph(
+        **{k: v for k, v in values.items() if k not in ("record", "push_subscribers")},
+        planner={"push_subscribers": values["push_subscribers"]}, record="out/episode_bag"))
