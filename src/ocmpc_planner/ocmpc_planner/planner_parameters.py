@@ -104,7 +104,11 @@ def declare_planner_parameters(node: Node) -> PlannerSettings:
                     "compiled (same pushes); stays eager where it cannot compile"))
     push_subscribers = declare_push_subscribers(
         node, 1, "the executor, plus one per recorder or monitor that must see every push")
-    declare_torch_threads(node, 0)  # torch's own choice: the planner is the graph's heavy part
+    # one intra-op thread: the cores are shared with the camera, perception and the arm, and a
+    # parallel region whose other thread is descheduled waits (measured in the demo graph on 2
+    # cores, eager plans: one thread 160 ms median, torch's default of two 1.1-1.2 s; compiled
+    # plans unloaded: the same with one or two)
+    declare_torch_threads(node, 1)
     envelope = declare_push_envelope(node)
     p = lambda n: node.get_parameter(n).value  # noqa: E731
     device = str(p("device"))
