@@ -70,14 +70,26 @@ class Probe:
         while time.monotonic() < deadline:
             self.executor.spin_once(timeout_sec=0.05)
 
-    def call(self, srv_type, name: str, request, timeout_s: float = 15.0):
-        """Call a service over DDS and return its response."""
+    def call(self, srv_type, name: str, request, timeout_s: float = 15.0,
+             resend_s: float | None = None):
+        """Call a service over DDS and return its response. `resend_s` (for idempotent services
+        only, e.g. parameters): send the request again after that long without a reply — a
+        reply sent before the server's writer has matched this new client's reader is lost
+        (seen once in a fresh-clone run: a parameter set never answered in 60 s)."""
         client = self.node.create_client(srv_type, name)
         self.spin_until(client.service_is_ready, timeout_s, f"service {name}")
-        future = client.call_async(request)
-        self.spin_until(future.done, timeout_s, f"the reply of {name}")
+        deadline = time.monotonic() + timeout_s
+        futures = [client.call_async(request)]
+        while not any(f.done() for f in futures):
+            if time.monotonic() > deadline:
+                raise AssertionError(f"timed out after {timeout_s:.0f} s waiting for the reply of "
+                                     f"{name}")
+            self.executor.spin_once(timeout_sec=0.05)
+            if resend_s is not None and time.monotonic() > deadline - timeout_s + resend_s * len(
+                    futures):
+                futures.append(client.call_async(request))
         self.node.destroy_client(client)
-        return future.result()
+        return next(f for f in futures if f.done()).result()
 
     def close(self) -> None:
         self.executor.shutdown()

@@ -41,7 +41,8 @@ def test_every_node_reports_on_diagnostics_and_a_stalled_camera_turns_warn(tmp_p
             # runtime parameters first, while the episode has barely begun
             def set_(node: str, name: str, value: ParameterValue):
                 return probe.call(SetParameters, f"/{node}/set_parameters", SetParameters.Request(
-                    parameters=[Parameter(name=name, value=value)]), timeout_s=60).results[0]
+                    parameters=[Parameter(name=name, value=value)]), timeout_s=60,
+                    resend_s=5.0).results[0]
 
             integer = lambda v: ParameterValue(type=ParameterType.PARAMETER_INTEGER,  # noqa: E731
                                                integer_value=v)

@@ -245,12 +245,13 @@ def test_every_numeric_parameter_has_a_range_and_out_of_range_sets_are_refused(g
     checked = 0
     for node in NODES:
         names = probe.call(
-            ListParameters, f"/{node}/list_parameters", ListParameters.Request()
+            ListParameters, f"/{node}/list_parameters", ListParameters.Request(), resend_s=5.0
         ).result.names
         descriptors = probe.call(
             DescribeParameters,
             f"/{node}/describe_parameters",
             DescribeParameters.Request(names=names),
+            resend_s=5.0,
         ).descriptors
         numeric = [
             d
@@ -277,6 +278,7 @@ def test_every_numeric_parameter_has_a_range_and_out_of_range_sets_are_refused(g
                 SetParameters,
                 f"/{node}/set_parameters",
                 SetParameters.Request(parameters=[Parameter(name=d.name, value=value)]),
+                resend_s=5.0,
             ).results[0]
             assert not result.successful, f"{node}.{d.name} accepted an out-of-range value"
             checked += 1
@@ -288,6 +290,7 @@ def test_every_numeric_parameter_has_a_range_and_out_of_range_sets_are_refused(g
             SetParameters,
             f"/{node}/set_parameters",
             SetParameters.Request(parameters=[Parameter(name="workspace_x_max", value=value)]),
+            resend_s=5.0,
         ).results[0]
         assert not result.successful and "read-only" in result.reason, result
     print(
