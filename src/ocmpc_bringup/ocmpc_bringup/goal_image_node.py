@@ -98,7 +98,7 @@ def capture(out: Path, timeout_s: float, args: list[str] | None) -> int:
             print(f"goal_image capture: nothing saved: {exc}", file=sys.stderr)
             return 1
         goal = GoalImage(rgb, out, seconds(node.frame.header.stamp), node.frame.header.frame_id,
-                         camera.resized(rgb.shape[1], rgb.shape[0]), node.true_poses())
+                         view.camera, node.true_poses())
         png, side = save_goal(goal)
         n = _objects_in_view(view.image(rgb), view)
         print(f"goal_image capture: wrote {png} ({rgb.shape[1]}x{rgb.shape[0]}) and {side}; "

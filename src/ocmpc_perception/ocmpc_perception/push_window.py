@@ -22,7 +22,6 @@ from ocmpc_core.push_answer import PUSH_TIMEOUT_S, PendingPush, PushAnswer, Verd
 class PushWindow:
     def __init__(self, timeout_s: float = PUSH_TIMEOUT_S) -> None:
         self.pending = PendingPush(timeout_s)  # matches the answer to the push by its stamp
-        self.timeout_s = timeout_s
         self.predicted: np.ndarray | None = None  # (N, 3) in base
         self.resume_s: float | None = None  # frames from here on may be used (answered)
         self.keep_prediction = True

@@ -339,7 +339,7 @@ class SegmentationNode(Node):
         if self.goal is not None and self.match_period_s > 0 and (
             now_s - self.match_drawn_s >= self.match_period_s
         ):
-            self._draw_match(msg.header)
+            self._draw_match(msg.header, *self.goal)
         if self.pending_goal is not None and self.registry.reference is not None:
             goal, self.pending_goal = self.pending_goal, None
             self._on_goal(goal)
@@ -379,11 +379,10 @@ class SegmentationNode(Node):
         table = self.registry.reference
         match = match_goal(table, goal)
         self.goal_key = key
-        self.goal = (goal, match)
-        self._draw_match(msg.header)
+        self._draw_match(msg.header, goal, match)
         problems = match.problems(table, goal)
+        self.goal = (goal, match) if match.usable else None  # a refused goal: picture only
         if not match.usable:
-            self.goal = None  # nothing to serve: the picture stays as drawn
             self._status(DiagnosticStatus.ERROR, (
                 f"goal refused: the goal shows {len(goal)} object(s), the table {len(table)}: "
                 + "; ".join(problems)))
@@ -396,9 +395,8 @@ class SegmentationNode(Node):
         else:
             self._status(DiagnosticStatus.OK, f"goal with {len(goal)} object(s) published")
 
-    def _draw_match(self, header: Header) -> None:
+    def _draw_match(self, header: Header, goal: list[Detection], match: GoalMatch) -> None:
         """The goal match on the newest view (the ids' first frame if none came since)."""
-        goal, match = self.goal
         view_rgb, table = self.last_frame
         picture = draw_goal_match(view_rgb, table, goal, match)
         self.pub_match.publish(image_codec.encode(picture, "rgb8", header))

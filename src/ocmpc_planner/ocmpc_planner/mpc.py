@@ -231,6 +231,11 @@ class ObjectCentricMPC(TrackedState):
             self.best_distance_px, self.stalled_plans = distance, 0
         else:
             self.stalled_plans += 1
+        return self.active_cem
+
+    @property
+    def active_cem(self) -> CrossEntropyPlanner:
+        """The search the next (or last) plan uses: the wider one while stalled."""
         return self.stall_cem if self.widened else self.cem
 
     @property

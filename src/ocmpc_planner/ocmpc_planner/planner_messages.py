@@ -66,8 +66,7 @@ def first_push_line(inputs_since_s: float, started_s: float, rollout: str) -> st
 def searched_samples(controller) -> int | None:
     """The CEM samples per iteration of the controller's last plan (the wider search's after a
     stall; None: a controller without a CEM)."""
-    cem = getattr(controller, "stall_cem" if getattr(controller, "widened", False) else "cem",
-                  None)
+    cem = getattr(controller, "active_cem", None)
     return None if cem is None else cem.config.samples
 
 
