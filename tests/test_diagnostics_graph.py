@@ -57,11 +57,15 @@ def test_every_node_reports_on_diagnostics_and_a_stalled_camera_turns_warn(tmp_p
             assert not refused.successful, refused
             assert set_("planner", "samples", integer(64)).successful
             n = len(probe.history.get(topics.PLANNER_STATUS, []))
-            searched = probe.spin_until(lambda: next(
-                (v["samples"] for s in probe.history.get(topics.PLANNER_STATUS, [])[n:]
-                 if "samples" in (v := {kv.key: kv.value for kv in s.values})), None), 90,
-                "a plan after the set")
-            assert searched == "64", searched  # the default searches 200
+
+            def searched() -> list[str]:
+                return [v["samples"] for s in probe.history.get(topics.PLANNER_STATUS, [])[n:]
+                        if "samples" in (v := {kv.key: kv.value for kv in s.values})]
+
+            probe.spin_until(lambda: "64" in searched(), 90, "a plan with 64 samples")
+            # the default searches 200; at most the plan under way when the set came used it
+            assert searched().index("64") <= 1 and "200" not in searched()[
+                searched().index("64"):], searched()
 
             probe.spin_until(lambda: names <= set(entries), 90,
                              f"an entry from each of {sorted(names)}")
