@@ -32,10 +32,16 @@ $(VENV)/.installed: requirements.txt constraints.txt
 	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt -c constraints.txt
 	@touch $@
 
+# Interface packages the environment lacks (tf2_msgs from the PyPI wheels; an apt install has it)
+# are built from interfaces/ into the same install tree, with the venv as their CMake/ament prefix.
 build: $(INSTALL)/.built
-$(INSTALL)/.built: $(VENV)/.installed $(SOURCES)
-	cd ros_ws && ../$(VENV)/bin/colcon build --build-base build$(SUFFIX) --install-base install$(SUFFIX) \
-	  --event-handlers console_stderr-
+$(INSTALL)/.built: $(VENV)/.installed $(SOURCES) $(wildcard interfaces/*/* interfaces/*/*/*)
+	cd ros_ws && extra="$$(../scripts/interfaces-to-build ../$(PY) install$(SUFFIX))" && \
+	  if [ -n "$$extra" ]; then prefix="$(abspath $(VENV))"; export PATH="$$prefix/bin:$$PATH" \
+	    AMENT_PREFIX_PATH="$$prefix$${AMENT_PREFIX_PATH:+:$$AMENT_PREFIX_PATH}" \
+	    CMAKE_PREFIX_PATH="$$prefix$${CMAKE_PREFIX_PATH:+:$$CMAKE_PREFIX_PATH}"; fi && \
+	  ../$(VENV)/bin/colcon build --base-paths . $$extra --build-base build$(SUFFIX) \
+	    --install-base install$(SUFFIX) --event-handlers console_stderr-
 	@touch $@
 
 lint: bootstrap

@@ -4,15 +4,18 @@ contradicts, and camera input of the wrong size."""
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
-from geometry_msgs.msg import PoseArray, PoseStamped
+from geometry_msgs.msg import PoseArray
 from sensor_msgs.msg import CameraInfo, Image
+from tf2_msgs.msg import TFMessage
 
 from ocmpc_bringup.demo_graph import demo_graph
 from ocmpc_bringup.process_graph import ProcessGraph
 from ocmpc_core import image_codec, topics
+from ocmpc_core.camera_model import CameraModel
 from ocmpc_core.model_view import MODEL_SIZE, ModelView
-from ocmpc_core.pose_messages import camera_from_msgs, msg_to_poses
+from ocmpc_core.pose_messages import add_tf_message, msg_to_poses
 from ocmpc_core.stamps import stamp_key
+from ocmpc_core.static_transforms import StaticTransforms
 from ocmpc_sim_bridge.goal_publisher_node import SIM_GOAL_POSES
 
 from ros_probe import Probe, isolated_test_env
@@ -133,7 +136,7 @@ def test_camera_frames_of_the_wrong_size_are_answered_and_the_nodes_keep_serving
                     (Image, topics.VIEW_IMAGE, topics.SENSOR_QOS),
                     (CameraInfo, topics.VIEW_INFO, topics.SENSOR_QOS),
                     (CameraInfo, topics.COLOR_INFO, topics.SENSOR_QOS),
-                    (PoseStamped, topics.CAMERA_POSE, topics.LATCHED_QOS),
+                    (TFMessage, topics.TF_STATIC, topics.TF_STATIC_QOS),
                 ]
             )
             probe.spin_until(lambda: topics.DETECTED_OBJECTS in probe.latest, 60, "detections")
@@ -145,13 +148,15 @@ def test_camera_frames_of_the_wrong_size_are_answered_and_the_nodes_keep_serving
                 views = h.get(topics.VIEW_IMAGE, [])
                 return [v for v in views if stamp_key(v.header.stamp) in colour]
 
-            needed = {topics.VIEW_INFO, topics.COLOR_INFO, topics.CAMERA_POSE}
+            needed = {topics.VIEW_INFO, topics.COLOR_INFO, topics.TF_STATIC}
             ready = lambda: matched_views() and needed <= set(probe.latest)  # noqa: E731
             probe.spin_until(ready, 20, "a view with a colour frame's stamp")
             view, view_info = matched_views()[-1], probe.latest[topics.VIEW_INFO]
             assert (view.width, view.height) == (MODEL_SIZE, MODEL_SIZE)
             latest = probe.latest
-            camera = camera_from_msgs(latest[topics.COLOR_INFO], latest[topics.CAMERA_POSE])
+            tree = add_tf_message(StaticTransforms(), latest[topics.TF_STATIC])
+            camera = CameraModel.from_camera_info(
+                latest[topics.COLOR_INFO], tree.lookup(topics.BASE_FRAME, topics.CAMERA_FRAME))
             expected = ModelView.for_camera(camera).view_camera
             np.testing.assert_allclose(np.reshape(view_info.k, (3, 3)), expected.K, atol=1e-9)
             colour = probe.latest[topics.COLOR_IMAGE]

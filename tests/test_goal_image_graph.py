@@ -150,6 +150,6 @@ def test_capture_without_a_camera_saves_nothing_and_says_what_is_missing(tmp_pat
     finally:
         release_ros_domain(int(env["ROS_DOMAIN_ID"]))
     assert run.returncode == 1, run.stdout + run.stderr
-    for missing in (topics.COLOR_IMAGE, topics.COLOR_INFO, topics.CAMERA_POSE):
+    for missing in (topics.COLOR_IMAGE, topics.COLOR_INFO, topics.TF_STATIC):
         assert missing in run.stderr and "nothing saved" in run.stderr, run.stderr
     assert not (tmp_path / "goal.png").exists() and not (tmp_path / "goal.yaml").exists()

@@ -253,10 +253,17 @@ def test_every_package_is_on_the_test_path_and_first_party_to_the_linter():
 @pytest.mark.slow
 def test_a_workspace_of_src_alone_installs_the_weights_and_the_planner_finds_them(tmp_path):
     """What a cell does: copy src/ into a fresh workspace, colcon build, `ros2 run ocmpc_planner
-    planner` from a directory without models/: the node loads its weights from its share/."""
+    planner` from a directory without models/: the node loads its weights from its share/. The
+    interface packages an apt install has (tf2_msgs) come from the environment: here the main
+    workspace's tf2_msgs prefix stands in for /opt/ros/jazzy."""
     import os
     import shutil
     import time
+
+    import tf2_msgs
+
+    underlay = Path(tf2_msgs.__file__).resolve().parents[4]  # <prefix>/lib/pythonX/site-packages
+    assert (underlay / "share" / "tf2_msgs" / "package.bash").is_file(), underlay
 
     ws = tmp_path / "ws"
     shutil.copytree(ROOT / "src", ws / "src", symlinks=True)
@@ -280,7 +287,8 @@ def test_a_workspace_of_src_alone_installs_the_weights_and_the_planner_finds_the
     cwd.mkdir()
     with open(log, "wb") as out:
         proc = subprocess.Popen(
-            ["bash", "-c", f"source {ws}/install/setup.bash && exec "
+            ["bash", "-c", f"source {underlay}/share/tf2_msgs/package.bash && "
+             f"source {ws}/install/setup.bash && exec "
              f"{ws}/install/ocmpc_planner/lib/ocmpc_planner/planner --ros-args -p compile:=false"],
             cwd=cwd, env=run_env, stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
     try:
@@ -290,6 +298,7 @@ def test_a_workspace_of_src_alone_installs_the_weights_and_the_planner_finds_the
             time.sleep(0.2)
         assert "planner ready" in log.read_text(), log.read_text()[-2000:]
     finally:
-        os.killpg(proc.pid, 9)
+        if proc.poll() is None:
+            os.killpg(proc.pid, 9)
         proc.wait()
         release_ros_domain(int(run_env["ROS_DOMAIN_ID"]))

@@ -62,7 +62,7 @@ def test_a_demo_episode_bag_holds_the_graph_and_replays_to_the_same_tracking(tmp
     # the bag holds full names (the graph's are relative; its nodes ran in the root namespace)
     counts = {t.lstrip("/"): n for t, n in _mcap_counts(bag).items()}
     graph_topics = {topics.COLOR_IMAGE, topics.COLOR_INFO, topics.DEPTH_IMAGE, topics.DEPTH_INFO,
-                    topics.CAMERA_POSE, topics.GOAL_IMAGE, topics.SIM_OBJECT_POSES, *REDONE,
+                    topics.TF_STATIC, topics.GOAL_IMAGE, topics.SIM_OBJECT_POSES, *REDONE,
                     topics.PUSH, topics.PUSH_STATUS, topics.PREDICTED_OBJECTS,
                     topics.PLAN_MARKERS, topics.PLANNER_STATUS}
     assert {t for t in graph_topics if counts.get(t, 0) == 0} == set(), counts
@@ -70,7 +70,7 @@ def test_a_demo_episode_bag_holds_the_graph_and_replays_to_the_same_tracking(tmp
     # one push, one answer, one prediction and one plan per step
     for t in (topics.PUSH, topics.PUSH_STATUS, topics.PREDICTED_OBJECTS, topics.PLAN_MARKERS):
         assert counts[t] == pushes, (t, counts[t], pushes)
-    assert counts[topics.CAMERA_POSE] == 1  # latched, published once
+    assert counts[topics.TF_STATIC] == 1  # latched, published once
     # a frame before every push and after the last (a keep-last-2 camera stream may drop some
     # for a busy subscriber, so no exact count)
     for t in (topics.COLOR_IMAGE, topics.DEPTH_IMAGE, topics.VIEW_IMAGE, topics.TRACKED_OBJECTS):

@@ -6,16 +6,19 @@ Publishes pushes like a planner would and checks the camera stream answers them.
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
-from geometry_msgs.msg import Pose, PoseArray, PoseStamped
+from geometry_msgs.msg import Pose, PoseArray
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
+from tf2_msgs.msg import TFMessage
 
 from ocmpc_bringup.process_graph import ProcessGraph, isolated_ros_env
 from ocmpc_core import image_codec, topics
-from ocmpc_core.pose_messages import camera_from_msgs, msg_to_poses, push_to_msg
+from ocmpc_core.camera_model import CameraModel
+from ocmpc_core.pose_messages import add_tf_message, msg_to_poses, push_to_msg
 from ocmpc_core.push_answer import PushAnswer
 from ocmpc_core.stamps import seconds
+from ocmpc_core.static_transforms import StaticTransforms
 
 from ros_probe import FAST_CAMERA, Probe, isolated_test_env
 
@@ -38,7 +41,7 @@ def graph(tmp_path_factory):
             (Image, topics.COLOR_IMAGE, topics.SENSOR_QOS),
             (Image, topics.DEPTH_IMAGE, topics.SENSOR_QOS),
             (CameraInfo, topics.COLOR_INFO, topics.SENSOR_QOS),
-            (PoseStamped, topics.CAMERA_POSE, topics.LATCHED_QOS),
+            (TFMessage, topics.TF_STATIC, topics.TF_STATIC_QOS),
             (PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS),
             (DiagnosticStatus, topics.PUSH_STATUS, topics.RELIABLE_QOS),
         ]
@@ -52,7 +55,7 @@ def graph(tmp_path_factory):
                     topics.COLOR_IMAGE,
                     topics.DEPTH_IMAGE,
                     topics.COLOR_INFO,
-                    topics.CAMERA_POSE,
+                    topics.TF_STATIC,
                     topics.SIM_OBJECT_POSES,
                 )
             ),
@@ -111,14 +114,19 @@ def test_camera_topics_are_consistent(graph):
         rgb.header.frame_id == depth.header.frame_id == info.header.frame_id == topics.CAMERA_FRAME
     )
     assert (info.width, info.height) == (rgb.width, rgb.height) == (depth.width, depth.height)
-    assert probe.latest[topics.CAMERA_POSE].header.frame_id == topics.BASE_FRAME
+    tf = probe.latest[topics.TF_STATIC]
+    frames = [(t.header.frame_id, t.child_frame_id) for t in tf.transforms]
+    assert frames == [(topics.BASE_FRAME, topics.CAMERA_LINK_FRAME),
+                      (topics.CAMERA_LINK_FRAME, topics.CAMERA_FRAME)]
     d = image_codec.decode_depth_m(depth)
     assert 0.4 < np.nanmin(d) < np.nanmax(d) < 0.7  # metres: objects above a table 0.6 m below
 
 
 def test_a_push_changes_the_image_where_the_object_was(graph):
     _, probe = graph
-    cam = camera_from_msgs(probe.latest[topics.COLOR_INFO], probe.latest[topics.CAMERA_POSE])
+    tree = add_tf_message(StaticTransforms(), probe.latest[topics.TF_STATIC])
+    cam = CameraModel.from_camera_info(probe.latest[topics.COLOR_INFO],
+                                       tree.lookup(topics.BASE_FRAME, topics.CAMERA_FRAME))
     before = image_codec.decode_rgb(probe.latest[topics.COLOR_IMAGE]).astype(int)
     xyz, _ = msg_to_poses(probe.latest[topics.SIM_OBJECT_POSES])
     target = xyz[0]

@@ -3,7 +3,7 @@
 <package format="3">
   <name>ocmpc_core</name>
   <version>0.2.0</version>
-  <description>Contracts and foundations of ocmpc: topics and QoS, node runtime, image codec, pose and stamp messages, camera model, push envelope, weights file, dataset schema and loader, training log.</description>
+  <description>Contracts and foundations of ocmpc: topics and QoS, node runtime, image codec, pose, transform and stamp messages, static transforms, camera model, push envelope, weights file, dataset schema and loader, training log.</description>
   <maintainer email="maintainers@ocmpc.invalid">ocmpc maintainers</maintainer>
   <license>Apache-2.0</license>
   <exec_depend>rclpy</exec_depend>
@@ -13,6 +13,7 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>tf2_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <!-- Python wheels not in rosdep (torch, mujoco, safetensors, h5py, tqdm): see requirements.txt. -->
   <test_depend>python3-pytest</test_depend>

@@ -3,9 +3,9 @@
 Starts segmentation (depth), tracker, planner and push_executor (`ocmpc_bringup.demo_graph.
 cell_graph`) with the Kinect V2 driver's streams remapped onto the graph's camera topics and the
 executor's trajectories onto the Sawyer's ros2_control controller. The cell brings the driver, the
-controller, the camera extrinsics and the goal (`ros2 run ocmpc_bringup goal_image publish
-goal.png`). `namespace:=cell_a` puts every node (and so every graph topic) under /cell_a: two
-cells in one ROS domain each talk only to themselves. docs/real_cell.md walks through it.
+controller, the camera calibration on /tf_static and the goal (`ros2 run ocmpc_bringup goal_image
+publish goal.png`). `namespace:=cell_a` puts every node (and so every graph topic) under /cell_a:
+two cells in one ROS domain each talk only to themselves. docs/real_cell.md walks through it.
 """
 
 from ocmpc_bringup.demo_graph import cell_graph

@@ -123,8 +123,8 @@ def cell_graph(
 ) -> list[NodeSpec]:
     """The ocmpc nodes on the real cell: segmentation (depth), tracker, planner and push_executor.
     The cell brings the rest: the Kinect V2 driver (its streams under `kinect`), the Sawyer's
-    ros2_control `controller`, the camera extrinsics and the user's goal (`goal_image
-    publish`). Values may be launch substitutions (`launch/cell.launch.py`)."""
+    ros2_control `controller`, the camera calibration on /tf_static and the user's goal
+    (`goal_image publish`). Values may be launch substitutions (`launch/cell.launch.py`)."""
     camera = tuple((ours, (kinect, suffix)) for ours, suffix in KINECT2_STREAMS)
     trajectory = (("joint_trajectory_controller/joint_trajectory",
                    ("/", controller, "/joint_trajectory")),)

@@ -5,7 +5,7 @@ publish a saved goal to the planner.
     goal_image publish goal.png         # latched on /ocmpc/goal_image until Ctrl-C
 
 `capture` takes the first colour frame that arrives after it starts, with the camera's CameraInfo
-and pose (/camera/extrinsics), and refuses (exit 1) when no frame arrives within `--timeout` or
+and pose (/tf_static), and refuses (exit 1) when no frame arrives within `--timeout` or
 the table square the models see is not in that camera's image. It writes goal.png (lossless, as
 the camera sent it) and goal.yaml beside it (`goal_file`); on the simulated cell, the objects'
 true poses too. `publish` refuses (exit 2) a file it cannot read, or one whose aspect ratio is not
@@ -77,11 +77,8 @@ def capture(out: Path, timeout_s: float, args: list[str] | None) -> int:
         while time.monotonic() < deadline and not (node.frame and node.camera.ready):
             rclpy.spin_once(node, timeout_sec=0.05)
         if node.frame is None or not node.camera.ready:
-            missing = [what for what, ok in ((f"frame on {topics.COLOR_IMAGE}", node.frame),
-                                             (f"CameraInfo on {topics.COLOR_INFO}",
-                                              node.camera.info),
-                                             (f"the camera pose on {topics.CAMERA_POSE}",
-                                              node.camera.pose)) if ok is None]
+            missing = ([f"frame on {topics.COLOR_IMAGE}"] if node.frame is None else []) + \
+                node.camera.missing()
             print(f"goal_image capture: nothing saved: no {'; no '.join(missing)} within "
                   f"{timeout_s:.0f} s (is the camera driver running, in this ROS domain?)",
                   file=sys.stderr)
@@ -161,9 +158,9 @@ class GoalImagePublisher(Node):
         h, w = self.goal.rgb.shape[:2]
         if not self.camera.ready:
             if time.monotonic() - self.started > self.wait_camera_s:
-                self.refusal = (f"{self.goal.path}: no CameraInfo on {topics.COLOR_INFO} and "
-                                f"pose on {topics.CAMERA_POSE} within {self.wait_camera_s:.0f} s "
-                                "to check the image against (is the camera driver running?)")
+                self.refusal = (f"{self.goal.path}: no {'; no '.join(self.camera.missing())} "
+                                f"within {self.wait_camera_s:.0f} s to check the image against "
+                                "(is the camera driver running?)")
             return
         try:
             ModelView.for_image(self.camera.model(), w, h)

@@ -65,6 +65,14 @@ def pose_matrix(translation: np.ndarray | list, quaternion_xyzw: np.ndarray | li
     return T
 
 
+# REP 103: an optical frame (x right, y down, z forward) in its camera's body frame (x forward,
+# y left, z up), as camera drivers publish camera_link -> *_optical_frame
+T_LINK_OPTICAL = np.array([[0.0, 0.0, 1.0, 0.0],
+                           [-1.0, 0.0, 0.0, 0.0],
+                           [0.0, -1.0, 0.0, 0.0],
+                           [0.0, 0.0, 0.0, 1.0]])
+
+
 @dataclass(frozen=True)
 class CameraModel:
     """Pinhole intrinsics K (3x3, no distortion), image size, and the optical frame's pose in

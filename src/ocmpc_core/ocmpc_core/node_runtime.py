@@ -10,9 +10,9 @@ import sys
 import time
 from typing import Callable
 
+import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import (
     FloatingPointRange,
     IntegerRange,
@@ -24,11 +24,13 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo
 from std_msgs.msg import Header
+from tf2_msgs.msg import TFMessage
 
 from . import topics
 from .camera_model import CameraModel
-from .pose_messages import camera_from_msgs
+from .pose_messages import add_tf_message
 from .push_answer import PUSH_TIMEOUT_S
+from .static_transforms import StaticTransforms, TransformLookupError
 
 
 def int_range(description: str, lo: int, hi: int) -> ParameterDescriptor:
@@ -152,33 +154,77 @@ def declare_push_timeout(node: Node, on_timeout: str) -> float:
     return float(node.get_parameter("push_timeout_s").value)
 
 
-class CameraSubscription:
-    """A camera's CameraInfo (the colour camera's, or `info_topic`: the model view's) and the
-    optical frame's extrinsics (latched), as every node needs them.
+def declare_camera_frames(node: Node) -> tuple[str, str]:
+    """`base_frame` and `camera_frame`, the two ends of the camera's pose on /tf_static; declared
+    once per node however many cameras it subscribes."""
+    if not node.has_parameter("base_frame"):
+        node.declare_parameter("base_frame", topics.BASE_FRAME, ParameterDescriptor(
+            description="the robot's base frame: pushes, objects and the camera pose are in it",
+            read_only=True))
+        node.declare_parameter("camera_frame", "", ParameterDescriptor(
+            description="the camera's optical frame on /tf_static; empty: the frame_id of each "
+                        "CameraInfo", read_only=True))
+    return (str(node.get_parameter("base_frame").value),
+            str(node.get_parameter("camera_frame").value))
 
-    `model()` is the camera model of the newest pair, None until both have arrived.
+
+class CameraSubscription:
+    """A camera's CameraInfo (the colour camera's, or `info_topic`: the model view's) and its
+    optical frame's pose in `base_frame`, looked up over every static transform on /tf_static (a
+    calibration's base -> camera_link joined with a driver's camera_link -> optical frame).
+
+    `model()` is the camera model of the newest CameraInfo, None until its frame is in the tree;
+    `missing()` names what is not there yet.
     """
 
     def __init__(self, node: Node, info_topic: str = topics.COLOR_INFO) -> None:
+        self.base_frame, self.camera_frame = declare_camera_frames(node)
+        self.info_topic = info_topic
         self.info: CameraInfo | None = None
-        self.pose: PoseStamped | None = None
+        self.transforms = StaticTransforms()
+        self._pose: tuple[str, np.ndarray] | None = None  # (optical frame, T_base_camera) cached
         node.create_subscription(CameraInfo, info_topic, self._on_info, topics.SENSOR_QOS)
-        node.create_subscription(
-            PoseStamped, topics.CAMERA_POSE, self._on_pose, topics.LATCHED_QOS
-        )
+        node.create_subscription(TFMessage, topics.TF_STATIC, self._on_tf, topics.TF_STATIC_QOS)
 
     def _on_info(self, msg: CameraInfo) -> None:
         self.info = msg
 
-    def _on_pose(self, msg: PoseStamped) -> None:
-        self.pose = msg
+    def _on_tf(self, msg: TFMessage) -> None:
+        add_tf_message(self.transforms, msg)
+        self._pose = None
+
+    def optical_frame(self) -> str:
+        return self.camera_frame or (self.info.header.frame_id if self.info else "")
+
+    def pose(self) -> np.ndarray:
+        """T_base_camera; TransformLookupError naming the frames when it is not known (yet)."""
+        frame = self.optical_frame()
+        if self._pose is None or self._pose[0] != frame:
+            if not frame:
+                raise TransformLookupError(
+                    f"the CameraInfo on {self.info_topic} names no frame_id (set camera_frame)")
+            self._pose = frame, self.transforms.lookup(self.base_frame, frame)
+        return self._pose[1]
+
+    def missing(self) -> list[str]:
+        """What the camera model still waits for, one phrase each (empty once `ready`)."""
+        out = [] if self.info is not None else [f"CameraInfo on {self.info_topic}"]
+        if self.optical_frame():
+            try:
+                self.pose()
+            except TransformLookupError as exc:
+                out.append(f"the camera pose {self.base_frame} -> {self.optical_frame()} on "
+                           f"{topics.TF_STATIC} ({exc})")
+        elif not self.transforms.frames():
+            out.append(f"the camera pose on {topics.TF_STATIC}")
+        return out
 
     @property
     def ready(self) -> bool:
-        return self.info is not None and self.pose is not None
+        return not self.missing()
 
     def model(self) -> CameraModel | None:
-        return camera_from_msgs(self.info, self.pose) if self.ready else None
+        return CameraModel.from_camera_info(self.info, self.pose()) if self.ready else None
 
 
 # what a node says about its health: level (DiagnosticStatus.OK / WARN / ERROR), message, values

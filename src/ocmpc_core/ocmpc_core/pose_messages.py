@@ -1,16 +1,26 @@
-"""geometry_msgs conversions for the graph's two pose contracts: object poses and pushes.
+"""geometry_msgs conversions for the graph's pose contracts: object poses, pushes, transforms.
 
 Object poses: PoseArray in `base`, index = object id, position = centre (metres), orientation =
-yaw about z. A push: PoseArray [start, end] in `base`, positions at table height. Message types
-only; no rclpy, so these are unit-testable.
+yaw about z. A push: PoseArray [start, end] in `base`, positions at table height. Frames (the
+camera's pose among them) travel as TransformStamped on /tf_static. Message types only; no rclpy,
+so these are unit-testable.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from geometry_msgs.msg import Point, Pose, PoseArray, Quaternion
+from geometry_msgs.msg import (
+    Point,
+    Pose,
+    PoseArray,
+    Quaternion,
+    Transform,
+    TransformStamped,
+    Vector3,
+)
 
-from .camera_model import CameraModel, pose_matrix
+from .camera_model import pose_matrix, quaternion_from_rotation
+from .static_transforms import StaticTransforms
 
 
 class PushMessageError(ValueError):
@@ -65,13 +75,30 @@ def push_from_msg(msg: PoseArray, base_frame: str = "base") -> tuple[np.ndarray,
     return xyz[0, :2], xyz[1, :2]
 
 
-def camera_from_msgs(info, camera_pose) -> CameraModel:
-    """CameraModel from a sensor_msgs/CameraInfo and the optical frame's pose (PoseStamped in
-    `base`).
-    """
-    p = camera_pose.pose
-    T = pose_matrix(
-        [p.position.x, p.position.y, p.position.z],
-        [p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w],
-    )
-    return CameraModel.from_camera_info(info, T)
+def transform_matrix(transform: Transform) -> np.ndarray:
+    """geometry_msgs/Transform -> 4x4 T_parent_child."""
+    t, q = transform.translation, transform.rotation
+    return pose_matrix([t.x, t.y, t.z], [q.x, q.y, q.z, q.w])
+
+
+def transform_stamped(parent: str, child: str, T_parent_child: np.ndarray,
+                      stamp) -> TransformStamped:
+    """4x4 T_parent_child -> TransformStamped (`child` posed in `parent`), as /tf_static has it."""
+    T = np.asarray(T_parent_child, dtype=np.float64).reshape(4, 4)
+    q = quaternion_from_rotation(T[:3, :3])
+    msg = TransformStamped(child_frame_id=child, transform=Transform(
+        translation=Vector3(x=float(T[0, 3]), y=float(T[1, 3]), z=float(T[2, 3])),
+        rotation=Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3]))))
+    msg.header.frame_id, msg.header.stamp = parent, stamp
+    return msg
+
+
+def add_tf_message(tree: StaticTransforms, msg) -> StaticTransforms:
+    """Every transform of a tf2_msgs/TFMessage into `tree` (one without frame names is skipped:
+    nothing could join it); returns the tree."""
+    for t in msg.transforms:
+        try:
+            tree.set(t.header.frame_id, t.child_frame_id, transform_matrix(t.transform))
+        except ValueError:
+            continue
+    return tree

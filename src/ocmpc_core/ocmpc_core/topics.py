@@ -3,7 +3,9 @@
 Names are relative (`ocmpc/push`), so they resolve in each node's namespace: a graph started
 with `__ns:=/cell_a` talks on `/cell_a/ocmpc/push` and only to itself, and in the root namespace
 every name is the `/ocmpc/push` the docs show. `/diagnostics` stays absolute (one per system, as
-ROS 2 tools expect). Positions on topics are metres in the robot `base` frame (REP 103);
+ROS 2 tools expect). `tf_static` is relative too, as nav2 remaps it for several robots: in the root
+namespace it is the `/tf_static` every TF tool reads, and two namespaced cells with the same frame
+names keep separate trees. Positions on topics are metres in the robot `base` frame (REP 103);
 PoseArray index = object id.
 """
 
@@ -17,15 +19,17 @@ from rclpy.qos import (
 )
 
 BASE_FRAME = "base"
-CAMERA_FRAME = "camera_color_optical_frame"
+CAMERA_LINK_FRAME = "camera_link"  # the camera's body (REP 103); the calibration poses it in base
+CAMERA_FRAME = "camera_color_optical_frame"  # the colour image's frame_id (z forward, y down)
 
 COLOR_IMAGE = "camera/color/image_raw"  # sensor_msgs/Image rgb8
 COLOR_INFO = "camera/color/camera_info"  # sensor_msgs/CameraInfo
 # sensor_msgs/Image 16UC1 millimetres or 32FC1 metres, registered to colour
 DEPTH_IMAGE = "camera/depth/image_raw"
 DEPTH_INFO = "camera/depth/camera_info"
-# geometry_msgs/PoseStamped: optical frame pose in `base`, latched
-CAMERA_POSE = "camera/extrinsics"
+# tf2_msgs/TFMessage, latched: static frames (the camera's calibration: base -> camera_link ->
+# optical frame), as tf2's StaticTransformBroadcaster publishes them
+TF_STATIC = "tf_static"
 
 PUSH = "ocmpc/push"  # geometry_msgs/PoseArray [start, end] in `base`
 PUSH_STATUS = "ocmpc/push/status"  # diagnostic_msgs/DiagnosticStatus: OK done / ERROR rejected
@@ -73,7 +77,7 @@ GRAPH_TOPICS: dict[str, tuple[str, bool]] = {
     COLOR_INFO: ("sensor_msgs/msg/CameraInfo", False),
     DEPTH_IMAGE: ("sensor_msgs/msg/Image", False),
     DEPTH_INFO: ("sensor_msgs/msg/CameraInfo", False),
-    CAMERA_POSE: ("geometry_msgs/msg/PoseStamped", True),
+    TF_STATIC: ("tf2_msgs/msg/TFMessage", True),
     PUSH: ("geometry_msgs/msg/PoseArray", False),
     PUSH_STATUS: ("diagnostic_msgs/msg/DiagnosticStatus", False),
     GOAL_IMAGE: ("sensor_msgs/msg/Image", True),
@@ -114,6 +118,14 @@ LATEST_QOS = QoSProfile(
 )
 LATCHED_QOS = QoSProfile(
     depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    history=HistoryPolicy.KEEP_LAST,
+)
+# tf2's static QoS (StaticListenerQoS): latched, and deep enough to take one sample from each of
+# many static broadcasters (calibration, camera driver, robot_state_publisher)
+TF_STATIC_QOS = QoSProfile(
+    depth=100,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
     history=HistoryPolicy.KEEP_LAST,

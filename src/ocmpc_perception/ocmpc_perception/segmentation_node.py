@@ -247,8 +247,8 @@ class SegmentationNode(Node):
 
     def _health(self):
         level, message = self.frames_seen.health(f"{self.last_count or 0} object(s) detected")
-        if level == DiagnosticStatus.OK and not self.camera.ready:
-            level, message = DiagnosticStatus.WARN, "waiting for camera_info and extrinsics"
+        if level == DiagnosticStatus.OK and (missing := self.camera.missing()):
+            level, message = DiagnosticStatus.WARN, f"waiting for {'; '.join(missing)}"
         age = self.frames_seen.age_s()
         goal = "none" if self.goal_key is None else ("served" if self.goal else "refused")
         return level, message, {"frame_age_s": -1.0 if age is None else age,
@@ -279,10 +279,9 @@ class SegmentationNode(Node):
         rgb = self._decode(msg, "colour frame")
         if rgb is None:
             return
-        if not self.camera.ready:
-            self.get_logger().warning(
-                "waiting for camera_info and /camera/extrinsics", throttle_duration_sec=5.0
-            )
+        if missing := self.camera.missing():
+            self.get_logger().warning(f"waiting for {'; '.join(missing)}",
+                                      throttle_duration_sec=5.0)
             return
         view = self._view(rgb.shape[1], rgb.shape[0], "colour frame")
         if view is None:

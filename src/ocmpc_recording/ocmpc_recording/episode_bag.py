@@ -3,7 +3,7 @@ needed): `ros2 bag info`, `ros2 bag play` and Foxglove open them.
 
 Messages go in exactly as they came off the wire (serialized CDR), with the message definitions of
 ROS 2 Jazzy, so nothing is converted on the way. Each topic records whether its publisher was
-latched (transient local), so a replay offers it the same way and late subscribers (extrinsics,
+latched (transient local), so a replay offers it the same way and late subscribers (/tf_static,
 goal) still get it. No rclpy here.
 """
 

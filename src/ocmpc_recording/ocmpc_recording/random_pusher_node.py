@@ -1,9 +1,9 @@
 """`ros2 run ocmpc_recording random_pusher`: random pushes through objects (the paper's appendix
 A), over topics, against whatever executor listens on /ocmpc/push.
 
-On each fresh depth frame (registered to colour, with its camera_info and the extrinsics) the
-objects are what stands above the table; one push through one of them is published, its
-/ocmpc/push/status awaited, then the first frame from the status' `frame_stamp` on (the arm has
+On each fresh depth frame (registered to colour, with its camera_info and the camera pose on
+/tf_static) the objects are what stands above the table; one push through one of them is published,
+its /ocmpc/push/status awaited, then the first frame from the status' `frame_stamp` on (the arm has
 parked) is the next decision's. With fewer than `min_objects` (an empty table) or more than
 `max_objects` objects it waits and says so on its status. With `reset_service` it resets the table
 every `reset_every` answered pushes (the sim's /sim/reset) and counts the resets on its status

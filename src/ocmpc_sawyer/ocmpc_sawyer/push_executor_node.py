@@ -126,7 +126,7 @@ class PushExecutorNode(Node):
             raise NotStarted(f"the latest depth frame is {age:.1f} s old (depth_max_age_s "
                              f"{self.depth_max_age_s})")
         if not self.depth_camera.ready:
-            raise NotStarted(f"no {topics.DEPTH_INFO} and {topics.CAMERA_POSE} yet")
+            raise NotStarted(f"no {'; no '.join(self.depth_camera.missing())} yet")
         try:
             return image_codec.decode_depth_m(self.depth), self.depth_camera.model()
         except ImageDecodeError as exc:

@@ -4,9 +4,11 @@ Sawyer.
 Publishes colour, depth and camera info (sensor-data QoS) after every reset and push and at
 `publish_rate_hz` in between, as the `camera` preset (Kinect V2 qhd by default) with `noise`
 (`kinect2` by default: fresh sensor noise on every frame, and extrinsics that are off by a
-calibration error); executes pushes from /ocmpc/push through the shared push envelope and
-answers each one on /ocmpc/push/status (a rejected push is logged and answered, nothing moves);
-/sim/object_poses carries the ground truth for evaluation only; /sim/reset draws a new scene.
+calibration error) with the camera's frames on /tf_static (base -> camera_link ->
+camera_color_optical_frame, as a calibration and a camera driver publish them); executes pushes
+from /ocmpc/push through the shared push envelope and answers each one on /ocmpc/push/status (a
+rejected push is logged and answered, nothing moves); /sim/object_poses carries the ground truth
+for evaluation only; /sim/reset draws a new scene.
 
 `robot:=sawyer` puts the Sawyer arm in the cell instead of the floating finger and makes the bridge
 the robot behind a ros2_control-style interface: it follows each JointTrajectory on
@@ -14,9 +16,9 @@ the robot behind a ros2_control-style interface: it follows each JointTrajectory
 breaks a joint limit is logged and refused, nothing moves), publishes /joint_states at
 `joint_state_rate_hz`, and reports trajectories and arm-link contacts on /sim/arm/status; pushes on
 /ocmpc/push are then the push executor's to answer. The arm's physics and joint states run on a
-`RealTimeLoop` thread, so they keep time while a Kinect-size frame renders on the executor's
-thread (from a snapshot of the world, stamped when it was taken); one lock guards the world.
-(The finger's frames are stamped when ready: its world is at rest between pushes.)
+`RealTimeLoop` thread, so they keep time while a Kinect-size frame renders on the executor's thread
+(from a snapshot of the world, stamped when it was taken); one lock guards the world. (The finger's
+frames are stamped when ready: its world is at rest between pushes.)
 """
 
 from __future__ import annotations
@@ -25,19 +27,25 @@ import threading
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, Quaternion
+from geometry_msgs.msg import PoseArray
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
+from tf2_msgs.msg import TFMessage
 from trajectory_msgs.msg import JointTrajectory
 
 from ocmpc_core import image_codec, topics
-from ocmpc_core.camera_model import quaternion_from_rotation
+from ocmpc_core.camera_model import T_LINK_OPTICAL
 from ocmpc_core.envelope_parameters import declare_push_envelope
 from ocmpc_core.node_runtime import NodeDiagnostics, float_range, int_range, run_node
-from ocmpc_core.pose_messages import PushMessageError, poses_to_msg, push_from_msg
+from ocmpc_core.pose_messages import (
+    PushMessageError,
+    poses_to_msg,
+    push_from_msg,
+    transform_stamped,
+)
 from ocmpc_core.push_answer import answer_values
 from ocmpc_core.push_envelope import PushRejected
 from ocmpc_sawyer.joint_messages import joint_state_msg, trajectory_from_msg
@@ -105,7 +113,8 @@ class SimBridgeNode(Node):
         self._pub_depth_info = self.create_publisher(
             CameraInfo, topics.DEPTH_INFO, topics.SENSOR_QOS
         )
-        self._pub_pose = self.create_publisher(PoseStamped, topics.CAMERA_POSE, topics.LATCHED_QOS)
+        self._pub_tf_static = self.create_publisher(TFMessage, topics.TF_STATIC,
+                                                    topics.TF_STATIC_QOS)
         self._pub_truth = self.create_publisher(
             PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS
         )
@@ -131,7 +140,7 @@ class SimBridgeNode(Node):
             {"objects": len(self._cell.objects), **self._arm_counts}), hardware_id="mujoco")
         self._frame_msgs: tuple = ()
         self._reset_scene()
-        self._publish_camera_pose()
+        self._publish_static_frames()
         if robot == "sawyer":
             self._loop = RealTimeLoop(self._tick_s, self._arm_tick, self._arm_tick_failed).start()
         rate = float(p("publish_rate_hz"))
@@ -278,18 +287,17 @@ class SimBridgeNode(Node):
         self._pub_truth.publish(poses_to_msg(*self._truth, base))
         return header.stamp
 
-    def _publish_camera_pose(self) -> None:
-        T = self._camera.told_extrinsics(self._cell.camera.T_base_camera)
-        q = quaternion_from_rotation(T[:3, :3])
-        self._pub_pose.publish(
-            PoseStamped(
-                header=Header(stamp=self.get_clock().now().to_msg(), frame_id=topics.BASE_FRAME),
-                pose=Pose(
-                    position=Point(x=T[0, 3], y=T[1, 3], z=T[2, 3]),
-                    orientation=Quaternion(x=q[0], y=q[1], z=q[2], w=q[3]),
-                ),
-            )
-        )
+    def _publish_static_frames(self) -> None:
+        """The camera on /tf_static as a real cell has it: the calibration (base -> camera_link,
+        off by the preset's extrinsics error) and the driver's camera_link -> optical frame."""
+        T_base_optical = self._camera.told_extrinsics(self._cell.camera.T_base_camera)
+        stamp = self.get_clock().now().to_msg()
+        self._pub_tf_static.publish(TFMessage(transforms=[
+            transform_stamped(topics.BASE_FRAME, topics.CAMERA_LINK_FRAME,
+                              T_base_optical @ np.linalg.inv(T_LINK_OPTICAL), stamp),
+            transform_stamped(topics.CAMERA_LINK_FRAME, topics.CAMERA_FRAME, T_LINK_OPTICAL,
+                              stamp),
+        ]))
 
     def destroy_node(self) -> None:
         if self._loop is not None:
