@@ -6,7 +6,16 @@ import sys
 import types
 from pathlib import Path
 
-from ocmpc_bringup.demo_graph import NodeSpec, demo_graph
+import pytest
+import yaml
+
+from ocmpc_bringup.demo_graph import (
+    CELL_PARAMS,
+    SIM_PARAMS,
+    NodeSpec,
+    demo_graph,
+    shipped_params,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -33,6 +42,20 @@ def test_parameters_become_ros_args():
         "-p",
         "correction_model:=''",
     ]
+
+
+def test_beside_a_parameter_file_a_nodes_own_values_travel_in_a_file_loaded_after_it():
+    """rcl applies a file's `/**/<node>` section after every -p, so -p cannot override it."""
+    spec = NodeSpec("planner", "p", "e", {"max_steps": 7, "compile": False},
+                    params_file="/cfg/sim.yaml")
+    with pytest.raises(ValueError, match="planner: parameters beside a parameter file"):
+        spec.ros_args()
+    assert spec.ros_args("/logs/planner.params.yaml") == [
+        "--params-file", "/cfg/sim.yaml", "--params-file", "/logs/planner.params.yaml"]
+    assert yaml.safe_load(spec.overrides_yaml()) == {
+        "/**/planner": {"ros__parameters": {"max_steps": 7, "compile": False}}}
+    assert NodeSpec("tracker", "p", "e", params_file="/cfg/sim.yaml").ros_args() == [
+        "--params-file", "/cfg/sim.yaml"]
 
 
 def test_the_graph_has_the_five_nodes_with_one_scene():
@@ -108,6 +131,7 @@ def test_the_launch_file_starts_the_demo_graph(monkeypatch):
         "robot": "sawyer",
         "record": "false",
         "push_subscribers": "1",
+        "params_file": shipped_params(SIM_PARAMS),
     }
     expected = demo_graph(**{k: LaunchConfiguration(k) for k in declared
                              if k not in ("record", "push_subscribers")},
@@ -116,7 +140,9 @@ def test_the_launch_file_starts_the_demo_graph(monkeypatch):
     assert [(n["name"], n["package"], n["executable"]) for n in nodes] == [
         (s.name, s.package, s.executable) for s in expected
     ]
-    assert [n["parameters"] for n in nodes] == [[s.parameters] for s in expected]
+    # every node loads the parameter file first, then its own parameters (which win)
+    assert [n["parameters"] for n in nodes] == [
+        [LaunchConfiguration("params_file"), s.parameters] for s in expected]
     # push_executor only with the arm, episode_recorder only with record:=true
     conditions = {n["name"]: n["condition"] for n in nodes}
     assert conditions["push_executor"].args == ("robot", "sawyer")
@@ -191,7 +217,8 @@ def test_the_cell_launch_file_starts_the_cell_graph_with_the_kinect_and_controll
     declared, nodes = launch_description(monkeypatch, "cell.launch.py")
     assert declared == {"namespace": "", "kinect": "/kinect2/qhd",
                         "controller": "joint_trajectory_controller", "speed_ratio": "0.1",
-                        "max_steps": "40"}
+                        "max_steps": "40", "params_file": shipped_params(CELL_PARAMS)}
+    assert all(n["parameters"][0] == LaunchConfiguration("params_file") for n in nodes)
     assert [n["name"] for n in nodes] == ["segmentation", "tracker", "planner", "push_executor"]
     assert all(n["namespace"] == LaunchConfiguration("namespace") for n in nodes)
     kinect = LaunchConfiguration("kinect")
@@ -202,8 +229,13 @@ def test_the_cell_launch_file_starts_the_cell_graph_with_the_kinect_and_controll
     assert executor["joint_trajectory_controller/joint_trajectory"] == [
         "/", LaunchConfiguration("controller"), "/joint_trajectory"]
     # the same list without launch: what ProcessGraph passes on the command line
-    args = {s.name: s.ros_args() for s in cell_graph(namespace="/cell_a")}
+    args = {s.name: s.ros_args(f"/tmp/{s.name}.params.yaml")
+            for s in cell_graph(namespace="/cell_a")}
     assert args["segmentation"][-2:] == ["-r", "__ns:=/cell_a"]
+    # the shipped file first, then the node's own values in a file of their own (which wins)
+    assert args["segmentation"][:4] == ["--params-file", shipped_params(CELL_PARAMS),
+                                        "--params-file", "/tmp/segmentation.params.yaml"]
+    assert args["tracker"][:2] == ["--params-file", shipped_params(CELL_PARAMS)]
     assert "camera/color/image_raw:=/kinect2/qhd/image_color_rect" in args["segmentation"]
     assert ("joint_trajectory_controller/joint_trajectory:=/joint_trajectory_controller/"
             "joint_trajectory") in args["push_executor"]

@@ -28,8 +28,7 @@ def test_two_namespaced_graphs_in_one_domain_each_reach_their_goal_and_hear_only
                                    camera={"camera": "model", "noise": "none"},
                                    planner={"compile": False, "push_subscribers": 2},
                                    namespace=ns):
-                g.start(f"{ns[1:]}_{spec.name}", spec.package, spec.executable,
-                        args=list(spec.arguments), ros_args=spec.ros_args())
+                g.start_spec(spec, f"{ns[1:]}_{spec.name}")
         probe = Probe(g.domain_id)
         name = topics.resolved
         for ns in CELLS:

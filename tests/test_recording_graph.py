@@ -83,8 +83,7 @@ def test_a_demo_episode_bag_holds_the_graph_and_replays_to_the_same_tracking(tmp
     specs = {s.name: s for s in demo_graph()}
     with ProcessGraph(tmp_path / "replay_logs", env) as g:
         for name in ("segmentation", "tracker"):
-            spec = specs[name]
-            g.start(name, spec.package, spec.executable, ros_args=spec.ros_args() or None)
+            g.start_spec(specs[name])
         probe = Probe(g.domain_id)
         try:
             probe.watch(PoseArray, topics.TRACKED_OBJECTS, topics.RELIABLE_QOS)
@@ -138,8 +137,7 @@ def test_random_pushes_are_recorded_and_a_killed_recorder_loses_only_its_video(t
         before = {p.name: _digest(p) for p in complete_shards(out).values()}
         g.kill("push_recorder")  # a push or more into its video in memory
         recorder = next(s for s in specs if s.name == "push_recorder")
-        g.start("push_recorder_2", recorder.package, recorder.executable,
-                ros_args=recorder.ros_args())
+        g.start_spec(recorder, "push_recorder_2")
         assert wait_until(lambda: len(complete_shards(out)) >= len(before) + 2, 120), \
             g.log("push_recorder_2")
     shards = complete_shards(out)

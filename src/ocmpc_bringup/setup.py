@@ -12,7 +12,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
-        ('share/' + package_name + '/config', glob('config/*.xml')),
+        ('share/' + package_name + '/config', glob('config/*.xml') + glob('config/*.yaml')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -25,6 +25,7 @@ setup(
         'console_scripts': [
             'demo = ocmpc_bringup.demo:main',
             'goal_image = ocmpc_bringup.goal_image_node:main',
+            'params_dump = ocmpc_bringup.params_dump_node:main',
             'record_pushes = ocmpc_bringup.record_pushes:main',
         ],
     },

@@ -8,7 +8,7 @@ publish goal.png`). `namespace:=cell_a` puts every node (and so every graph topi
 two cells in one ROS domain each talk only to themselves. docs/real_cell.md walks through it.
 """
 
-from ocmpc_bringup.demo_graph import cell_graph
+from ocmpc_bringup.demo_graph import CELL_PARAMS, cell_graph, shipped_params
 from ocmpc_bringup.launch_actions import launch_description
 
 ARGUMENTS = {
@@ -17,6 +17,8 @@ ARGUMENTS = {
     "controller": "joint_trajectory_controller",  # the Sawyer's JointTrajectoryController
     "speed_ratio": "0.1",  # share of the joint velocity limits: start slow on the real arm
     "max_steps": "40",  # push budget per episode
+    # every node's parameters (push envelope, table_z, frames, ...): copy and edit for your cell
+    "params_file": shipped_params(CELL_PARAMS),
 }
 
 

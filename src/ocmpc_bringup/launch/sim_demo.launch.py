@@ -4,7 +4,7 @@ For machines with ROS 2 launch (a full apt install). Without it, `ros2 run ocmpc
 starts the same processes. Both take the node list from `ocmpc_bringup.demo_graph`.
 """
 
-from ocmpc_bringup.demo_graph import demo_graph
+from ocmpc_bringup.demo_graph import SIM_PARAMS, demo_graph, shipped_params
 from ocmpc_bringup.launch_actions import launch_description
 
 ARGUMENTS = {"seed": "0", "n_objects": "2", "goal_distance_m": "0.15", "max_steps": "40",
@@ -12,7 +12,8 @@ ARGUMENTS = {"seed": "0", "n_objects": "2", "goal_distance_m": "0.15", "max_step
              "record": "false",  # record:=true: every topic to the bag folder out/episode_bag
              # the planner's first push waits for this many subscribers: the executor, + 1 with
              # record:=true (or any monitor that must see every push)
-             "push_subscribers": "1"}
+             "push_subscribers": "1",
+             "params_file": shipped_params(SIM_PARAMS)}  # every node's parameters
 
 
 def generate_launch_description():

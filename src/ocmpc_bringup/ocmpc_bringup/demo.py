@@ -136,6 +136,7 @@ def run_episode(
     record: bool = False,
     compile: bool = True,
     goal_image: Path | None = None,
+    params_file: Path | None = None,
 ) -> int:
     import shutil
 
@@ -188,6 +189,7 @@ def run_episode(
             robot=robot,
             record=str(bag) if bag is not None else None,
             goal_image=None if goal_image is None else str(Path(goal_image).resolve()),
+            params_file=None if params_file is None else str(Path(params_file).resolve()),
         )
         rec = DemoObserver(graph.domain_id)
         t = rec.topics
@@ -426,8 +428,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--goal-image", type=Path, default=None,
                     help="a saved goal (goal_image capture) instead of a rendered one; its YAML's "
                     "simulator poses, if any, measure success")
+    ap.add_argument("--params-file", type=Path, default=None,
+                    help="every node's parameters (default: the shipped config/sim.yaml; the "
+                    "options above are applied on top)")
     a = ap.parse_args(argv)
     out = Path(a.out).resolve()
+    if a.params_file is not None and not a.params_file.is_file():
+        ap.error(f"--params-file {a.params_file}: no such file")
     try:
         if a.scripted:
             return run_scripted(out, a.pushes, a.seed, a.timeout)
@@ -436,7 +443,7 @@ def main(argv: list[str] | None = None) -> int:
         if a.image_size:
             camera.update(image_width=a.image_size[0], image_height=a.image_size[1])
         return run_episode(out, a.seed, a.goal_distance, a.max_steps, a.timeout, tracker, camera,
-                           a.robot, a.record, a.compile, a.goal_image)
+                           a.robot, a.record, a.compile, a.goal_image, a.params_file)
     except TimeoutError as exc:
         print(f"demo: {exc}", file=sys.stderr)
         return 1

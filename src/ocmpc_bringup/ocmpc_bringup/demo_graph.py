@@ -23,13 +23,35 @@ class NodeSpec:
     namespace: str = ""  # "" : the root namespace; the graph's topic names resolve in it
     # (graph name, the cell's name): the name as a string, or parts to join (launch substitutions)
     remaps: tuple[tuple[str, object], ...] = ()
+    # a ROS 2 parameter file loaded before `parameters` (which win): config/sim.yaml, cell.yaml
+    params_file: object = None
 
-    def ros_args(self) -> list[str]:
-        """The parameters, remaps and namespace as `--ros-args` items: ['-p', 'name:=value',
-        ..., '-r', 'from:=to', ..., '-r', '__ns:=/ns']."""
-        items = [i for k, v in self.parameters.items() for i in ("-p", f"{k}:={_ros_value(v)}")]
+    def ros_args(self, overrides_file: str | None = None) -> list[str]:
+        """The parameter file, parameters, remaps and namespace as `--ros-args` items:
+        ['--params-file', path, ..., '-r', 'from:=to', ..., '-r', '__ns:=/ns'].
+
+        Without a parameter file the parameters are '-p name:=value' items. With one, they must
+        travel in `overrides_file` (`overrides_yaml()`, loaded after it): rcl applies a file's
+        `/**/<node>` section after every '-p' (those land in its `/**` section, which comes
+        first), so a '-p' could not override the file."""
+        items = ["--params-file", _joined(self.params_file)] if self.params_file else []
+        if self.params_file and self.parameters:
+            if overrides_file is None:
+                raise ValueError(f"{self.name}: parameters beside a parameter file need an "
+                                 "overrides file (NodeSpec.overrides_yaml)")
+            items += ["--params-file", str(overrides_file)]
+        else:
+            items += [i for k, v in self.parameters.items()
+                      for i in ("-p", f"{k}:={_ros_value(v)}")]
         items += [i for a, b in self.remaps for i in ("-r", f"{a}:={_joined(b)}")]
         return items + (["-r", f"__ns:={self.namespace}"] if self.namespace else [])
+
+    def overrides_yaml(self) -> str:
+        """This node's own parameters as a parameter file section (`/**/<name>`, the pattern the
+        shipped files use, so loaded after them these win)."""
+        import yaml
+
+        return yaml.safe_dump({f"/**/{self.name}": {"ros__parameters": dict(self.parameters)}})
 
 
 def _joined(parts: object) -> str:
@@ -43,6 +65,14 @@ def _ros_value(value: object) -> str:
 
 
 DDS_PROFILE = "config/fastdds_shm_frames.xml"  # in share/ocmpc_bringup
+SIM_PARAMS, CELL_PARAMS = "sim.yaml", "cell.yaml"  # parameter files in share/ocmpc_bringup/config
+
+
+def shipped_params(name: str) -> str:
+    """The path of a parameter file shipped in share/ocmpc_bringup/config."""
+    from ament_index_python.packages import get_package_share_directory
+
+    return os.path.join(get_package_share_directory("ocmpc_bringup"), "config", name)
 PROFILE_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
 
 
@@ -71,6 +101,7 @@ def demo_graph(
     record: object = None,
     goal_image: str | None = None,
     namespace: str = "",
+    params_file: object = None,
 ) -> list[NodeSpec]:
     """The simulated cell and the whole ocmpc graph. Values may be launch substitutions.
     `camera`: the sim camera's parameters (camera, image_width, noise, ...) for the bridge and the
@@ -79,7 +110,9 @@ def demo_graph(
     "finger": the bridge's floating finger executes pushes itself (fast). `record`: a bag folder
 that episode_recorder writes every topic of the episode to (None: no recording). `goal_image`: a
 saved goal (`goal_image capture`) published instead of the goal publisher's rendered goal.
-`namespace`: every node in it (the graph's names are relative: two namespaces, two cells)."""
+`namespace`: every node in it (the graph's names are relative: two namespaces, two cells).
+`params_file`: loaded by every node before its parameters here (default: the shipped
+config/sim.yaml; "" for none)."""
     scene = {"seed": seed, "n_objects": n_objects, **(camera or {})}
     executor = NodeSpec("push_executor", "ocmpc_sawyer", "push_executor", when=("robot", "sawyer"))
     arm = [] if robot == "finger" else [executor]  # a substitution: the launch file decides
@@ -104,7 +137,15 @@ saved goal (`goal_image capture`) published instead of the goal publisher's rend
             "goal_image", "ocmpc_bringup", "goal_image", arguments=("publish", str(goal_image))
         ),
     ]
-    return [replace(spec, namespace=namespace) for spec in specs] if namespace else specs
+    return _configured(specs, namespace, SIM_PARAMS if params_file is None else params_file)
+
+
+def _configured(specs: list[NodeSpec], namespace: object, params_file: object) -> list[NodeSpec]:
+    """Every spec in `namespace` with `params_file` (a shipped file's name, a path, a launch
+    substitution, or "" for none)."""
+    if params_file in (SIM_PARAMS, CELL_PARAMS):
+        params_file = shipped_params(params_file)
+    return [replace(spec, namespace=namespace, params_file=params_file or None) for spec in specs]
 
 
 # iai_kinect2's streams under its prefix (e.g. /kinect2/qhd): registered colour and depth
@@ -120,11 +161,13 @@ def cell_graph(
     speed_ratio: object = 0.1,
     max_steps: object = 40,
     namespace: object = "",
+    params_file: object = None,
 ) -> list[NodeSpec]:
     """The ocmpc nodes on the real cell: segmentation (depth), tracker, planner and push_executor.
     The cell brings the rest: the Kinect V2 driver (its streams under `kinect`), the Sawyer's
     ros2_control `controller`, the camera calibration on /tf_static and the user's goal
-    (`goal_image publish`). Values may be launch substitutions (`launch/cell.launch.py`)."""
+    (`goal_image publish`). Values may be launch substitutions (`launch/cell.launch.py`).
+    `params_file`: the cell's parameters (default: the shipped config/cell.yaml)."""
     camera = tuple((ours, (kinect, suffix)) for ours, suffix in KINECT2_STREAMS)
     trajectory = (("joint_trajectory_controller/joint_trajectory",
                    ("/", controller, "/joint_trajectory")),)
@@ -136,7 +179,7 @@ def cell_graph(
         NodeSpec("push_executor", "ocmpc_sawyer", "push_executor", {"speed_ratio": speed_ratio},
                  remaps=camera + trajectory),
     ]
-    return [replace(spec, namespace=namespace) for spec in specs]
+    return _configured(specs, namespace, CELL_PARAMS if params_file is None else params_file)
 
 
 def recording_graph(
@@ -147,6 +190,7 @@ def recording_graph(
     n_objects: object = 2,
     camera: dict[str, object] | None = None,
     robot: object = "sawyer",
+    params_file: object = None,
 ) -> list[NodeSpec]:
     """The simulated cell recording random pushes (the paper's appendix A) into `out_dir`:
     random_pusher + push_recorder on top of the bridge (+ push_executor with the arm) and
@@ -155,7 +199,7 @@ def recording_graph(
     scene = {"seed": seed, "n_objects": n_objects, **(camera or {})}
     executor = NodeSpec("push_executor", "ocmpc_sawyer", "push_executor", when=("robot", "sawyer"))
     arm = [] if robot == "finger" else [executor]
-    return [
+    specs = [
         NodeSpec("sim_bridge", "ocmpc_sim_bridge", "sim_bridge", {**scene, "robot": robot}),
         *arm,
         NodeSpec("segmentation", "ocmpc_perception", "segmentation"),
@@ -165,3 +209,4 @@ def recording_graph(
                  {"pushes": pushes, "seed": seed, "reset_service": "sim/reset",
                   "reset_every": pushes_per_video}),
     ]
+    return _configured(specs, "", SIM_PARAMS if params_file is None else params_file)

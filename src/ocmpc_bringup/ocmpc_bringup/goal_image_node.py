@@ -35,7 +35,12 @@ from std_srvs.srv import Trigger
 from ocmpc_core import image_codec, topics
 from ocmpc_core.image_codec import ImageDecodeError
 from ocmpc_core.model_view import ModelView, ModelViewError
-from ocmpc_core.node_runtime import CameraSubscription, NodeDiagnostics, run_node
+from ocmpc_core.node_runtime import (
+    CameraSubscription,
+    NodeDiagnostics,
+    run_node,
+    subscribe_camera_stream,
+)
 from ocmpc_core.pose_messages import msg_to_poses
 from ocmpc_core.stamps import seconds
 
@@ -51,7 +56,7 @@ class GoalCapture(Node):
         self.frame: Image | None = None
         self.truth: list[PoseArray] = []
         self.camera = CameraSubscription(self)
-        self.create_subscription(Image, topics.COLOR_IMAGE, self._on_frame, topics.SENSOR_QOS)
+        subscribe_camera_stream(self, Image, topics.COLOR_IMAGE, self._on_frame)
         self.create_subscription(PoseArray, topics.SIM_OBJECT_POSES,
                                  lambda m: self.truth.append(m), topics.RELIABLE_QOS)
 

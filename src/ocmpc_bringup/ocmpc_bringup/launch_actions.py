@@ -1,7 +1,7 @@
 """One way from a node list (`demo_graph.NodeSpec`s) to a ROS 2 launch description, for every
-launch file of the package: each node with its parameters, arguments, namespace, remaps and
-condition, the shipped Fast DDS profile in its environment. `launch` is imported when called
-(machines without ros2 launch import this module too)."""
+launch file of the package: each node with its parameter file, parameters, arguments, namespace,
+remaps and condition, the shipped Fast DDS profile in its environment. `launch` is imported when
+called (machines without ros2 launch import this module too)."""
 
 from __future__ import annotations
 
@@ -29,7 +29,8 @@ def launch_description(arguments: dict[str, str], graph: Callable[[dict], list[N
                 executable=spec.executable,
                 name=spec.name,
                 namespace=spec.namespace,
-                parameters=[spec.parameters],
+                parameters=[spec.params_file, spec.parameters] if spec.params_file
+                else [spec.parameters],
                 arguments=list(spec.arguments),
                 remappings=[(ours, list(theirs) if isinstance(theirs, (list, tuple)) else theirs)
                             for ours, theirs in spec.remaps],

@@ -153,13 +153,23 @@ class ProcessGraph:
         self.procs[name] = proc
         return proc
 
+    def start_spec(self, spec, name: str | None = None) -> subprocess.Popen:
+        """Start one node of a graph list (`demo_graph.NodeSpec`: name, package, executable,
+        parameter file, parameters, remaps, namespace) as process `name` (default: the node's);
+        its own parameters beside a parameter file go in `<log_dir>/<name>.params.yaml`, loaded
+        after the file."""
+        name = name or spec.name
+        overrides = None
+        if spec.params_file and spec.parameters:
+            overrides = self.log_dir / f"{name}.params.yaml"
+            overrides.write_text(spec.overrides_yaml())
+        return self.start(name, spec.package, spec.executable, args=list(spec.arguments),
+                          ros_args=spec.ros_args(overrides) or None)
+
     def start_all(self, specs) -> None:
-        """Start every node of a graph list (`demo_graph.NodeSpec`s: name, package, executable,
-        parameters).
-        """
+        """`start_spec` every node of a graph list."""
         for spec in specs:
-            self.start(spec.name, spec.package, spec.executable, args=list(spec.arguments),
-                       ros_args=spec.ros_args() or None)
+            self.start_spec(spec)
 
     def log(self, name: str) -> str:
         path = self.log_dir / f"{name}.log"

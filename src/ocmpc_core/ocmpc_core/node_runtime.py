@@ -6,6 +6,7 @@ a traceback, and always destroys the node and shuts the context down on Ctrl-C /
 
 from __future__ import annotations
 
+import copy
 import sys
 import time
 from typing import Callable
@@ -22,6 +23,7 @@ from rcl_interfaces.msg import (
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import CameraInfo
 from std_msgs.msg import Header
 from tf2_msgs.msg import TFMessage
@@ -154,6 +156,23 @@ def declare_push_timeout(node: Node, on_timeout: str) -> float:
     return float(node.get_parameter("push_timeout_s").value)
 
 
+CAMERA_STREAMS = (topics.COLOR_IMAGE, topics.DEPTH_IMAGE, topics.COLOR_INFO, topics.DEPTH_INFO)
+
+
+def subscribe_camera_stream(node: Node, msg_type, topic: str, callback):
+    """A subscription to a camera driver's stream (images, CameraInfo) with the graph's sensor
+    QoS, which a parameter file may override per topic for drivers that publish otherwise, e.g.
+    `qos_overrides./camera/color/image_raw.subscription.reliability: best_effort` (rclpy's
+    QoSOverridingOptions: history, depth, reliability; read at start-up)."""
+    options = None
+    if topic in CAMERA_STREAMS:
+        options = QoSOverridingOptions.with_default_policies()
+    # a copy: rclpy writes the overrides into the profile it is given, which would carry one
+    # topic's override to every later subscription sharing topics.SENSOR_QOS
+    return node.create_subscription(msg_type, topic, callback, copy.copy(topics.SENSOR_QOS),
+                                    qos_overriding_options=options)
+
+
 def declare_camera_frames(node: Node) -> tuple[str, str]:
     """`base_frame` and `camera_frame`, the two ends of the camera's pose on /tf_static; declared
     once per node however many cameras it subscribes."""
@@ -183,7 +202,7 @@ class CameraSubscription:
         self.info: CameraInfo | None = None
         self.transforms = StaticTransforms()
         self._pose: tuple[str, np.ndarray] | None = None  # (optical frame, T_base_camera) cached
-        node.create_subscription(CameraInfo, info_topic, self._on_info, topics.SENSOR_QOS)
+        subscribe_camera_stream(node, CameraInfo, info_topic, self._on_info)
         node.create_subscription(TFMessage, topics.TF_STATIC, self._on_tf, topics.TF_STATIC_QOS)
 
     def _on_info(self, msg: CameraInfo) -> None:

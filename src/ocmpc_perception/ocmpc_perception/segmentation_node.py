@@ -37,6 +37,7 @@ from ocmpc_core.node_runtime import (
     float_range,
     int_range,
     run_node,
+    subscribe_camera_stream,
 )
 from ocmpc_core.pose_messages import poses_to_msg
 from ocmpc_core.stamps import seconds
@@ -173,8 +174,8 @@ class SegmentationNode(Node):
         self.pub_status = self.create_publisher(
             DiagnosticStatus, topics.PERCEPTION_STATUS, topics.RELIABLE_QOS
         )
-        self.create_subscription(Image, topics.COLOR_IMAGE, self._on_color, topics.SENSOR_QOS)
-        self.create_subscription(Image, topics.DEPTH_IMAGE, self._on_depth, topics.SENSOR_QOS)
+        subscribe_camera_stream(self, Image, topics.COLOR_IMAGE, self._on_color)
+        subscribe_camera_stream(self, Image, topics.DEPTH_IMAGE, self._on_depth)
         self.create_subscription(Image, topics.GOAL_IMAGE, self._on_goal, topics.RELIABLE_QOS)
         self.create_service(Trigger, topics.PERCEPTION_RESET, self._on_reset)
         self.frames_seen = StreamWatch(f"camera frames on {topics.COLOR_IMAGE}",

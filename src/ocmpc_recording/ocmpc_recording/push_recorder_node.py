@@ -33,6 +33,7 @@ from ocmpc_core.node_runtime import (
     float_range,
     int_range,
     run_node,
+    subscribe_camera_stream,
 )
 from ocmpc_core.pose_messages import PushMessageError, msg_to_poses, push_from_msg
 from ocmpc_core.push_answer import PushAnswer
@@ -74,7 +75,7 @@ class PushRecorderNode(Node):
         self.create_subscription(PoseArray, topics.DETECTED_OBJECTS, self._on_detected,
                                  topics.RELIABLE_QOS)
         if self.record_depth:
-            self.create_subscription(Image, topics.DEPTH_IMAGE, self._on_depth, topics.SENSOR_QOS)
+            subscribe_camera_stream(self, Image, topics.DEPTH_IMAGE, self._on_depth)
         self.create_subscription(PoseArray, topics.PUSH, self._on_push, topics.RELIABLE_QOS)
         self.create_subscription(DiagnosticStatus, topics.PUSH_STATUS, self._on_status,
                                  topics.RELIABLE_QOS)

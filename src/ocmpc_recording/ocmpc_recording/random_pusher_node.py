@@ -37,6 +37,7 @@ from ocmpc_core.node_runtime import (
     int_range,
     missing_push_subscribers,
     run_node,
+    subscribe_camera_stream,
 )
 from ocmpc_core.pose_messages import push_to_msg
 from ocmpc_core.push_answer import PendingPush, PushAnswer, Verdict, at_or_after
@@ -105,7 +106,7 @@ class RandomPusherNode(Node):
         self.pub_push = self.create_publisher(PoseArray, topics.PUSH, topics.RELIABLE_QOS)
         self.pub_status = self.create_publisher(DiagnosticStatus, topics.RANDOM_PUSHER_STATUS,
                                                 topics.RELIABLE_QOS)
-        self.create_subscription(Image, topics.DEPTH_IMAGE, self._on_depth, topics.SENSOR_QOS)
+        subscribe_camera_stream(self, Image, topics.DEPTH_IMAGE, self._on_depth)
         self.create_subscription(DiagnosticStatus, topics.PUSH_STATUS, self._on_status,
                                  topics.RELIABLE_QOS)
         self.create_subscription(DiagnosticStatus, topics.RECORDER_STATUS, self._on_recorder,

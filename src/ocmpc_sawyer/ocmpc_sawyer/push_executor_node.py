@@ -30,7 +30,13 @@ from trajectory_msgs.msg import JointTrajectory
 from ocmpc_core import image_codec, topics
 from ocmpc_core.envelope_parameters import declare_push_envelope
 from ocmpc_core.image_codec import ImageDecodeError
-from ocmpc_core.node_runtime import CameraSubscription, NodeDiagnostics, float_range, run_node
+from ocmpc_core.node_runtime import (
+    CameraSubscription,
+    NodeDiagnostics,
+    float_range,
+    run_node,
+    subscribe_camera_stream,
+)
 from ocmpc_core.pose_messages import PushMessageError, push_from_msg
 from ocmpc_core.push_answer import answer_values
 from ocmpc_core.push_envelope import PushRejected
@@ -85,9 +91,9 @@ class PushExecutorNode(Node):
         self.needs_depth = check is not None
         self.create_subscription(JointState, topics.JOINT_STATES, self._on_joints,
                                  topics.SENSOR_QOS)
-        self.create_subscription(Image, topics.COLOR_IMAGE, self._on_frame, topics.SENSOR_QOS)
+        subscribe_camera_stream(self, Image, topics.COLOR_IMAGE, self._on_frame)
         if check is not None:
-            self.create_subscription(Image, topics.DEPTH_IMAGE, self._on_depth, topics.SENSOR_QOS)
+            subscribe_camera_stream(self, Image, topics.DEPTH_IMAGE, self._on_depth)
         self.create_timer(0.05, self._watch)
         self.answers = {"done": 0, "not executed": 0, "rejected": 0}
         self.last_answer = ""

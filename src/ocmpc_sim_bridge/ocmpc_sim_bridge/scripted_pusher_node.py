@@ -29,6 +29,7 @@ from ocmpc_core.node_runtime import (
     int_range,
     missing_push_subscribers,
     run_node,
+    subscribe_camera_stream,
 )
 from ocmpc_core.pose_messages import msg_to_poses, push_to_msg
 from ocmpc_core.push_answer import PushAnswer, at_or_after
@@ -56,7 +57,7 @@ class ScriptedPusherNode(Node):
         self.frames: list[np.ndarray] = []
         self.records: list[dict] = []
         self.done = False
-        self.create_subscription(Image, topics.COLOR_IMAGE, self._on_image, topics.SENSOR_QOS)
+        subscribe_camera_stream(self, Image, topics.COLOR_IMAGE, self._on_image)
         self.create_subscription(
             PoseArray,
             topics.SIM_OBJECT_POSES,

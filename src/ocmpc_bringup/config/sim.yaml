@@ -1,0 +1,261 @@
+# ocmpc on the simulated cell (make demo, sim_demo.launch.py, record_pushes, the graph tests).
+#
+# Every parameter of every node, with its description. Loaded first (--params-file); the launch
+# files' and the demo's own options (seed, max_steps, ...) are passed after it and win. A section
+# `/**/<node>` applies to that node in any namespace; `/**` to every node that declares the
+# parameter (one push envelope, one table height, one pair of frames for the whole cell).
+# Read at start-up: a `ros2 param set` of one while the node runs is refused with the reason,
+# except the planner's samples / elites / iterations, which its next plan uses.
+# Camera driver streams take QoS overrides here, e.g. for a best-effort driver:
+#   /**/segmentation:
+#     ros__parameters:
+#       qos_overrides:
+#         /camera/color/image_raw:
+#           subscription:
+#             reliability: best_effort
+# (history, depth, reliability; on camera/color|depth/image_raw and camera_info, under the node's
+# namespace and after remapping: the topic's full name).
+# Checked against the nodes by tests/test_params_graph.py: every declared parameter is here, every
+# name here is declared, and each node runs with these values.
+#
+# The simulated camera's parameters (camera, noise, ...) are in `/**`: sim_bridge renders with them
+# and goal_publisher draws the goal image with the same camera.
+
+/**:
+  ros__parameters:
+    # push envelope x_min (m, base); read at start
+    workspace_x_min: 0.43
+    # push envelope x_max (m, base); read at start
+    workspace_x_max: 0.87
+    # push envelope y_min (m, base); read at start
+    workspace_y_min: -0.22
+    # push envelope y_max (m, base); read at start
+    workspace_y_max: 0.22
+    # longest allowed push (m); read at start
+    max_push_length_m: 0.05
+    # table top height in base (m)
+    table_z: 0.0
+    # the robot's base frame: pushes, objects and the camera pose are in it
+    base_frame: base
+    # the camera's optical frame on /tf_static; empty: the frame_id of each CameraInfo
+    camera_frame: ''
+    # no status for a push this long (s): each node that waits then goes on its own way (planner:
+    # observe and replan; tracker: track from the next frame; recorders: drop the push)
+    push_timeout_s: 30.0
+    # torch intra-op threads of each node that runs a model (tracker, planner; 0: one per core)
+    torch_threads: 1
+    # objects on the table
+    n_objects: 2
+    # comma-separated shapes drawn per object, from l, t, bar, cylinder
+    shapes: l
+    # camera preset: model, kinect2_hd, kinect2_qhd, kinect2_sd (model = the models' 128 px view)
+    camera: kinect2_qhd
+    # image width (px); 0: the preset's
+    image_width: 0
+    # image height (px); 0: the preset's
+    image_height: 0
+    # 16UC1 (millimetres, 0 = invalid, as the Kinect V2 drivers) or 32FC1 (metres, NaN = invalid)
+    depth_encoding: 16UC1
+    # sensor noise: none, kinect2; the values below apply to kinect2
+    noise: kinect2
+    # kinect2 noise: depth_sigma_at_1m_m
+    noise_depth_sigma_at_1m_m: 0.0015
+    # kinect2 noise: edge_jump_m
+    noise_edge_jump_m: 0.01
+    # kinect2 noise: edge_invalid_probability
+    noise_edge_invalid_probability: 0.5
+    # kinect2 noise: invalid_fraction
+    noise_invalid_fraction: 0.005
+    # kinect2 noise: colour_sigma
+    noise_colour_sigma: 3.0
+    # kinect2 noise: exposure_sigma
+    noise_exposure_sigma: 0.03
+    # kinect2 noise: extrinsic_offset_m
+    noise_extrinsic_offset_m: 0.003
+    # kinect2 noise: extrinsic_rotation_deg
+    noise_extrinsic_rotation_deg: 0.2
+
+/**/sim_bridge:
+  ros__parameters:
+    # scene seed; reset k uses seed + k
+    seed: 0
+    # re-publish the latest frame this often (0: only on change)
+    publish_rate_hz: 2.0
+    # finger (a floating finger executes /ocmpc/push) or sawyer (the arm, driven by joint
+    # trajectories)
+    robot: sawyer
+    # robot:=sawyer: /joint_states rate; the physics advances in these ticks
+    joint_state_rate_hz: 100.0
+    # fault injection for tests: answer every push 'done' and move nothing
+    fault_ignore_pushes: false
+    # fault injection for tests (robot:=sawyer): refuse every trajectory
+    fault_reject_trajectories: false
+
+/**/push_executor:
+  ros__parameters:
+    # share of the joint velocity limits
+    speed_ratio: 0.3
+    # parked when every joint is this close
+    arrival_tolerance_rad: 0.01
+    # time beyond the trajectory's own before giving up
+    timeout_margin_s: 5.0
+    # joint states older than this are stale
+    stale_s: 0.5
+    # refuse pushes whose start lies on an object in the latest depth frame
+    start_check: true
+    # finger footprint (m)
+    start_check_radius_m: 0.015
+    # points this high above the table are objects (m)
+    start_check_height_m: 0.015
+    # an older depth frame cannot check a start (s)
+    depth_max_age_s: 2.0
+
+/**/segmentation:
+  ros__parameters:
+    # how object pixels are found in camera frames: saturation, reference, depth, learned
+    method: saturation
+    # how object pixels are found in goal images (no depth there): saturation, reference, learned
+    goal_method: saturation
+    # U-Net weights for method 'learned': a path stem or a name in share/ocmpc_perception/models
+    segmentation_model: segmenter
+    # PNG of the empty table (methods 'reference'); empty: none
+    reference_image: ''
+    # HSV saturation threshold
+    saturation_min: 80
+    # height above the table (m)
+    height_min_m: 0.01
+    # with depth: a component this high above the table is the robot (m; 0: off)
+    height_max_m: 0.1
+    # smallest object (px)
+    min_area_px: 15
+    # colour and depth frames this close in time are one frame
+    sync_tolerance_s: 0.005
+    # re-draw ocmpc/goal/match_image on frames this far apart (0: on goals only)
+    match_image_period_s: 1.0
+    # no frame this long: WARN on /diagnostics (a stalled camera)
+    frame_timeout_s: 1.0
+
+/**/tracker:
+  ros__parameters:
+    # correction weights: a path stem, or a name shipped in share/ocmpc_perception/models; empty:
+    # no correction
+    correction_model: correction
+    # snap to a detection this close (px)
+    gate_px: 10.0
+    # also snap estimates to segmentation detections (off: prediction -> correction only, as
+    # benchmarked; on: needed when nobody publishes predictions, e.g. the scripted pusher)
+    associate: false
+    # centres lie this high above the table
+    object_height_m: 0.035
+    # warn when an estimate is this far from its nearest detection (m)
+    disagreement_warn_m: 0.02
+
+/**/planner:
+  ros__parameters:
+    # forward-model weights: a path stem or a name shipped in share/ocmpc_planner/models
+    forward_model: forward_in
+    # CEM samples S
+    samples: 200
+    # CEM elites K
+    elites: 10
+    # CEM iterations tau
+    iterations: 3
+    # planning horizon H
+    horizon: 5
+    # plans without progress before the wider search (0: never)
+    stall_steps: 3
+    # wider search: CEM samples
+    stall_samples: 400
+    # wider search: iterations
+    stall_iterations: 5
+    # cost weight lambda of features
+    feature_weight: 100.0
+    # 'all_steps' (distance summed over the horizon) or 'final' (the paper's H-th state only)
+    horizon_cost: all_steps
+    # done when the estimate has every object this close to its goal
+    success_m: 0.01
+    # push budget
+    max_steps: 40
+    # CEM seed
+    seed: 0
+    # torch device: cpu or cuda[:k]
+    device: cpu
+    # consecutive plans with non-finite model output before the episode ends as failed
+    max_plan_failures: 5
+    # when the estimate says done but a detection disagrees by more than success_m: keep_planning
+    # or reinitialise (from the detections)
+    on_disagreement: keep_planning
+    # declare done only on a frame whose detections agree with the estimate
+    done_needs_detections: true
+    # 'fast' (the forward model's rollout rearranged, same outputs) or 'eager' (the model as
+    # trained: the reference)
+    rollout: fast
+    # torch.compile the fast rollout on a background thread from the first plan on (~1.5 min on a
+    # 2-core CPU); plans run eager until it is ready, then compiled (same pushes); stays eager
+    # where it cannot compile
+    compile: true
+    # push only once this many subscriptions matched ocmpc/push: the executor, plus one per
+    # recorder or monitor that must see every push (0: no wait)
+    push_subscribers: 1
+
+/**/goal_publisher:
+  ros__parameters:
+    # the bridge's scene seed
+    seed: 0
+    # brightness of the goal photo vs the scene
+    goal_lighting: 1.0
+    # how far each object's goal is
+    goal_distance_m: 0.15
+    # seed of the goal draw
+    goal_seed: 0
+    # re-publish period
+    period_s: 1.0
+
+/**/episode_recorder:
+  ros__parameters:
+    out: ''
+    topics: ['']
+    # how often new topics are looked for (s)
+    discovery_period_s: 0.5
+
+/**/push_recorder:
+  ros__parameters:
+    # dataset folder (created; resumed when it exists)
+    out_dir: ''
+    # pushes per video (one shard each)
+    pushes_per_video: 10
+    # store the view's depth too
+    record_depth: true
+    # depth and colour stamps this close match
+    sync_tolerance_s: 0.02
+
+/**/random_pusher:
+  ros__parameters:
+    # pushes to send before exiting
+    pushes: 300
+    # shortest stroke (m)
+    min_push_length_m: 0.02
+    # fewer objects: wait (an empty table)
+    min_objects: 1
+    # more objects: wait
+    max_objects: 4
+    # taller than this above the table: object
+    object_height_m: 0.01
+    # a component this tall is the robot
+    robot_height_m: 0.1
+    # start at least this far off every object
+    clearance_m: 0.02
+    # after a push, decide on frames this much later (s): objects at rest, a recorder has seen the
+    # outcome
+    settle_s: 0.5
+    # random seed
+    seed: 0
+    # std_srvs/Trigger that resets the table (sim: /sim/reset); '' none
+    reset_service: ''
+    # push only once a push_recorder reports frames (nothing goes unrecorded)
+    wait_for_recorder: true
+    # answered pushes between resets (0: never)
+    reset_every: 0
+    # push only once this many subscriptions matched ocmpc/push: the executor, push_recorder (0:
+    # no wait)
+    push_subscribers: 2
