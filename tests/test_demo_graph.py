@@ -216,7 +216,7 @@ def test_the_cell_launch_file_starts_the_cell_graph_with_the_kinect_and_controll
 
     declared, nodes = launch_description(monkeypatch, "cell.launch.py")
     assert declared == {"namespace": "", "kinect": "/kinect2/qhd",
-                        "controller": "joint_trajectory_controller", "speed_ratio": "0.1",
+                        "controller": "/joint_trajectory_controller", "speed_ratio": "0.1",
                         "max_steps": "40", "params_file": shipped_params(CELL_PARAMS)}
     assert all(n["parameters"][0] == LaunchConfiguration("params_file") for n in nodes)
     assert [n["name"] for n in nodes] == ["segmentation", "tracker", "planner", "push_executor"]
@@ -226,8 +226,8 @@ def test_the_cell_launch_file_starts_the_cell_graph_with_the_kinect_and_controll
     assert seg["camera/color/image_raw"] == [kinect, "/image_color_rect"]
     assert seg["camera/depth/image_raw"] == [kinect, "/image_depth_rect"]
     executor = dict(nodes[3]["remappings"])
-    assert executor["joint_trajectory_controller/joint_trajectory"] == [
-        "/", LaunchConfiguration("controller"), "/joint_trajectory"]
+    assert executor["camera/depth/image_raw"] == [kinect, "/image_depth_rect"]
+    assert nodes[3]["parameters"][1]["controller"] == LaunchConfiguration("controller")
     # the same list without launch: what ProcessGraph passes on the command line
     args = {s.name: s.ros_args(f"/tmp/{s.name}.params.yaml")
             for s in cell_graph(namespace="/cell_a")}
@@ -237,5 +237,5 @@ def test_the_cell_launch_file_starts_the_cell_graph_with_the_kinect_and_controll
                                         "--params-file", "/tmp/segmentation.params.yaml"]
     assert args["tracker"][:2] == ["--params-file", shipped_params(CELL_PARAMS)]
     assert "camera/color/image_raw:=/kinect2/qhd/image_color_rect" in args["segmentation"]
-    assert ("joint_trajectory_controller/joint_trajectory:=/joint_trajectory_controller/"
-            "joint_trajectory") in args["push_executor"]
+    executor = [s for s in cell_graph(namespace="/cell_a") if s.name == "push_executor"][0]
+    assert executor.parameters["controller"] == "/joint_trajectory_controller"  # not namespaced

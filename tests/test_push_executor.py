@@ -94,6 +94,47 @@ def test_the_core_reports_done_timeout_and_stale_joint_states(execution):
     assert execution.motion is None
 
 
+def test_with_the_action_the_controllers_result_decides_and_the_joint_states_cross_check(
+        execution):
+    from ocmpc_sawyer.trajectory_goal import PATH_TOLERANCE_VIOLATED, SUCCESSFUL
+
+    def started(at: float):
+        return execution.start([0.6, 0.0], [0.63, 0.0], execution.park_q, 0.0, at,
+                               by_result=True)
+
+    motion = started(100.0)
+    end = 100.0 + motion.times[-1]
+    execution.check(motion.positions[motion.stroke], 0.01, 101.0)  # seen at the stroke
+    assert execution.check(motion.target, 0.01, end + 0.5) is None  # parked: the result says
+    assert execution.finish(SUCCESSFUL, "", motion.target) == "done"
+    started(200.0)
+    assert execution.finish(PATH_TOLERANCE_VIOLATED, "right_j1 0.2 rad off its path",
+                            motion.positions[0]) == ("the controller aborted the trajectory: "
+                                                     "PATH_TOLERANCE_VIOLATED: right_j1 0.2 rad "
+                                                     "off its path")
+    started(300.0)  # success reported, the arm elsewhere: not done
+    assert "the joint states say otherwise" in execution.finish(SUCCESSFUL, "",
+                                                                motion.positions[0])
+    started(400.0)  # no result ever: the watch gives up after the margin
+    late = 400.0 + motion.times[-1] + execution.config.timeout_margin_s + 0.1
+    assert "no result from the controller" in execution.check(motion.target, 0.01, late)
+    assert execution.motion is None
+
+
+def test_the_sent_velocities_stop_where_the_path_turns(execution):
+    from ocmpc_sawyer.push_execution import motion_velocities
+
+    motion = execution.start([0.6, 0.0], [0.64, 0.0], execution.park_q, 0.0, 0.0)
+    execution.abandon()
+    v = motion_velocities(motion, execution.park_q)
+    stops = [0, motion.stroke, motion.stroke_end, len(v) - 2, len(v) - 1]
+    assert np.all(v[stops] == 0.0)
+    inner = motion.stroke + 1  # along the stroke: the segments' speed, not zero
+    seg = (motion.positions[inner + 1] - motion.positions[inner - 1]) / (
+        motion.times[inner + 1] - motion.times[inner - 1])
+    assert np.abs(v[inner]).max() > 0 and np.allclose(v[inner], seg, atol=np.abs(seg).max())
+
+
 @pytest.mark.graph
 def test_the_executor_pushes_with_the_simulated_arm_through_the_graph(tmp_path):
     with executor_graph(tmp_path, [], []) as (g, probe, push, obj):
@@ -164,13 +205,15 @@ def _object_xy(probe) -> np.ndarray:
 
 @pytest.mark.graph
 def test_executor_faults_each_end_in_a_clear_status_and_nothing_else_moves(tmp_path):
-    """Through the graph: a start on the object (seen in depth), an unreachable push, joint states
-    that stall mid-push (the bridge frozen): each a WARN naming why, no further trajectory sent,
-    the object where it was; then the executor still serves a good push."""
+    """Through the graph, with a controller offering only its topic (joint states decide): a
+    start on the object (seen in depth), an unreachable push, joint states that stall mid-push
+    (the bridge frozen): each a WARN naming why, no further trajectory sent, the object where it
+    was; then the executor still serves a good push."""
     import os
     import signal
 
-    with executor_graph(tmp_path, [], ["-p", "workspace_x_max:=1.8"]) as (g, probe, push, obj):
+    topic = ["-p", "workspace_x_max:=1.8", "-p", "controller_interface:=topic"]
+    with executor_graph(tmp_path, [], topic) as (g, probe, push, obj):
         sent = lambda: len(probe.history.get(topics.JOINT_TRAJECTORY, []))  # noqa: E731
         status, _ = push(obj, obj + [0.03, 0.0])  # the finger would land on the cylinder
         assert status.level == DiagnosticStatus.WARN and "lies on an object" in \
@@ -202,14 +245,66 @@ def test_executor_faults_each_end_in_a_clear_status_and_nothing_else_moves(tmp_p
 
 
 @pytest.mark.graph
-def test_a_trajectory_the_robot_refuses_ends_in_not_executed(tmp_path):
+@pytest.mark.parametrize("interface,answer", [
+    ("action", "the controller rejected the trajectory goal"),
+    ("topic", "never reached the stroke")])
+def test_a_trajectory_the_robot_refuses_ends_in_not_executed(tmp_path, interface, answer):
     refusing = ["-p", "fault_reject_trajectories:=true"]
-    with executor_graph(tmp_path, refusing, []) as (g, probe, push, obj):
+    executor = ["-p", f"controller_interface:={interface}"]
+    with executor_graph(tmp_path, refusing, executor) as (g, probe, push, obj):
         status, _ = push(obj - [0.07, 0.0], obj - [0.02, 0.0])
-        assert status.level == DiagnosticStatus.WARN and "never reached the stroke" in \
-            status.message, status
+        assert status.level == DiagnosticStatus.WARN and answer in status.message, status
         probe.spin(0.5)
-        assert any("trajectory rejected" in s.message
-                   for s in probe.history.get(topics.SIM_ARM_STATUS, []))
-        assert len(probe.history.get(topics.JOINT_TRAJECTORY, [])) == 1
+        if interface == "topic":
+            assert any("trajectory rejected" in s.message
+                       for s in probe.history.get(topics.SIM_ARM_STATUS, []))
+        else:
+            assert "trajectory goal rejected: fault injection" in g.log("sim_bridge")
+        topic_sent = len(probe.history.get(topics.JOINT_TRAJECTORY, []))
+        assert topic_sent == (1 if interface == "topic" else 0)
         assert np.abs(_object_xy(probe) - obj).max() < 1e-3
+
+
+@pytest.mark.graph
+def test_a_goal_the_controller_aborts_is_not_executed_with_its_error(tmp_path):
+    """FollowJointTrajectory as joint_trajectory_controller serves it: a path tolerance the arm
+    cannot keep (1 mrad; it tracks within ~10) aborts the goal at once, the arm holds and the
+    object stays; the executor answers with the controller's error code and message."""
+    strict = ["-p", "path_tolerance_rad:=0.001"]
+    with executor_graph(tmp_path, [], strict) as (g, probe, push, obj):
+        status, _ = push(obj - [0.07, 0.0], obj - [0.02, 0.0])
+        assert status.level == DiagnosticStatus.WARN, status
+        assert "not executed: the controller aborted the trajectory: PATH_TOLERANCE_VIOLATED: " \
+            "right_j" in status.message and "path tolerance 0.001 rad" in status.message, status
+        probe.spin(0.5)
+        assert np.abs(_object_xy(probe) - obj).max() < 1e-3
+        assert len(probe.history.get(topics.JOINT_TRAJECTORY, [])) == 0  # the action only
+
+
+@pytest.mark.graph
+def test_a_goal_preempted_on_the_controller_is_not_executed_and_the_next_push_is_done(tmp_path):
+    """Another command to the controller mid-push (here: a hold on its topic) preempts the goal,
+    as the JTC does; the executor answers "not executed" naming it, then serves the next push."""
+    from trajectory_msgs.msg import JointTrajectoryPoint
+
+    from ocmpc_sawyer.joint_messages import duration
+    from ocmpc_sawyer.sawyer_kinematics import JOINT_NAMES
+
+    with executor_graph(tmp_path, [], []) as (g, probe, push, obj):
+        hold = probe.node.create_publisher(JointTrajectory, topics.JOINT_TRAJECTORY,
+                                           topics.RELIABLE_QOS)
+
+        def hold_mid_push():
+            probe.spin(1.5)  # the goal runs: the arm is on its way to the start
+            q = list(probe.latest[topics.JOINT_STATES].position)
+            hold.publish(JointTrajectory(joint_names=list(JOINT_NAMES), points=[
+                JointTrajectoryPoint(positions=q, time_from_start=duration(0.5))]))
+
+        away = obj + [0.0, -0.12 if obj[1] > 0 else 0.12]  # a push that touches nothing
+        status, _ = push(away, away + [0.04, 0.0], during=hold_mid_push)
+        assert status.level == DiagnosticStatus.WARN and "INVALID_GOAL: preempted by a " \
+            "trajectory on the controller's topic" in status.message, status
+        probe.spin(1.0)
+        status, _ = push(obj - [0.07, 0.0], obj - [0.02, 0.0])
+        assert status.level == DiagnosticStatus.OK and status.message == "done", status
+        assert _object_xy(probe)[0] - obj[0] > 0.005

@@ -253,10 +253,11 @@ def test_every_numeric_parameter_has_a_range_and_out_of_range_sets_are_refused(g
             DescribeParameters.Request(names=names),
             resend_s=5.0,
         ).descriptors
-        numeric = [
+        numeric = [  # rclpy's own QoS overrides (read-only, start-up only) are not ours
             d
             for d in descriptors
             if d.type in (ParameterType.PARAMETER_INTEGER, ParameterType.PARAMETER_DOUBLE)
+            and not d.name.startswith("qos_overrides.")
         ]
         assert numeric, f"{node} has no numeric parameters?"
         missing = [d.name for d in numeric if not (d.integer_range or d.floating_point_range)]

@@ -15,6 +15,8 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
+  <exec_depend>control_msgs</exec_depend>
+  <exec_depend>action_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <!-- Python wheels not in rosdep (mujoco, mink): see requirements.txt. -->
   <test_depend>python3-pytest</test_depend>

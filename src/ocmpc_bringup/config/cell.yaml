@@ -144,6 +144,16 @@
     timeout_margin_s: 5.0
     # joint states older than this are stale
     stale_s: 0.5
+    # controller_interface action: how far a joint may stray from its path before the controller
+    # aborts the push
+    path_tolerance_rad: 0.05
+    # the ros2_control trajectory controller: its <controller>/joint_trajectory topic and
+    # <controller>/follow_joint_trajectory action (a relative name resolves in the node's
+    # namespace)
+    controller: /joint_trajectory_controller
+    # action: FollowJointTrajectory (the controller's result decides); topic: the controller's
+    # JointTrajectory topic (joint states decide)
+    controller_interface: action
     # refuse pushes whose start lies on an object in the latest depth frame
     start_check: true
     # finger footprint (m)

@@ -90,6 +90,13 @@
     fault_ignore_pushes: false
     # fault injection for tests (robot:=sawyer): refuse every trajectory
     fault_reject_trajectories: false
+    # robot:=sawyer, FollowJointTrajectory: path tolerance of a goal that gives none (0: not
+    # checked)
+    controller_path_tolerance_rad: 0.0
+    # robot:=sawyer: goal tolerance of a goal that gives none (0: not checked)
+    controller_goal_tolerance_rad: 0.0
+    # robot:=sawyer: goal time tolerance of a goal that gives none (0: no limit)
+    controller_goal_time_s: 0.0
 
 /**/push_executor:
   ros__parameters:
@@ -101,6 +108,16 @@
     timeout_margin_s: 5.0
     # joint states older than this are stale
     stale_s: 0.5
+    # controller_interface action: how far a joint may stray from its path before the controller
+    # aborts the push
+    path_tolerance_rad: 0.05
+    # the ros2_control trajectory controller: its <controller>/joint_trajectory topic and
+    # <controller>/follow_joint_trajectory action (a relative name resolves in the node's
+    # namespace)
+    controller: joint_trajectory_controller
+    # action: FollowJointTrajectory (the controller's result decides); topic: the controller's
+    # JointTrajectory topic (joint states decide)
+    controller_interface: action
     # refuse pushes whose start lies on an object in the latest depth frame
     start_check: true
     # finger footprint (m)

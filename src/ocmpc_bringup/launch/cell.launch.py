@@ -2,10 +2,11 @@
 
 Starts segmentation (depth), tracker, planner and push_executor (`ocmpc_bringup.demo_graph.
 cell_graph`) with the Kinect V2 driver's streams remapped onto the graph's camera topics and the
-executor's trajectories onto the Sawyer's ros2_control controller. The cell brings the driver, the
-controller, the camera calibration on /tf_static and the goal (`ros2 run ocmpc_bringup goal_image
-publish goal.png`). `namespace:=cell_a` puts every node (and so every graph topic) under /cell_a:
-two cells in one ROS domain each talk only to themselves. docs/real_cell.md walks through it.
+executor's trajectories onto the Sawyer's ros2_control controller (its FollowJointTrajectory
+action). The cell brings the driver, the controller, the camera calibration on /tf_static and the
+goal (`ros2 run ocmpc_bringup goal_image publish goal.png`). `namespace:=cell_a` puts every node
+(and so every graph topic) under /cell_a: two cells in one ROS domain each talk only to themselves.
+docs/real_cell.md walks through it.
 """
 
 from ocmpc_bringup.demo_graph import CELL_PARAMS, cell_graph, shipped_params
@@ -14,7 +15,8 @@ from ocmpc_bringup.launch_actions import launch_description
 ARGUMENTS = {
     "namespace": "",  # "" : the root namespace
     "kinect": "/kinect2/qhd",  # iai_kinect2's prefix: qhd registered colour + depth
-    "controller": "joint_trajectory_controller",  # the Sawyer's JointTrajectoryController
+    # the Sawyer's ros2_control JointTrajectoryController: its action and topic
+    "controller": "/joint_trajectory_controller",
     "speed_ratio": "0.1",  # share of the joint velocity limits: start slow on the real arm
     "max_steps": "40",  # push budget per episode
     # every node's parameters (push envelope, table_z, frames, ...): copy and edit for your cell

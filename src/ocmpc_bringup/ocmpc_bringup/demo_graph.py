@@ -157,7 +157,7 @@ KINECT2_STREAMS = (("camera/color/image_raw", "/image_color_rect"),
 
 def cell_graph(
     kinect: object = "/kinect2/qhd",
-    controller: object = "joint_trajectory_controller",
+    controller: object = "/joint_trajectory_controller",
     speed_ratio: object = 0.1,
     max_steps: object = 40,
     namespace: object = "",
@@ -169,15 +169,13 @@ def cell_graph(
     (`goal_image publish`). Values may be launch substitutions (`launch/cell.launch.py`).
     `params_file`: the cell's parameters (default: the shipped config/cell.yaml)."""
     camera = tuple((ours, (kinect, suffix)) for ours, suffix in KINECT2_STREAMS)
-    trajectory = (("joint_trajectory_controller/joint_trajectory",
-                   ("/", controller, "/joint_trajectory")),)
     specs = [
         NodeSpec("segmentation", "ocmpc_perception", "segmentation", {"method": "depth"},
                  remaps=camera),
         NodeSpec("tracker", "ocmpc_perception", "tracker"),
         NodeSpec("planner", "ocmpc_planner", "planner", {"max_steps": max_steps}),
-        NodeSpec("push_executor", "ocmpc_sawyer", "push_executor", {"speed_ratio": speed_ratio},
-                 remaps=camera + trajectory),
+        NodeSpec("push_executor", "ocmpc_sawyer", "push_executor",
+                 {"speed_ratio": speed_ratio, "controller": controller}, remaps=camera),
     ]
     return _configured(specs, namespace, CELL_PARAMS if params_file is None else params_file)
 

@@ -228,7 +228,9 @@ class CameraSubscription:
     def missing(self) -> list[str]:
         """What the camera model still waits for, one phrase each (empty once `ready`)."""
         out = [] if self.info is not None else [f"CameraInfo on {self.info_topic}"]
-        if self.optical_frame():
+        if self.info is not None and not self.optical_frame():
+            out.append(f"a frame_id in the CameraInfo on {self.info_topic} (or set camera_frame)")
+        elif self.optical_frame():
             try:
                 self.pose()
             except TransformLookupError as exc:

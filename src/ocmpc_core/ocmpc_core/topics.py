@@ -67,6 +67,8 @@ SIM_RESET = "sim/reset"  # std_srvs/Trigger
 SIM_ARM_STATUS = "sim/arm/status"  # diagnostic_msgs/DiagnosticStatus: trajectories, link contacts
 # The Sawyer behind ros2_control (the community port's JointTrajectoryController on right_j0..j6)
 JOINT_TRAJECTORY = "joint_trajectory_controller/joint_trajectory"  # trajectory_msgs
+# control_msgs/action/FollowJointTrajectory: the same controller's action (tolerances, results)
+FOLLOW_JOINT_TRAJECTORY = "joint_trajectory_controller/follow_joint_trajectory"
 JOINT_STATES = "joint_states"  # sensor_msgs/JointState
 
 # Every topic of the graph: its message type and whether it is latched. A recorder subscribes to

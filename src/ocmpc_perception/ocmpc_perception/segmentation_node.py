@@ -288,9 +288,12 @@ class SegmentationNode(Node):
         if view is None:
             return
         view_rgb = view.image(rgb)  # the frame as the models see it, for tracker and planner
-        self.pub_view.publish(image_codec.encode(view_rgb, "rgb8", msg.header))
+        # the view is in the optical frame the camera model was looked up for (a frame whose
+        # own frame_id is empty or wrong must not leave the tracker and planner without a pose)
+        header = Header(stamp=msg.header.stamp, frame_id=self.camera.optical_frame())
+        self.pub_view.publish(image_codec.encode(view_rgb, "rgb8", header))
         info = view.view_camera.camera_info_fields()
-        self.pub_view_info.publish(CameraInfo(header=msg.header, **info))
+        self.pub_view_info.publish(CameraInfo(header=header, **info))
         depth = None
         if depth_msg is not None:
             try:

@@ -4,14 +4,19 @@ simulated one alike.
 Each push: the shared push envelope, the finger-tip path (above the start, down, the stroke, up),
 IK for every waypoint, the start against the latest depth frame (the finger must not land on an
 object; `start_check:=false` where no depth camera is wired), one JointTrajectory timed at
-`speed_ratio` of the joint velocity limits and ending at the park pose; then /joint_states is
-watched until the arm is parked. Answers on
-/ocmpc/push/status as the sim bridge's finger does: `OK done` (with `push_stamp` and the
-`frame_stamp` of the first colour frame taken after the arm parked), `WARN not executed: …`
-(a start on an object, unreachable, the arm did not arrive in time, joint states went stale:
-nothing further is sent) or `ERROR rejected: …` (envelope, busy, no fresh joint state or depth
-frame: nothing was sent). It subscribes to /ocmpc/push only once it has joint states (and a
-depth frame with its camera, for the start check): a push that reaches it can be executed.
+`speed_ratio` of the joint velocity limits, with waypoint velocities, stamped 0 ("start now": a
+controller whose clock differs skips no points) and ending at the park pose. It goes to the
+controller as a FollowJointTrajectory goal (`controller_interface:=action`, the default:
+`/<controller>/follow_joint_trajectory` with path and goal tolerances and a goal time); the
+controller's result decides, /joint_states cross-check it. `controller_interface:=topic` publishes
+the trajectory on the controller's topic and watches /joint_states until the arm is parked. Answers
+on /ocmpc/push/status as the sim bridge's finger does: `OK done` (with `push_stamp` and the
+`frame_stamp` of the first colour frame taken after the arm parked), `WARN not executed: …` (a
+start on an object, unreachable, the controller rejected or aborted the goal (its error code and
+message), the arm did not arrive in time, joint states went stale: nothing further is sent) or
+`ERROR rejected: …` (envelope, busy, no fresh joint state or depth frame: nothing was sent). It
+subscribes to /ocmpc/push only once it has joint states (and a depth frame with its camera, for the
+start check, and the controller's action server): a push that reaches it can be executed.
 """
 
 from __future__ import annotations
@@ -19,9 +24,12 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from action_msgs.msg import GoalStatus
+from control_msgs.action import FollowJointTrajectory
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseArray
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.action import ActionClient
 from rclpy.node import Node
 from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import Header
@@ -42,11 +50,14 @@ from ocmpc_core.push_answer import answer_values
 from ocmpc_core.push_envelope import PushRejected
 from ocmpc_core.stamps import seconds
 
-from .joint_messages import joint_positions, trajectory_to_msg
-from .push_execution import ExecutorConfig, NotStarted, PushExecution
+from .joint_messages import follow_goal, joint_positions, trajectory_to_msg
+from .push_execution import ExecutorConfig, NotStarted, PushExecution, motion_velocities
 from .push_path import Unreachable
 from .sawyer_kinematics import JOINT_NAMES
 from .start_check import StartCheckConfig, StartOnObject, StartUnknown
+
+# the simulated cell's controller and the community Sawyer ros2_control port's (topics.py)
+CONTROLLER = topics.JOINT_TRAJECTORY.rsplit("/", 1)[0]
 
 
 class PushExecutorNode(Node):
@@ -59,6 +70,18 @@ class PushExecutorNode(Node):
         d("timeout_margin_s", c.timeout_margin_s,
           float_range("time beyond the trajectory's own before giving up", 0.5, 120.0))
         d("stale_s", c.stale_s, float_range("joint states older than this are stale", 0.05, 10.0))
+        d("path_tolerance_rad", c.path_tolerance_rad, float_range(
+            "controller_interface action: how far a joint may stray from its path before the "
+            "controller aborts the push", 0.001, 1.0))
+        d("controller", CONTROLLER, ParameterDescriptor(
+            description="the ros2_control trajectory controller: its "
+                        "<controller>/joint_trajectory topic and "
+                        "<controller>/follow_joint_trajectory action (a relative name resolves in "
+                        "the node's namespace)",
+            read_only=True))
+        d("controller_interface", "action", ParameterDescriptor(
+            description="action: FollowJointTrajectory (the controller's result decides); topic: "
+                        "the controller's JointTrajectory topic (joint states decide)"))
         d("table_z", 0.0, float_range("table top height in base (m)", -1.0, 2.0))
         s = StartCheckConfig()
         d("start_check", True, ParameterDescriptor(
@@ -72,8 +95,14 @@ class PushExecutorNode(Node):
         p = lambda n: self.get_parameter(n).value  # noqa: E731
         check = StartCheckConfig(p("start_check_radius_m"), p("start_check_height_m")) \
             if p("start_check") else None
-        config = ExecutorConfig(p("speed_ratio"), p("arrival_tolerance_rad"),
-                                p("timeout_margin_s"), p("stale_s"), start_check=check)
+        config = ExecutorConfig(
+            speed_ratio=p("speed_ratio"), arrival_tolerance_rad=p("arrival_tolerance_rad"),
+            path_tolerance_rad=p("path_tolerance_rad"), timeout_margin_s=p("timeout_margin_s"),
+            stale_s=p("stale_s"), start_check=check)
+        self.interface = str(p("controller_interface"))
+        if self.interface not in ("action", "topic"):
+            raise ValueError(f"parameter 'controller_interface' must be action or topic, got "
+                             f"'{self.interface}'")
         self.depth_max_age_s = float(p("depth_max_age_s"))
         self.depth: Image | None = None  # the latest depth frame (decoded only for a push)
         self.depth_at = 0.0
@@ -83,8 +112,13 @@ class PushExecutorNode(Node):
         self.q_at = 0.0  # monotonic time of the latest joint state
         self.push: PoseArray | None = None  # the push being executed
         self.parked_at: float | None = None  # ROS time the arm parked: waiting for a frame
-        self.pub_trajectory = self.create_publisher(JointTrajectory, topics.JOINT_TRAJECTORY,
-                                                    topics.RELIABLE_QOS)
+        controller = str(p("controller")).rstrip("/")
+        self.action_name = f"{controller}/follow_joint_trajectory"
+        self.pub_trajectory = self.create_publisher(
+            JointTrajectory, f"{controller}/joint_trajectory", topics.RELIABLE_QOS)
+        self.follow = ActionClient(self, FollowJointTrajectory, self.action_name)
+        self.goal_handle = None  # the running FollowJointTrajectory goal
+        self.goal_seq = 0  # which push a goal's callbacks belong to
         self.pub_status = self.create_publisher(DiagnosticStatus, topics.PUSH_STATUS,
                                                 topics.RELIABLE_QOS)
         self.push_subscription = None  # created by _watch once a push could be executed
@@ -98,8 +132,11 @@ class PushExecutorNode(Node):
         self.answers = {"done": 0, "not executed": 0, "rejected": 0}
         self.last_answer = ""
         NodeDiagnostics(self, self._health, hardware_id="sawyer")
+        needs = ["joint states"] + (["a depth frame"] if check else []) + (
+            [f"the controller's {self.action_name} action"]
+            if self.interface == "action" else [])
         self.get_logger().info(f"push executor started: {config}; takes pushes once it has "
-                               f"joint states{' and a depth frame' if check else ''}")
+                               f"{', '.join(needs)}")
 
     def _health(self):
         age, stale = self._age(), self.execution.config.stale_s
@@ -107,6 +144,9 @@ class PushExecutorNode(Node):
                   **self.answers, "last_answer": self.last_answer}
         if self.q is None:
             return DiagnosticStatus.WARN, f"waiting for {topics.JOINT_STATES}", values
+        if self.interface == "action" and not self.follow.server_is_ready():
+            waiting = f"waiting for the controller's {self.action_name} action"
+            return DiagnosticStatus.WARN, waiting, values
         if age > stale:
             return DiagnosticStatus.WARN, f"joint states {age:.1f} s old (stalled?)", values
         return DiagnosticStatus.OK, "executing a push" if self.push else "ready", values
@@ -139,11 +179,11 @@ class PushExecutorNode(Node):
             raise NotStarted(f"depth frame unreadable: {exc}") from exc
 
     def _on_push(self, msg: PoseArray) -> None:
-        now = time.monotonic()
+        now, q_start = time.monotonic(), self.q
         try:
             start, end = push_from_msg(msg, topics.BASE_FRAME)
-            motion = self.execution.start(start, end, self.q, self._age(), now,
-                                          self._latest_depth)
+            motion = self.execution.start(start, end, q_start, self._age(), now,
+                                          self._latest_depth, self.interface == "action")
         except (PushMessageError, PushRejected, NotStarted) as exc:
             self.get_logger().warning(f"push rejected: {exc}")
             self._answer(msg, DiagnosticStatus.ERROR, f"rejected: {exc}")
@@ -154,9 +194,49 @@ class PushExecutorNode(Node):
             self._answer(msg, DiagnosticStatus.WARN, f"not executed: {reason}")
             return
         self.push = msg
-        header = Header(stamp=self.get_clock().now().to_msg(), frame_id=topics.BASE_FRAME)
-        self.pub_trajectory.publish(
-            trajectory_to_msg(list(JOINT_NAMES), motion.times, motion.positions, header))
+        header = Header(frame_id=topics.BASE_FRAME)  # stamp 0: start now, in the controller's time
+        trajectory = trajectory_to_msg(list(JOINT_NAMES), motion.times, motion.positions, header,
+                                       motion_velocities(motion, q_start))
+        if self.interface == "topic":
+            self.pub_trajectory.publish(trajectory)
+            return
+        c = self.execution.config
+        self.goal_seq += 1
+        seq = self.goal_seq
+        sent = self.follow.send_goal_async(follow_goal(
+            trajectory, c.path_tolerance_rad, c.arrival_tolerance_rad, c.timeout_margin_s))
+        sent.add_done_callback(lambda future: self._on_goal_response(seq, future))
+
+    def _on_goal_response(self, seq: int, future) -> None:
+        handle = future.result()
+        if seq != self.goal_seq or self.push is None:
+            return  # that push was already given up
+        if not handle.accepted:
+            self.execution.abandon()
+            self.get_logger().warning("push not executed: the controller rejected the goal")
+            self._answer(self.push, DiagnosticStatus.WARN,
+                         "not executed: the controller rejected the trajectory goal")
+            self.push = None
+            return
+        self.goal_handle = handle
+        handle.get_result_async().add_done_callback(lambda f: self._on_result(seq, f))
+
+    def _on_result(self, seq: int, future) -> None:
+        if seq != self.goal_seq or self.push is None:
+            return
+        self.goal_handle = None
+        response = future.result()
+        result, status = response.result, response.status
+        code, error = result.error_code, result.error_string
+        if status == GoalStatus.STATUS_CANCELED:
+            code, error = code or FollowJointTrajectory.Result.INVALID_GOAL, error or "canceled"
+        outcome = self.execution.finish(code, error, self.q)
+        if outcome == "done":
+            self.parked_at = seconds(self.get_clock().now().to_msg())
+            return
+        self.get_logger().error(f"push not executed: {outcome}")
+        self._answer(self.push, DiagnosticStatus.WARN, f"not executed: {outcome}")
+        self.push = None
 
     def _take_pushes_when_ready(self) -> None:
         """Subscribe to /ocmpc/push once a push could be executed (joint states, and the depth
@@ -165,6 +245,8 @@ class PushExecutorNode(Node):
         if self.push_subscription is not None or self.q is None:
             return
         if self.needs_depth and (self.depth is None or not self.depth_camera.ready):
+            return
+        if self.interface == "action" and not self.follow.server_is_ready():
             return
         self.push_subscription = self.create_subscription(PoseArray, topics.PUSH, self._on_push,
                                                           topics.RELIABLE_QOS)
@@ -176,6 +258,10 @@ class PushExecutorNode(Node):
         if outcome == "done":
             self.parked_at = seconds(self.get_clock().now().to_msg())
         elif outcome is not None:
+            if self.goal_handle is not None:  # give the controller's goal up too
+                self.goal_handle.cancel_goal_async()
+                self.goal_handle = None
+            self.goal_seq += 1  # whatever that goal still answers is not this push's
             self.get_logger().error(f"push not executed: {outcome}")
             self._answer(self.push, DiagnosticStatus.WARN, f"not executed: {outcome}")
             self.push = None

@@ -78,6 +78,12 @@ class SimArm:
         self.active = (path, marks, hold_s)
         self.elapsed_s, self.execution = 0.0, Execution(float(path.ts[-1]) + hold_s, 0)
 
+    def hold(self) -> None:
+        """Stop following: the servos hold where the joints are now (a controller aborting or
+        cancelling a goal)."""
+        self.data.ctrl[self.actuators] = self.q()
+        self.active = None
+
     def advance(self, seconds: float) -> bool:
         """Step the physics `seconds` along the active trajectory (servo targets with velocity
         feed-forward); True once it and its hold are over (or none is active)."""

@@ -56,6 +56,7 @@ from .camera_parameters import declare_camera_parameters, read_camera_parameters
 from .cell_scene import SHAPES
 from .push_cell import CellConfig, PushCell
 from .realtime_loop import RealTimeLoop
+from .sim_controller import ControllerDefaults, SimController
 
 
 class SimBridgeNode(Node):
@@ -87,6 +88,15 @@ class SimBridgeNode(Node):
             description="fault injection for tests: answer every push 'done' and move nothing"))
         self.declare_parameter("fault_reject_trajectories", False, ParameterDescriptor(
             description="fault injection for tests (robot:=sawyer): refuse every trajectory"))
+        d = ControllerDefaults()
+        self.declare_parameter("controller_path_tolerance_rad", d.path_rad, float_range(
+            "robot:=sawyer, FollowJointTrajectory: path tolerance of a goal that gives none "
+            "(0: not checked)", 0.0, 3.0))
+        self.declare_parameter("controller_goal_tolerance_rad", d.goal_rad, float_range(
+            "robot:=sawyer: goal tolerance of a goal that gives none (0: not checked)", 0.0, 3.0))
+        self.declare_parameter("controller_goal_time_s", d.goal_time_s, float_range(
+            "robot:=sawyer: goal time tolerance of a goal that gives none (0: no limit)",
+            0.0, 600.0))
         envelope = declare_push_envelope(self)
 
         p = lambda name: self.get_parameter(name).value  # noqa: E731 - local accessor
@@ -106,6 +116,8 @@ class SimBridgeNode(Node):
         self._world = threading.Lock()  # the cell's MuJoCo state: the arm's thread and this one
         self._loop: RealTimeLoop | None = None
         self._frame_wanted = threading.Event()  # the arm's thread asks this one for a frame
+        self._arm_counts: dict[str, int] = {}  # robot:=sawyer
+        self._controller: SimController | None = None
 
         self._pub_rgb = self.create_publisher(Image, topics.COLOR_IMAGE, topics.SENSOR_QOS)
         self._pub_depth = self.create_publisher(Image, topics.DEPTH_IMAGE, topics.SENSOR_QOS)
@@ -131,13 +143,18 @@ class SimBridgeNode(Node):
                                                   topics.RELIABLE_QOS)
             self.create_subscription(JointTrajectory, topics.JOINT_TRAJECTORY,
                                      self._on_trajectory, topics.RELIABLE_QOS)
+            self._controller = SimController(self, self._cell, self._world, ControllerDefaults(
+                float(p("controller_path_tolerance_rad")),
+                float(p("controller_goal_tolerance_rad")), float(p("controller_goal_time_s"))),
+                lambda: bool(self.get_parameter("fault_reject_trajectories").value))
             self._tick_s = 1.0 / float(p("joint_state_rate_hz"))
             self._owed_s = 0.0  # wall time not yet simulated (less than one physics step)
             self.create_timer(0.02, self._serve_frame_request)
         self.create_service(Trigger, topics.SIM_RESET, self._on_reset)
         NodeDiagnostics(self, lambda: (
             DiagnosticStatus.OK, f"simulating the cell (seed {self._cell.seed})",
-            {"objects": len(self._cell.objects), **self._arm_counts}), hardware_id="mujoco")
+            {"objects": len(self._cell.objects), **self._arm_counts,
+             **(self._controller.counts if self._controller else {})}), hardware_id="mujoco")
         self._frame_msgs: tuple = ()
         self._reset_scene()
         self._publish_static_frames()
@@ -200,6 +217,7 @@ class SimBridgeNode(Node):
                 raise TrajectoryRejected("fault injection: every trajectory is refused")
             with self._world:  # replaces a running one, as the JTC does
                 self._cell.arm.begin(times, positions, names=names)
+            self._controller.preempt("preempted by a trajectory on the controller's topic")
         except (TrajectoryRejected, ValueError) as exc:
             self._arm_counts["rejected"] += 1
             self.get_logger().warning(f"trajectory rejected: {exc}")
@@ -223,6 +241,7 @@ class SimBridgeNode(Node):
             else:
                 self._owed_s = 0.0
             q, v = arm.q(), self._cell.data.qvel[arm.dofs].copy()
+            self._controller.tick(dt_s, q)
         if done:
             self._arm_counts["link_contacts"] += contacts
             if contacts:
@@ -237,6 +256,7 @@ class SimBridgeNode(Node):
         self.get_logger().error(f"arm tick failed: {type(exc).__name__}: {exc}")
 
     def _serve_frame_request(self) -> None:
+        self._controller.serve()  # goal feedback and ends: rclpy goal handles live here
         if self._frame_wanted.is_set():
             self._frame_wanted.clear()
             self._render_and_publish()
