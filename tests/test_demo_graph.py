@@ -131,12 +131,13 @@ def test_the_launch_file_starts_the_demo_graph(monkeypatch):
         "robot": "sawyer",
         "record": "false",
         "push_subscribers": "1",
+        "live": "false",
         "params_file": shipped_params(SIM_PARAMS),
     }
     expected = demo_graph(**{k: LaunchConfiguration(k) for k in declared
-                             if k not in ("record", "push_subscribers")},
+                             if k not in ("record", "push_subscribers", "live")},
                           planner={"push_subscribers": LaunchConfiguration("push_subscribers")},
-                          record="out/episode_bag")
+                          record="out/episode_bag", live_view={})
     assert [(n["name"], n["package"], n["executable"]) for n in nodes] == [
         (s.name, s.package, s.executable) for s in expected
     ]
@@ -147,8 +148,9 @@ def test_the_launch_file_starts_the_demo_graph(monkeypatch):
     conditions = {n["name"]: n["condition"] for n in nodes}
     assert conditions["push_executor"].args == ("robot", "sawyer")
     assert conditions["episode_recorder"].args == ("record", "true")
+    assert conditions["live_view"].args == ("live", "true")
     assert all(c is None for name, c in conditions.items()
-               if name not in ("push_executor", "episode_recorder"))
+               if name not in ("push_executor", "episode_recorder", "live_view"))
     assert "episode_recorder" not in [s.name for s in demo_graph()]  # off unless asked for
 
 

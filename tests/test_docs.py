@@ -57,3 +57,18 @@ def test_every_launch_file_the_docs_name_is_in_its_package():
         if not (ROOT / "src" / pkg / "launch" / name).is_file()
     ]
     assert not missing, missing
+
+
+def test_the_foxglove_layout_shows_topics_the_live_view_serves():
+    """Every topic the shipped layout names is one live_view relays (a renamed topic would leave
+    a panel empty without a word)."""
+    import json
+
+    from ocmpc_bringup.live_view_node import COMPRESSED, NOT_RELAYED
+    from ocmpc_core import topics
+
+    served = {topics.resolved(t, "/") for t in topics.GRAPH_TOPICS if t not in NOT_RELAYED}
+    served.add(topics.resolved(COMPRESSED, "/"))
+    text = json.dumps(json.loads((ROOT / "docs" / "foxglove_layout.json").read_text()))
+    named = set(re.findall(r'"(/[a-z_/]+?)(?:[.\[][^"]*)?"', text))
+    assert named and named <= served, sorted(named - served)

@@ -79,7 +79,8 @@ def _check_file_against_graph(tmp_path, file_name: str, specs) -> None:
 
 def test_sim_yaml_is_every_parameter_of_the_demo_graph_and_takes_effect(tmp_path):
     # the graph's own values differ from the file's: they must win (max_steps 40 in the file)
-    specs = demo_graph(seed=5, max_steps=7, record=str(tmp_path / "bag"))
+    specs = demo_graph(seed=5, max_steps=7, record=str(tmp_path / "bag"),
+                       live_view={"port": 0})  # any free port (8765 in the file)
     assert all(s.params_file == shipped_params(SIM_PARAMS) for s in specs)
     _check_file_against_graph(tmp_path, SIM_PARAMS, specs)
 

@@ -26,6 +26,7 @@ setup(
             'demo = ocmpc_bringup.demo:main',
             'goal_image = ocmpc_bringup.goal_image_node:main',
             'params_dump = ocmpc_bringup.params_dump_node:main',
+            'live_view = ocmpc_bringup.live_view_node:main',
             'record_pushes = ocmpc_bringup.record_pushes:main',
         ],
     },

@@ -276,3 +276,15 @@
     # push only once this many subscriptions matched ocmpc/push: the executor, push_recorder (0:
     # no wait)
     push_subscribers: 2
+
+/**/live_view:
+  ros__parameters:
+    # address the WebSocket server binds (0.0.0.0: every interface, for a browser on another
+    # machine)
+    host: 127.0.0.1
+    # WebSocket port (0: any free one, logged)
+    port: 8765
+    # at most one camera JPEG this often (s)
+    image_period_s: 0.2
+    # JPEG quality of the camera stream
+    jpeg_quality: 80

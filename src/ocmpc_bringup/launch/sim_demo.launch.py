@@ -13,10 +13,12 @@ ARGUMENTS = {"seed": "0", "n_objects": "2", "goal_distance_m": "0.15", "max_step
              # the planner's first push waits for this many subscribers: the executor, + 1 with
              # record:=true (or any monitor that must see every push)
              "push_subscribers": "1",
+             "live": "false",  # live:=true: the cell in Foxglove, ws://127.0.0.1:8765 (live_view)
              "params_file": shipped_params(SIM_PARAMS)}  # every node's parameters
 
 
 def generate_launch_description():
     return launch_description(ARGUMENTS, lambda values: demo_graph(
-        **{k: v for k, v in values.items() if k not in ("record", "push_subscribers")},
-        planner={"push_subscribers": values["push_subscribers"]}, record="out/episode_bag"))
+        **{k: v for k, v in values.items() if k not in ("record", "push_subscribers", "live")},
+        planner={"push_subscribers": values["push_subscribers"]}, record="out/episode_bag",
+        live_view={}))

@@ -137,6 +137,7 @@ def run_episode(
     compile: bool = True,
     goal_image: Path | None = None,
     params_file: Path | None = None,
+    live_port: int | None = None,
 ) -> int:
     import shutil
 
@@ -190,10 +191,14 @@ def run_episode(
             record=str(bag) if bag is not None else None,
             goal_image=None if goal_image is None else str(Path(goal_image).resolve()),
             params_file=None if params_file is None else str(Path(params_file).resolve()),
+            live_view=None if live_port is None else {"port": live_port},
         )
         rec = DemoObserver(graph.domain_id)
         t = rec.topics
         graph.start_all(specs)  # the first push waits for this observer and the recorder
+        if live_port is not None:
+            print(f"live view: ws://127.0.0.1:{live_port} (Foxglove: Open connection -> Foxglove "
+                  "WebSocket; layout: docs/foxglove_layout.json)", flush=True)
         state = "timeout"
         try:
             deadline = time.monotonic() + timeout
@@ -428,6 +433,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--goal-image", type=Path, default=None,
                     help="a saved goal (goal_image capture) instead of a rendered one; its YAML's "
                     "simulator poses, if any, measure success")
+    ap.add_argument("--live", type=int, nargs="?", const=8765, default=None, metavar="PORT",
+                    help="watch the episode in Foxglove: live_view on ws://127.0.0.1:PORT "
+                    "(default 8765)")
     ap.add_argument("--params-file", type=Path, default=None,
                     help="every node's parameters (default: the shipped config/sim.yaml; the "
                     "options above are applied on top)")
@@ -443,7 +451,7 @@ def main(argv: list[str] | None = None) -> int:
         if a.image_size:
             camera.update(image_width=a.image_size[0], image_height=a.image_size[1])
         return run_episode(out, a.seed, a.goal_distance, a.max_steps, a.timeout, tracker, camera,
-                           a.robot, a.record, a.compile, a.goal_image, a.params_file)
+                           a.robot, a.record, a.compile, a.goal_image, a.params_file, a.live)
     except TimeoutError as exc:
         print(f"demo: {exc}", file=sys.stderr)
         return 1

@@ -102,6 +102,7 @@ def demo_graph(
     goal_image: str | None = None,
     namespace: str = "",
     params_file: object = None,
+    live_view: dict[str, object] | None = None,
 ) -> list[NodeSpec]:
     """The simulated cell and the whole ocmpc graph. Values may be launch substitutions.
     `camera`: the sim camera's parameters (camera, image_width, noise, ...) for the bridge and the
@@ -112,15 +113,19 @@ that episode_recorder writes every topic of the episode to (None: no recording).
 saved goal (`goal_image capture`) published instead of the goal publisher's rendered goal.
 `namespace`: every node in it (the graph's names are relative: two namespaces, two cells).
 `params_file`: loaded by every node before its parameters here (default: the shipped
-config/sim.yaml; "" for none)."""
+config/sim.yaml; "" for none). `live_view`: the live view's parameters (None: no live view) — the
+cell in Foxglove over WebSocket."""
     scene = {"seed": seed, "n_objects": n_objects, **(camera or {})}
     executor = NodeSpec("push_executor", "ocmpc_sawyer", "push_executor", when=("robot", "sawyer"))
     arm = [] if robot == "finger" else [executor]  # a substitution: the launch file decides
     bag = [] if record in (None, False, "", "false") else [NodeSpec(
         "episode_recorder", "ocmpc_recording", "episode_recorder", {"out": record},
         when=("record", "true"))]
+    live = [] if live_view is None else [NodeSpec(
+        "live_view", "ocmpc_bringup", "live_view", dict(live_view), when=("live", "true"))]
     specs = [
         *bag,  # first: it records from the first message on
+        *live,
         NodeSpec("sim_bridge", "ocmpc_sim_bridge", "sim_bridge", {**scene, "robot": robot}),
         *arm,
         NodeSpec("segmentation", "ocmpc_perception", "segmentation"),

@@ -32,6 +32,12 @@ class BagError(ValueError):
     """A bag that cannot be written or read; the message names the path."""
 
 
+def message_definition(msgtype: str) -> str:
+    """The ROS 2 message definition of `msgtype` with its dependencies ('====' separated, as
+    MCAP's ros2msg schemas and Foxglove's WebSocket channels carry it), from Jazzy's."""
+    return _TYPESTORE.generate_msgdef(msgtype, ros_version=2)[0]
+
+
 def message_class(msgtype: str):
     """'sensor_msgs/msg/Image' -> the Python message class (to subscribe or publish it)."""
     package, kind, name = msgtype.split("/")
