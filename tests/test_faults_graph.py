@@ -161,7 +161,14 @@ def test_the_episode_waits_until_every_push_subscriber_it_was_told_of_has_matche
                 raise AssertionError(f"{exc}\n{_logs(g)}") from None
             steps = [_state(m) for m in probe.history[topics.PLANNER_STATUS]]
             pushed = [st for st in steps if "image_to_push_ms" in st]
-            assert len(pushed) >= 1 and len(probe.history[topics.PUSH]) == len(pushed), steps
+            # the last push and the end status travel on two topics (no order between them):
+            # give the push a moment to arrive before counting (a lost one still fails)
+            pushes = lambda: len(probe.history.get(topics.PUSH, []))  # noqa: E731
+            try:
+                probe.spin_until(lambda: pushes() >= len(pushed), 5.0, "every push")
+            except AssertionError:
+                pass
+            assert len(pushed) >= 1 and pushes() == len(pushed), (pushes(), steps)
         finally:
             probe.close()
         codes = g.stop_all()

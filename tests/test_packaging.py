@@ -99,6 +99,16 @@ def test_package_xml_is_format_3_ament_python_and_declares_what_it_imports(pkg):
         for m, _ in imports_of(name, path)
     } & set(PACKAGES) - {pkg}
     assert used <= declared, f"{pkg} imports {sorted(used - declared)} without an exec_depend"
+    # the ROS packages it imports are rosdep keys too (tf2_msgs, control_msgs, ...: an apt
+    # install resolves them with `rosdep install --from-paths src`)
+    ros = {
+        m.split(".")[0]
+        for name, path in MODULES.items()
+        if name.startswith(pkg + ".")
+        for m, _ in imports_of(name, path)
+    }
+    ros = {m for m in ros if m.endswith(("_msgs", "_srvs", "_interfaces")) or m == "rclpy"}
+    assert ros <= declared, f"{pkg} imports {sorted(ros - declared)} without an exec_depend"
 
 
 def test_colcon_sees_every_package_as_ament_python():
