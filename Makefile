@@ -71,25 +71,25 @@ RUN := $(WS) && scripts/ros2run
 train: build
 	$(RUN) ocmpc_sim_bridge collect --out $(DATA) --videos 1000 --steps 30 --objects 1,2 --seed 0
 	$(RUN) ocmpc_sim_bridge collect --out $(TEST_DATA) --videos 100 --steps 30 --objects 1,2 --seed 1
-	$(RUN) ocmpc_planner train_forward --data $(DATA) --out models/forward_in --steps 6000 --threads 1 & pid=$$!; \
-	$(RUN) ocmpc_planner train_forward --data $(DATA) --out models/forward_no_in --rounds 0 --steps 6000 --threads 1; \
+	$(RUN) ocmpc_training train_forward --data $(DATA) --out models/forward_in --steps 6000 --threads 1 & pid=$$!; \
+	$(RUN) ocmpc_training train_forward --data $(DATA) --out models/forward_no_in --rounds 0 --steps 6000 --threads 1; \
 	wait $$pid
-	$(RUN) ocmpc_planner train_forward --model flow --data $(DATA) --out models/flow --steps 3000 --threads 1 & pid=$$!; \
-	$(RUN) ocmpc_planner train_forward --model flow_gt --data $(DATA) --out models/flow_gt --steps 3000 --threads 1; \
+	$(RUN) ocmpc_training train_forward --model flow --data $(DATA) --out models/flow --steps 3000 --threads 1 & pid=$$!; \
+	$(RUN) ocmpc_training train_forward --model flow_gt --data $(DATA) --out models/flow_gt --steps 3000 --threads 1; \
 	wait $$pid
 	$(RUN) ocmpc_evaluation eval_forward --data $(TEST_DATA) --model models/forward_in --no-in models/forward_no_in \
 	  --flow models/flow --flow-gt models/flow_gt --json docs/eval_forward.json --figure docs/eval_forward.png \
 	  --card models/forward_in.md --card models/forward_no_in.md --card models/flow.md --card models/flow_gt.md
-	$(RUN) ocmpc_perception train_correction --data $(DATA) --out models/correction --steps 3000 --threads 2
+	$(RUN) ocmpc_training train_correction --data $(DATA) --out models/correction --steps 3000 --threads 2
 	$(RUN) ocmpc_evaluation eval_correction --data $(TEST_DATA) --model models/forward_in --correction models/correction \
 	  --json docs/correction_ablation.json --card models/correction.md
-	$(RUN) ocmpc_planner train_forward --model implicit --data $(DATA) --out out/train/imp_plan_joint --steps 2500 --threads 2 & pid=$$!; \
-	$(RUN) ocmpc_planner train_forward --model implicit_inverse --data $(DATA) --out models/imp_inv --steps 2000 --threads 1; \
+	$(RUN) ocmpc_training train_forward --model implicit --data $(DATA) --out out/train/imp_plan_joint --steps 2500 --threads 2 & pid=$$!; \
+	$(RUN) ocmpc_training train_forward --model implicit_inverse --data $(DATA) --out models/imp_inv --steps 2000 --threads 1; \
 	wait $$pid
-	$(RUN) ocmpc_planner train_forward --model implicit --init out/train/imp_plan_joint --dynamics-only --data $(DATA) \
+	$(RUN) ocmpc_training train_forward --model implicit --init out/train/imp_plan_joint --dynamics-only --data $(DATA) \
 	  --out models/imp_plan --steps 4000 --batch 256 --threads 2
 	$(RUN) ocmpc_sim_bridge make_segmentation_set --out data/segmentation_set --images 30
-	$(RUN) ocmpc_perception train_segmentation --images data/segmentation_set/images \
+	$(RUN) ocmpc_training train_segmentation --images data/segmentation_set/images \
 	  --masks data/segmentation_set/masks --out models/segmenter
 
 # Learning from recordings (docs/recording.md): random pushes through the graph on the simulated
@@ -103,7 +103,7 @@ FINETUNE := --steps 300 --lr 3e-4
 train-recorded: build
 	$(RUN) ocmpc_bringup record_pushes --out $(REC_TRAIN) --videos 40 --pushes-per-video 10 --seed 100
 	$(RUN) ocmpc_bringup record_pushes --out $(REC_TEST) --videos 10 --pushes-per-video 20 --seed 200
-	$(RUN) ocmpc_planner train_forward --init models/forward_in --data $(REC_TRAIN) \
+	$(RUN) ocmpc_training train_forward --init models/forward_in --data $(REC_TRAIN) \
 	  --out models/forward_in_recorded $(FINETUNE) --threads 2
 	$(RUN) ocmpc_evaluation eval_forward --data $(REC_TEST) --model models/forward_in --model-label "sim only" \
 	  --also "fine-tuned=models/forward_in_recorded" --json docs/eval_forward_recorded.json \

@@ -160,7 +160,7 @@ def test_command_line_writes_rows_and_report(tmp_path, capsys):
 
 
 def test_greedy_push_starts_off_the_object_and_heads_through_its_centre_to_the_goal(cell):
-    from ocmpc_planner.greedy_push import GreedyPushPlanner
+    from ocmpc_planner.baselines.greedy_push import GreedyPushPlanner
 
     scenario = make_scenario(cell, "one_object", 4, CONFIG.distance_m)
     planner = GreedyPushPlanner(cell.camera, cell.config.envelope)
@@ -188,7 +188,7 @@ def test_greedy_push_starts_off_the_object_and_heads_through_its_centre_to_the_g
 
 
 def test_greedy_push_backs_off_after_a_push_that_moved_nothing(cell):
-    from ocmpc_planner.greedy_push import GreedyPushPlanner
+    from ocmpc_planner.baselines.greedy_push import GreedyPushPlanner
 
     scenario = make_scenario(cell, "one_object", 4, CONFIG.distance_m)
     planner = GreedyPushPlanner(cell.camera, cell.config.envelope)

@@ -63,7 +63,7 @@ def test_a_non_greedy_plan_appears_where_the_greedy_push_collides():
     """Disc world: object A must reach a goal behind object B without moving B. Pushing A straight
     at its goal shoves B away; CEM over a 5-push horizon must find a plan that goes around.
     """
-    from ocmpc_planner.analytic_model import AnalyticModel
+    from ocmpc_models.analytic_model import AnalyticModel
 
     radius, finger = 0.02, 0.01
     a0, b0, goal_a = np.array([0.52, 0.0]), np.array([0.62, 0.0]), np.array([0.72, 0.0])

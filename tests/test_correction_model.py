@@ -2,8 +2,8 @@
 
 import torch
 
-from ocmpc_perception.correction_model import CorrectionConfig, CorrectionModel
-from ocmpc_perception.train_correction import jitter_errors, train
+from ocmpc_models.correction_model import CorrectionConfig, CorrectionModel
+from ocmpc_training.train_correction import jitter_errors, train
 
 TINY = CorrectionConfig(image_size=64, crop_size=16, width=8, max_jitter_px=4.0)
 

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 import torch
 
+from ocmpc_models.forward_model import ForwardModel, ForwardModelConfig, ObjectStates
+from ocmpc_models.interaction_network import InteractionNetwork
 from ocmpc_planner import fast_rollout
 from ocmpc_planner.fast_rollout import CompiledOrEager, FoldedDynamics, RolloutCost
-from ocmpc_planner.forward_model import ForwardModel, ForwardModelConfig, ObjectStates
-from ocmpc_planner.interaction_network import InteractionNetwork
 from ocmpc_planner.mpc import MPCConfig, ObjectCentricMPC
 from ocmpc_planner.table_plane import TablePlane
 
@@ -288,7 +288,7 @@ def test_a_process_stopped_while_compiling_exits_with_its_own_code(tmp_path):
     code = (
         "import sys, time\n"
         "from ocmpc_planner.background_compile import exit_now_if_compiling\n"
-        "from ocmpc_planner.forward_model import ForwardModel\n"
+        "from ocmpc_models.forward_model import ForwardModel\n"
         "from ocmpc_planner.mpc import MPCConfig, compile_in_background\n"
         "model = ForwardModel.load('models/forward_in')\n"
         "from ocmpc_planner import background_compile\n"

@@ -17,7 +17,7 @@ from std_srvs.srv import Trigger
 
 from ocmpc_bringup.process_graph import ProcessGraph
 from ocmpc_core import topics
-from ocmpc_planner.forward_model import ForwardModel
+from ocmpc_models.forward_model import ForwardModel
 
 from ros_probe import FAST_CAMERA, Probe, isolated_test_env
 

@@ -10,9 +10,9 @@ import pytest
 import torch
 
 from ocmpc_core.push_envelope import PushEnvelope
-from ocmpc_core.weights_file import WeightsError
-from ocmpc_planner.flow_model import FlowModel, FlowModelConfig
-from ocmpc_planner.forward_model import ForwardModel
+from ocmpc_models.flow_model import FlowModel, FlowModelConfig
+from ocmpc_models.forward_model import ForwardModel
+from ocmpc_models.weights_file import WeightsError
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = FlowModelConfig(image_size=64, input_size=32, kernels=2, kernel_size=5, width=8)
@@ -37,7 +37,7 @@ def test_a_kernel_that_shifts_moves_maps_and_their_mean():
 
 @pytest.mark.parametrize("weight_location", [0.0, 0.01])  # Flow, Flow-GT
 def test_flow_baselines_train_and_round_trip(tiny_data, tmp_path, weight_location):
-    from ocmpc_planner.train_forward import train
+    from ocmpc_training.train_forward import train
 
     train_data, val_data = tiny_data
     config = FlowModelConfig(**{**TINY.__dict__, "weight_location": weight_location})
@@ -79,8 +79,8 @@ def test_the_shipped_flow_models_load_and_are_refused_when_corrupt(tmp_path, nam
 
 def test_the_flow_controller_plans_pushes_in_the_envelope_and_moves_its_pixels(cell):
     from ocmpc_core.model_view import ModelView
+    from ocmpc_planner.baselines.flow_mpc import FlowMPC
     from ocmpc_planner.cem import CEMConfig
-    from ocmpc_planner.flow_mpc import FlowMPC
     from ocmpc_planner.mpc import MPCConfig
 
     cell.reset(seed=3, n_objects=1)

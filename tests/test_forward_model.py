@@ -5,10 +5,10 @@ training.
 import pytest
 import torch
 
-from ocmpc_core.crop_encoder import crop_at
-from ocmpc_core.weights_file import WeightsError
-from ocmpc_planner.analytic_model import AnalyticModel
-from ocmpc_planner.forward_model import ForwardModel, ForwardModelConfig, ObjectStates
+from ocmpc_models.analytic_model import AnalyticModel
+from ocmpc_models.crop_encoder import crop_at
+from ocmpc_models.forward_model import ForwardModel, ForwardModelConfig, ObjectStates
+from ocmpc_models.weights_file import WeightsError
 
 TINY = ForwardModelConfig(
     image_size=64,
@@ -134,7 +134,7 @@ def test_analytic_model_moves_only_the_object_on_the_stroke():
 
 
 def test_training_loss_falls_and_resume_continues(tiny_data, tmp_path):
-    from ocmpc_planner.train_forward import train
+    from ocmpc_training.train_forward import train
 
     train_data, val_data = tiny_data
     assert train_data.images.shape[2:4] == (64, 64) and train_data.mask.all()
@@ -156,7 +156,7 @@ def test_training_loss_falls_and_resume_continues(tiny_data, tmp_path):
 
 
 def test_a_whole_frame_feature_reads_a_map_of_its_size_and_a_crop_feature_any_size():
-    from ocmpc_core.crop_encoder import CropEncoder
+    from ocmpc_models.crop_encoder import CropEncoder
 
     frame = CropEncoder(3, 4, 8, map_hw=2).eval()  # a 32 px input leaves a 2 x 2 map
     pooled = CropEncoder(3, 4, 8).eval()
@@ -169,7 +169,7 @@ def test_a_whole_frame_feature_reads_a_map_of_its_size_and_a_crop_feature_any_si
 
 
 def test_null_pushes_pass_clear_of_every_object_and_keep_the_batch_push_lengths():
-    from ocmpc_planner.implicit_model import ImplicitForwardModel, ImplicitModelConfig
+    from ocmpc_models.implicit_model import ImplicitForwardModel, ImplicitModelConfig
 
     torch.manual_seed(0)
     model = ImplicitForwardModel(ImplicitModelConfig(image_size=64, input_size=32, encoder_width=4,
@@ -200,8 +200,8 @@ def test_null_pushes_pass_clear_of_every_object_and_keep_the_batch_push_lengths(
     (0.0, 0.0), (1.0, 0.0), (1.0, 0.25)])  # no inverse head, Imp-Inv, Imp-Plan
 def test_implicit_baseline_shapes_files_and_training(tiny_data, tmp_path, weight_inverse,
                                                      null_push_fraction):
-    from ocmpc_planner.implicit_model import ImplicitForwardModel, ImplicitModelConfig
-    from ocmpc_planner.train_forward import train
+    from ocmpc_models.implicit_model import ImplicitForwardModel, ImplicitModelConfig
+    from ocmpc_training.train_forward import train
 
     config = ImplicitModelConfig(
         image_size=64, input_size=32, encoder_width=4, feature_dim=16, hidden=32, decoder_width=8,
@@ -247,8 +247,8 @@ def test_implicit_baseline_shapes_files_and_training(tiny_data, tmp_path, weight
 
 def test_the_dynamics_stage_trains_only_the_dynamics_and_learns_that_misses_change_nothing(
         tiny_data, tmp_path):
-    from ocmpc_planner.implicit_dynamics import train_dynamics
-    from ocmpc_planner.implicit_model import ImplicitForwardModel, ImplicitModelConfig
+    from ocmpc_models.implicit_model import ImplicitForwardModel, ImplicitModelConfig
+    from ocmpc_training.implicit_dynamics import train_dynamics
 
     torch.manual_seed(0)
     model = ImplicitForwardModel(ImplicitModelConfig(
@@ -290,7 +290,7 @@ def test_train_cli_under_torchrun_ddp(tiny_folder, tmp_path):
             "--nproc_per_node",
             "2",
             "--module",
-            "ocmpc_planner.train_forward",
+            "ocmpc_training.train_forward",
             "--data",
             str(data / "train"),
             "--val-data",
@@ -325,7 +325,7 @@ def test_weights_resolve_by_path_without_ros_installed(tmp_path, monkeypatch):
     """A GPU box without ROS runs the benchmark from the sources: no ament index to ask."""
     import sys
 
-    from ocmpc_core.weights_file import resolve_weights
+    from ocmpc_models.weights_file import resolve_weights
 
     ForwardModel(TINY).save(tmp_path / "m")
     monkeypatch.setitem(sys.modules, "ament_index_python", None)  # importing it fails

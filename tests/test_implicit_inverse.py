@@ -4,8 +4,8 @@ and never started on an object (the executor would refuse the same push forever)
 import numpy as np
 import torch
 
-from ocmpc_planner.implicit_inverse import ImplicitInverse
-from ocmpc_planner.implicit_model import ImplicitForwardModel, ImplicitModelConfig
+from ocmpc_models.implicit_model import ImplicitForwardModel, ImplicitModelConfig
+from ocmpc_planner.baselines.implicit_inverse import ImplicitInverse
 
 
 def test_the_inverse_push_is_moved_off_an_object_and_kept_in_the_envelope(cell):

@@ -8,9 +8,9 @@ import sys
 import numpy as np
 import pytest
 
+from ocmpc_models.unet_segmenter import UNetConfig, UNetSegmenter
 from ocmpc_perception.segmentation import SegmentationConfig, detect_objects
-from ocmpc_perception.train_segmentation import iou, load_pairs, train
-from ocmpc_perception.unet_segmenter import UNetConfig, UNetSegmenter
+from ocmpc_training.train_segmentation import iou, load_pairs, train
 
 
 @pytest.fixture(scope="module")

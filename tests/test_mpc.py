@@ -5,8 +5,8 @@ the start).
 import numpy as np
 import pytest
 
-from ocmpc_perception.correction_model import CorrectionModel
-from ocmpc_planner.forward_model import ForwardModel
+from ocmpc_models.correction_model import CorrectionModel
+from ocmpc_models.forward_model import ForwardModel
 from ocmpc_planner.mpc import ObjectCentricMPC
 
 

@@ -15,21 +15,29 @@ from catkin_pkg.package import parse_package
 
 ROOT = Path(__file__).resolve().parents[1]
 # Each package and the ocmpc packages it may import: evaluation -> bringup -> sim_bridge / planner
-# -> perception -> core (the design's DAG; nothing imports evaluation, only evaluation bringup).
+# -> training / recording / sawyer / perception -> models -> core (the design's DAG; nothing
+# imports evaluation, only evaluation bringup).
 ALLOWED = {
     "ocmpc_core": set(),
-    "ocmpc_perception": {"ocmpc_core"},
-    "ocmpc_planner": {"ocmpc_core", "ocmpc_perception"},
+    # every network and its config, weights I/O (no rclpy)
+    "ocmpc_models": {"ocmpc_core"},
+    "ocmpc_perception": {"ocmpc_core", "ocmpc_models"},
+    "ocmpc_planner": {"ocmpc_core", "ocmpc_models", "ocmpc_perception"},
+    # every trainer, from datasets (no rclpy)
+    "ocmpc_training": {"ocmpc_core", "ocmpc_models"},
     "ocmpc_sawyer": {"ocmpc_core"},
     # learning from the cell: random pushes, recording, bags, import (runs on the real cell)
     "ocmpc_recording": {"ocmpc_core", "ocmpc_perception"},
     "ocmpc_sim_bridge": {"ocmpc_core", "ocmpc_perception", "ocmpc_sawyer", "ocmpc_recording"},
-    "ocmpc_bringup": {"ocmpc_core", "ocmpc_perception", "ocmpc_planner", "ocmpc_sim_bridge"},
+    "ocmpc_bringup": {"ocmpc_core", "ocmpc_perception", "ocmpc_planner", "ocmpc_sim_bridge",
+                      "ocmpc_recording"},
     # evaluation on top: its graph runs (graph_demos) start the graph through bringup
     "ocmpc_evaluation": {
         "ocmpc_core",
+        "ocmpc_models",
         "ocmpc_perception",
         "ocmpc_planner",
+        "ocmpc_training",
         "ocmpc_sim_bridge",
         "ocmpc_sawyer",
         "ocmpc_recording",
@@ -37,18 +45,18 @@ ALLOWED = {
     },
 }
 PACKAGES = tuple(ALLOWED)
-# Modules that talk to rclpy by design: nodes, the topic/QoS table, the node runtime, parameter
-# helpers.
-ROS_MODULES = re.compile(r"(_node|\.topics|\.node_runtime|_parameters)$")
+# Modules that talk to rclpy by design: nodes, action servers, the topic/QoS table, the node
+# runtime, parameter helpers.
+ROS_MODULES = re.compile(r"(_node|_server|\.topics|\.node_runtime|_parameters)$")
 
 
 def project_modules() -> dict[str, Path]:
     """'pkg.module' -> file, for every module of every package."""
     return {
-        f"{pkg}.{path.stem}": path
+        ".".join((pkg, *path.relative_to(ROOT / "src" / pkg / pkg).with_suffix("").parts)): path
         for pkg in PACKAGES
-        for path in sorted((ROOT / "src" / pkg / pkg).glob("*.py"))
-        if path.stem != "__init__"
+        for path in sorted((ROOT / "src" / pkg / pkg).rglob("*.py"))
+        if path.stem != "__init__" and "__pycache__" not in path.parts
     }
 
 
@@ -60,16 +68,15 @@ def imports_of(name: str, path: Path, top_level_only: bool = False) -> list[tupl
     resolved.
     """
     tree = ast.parse(path.read_text(), str(path))
-    pkg = name.split(".")[0]
     nodes = tree.body if top_level_only else list(ast.walk(tree))
     found = []
     for node in nodes:
         if isinstance(node, ast.Import):
             found += [(a.name, []) for a in node.names]
         elif isinstance(node, ast.ImportFrom):
-            base = (
-                (pkg + ("." + node.module if node.module else "")) if node.level else node.module
-            )
+            parent = name.split(".")[:-node.level] if node.level else []  # relative: resolved
+            base = (".".join(parent) + ("." + node.module if node.module else "")
+                    if node.level else node.module)
             names = [a.name for a in node.names]
             if f"{base}.{names[0]}" in MODULES:  # `from pkg import module`
                 found += [(f"{base}.{n}", []) for n in names]
@@ -215,7 +222,13 @@ def test_pure_modules_do_not_reach_rclpy_through_module_level_imports():
 
 
 def test_pure_modules_import_without_rclpy():
-    """Dynamic: import every pure module in one fresh interpreter; rclpy must not be loaded."""
+    """Dynamic: import every pure module in one fresh interpreter; rclpy must not be loaded.
+    Message packages come from the environment (the interface packages built here, tf2_msgs and
+    control_msgs, from their install prefix)."""
+    import control_msgs
+    import tf2_msgs
+
+    interfaces = [str(Path(m.__file__).resolve().parents[1]) for m in (control_msgs, tf2_msgs)]
     code = (
         "import sys\n"
         + "".join(f"import {m}\n" for m in pure_modules())
@@ -227,7 +240,7 @@ def test_pure_modules_import_without_rclpy():
         check=True,
         cwd=ROOT,
         env={
-            "PYTHONPATH": ":".join(str(ROOT / "src" / p) for p in PACKAGES),
+            "PYTHONPATH": ":".join([*(str(ROOT / "src" / p) for p in PACKAGES), *interfaces]),
             "MUJOCO_GL": "egl",
             "PATH": "/usr/bin:/bin",
         },

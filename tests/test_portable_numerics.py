@@ -11,8 +11,8 @@ import pytest
 import torch
 from torch import nn
 
-from ocmpc_core.crop_encoder import SubsampledPointwiseConv
 from ocmpc_core.image_tensor import rgb_to_tensor
+from ocmpc_models.crop_encoder import SubsampledPointwiseConv
 
 SCRIPT = Path(__file__).with_name("train_every_family.py")
 FAMILIES = ("crop_encoder", "forward", "forward_no_in", "implicit", "flow", "correction",

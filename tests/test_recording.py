@@ -156,8 +156,8 @@ def _pushing_dataset(cell, folder: Path, pushes: int = 4) -> list[np.ndarray]:
 
 @pytest.mark.slow
 def test_a_pushing_dataset_folder_imports_into_shards_that_train(cell, tmp_path, capsys):
-    from ocmpc_planner.train_forward import main as train_forward
     from ocmpc_recording.import_pushing_dataset import main as import_pushing_dataset
+    from ocmpc_training.train_forward import main as train_forward
 
     src, out = tmp_path / "pushing", tmp_path / "shards"
     truth = _pushing_dataset(cell, src)

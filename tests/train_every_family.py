@@ -21,16 +21,15 @@ import torch
 
 def main(train_folder: str, val_folder: str, work: str) -> int:
     from ocmpc_core.transition_data import TransitionData
-    from ocmpc_perception import train_correction, train_segmentation
-    from ocmpc_perception.correction_model import CorrectionConfig
-    from ocmpc_perception.unet_segmenter import UNetConfig
-    from ocmpc_planner import train_forward
-    from ocmpc_planner.flow_model import FlowModelConfig
-    from ocmpc_planner.forward_model import ForwardModelConfig
-    from ocmpc_planner.implicit_model import ImplicitModelConfig
+    from ocmpc_models.correction_model import CorrectionConfig
+    from ocmpc_models.flow_model import FlowModelConfig
+    from ocmpc_models.forward_model import ForwardModelConfig
+    from ocmpc_models.implicit_model import ImplicitModelConfig
+    from ocmpc_models.unet_segmenter import UNetConfig
+    from ocmpc_training import train_correction, train_forward, train_segmentation
 
     torch.set_num_threads(2)  # the defect needs more than one thread
-    from ocmpc_core.crop_encoder import CropEncoder
+    from ocmpc_models.crop_encoder import CropEncoder
 
     # the shared encoder fed channels-last frames (a camera image moved to NCHW without a copy):
     # hung on every try before the fix on an AVX2 CPU

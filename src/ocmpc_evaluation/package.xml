@@ -7,6 +7,8 @@
   <maintainer email="maintainers@ocmpc.invalid">ocmpc maintainers</maintainer>
   <license>Apache-2.0</license>
   <exec_depend>ocmpc_core</exec_depend>
+  <exec_depend>ocmpc_models</exec_depend>
+  <exec_depend>ocmpc_training</exec_depend>
   <exec_depend>ocmpc_perception</exec_depend>
   <exec_depend>ocmpc_planner</exec_depend>
   <exec_depend>ocmpc_sim_bridge</exec_depend>

@@ -7,6 +7,7 @@
   <maintainer email="maintainers@ocmpc.invalid">ocmpc maintainers</maintainer>
   <license>Apache-2.0</license>
   <exec_depend>ocmpc_core</exec_depend>
+  <exec_depend>ocmpc_models</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>

@@ -27,8 +27,6 @@ setup(
         'console_scripts': [
             'segmentation = ocmpc_perception.segmentation_node:main',
             'tracker = ocmpc_perception.tracker_node:main',
-            'train_correction = ocmpc_perception.train_correction:main',
-            'train_segmentation = ocmpc_perception.train_segmentation:main',
         ],
     },
 )

@@ -26,7 +26,6 @@ setup(
     entry_points={
         'console_scripts': [
             'planner = ocmpc_planner.planner_node:main',
-            'train_forward = ocmpc_planner.train_forward:main',
         ],
     },
 )

@@ -43,7 +43,7 @@ def main(argv: list[str] | None = None) -> None:
     os.environ.setdefault("MUJOCO_GL", "egl")
     import torch
 
-    from ocmpc_planner.forward_model import ForwardModel
+    from ocmpc_models.forward_model import ForwardModel
     from ocmpc_planner.mpc import MPCConfig, ObjectCentricMPC
     from ocmpc_sim_bridge.push_cell import PushCell
 

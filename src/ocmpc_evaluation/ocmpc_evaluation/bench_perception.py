@@ -49,7 +49,7 @@ def main(argv: list[str] | None = None) -> None:
     os.environ.setdefault("MUJOCO_GL", "egl")
     import torch
 
-    from ocmpc_perception.correction_model import CorrectionConfig, CorrectionModel
+    from ocmpc_models.correction_model import CorrectionConfig, CorrectionModel
     from ocmpc_perception.segmentation import SegmentationConfig, detect_objects
     from ocmpc_perception.tracker import ObjectTracker
 

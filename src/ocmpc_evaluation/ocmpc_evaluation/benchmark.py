@@ -462,7 +462,7 @@ def main(argv: list[str] | None = None) -> None:
         for s in scenarios
         for m in methods
     ]
-    from ocmpc_core.weights_file import WeightsError
+    from ocmpc_models.weights_file import WeightsError
 
     try:  # every weights file the methods plan with, before any episode starts
         weights = ModelBank(config).digests(methods)

@@ -18,9 +18,9 @@ import torch
 
 from ocmpc_core.push_dataset import DatasetError
 from ocmpc_core.transition_data import TransitionData
-from ocmpc_core.weights_file import WeightsError
-from ocmpc_perception.correction_model import CorrectionModel
-from ocmpc_planner.forward_model import ForwardModel
+from ocmpc_models.correction_model import CorrectionModel
+from ocmpc_models.forward_model import ForwardModel
+from ocmpc_models.weights_file import WeightsError
 
 
 @torch.no_grad()

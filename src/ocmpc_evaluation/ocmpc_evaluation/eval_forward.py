@@ -22,10 +22,10 @@ import torch
 from ocmpc_core.camera_model import CameraModel
 from ocmpc_core.push_dataset import DatasetError
 from ocmpc_core.transition_data import TransitionData
-from ocmpc_core.weights_file import WeightsError
-from ocmpc_planner.analytic_model import AnalyticModel
-from ocmpc_planner.flow_model import FlowModel
-from ocmpc_planner.forward_model import ForwardModel
+from ocmpc_models.analytic_model import AnalyticModel
+from ocmpc_models.flow_model import FlowModel
+from ocmpc_models.forward_model import ForwardModel
+from ocmpc_models.weights_file import WeightsError
 
 HORIZONS = (1, 5, 10)
 MOVED_M = 0.002

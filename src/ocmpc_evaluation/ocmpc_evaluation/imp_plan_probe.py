@@ -32,9 +32,9 @@ def probe(seeds: range, model_path: str) -> list[dict]:
 
     from ocmpc_core.image_tensor import rgb_to_tensor
     from ocmpc_core.push_envelope import PushRejected
-    from ocmpc_core.weights_file import resolve_weights
-    from ocmpc_planner.implicit_model import ImplicitForwardModel
-    from ocmpc_planner.implicit_mpc import ImplicitMPC
+    from ocmpc_models.implicit_model import ImplicitForwardModel
+    from ocmpc_models.weights_file import resolve_weights
+    from ocmpc_planner.baselines.implicit_mpc import ImplicitMPC
     from ocmpc_sim_bridge.push_cell import PushCell
 
     from .scenarios import make_scenario

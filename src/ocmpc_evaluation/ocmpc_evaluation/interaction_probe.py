@@ -29,7 +29,7 @@ def contact_pushes(seeds: range, gap_factor: float, length_m: float) -> list[dic
 
     from ocmpc_core.image_tensor import rgb_to_tensor
     from ocmpc_core.push_envelope import PushRejected
-    from ocmpc_planner.forward_model import ForwardModel
+    from ocmpc_models.forward_model import ForwardModel
     from ocmpc_sim_bridge.push_cell import PushCell
 
     from .scenarios import make_scenario

@@ -39,7 +39,7 @@ class ModelBank:
 
     def stem(self, name: str) -> Path:
         """Where the weights `name` are read from."""
-        from ocmpc_core.weights_file import resolve_weights
+        from ocmpc_models.weights_file import resolve_weights
 
         w = WEIGHTS[name]
         return resolve_weights(getattr(self.config, w.config_field), w.package)
@@ -49,7 +49,7 @@ class ModelBank:
         WeightsError naming the first one missing."""
         import hashlib
 
-        from ocmpc_core.weights_file import weights_paths
+        from ocmpc_models.weights_file import weights_paths
 
         names = sorted({n for m in methods for n in METHODS[m].weights})
         return {n: hashlib.sha256(weights_paths(self.stem(n))[0].read_bytes()).hexdigest()[:16]
@@ -57,10 +57,10 @@ class ModelBank:
 
     def get(self, name: str):
         if name not in self._loaded:
-            from ocmpc_perception.correction_model import CorrectionModel
-            from ocmpc_planner.flow_model import FlowModel
-            from ocmpc_planner.forward_model import ForwardModel
-            from ocmpc_planner.implicit_model import ImplicitForwardModel
+            from ocmpc_models.correction_model import CorrectionModel
+            from ocmpc_models.flow_model import FlowModel
+            from ocmpc_models.forward_model import ForwardModel
+            from ocmpc_models.implicit_model import ImplicitForwardModel
 
             classes = {c.__name__: c for c in (CorrectionModel, FlowModel, ForwardModel,
                                                 ImplicitForwardModel)}
@@ -93,26 +93,26 @@ def _object_centric(forward: str, correction: str | None) -> Callable[[Setting],
 
 
 def _greedy(s: Setting):
-    from ocmpc_planner.greedy_push import GreedyPushPlanner
+    from ocmpc_planner.baselines.greedy_push import GreedyPushPlanner
 
     return GreedyPushPlanner(s.camera, s.envelope, s.bank.get("correction"))
 
 
 def _implicit_plan(s: Setting):
-    from ocmpc_planner.implicit_mpc import ImplicitMPC
+    from ocmpc_planner.baselines.implicit_mpc import ImplicitMPC
 
     return ImplicitMPC(s.bank.get("imp_plan"), s.camera, s.envelope, s.mpc, s.seed)
 
 
 def _implicit_inverse(s: Setting):
-    from ocmpc_planner.implicit_inverse import ImplicitInverse
+    from ocmpc_planner.baselines.implicit_inverse import ImplicitInverse
 
     return ImplicitInverse(s.bank.get("imp_inv"), s.camera, s.envelope, s.mpc)
 
 
 def _flow(weights: str) -> Callable[[Setting], object]:
     def build(s: Setting):
-        from ocmpc_planner.flow_mpc import FlowMPC
+        from ocmpc_planner.baselines.flow_mpc import FlowMPC
 
         return FlowMPC(s.bank.get(weights), s.camera, s.envelope, s.mpc, s.seed,
                        device=s.config.device)

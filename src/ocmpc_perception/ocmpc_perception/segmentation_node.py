@@ -137,9 +137,8 @@ class SegmentationNode(Node):
             self.reference = img[:, :, ::-1].copy()
         self.learned = None
         if "learned" in (self.config.method, self.goal_config.method):
-            from ocmpc_core.weights_file import resolve_weights
-
-            from .unet_segmenter import UNetSegmenter
+            from ocmpc_models.unet_segmenter import UNetSegmenter
+            from ocmpc_models.weights_file import resolve_weights
 
             self.learned = UNetSegmenter.load(
                 resolve_weights(str(p("segmentation_model")), "ocmpc_perception")

@@ -17,8 +17,7 @@ import numpy as np
 import torch
 
 from ocmpc_core.image_tensor import rgb_to_tensor
-
-from .correction_model import CorrectionModel
+from ocmpc_models.correction_model import CorrectionModel
 
 STATUSES = ("detected", "corrected", "predicted", "unmatched", "out_of_view")
 

@@ -37,9 +37,9 @@ from ocmpc_core.node_runtime import (
 from ocmpc_core.pose_messages import msg_to_poses, poses_to_msg
 from ocmpc_core.push_answer import PushAnswer
 from ocmpc_core.stamps import StampBuffer, seconds
-from ocmpc_core.weights_file import WeightsError, resolve_weights
+from ocmpc_models.correction_model import CorrectionModel
+from ocmpc_models.weights_file import WeightsError, resolve_weights
 
-from .correction_model import CorrectionModel
 from .push_window import PushWindow
 from .tracker import ObjectTracker, TrackerConfig
 

@@ -26,8 +26,9 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from ocmpc_models.interaction_network import InteractionNetwork
+
 from .background_compile import BackgroundCompile, discard_broken_kernels
-from .interaction_network import InteractionNetwork
 from .table_plane import table_to_pixels
 
 _log = logging.getLogger(__name__)

@@ -19,14 +19,14 @@ from ocmpc_core.camera_model import CameraModel
 from ocmpc_core.image_tensor import rgb_to_tensor
 from ocmpc_core.model_view import require_view_camera
 from ocmpc_core.push_envelope import PushEnvelope
-from ocmpc_perception.correction_model import CorrectionModel
+from ocmpc_models.correction_model import CorrectionModel
+from ocmpc_models.forward_model import ForwardModel, ForwardModelConfig, ObjectStates
 from ocmpc_perception.segmentation import SegmentationConfig
 from ocmpc_perception.tracker import ObjectTracker, TrackerConfig
 
 from .background_compile import BackgroundCompile, run_compile_child
 from .cem import CEMConfig, CEMResult, CrossEntropyPlanner
 from .fast_rollout import CompiledOrEager, RolloutCost, warm_up
-from .forward_model import ForwardModel, ForwardModelConfig, ObjectStates
 from .table_plane import TablePlane, occupancy, starts_on_objects
 from .tracked_state import TrackedState
 

@@ -26,12 +26,12 @@ from ocmpc_core.node_runtime import (
 from ocmpc_core.pose_messages import msg_to_poses, push_to_msg
 from ocmpc_core.push_answer import Outcome, PushAnswer, Verdict
 from ocmpc_core.stamps import StampBuffer, seconds
-from ocmpc_core.weights_file import resolve_weights
+from ocmpc_models.forward_model import ForwardModel
+from ocmpc_models.weights_file import resolve_weights
 
 from . import planner_messages as messages
 from .background_compile import exit_now_if_compiling
 from .episode import ERROR, FAILED, PLANNING, PushEpisode, Report
-from .forward_model import ForwardModel
 from .mpc import ObjectCentricMPC, compile_in_background
 from .planner_parameters import CEM_RUNTIME, apply_cem_parameter, declare_planner_parameters
 

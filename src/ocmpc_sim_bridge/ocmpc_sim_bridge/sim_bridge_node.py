@@ -56,7 +56,7 @@ from .camera_parameters import declare_camera_parameters, read_camera_parameters
 from .cell_scene import SHAPES
 from .push_cell import CellConfig, PushCell
 from .realtime_loop import RealTimeLoop
-from .sim_controller import ControllerDefaults, SimController
+from .trajectory_action_server import ControllerDefaults, SimController
 
 
 class SimBridgeNode(Node):

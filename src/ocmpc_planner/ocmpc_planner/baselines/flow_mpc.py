@@ -18,11 +18,11 @@ import torch
 from ocmpc_core.camera_model import CameraModel
 from ocmpc_core.image_tensor import rgb_to_tensor
 from ocmpc_core.push_envelope import PushEnvelope
+from ocmpc_models.flow_model import FlowModel
 
-from .cem import CEMResult
-from .flow_model import FlowModel
-from .frame_controller import FrameCEMController
-from .mpc import MPCConfig
+from ..cem import CEMResult
+from ..frame_controller import FrameCEMController
+from ..mpc import MPCConfig
 
 
 class FlowMPC(FrameCEMController):

@@ -38,11 +38,10 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from ocmpc_core.crop_encoder import CropEncoder
-from ocmpc_core.weights_file import WeightsFileModule
-
+from .crop_encoder import CropEncoder
 from .forward_model import unroll
 from .interaction_network import mlp
+from .weights_file import WeightsFileModule
 
 
 @dataclass(frozen=True)

@@ -23,11 +23,10 @@ import torch
 from ocmpc_core.push_dataset import DatasetError
 from ocmpc_core.training_log import plot_history
 from ocmpc_core.transition_data import VAL_EVERY_NTH_VIDEO, TransitionData, is_validation_video
-from ocmpc_core.weights_file import WeightsError, load_weights, save_weights
-
-from .flow_model import FlowModel, FlowModelConfig
-from .forward_model import ForwardModel, ForwardModelConfig
-from .implicit_model import ImplicitForwardModel, ImplicitModelConfig
+from ocmpc_models.flow_model import FlowModel, FlowModelConfig
+from ocmpc_models.forward_model import ForwardModel, ForwardModelConfig
+from ocmpc_models.implicit_model import ImplicitForwardModel, ImplicitModelConfig
+from ocmpc_models.weights_file import WeightsError, load_weights, save_weights
 
 
 def _batch_losses(model, batch: dict) -> dict:

@@ -16,8 +16,8 @@ import torch
 
 from ocmpc_core.image_tensor import rgb_to_tensor
 
-from .cem import CEMConfig, CEMResult
-from .frame_controller import FrameCEMController
+from ..cem import CEMConfig, CEMResult
+from ..frame_controller import FrameCEMController
 
 
 class ImplicitMPC(FrameCEMController):

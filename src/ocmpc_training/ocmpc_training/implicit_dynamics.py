@@ -17,8 +17,7 @@ import torch
 
 from ocmpc_core.image_tensor import rgb_to_tensor
 from ocmpc_core.transition_data import TransitionData
-
-from .implicit_model import ImplicitForwardModel
+from ocmpc_models.implicit_model import ImplicitForwardModel
 
 
 @torch.no_grad()

@@ -15,8 +15,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from ocmpc_core.crop_encoder import CropEncoder, crop_at
-from ocmpc_core.weights_file import WeightsFileModule
+from .crop_encoder import CropEncoder, crop_at
+from .weights_file import WeightsFileModule
 
 
 @dataclass(frozen=True)

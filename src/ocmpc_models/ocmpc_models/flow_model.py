@@ -24,7 +24,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from ocmpc_core.weights_file import WeightsFileModule
+from .weights_file import WeightsFileModule
 
 
 @dataclass(frozen=True)

@@ -20,13 +20,13 @@ import torch
 from ocmpc_core.camera_model import CameraModel
 from ocmpc_core.model_view import require_view_camera
 from ocmpc_core.push_envelope import PushEnvelope
-from ocmpc_perception.correction_model import CorrectionModel
+from ocmpc_models.analytic_model import AnalyticModel
+from ocmpc_models.correction_model import CorrectionModel
 from ocmpc_perception.segmentation import SegmentationConfig
 from ocmpc_perception.tracker import ObjectTracker, TrackerConfig
 
-from .analytic_model import AnalyticModel
-from .table_plane import TablePlane, occupancy
-from .tracked_state import TrackedState
+from ..table_plane import TablePlane, occupancy
+from ..tracked_state import TrackedState
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,7 @@ import torch
 
 from ocmpc_core.image_tensor import rgb_to_tensor
 
-from .frame_controller import FrameController
+from ..frame_controller import FrameController
 
 BACK_OFF_M = 0.005  # step of moving a blocked start back along the push
 BACK_OFF_STEPS = 10

@@ -22,9 +22,8 @@ import torch
 from ocmpc_core.push_dataset import DatasetError
 from ocmpc_core.training_log import plot_history
 from ocmpc_core.transition_data import TransitionData, is_validation_video
-from ocmpc_core.weights_file import WeightsError
-
-from .correction_model import CorrectionConfig, CorrectionModel
+from ocmpc_models.correction_model import CorrectionConfig, CorrectionModel
+from ocmpc_models.weights_file import WeightsError
 
 
 @torch.no_grad()

@@ -18,8 +18,7 @@ import torch
 from torch.nn import functional as F
 
 from ocmpc_core.image_tensor import rgb_to_tensor
-
-from .unet_segmenter import UNetConfig, UNetSegmenter
+from ocmpc_models.unet_segmenter import UNetConfig, UNetSegmenter
 
 
 def load_pairs(images: Path, masks: Path) -> tuple[np.ndarray, np.ndarray, list[str]]:

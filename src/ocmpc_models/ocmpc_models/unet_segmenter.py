@@ -15,7 +15,8 @@ from torch import nn
 from torch.nn import functional as F
 
 from ocmpc_core.image_tensor import rgb_to_tensor
-from ocmpc_core.weights_file import WeightsFileModule
+
+from .weights_file import WeightsFileModule
 
 
 @dataclass(frozen=True)

@@ -17,11 +17,10 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from ocmpc_core.crop_encoder import CropEncoder, crop_at, fold_batch_norm
-from ocmpc_core.weights_file import WeightsFileModule
-
+from .crop_encoder import CropEncoder, crop_at, fold_batch_norm
 from .interaction_network import InteractionNetwork
 from .object_decoder import ObjectDecoder
+from .weights_file import WeightsFileModule
 
 
 @dataclass(frozen=True)
