@@ -19,6 +19,8 @@ from ocmpc_core.image_tensor import rgb_to_tensor
 from ocmpc_core.transition_data import TransitionData
 from ocmpc_models.implicit_model import ImplicitForwardModel
 
+from .trainer import Trainer
+
 
 @torch.no_grad()
 def encode_frames(model: ImplicitForwardModel, data: TransitionData, device: str = "cpu",
@@ -61,45 +63,34 @@ def train_dynamics(model: ImplicitForwardModel, train_data: TransitionData,
     and the history: rows with `feature` (error relative to the true change) and, on validation,
     `null_change` (the predicted change under pushes that touch nothing, relative to the true
     change of the collected ones: 0 is right)."""
-    from tqdm import tqdm
-
     c = model.config
     torch.manual_seed(seed)
     tr = _Transitions(model, train_data, device, progress)
     va = _Transitions(model, val_data, device, progress)
     params = [*model.action_embedding.parameters(), *model.dynamics.parameters()]
-    opt = torch.optim.Adam(params, lr=lr)
-    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, max(steps, 1))
     null_val, found_val = model.null_pushes(va.b, va.mask, va.action)
     g_null = va.g0[found_val]
     null_val = null_val[found_val]
-    history: list[dict] = []
-    bar = tqdm(range(1, steps + 1), desc="train dynamics", unit="step", disable=not progress,
-               file=sys.stderr)
-    for step in bar:
-        model.train()
+
+    def step_losses(net, rng):  # torch's generator draws the batch (seeded above)
         i = torch.randint(0, len(tr), (batch,))
         g0, g1, action = tr.g0[i].to(device), tr.g1[i].to(device), tr.action[i].to(device)
         if c.null_push_fraction > 0:
-            action, null = model.mix_in_null_pushes(tr.b[i].to(device), tr.mask[i].to(device),
-                                                    action)
+            action, null = net.mix_in_null_pushes(tr.b[i].to(device), tr.mask[i].to(device),
+                                                  action)
             g1 = torch.where(null[:, None], g0, g1)
-        loss = model.relative_feature_error(g0, action, g1, tr.scale)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
-        sched.step()
-        if step % 50 == 0 or step == steps:
-            history.append({"split": "train", "step": step, "feature": float(loss.detach())})
-            bar.set_postfix(feature=f"{float(loss.detach()):.3f}")
-        if step % val_every == 0 or step == steps:
-            model.eval()
-            with torch.no_grad():
-                g0 = va.g0.to(device)
-                feature = model.relative_feature_error(g0, va.action.to(device), va.g1.to(device),
-                                                     va.scale)
-                gn = g_null.to(device)
-                null_change = ((model.step(gn, null_val.to(device)) - gn) ** 2).sum(-1).mean()
-            history.append({"split": "val", "step": step, "feature": float(feature),
-                            "null_change": float(null_change) / va.scale})
+        return {"total": net.relative_feature_error(g0, action, g1, tr.scale)}
+
+    def validate(model) -> dict[str, float]:
+        g0 = va.g0.to(device)
+        feature = model.relative_feature_error(g0, va.action.to(device), va.g1.to(device),
+                                               va.scale)
+        gn = g_null.to(device)
+        null_change = ((model.step(gn, null_val.to(device)) - gn) ** 2).sum(-1).mean()
+        return {"feature": float(feature), "null_change": float(null_change) / va.scale}
+
+    trainer = Trainer("train dynamics", steps, lr, val_every=val_every, progress=progress,
+                      device=device, schedule=torch.optim.lr_scheduler.CosineAnnealingLR)
+    history = trainer.fit(model, step_losses, np.random.default_rng(seed), validate,
+                          summarize=lambda m: {"feature": m["total"]}, params=params)
     return model.eval(), history

@@ -25,6 +25,11 @@ from ocmpc_core.transition_data import TransitionData, is_validation_video
 from ocmpc_models.correction_model import CorrectionConfig, CorrectionModel
 from ocmpc_models.weights_file import WeightsError
 
+from .trainer import Trainer
+
+PANELS = [("rmse_px", "offset RMSE (px)", True),
+          ("error_after_px", "val error after C (px)", False)]
+
 
 @torch.no_grad()
 def jitter_errors(
@@ -65,44 +70,33 @@ def train(
     device: str = "cpu",
     progress: bool = True,
     init: CorrectionModel | None = None,
+    work: Path | None = None,
+    resume: bool = False,
 ) -> tuple[CorrectionModel, list[dict]]:
+    """Train a correction model (the one `Trainer` loop): each step jitters tracked locations and
+    learns to pull them back; validation measures the error before and after on held-out
+    videos. `work`: checkpoints and the loss plot (with `resume`, continue from them)."""
     torch.manual_seed(seed)
     rng, gen = np.random.default_rng(seed), torch.Generator().manual_seed(seed)
     model = CorrectionModel(config).to(device)
     if init is not None:  # fine-tuning
         model.load_state_dict(init.state_dict())
-    opt = torch.optim.Adam(model.parameters(), lr=lr)
-    history: list[dict] = []
-    from tqdm import tqdm
 
-    bar = tqdm(
-        range(1, steps + 1),
-        desc="train_correction",
-        unit="step",
-        disable=not progress,
-        file=sys.stderr,
-    )
-    running = 0.0
-    for step in bar:
-        model.train()
+    def step_losses(net, rng):
         p = train_data.sample_pairs(rng, batch, device)
-        loss = model(p["first_images"], p["first_b"], p["images"], p["b"], p["mask"], gen)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
-        running += float(loss.detach())
-        if step % 50 == 0:
-            history.append(
-                {"split": "train", "step": step, "rmse_px": float(np.sqrt(running / 50))}
-            )
-            bar.set_postfix(rmse_px=f"{history[-1]['rmse_px']:.2f}")
-            running = 0.0
-        if step % val_every == 0 or step == steps:
-            before, after = jitter_errors(model, val_data)
-            history.append(
-                {"split": "val", "step": step, "error_before_px": before, "error_after_px": after}
-            )
-    return model.eval(), history
+        return {"total": net(p["first_images"], p["first_b"], p["images"], p["b"], p["mask"],
+                             gen)}
+
+    def validate(model) -> dict[str, float]:
+        before, after = jitter_errors(model, val_data)
+        return {"error_before_px": before, "error_after_px": after}
+
+    history = Trainer("train_correction", steps, lr, val_every=val_every, work=work,
+                      resume=resume, panels=PANELS if work is not None else None,
+                      progress=progress, device=device).fit(
+        model, step_losses, rng, validate,
+        summarize=lambda m: {"rmse_px": float(np.sqrt(m["total"]))})
+    return model, history
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -122,6 +116,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-videos", type=int, default=None)
     ap.add_argument("--threads", type=int, default=None)
     ap.add_argument("--device", default="cpu")
+    ap.add_argument("--work", default=None,
+                    help="checkpoints and plots (default: out/train/<name of --out>)")
+    ap.add_argument("--resume", action="store_true", help="continue from the checkpoint in --work")
     a = ap.parse_args(argv)
     if a.threads:
         torch.set_num_threads(a.threads)
@@ -162,6 +159,8 @@ def main(argv: list[str] | None = None) -> int:
         val_every=a.val_every,
         device=a.device,
         init=init,
+        work=Path(a.work) if a.work else Path("out/train") / Path(a.out).name,
+        resume=a.resume,
     )
     wall = time.perf_counter() - t0
     out = Path(a.out)
@@ -181,14 +180,7 @@ def main(argv: list[str] | None = None) -> int:
             "val_error_after_px": round(val["error_after_px"], 3),
         },
     )
-    plot_history(
-        history,
-        out.with_name(out.name + "_loss.png"),
-        [
-            ("rmse_px", "offset RMSE (px)", True),
-            ("error_after_px", "val error after C (px)", False),
-        ],
-    )
+    plot_history(history, out.with_name(out.name + "_loss.png"), PANELS)
     n_params = sum(p.numel() for p in model.parameters())
     out.with_suffix(".md").write_text(
         "\n".join(

@@ -26,48 +26,14 @@ from ocmpc_core.transition_data import VAL_EVERY_NTH_VIDEO, TransitionData, is_v
 from ocmpc_models.flow_model import FlowModel, FlowModelConfig
 from ocmpc_models.forward_model import ForwardModel, ForwardModelConfig
 from ocmpc_models.implicit_model import ImplicitForwardModel, ImplicitModelConfig
-from ocmpc_models.weights_file import WeightsError, load_weights, save_weights
+from ocmpc_models.weights_file import WeightsError
+
+from .trainer import Trainer
 
 
 def _batch_losses(model, batch: dict) -> dict:
     im, b = batch["images"], batch["b"]
     return model(im[:, 0], im[:, 1], b[:, 0], b[:, 1], batch["mask"], batch["actions"][:, 0])
-
-
-def _optimizer_tensors(opt: torch.optim.Optimizer) -> tuple[dict, dict]:
-    sd = opt.state_dict()
-    tensors = {
-        f"state.{i}.{k}": v
-        for i, st in sd["state"].items()
-        for k, v in st.items()
-        if isinstance(v, torch.Tensor)
-    }
-    return tensors, {"param_groups": sd["param_groups"]}
-
-
-def _restore_optimizer(opt: torch.optim.Optimizer, stem: Path) -> None:
-    meta = json.loads(stem.with_suffix(".json").read_text())
-    tensors = load_weights(stem, {k: tuple(s) for k, s in meta["shapes"].items()})
-    state: dict = {}
-    for key, value in tensors.items():
-        _, i, name = key.split(".", 2)
-        state.setdefault(int(i), {})[name] = value
-    opt.load_state_dict({"state": state, "param_groups": meta["param_groups"]})
-
-
-def save_checkpoint(
-    work: Path, model: torch.nn.Module, opt, step: int, history: list, rng_state: dict
-) -> None:
-    model.save(work / "checkpoint_model", training={"step": step})
-    tensors, groups = _optimizer_tensors(opt)
-    save_weights(
-        work / "checkpoint_optim",
-        tensors,
-        {"kind": "adam_state", **groups, "shapes": {k: list(v.shape) for k, v in tensors.items()}},
-    )
-    tmp = work / "checkpoint_state.json.partial"
-    tmp.write_text(json.dumps({"step": step, "history": history, "rng": rng_state}))
-    os.replace(tmp, work / "checkpoint_state.json")
 
 
 LOSS_PANELS = [("total", "loss", True), ("location_rmse_px", "1-step location RMSE (px)", False)]
@@ -97,78 +63,33 @@ def train(
     world: int = 1,
     init: torch.nn.Module | None = None,
 ) -> tuple[torch.nn.Module, list[dict]]:
-    """The training loop; returns the trained model and the loss history (train and val rows).
-    `init`: a trained model of this config to start from (fine-tuning)."""
+    """Train one model of `config` (the one `Trainer` loop); returns the trained model and the
+    loss history (train and val rows). `init`: a trained model of this config to start from
+    (fine-tuning)."""
     torch.manual_seed(seed)
     rng = np.random.default_rng([seed, rank])
-    cls = model_class(config)
-    model = cls(config).to(device)
+    model = model_class(config)(config).to(device)
     if init is not None:
         model.load_state_dict(init.state_dict())
-    opt = torch.optim.Adam(model.parameters(), lr=lr)
-    start, history = 0, []
-    work.mkdir(parents=True, exist_ok=True)
-    if resume and (work / "checkpoint_state.json").exists():
-        state = json.loads((work / "checkpoint_state.json").read_text())
-        model.load_state_dict(cls.load(work / "checkpoint_model", device).state_dict())
-        _restore_optimizer(opt, work / "checkpoint_optim")
-        start, history = state["step"], state["history"]
-        rng.bit_generator.state = state["rng"]
-    net = model
-    if world > 1:
-        net = torch.nn.parallel.DistributedDataParallel(
-            model, device_ids=[torch.device(device).index] if device.startswith("cuda") else None
-        )
     val_rng = np.random.default_rng(12345)
     val_batches = [val_data.sample(val_rng, batch, 1, device) for _ in range(4)]
-    from tqdm import tqdm
 
-    bar = tqdm(
-        total=steps,
-        initial=start,
-        desc="train_forward",
-        unit="step",
-        disable=not progress or rank != 0,
-        file=sys.stderr,
-    )
-    running: dict[str, float] = {}
-    for step in range(start + 1, steps + 1):
-        model.train()
-        losses = _batch_losses(net, train_data.sample(rng, batch, 1, device))
-        opt.zero_grad(set_to_none=True)
-        losses["total"].backward()
-        opt.step()
-        for k, v in losses.items():
-            running[k] = running.get(k, 0.0) + float(v.detach())
-        bar.update(1)
-        if step % 50 == 0 or step == steps:
-            n = 50 if step % 50 == 0 else step % 50
-            history.append(
-                {"split": "train", "step": step, **{k: v / n for k, v in running.items()}}
-            )
-            history[-1]["location_rmse_px"] = float(np.sqrt(history[-1]["location_px2"]))
-            bar.set_postfix(
-                loss=f"{history[-1]['total']:.3f}",
-                loc_px=f"{np.sqrt(history[-1]['location_px2']):.2f}",
-            )
-            running = {}
-        if step % val_every == 0 or step == steps:
-            model.eval()
-            with torch.no_grad():
-                rows = [_batch_losses(model, vb) for vb in val_batches]
-            history.append(
-                {
-                    "split": "val",
-                    "step": step,
-                    **{k: float(np.mean([float(r[k]) for r in rows])) for k in rows[0]},
-                }
-            )
-            history[-1]["location_rmse_px"] = float(np.sqrt(history[-1]["location_px2"]))
-            if rank == 0:
-                save_checkpoint(work, model, opt, step, history, rng.bit_generator.state)
-                plot_history(history, work / "loss.png", LOSS_PANELS)
-    bar.close()
-    return model.eval(), history
+    def step_losses(net, rng):
+        return _batch_losses(net, train_data.sample(rng, batch, 1, device))
+
+    def validate(model) -> dict[str, float]:
+        rows = [_batch_losses(model, vb) for vb in val_batches]
+        return _with_rmse({k: float(np.mean([float(r[k]) for r in rows])) for k in rows[0]})
+
+    trainer = Trainer("train_forward", steps, lr, val_every=val_every, work=work, resume=resume,
+                      panels=LOSS_PANELS, progress=progress, rank=rank, world=world,
+                      device=device)
+    history = trainer.fit(model, step_losses, rng, validate, summarize=_with_rmse)
+    return model, history
+
+
+def _with_rmse(row: dict[str, float]) -> dict[str, float]:
+    return {**row, "location_rmse_px": float(np.sqrt(row["location_px2"]))}
 
 
 DYNAMICS_PANELS = [("feature", "feature error / true change", True),

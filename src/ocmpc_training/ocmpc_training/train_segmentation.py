@@ -20,6 +20,8 @@ from torch.nn import functional as F
 from ocmpc_core.image_tensor import rgb_to_tensor
 from ocmpc_models.unet_segmenter import UNetConfig, UNetSegmenter
 
+from .trainer import Trainer
+
 
 def load_pairs(images: Path, masks: Path) -> tuple[np.ndarray, np.ndarray, list[str]]:
     names = sorted(p.name for p in Path(images).glob("*.png"))
@@ -58,32 +60,33 @@ def train(
     lr: float,
     seed: int,
     progress: bool = True,
+    work: Path | None = None,
 ) -> UNetSegmenter:
+    """Train the U-Net on (image, mask) pairs (the one `Trainer` loop; no validation split: the
+    IoU on the held-out pairs is measured after). `work`: checkpoints and the loss plot."""
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     model = UNetSegmenter(config)
-    opt = torch.optim.Adam(model.parameters(), lr=lr)
     x_all = rgb_to_tensor(rgbs)
     y_all = torch.from_numpy(masks).float()[:, None]
-    from tqdm import tqdm
 
-    for _ in tqdm(
-        range(steps), desc="train_segmentation", unit="step", disable=not progress, file=sys.stderr
-    ):
+    def step_losses(net, rng):
+        """A batch under a random quarter turn and mirror; BCE + soft Dice."""
         idx = rng.integers(0, len(x_all), batch)
         x, y = x_all[idx], y_all[idx]
         k = int(rng.integers(4))
         x, y = torch.rot90(x, k, (2, 3)), torch.rot90(y, k, (2, 3))
         if rng.random() < 0.5:
             x, y = x.flip(3), y.flip(3)
-        logits = model(x)
+        logits = net(x)
         prob = torch.sigmoid(logits)
         dice = 1 - (2 * (prob * y).sum() + 1) / (prob.sum() + y.sum() + 1)
-        loss = F.binary_cross_entropy_with_logits(logits, y) + dice
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
-    return model.eval()
+        return {"total": F.binary_cross_entropy_with_logits(logits, y) + dice}
+
+    Trainer("train_segmentation", steps, lr, work=work, progress=progress,
+            panels=[("total", "BCE + Dice", True)] if work is not None else None).fit(
+        model, step_losses, rng)
+    return model
 
 
 def main(argv: list[str] | None = None) -> int:
