@@ -219,7 +219,8 @@ def test_the_cell_launch_file_starts_the_cell_graph_with_the_kinect_and_controll
     declared, nodes = launch_description(monkeypatch, "cell.launch.py")
     assert declared == {"namespace": "", "kinect": "/kinect2/qhd",
                         "controller": "/joint_trajectory_controller", "speed_ratio": "0.1",
-                        "max_steps": "40", "params_file": shipped_params(CELL_PARAMS)}
+                        "max_steps": "40", "tf_static": "/tf_static",
+                        "params_file": shipped_params(CELL_PARAMS)}
     assert all(n["parameters"][0] == LaunchConfiguration("params_file") for n in nodes)
     assert [n["name"] for n in nodes] == ["segmentation", "tracker", "planner", "push_executor"]
     assert all(n["namespace"] == LaunchConfiguration("namespace") for n in nodes)
@@ -239,5 +240,7 @@ def test_the_cell_launch_file_starts_the_cell_graph_with_the_kinect_and_controll
                                         "--params-file", "/tmp/segmentation.params.yaml"]
     assert args["tracker"][:2] == ["--params-file", shipped_params(CELL_PARAMS)]
     assert "camera/color/image_raw:=/kinect2/qhd/image_color_rect" in args["segmentation"]
+    # a namespaced cell still reads the system's calibration and driver frames
+    assert all("tf_static:=/tf_static" in a for a in args.values())
     executor = [s for s in cell_graph(namespace="/cell_a") if s.name == "push_executor"][0]
     assert executor.parameters["controller"] == "/joint_trajectory_controller"  # not namespaced

@@ -19,6 +19,9 @@ ARGUMENTS = {
     "controller": "/joint_trajectory_controller",
     "speed_ratio": "0.1",  # share of the joint velocity limits: start slow on the real arm
     "max_steps": "40",  # push budget per episode
+    # the calibration's and the driver's frames: the system's, also under namespace:= (tf_static:
+    # the namespace's own)
+    "tf_static": "/tf_static",
     # every node's parameters (push envelope, table_z, frames, ...): copy and edit for your cell
     "params_file": shipped_params(CELL_PARAMS),
 }

@@ -167,20 +167,24 @@ def cell_graph(
     max_steps: object = 40,
     namespace: object = "",
     params_file: object = None,
+    tf_static: object = "/tf_static",
 ) -> list[NodeSpec]:
     """The ocmpc nodes on the real cell: segmentation (depth), tracker, planner and push_executor.
     The cell brings the rest: the Kinect V2 driver (its streams under `kinect`), the Sawyer's
     ros2_control `controller`, the camera calibration on /tf_static and the user's goal
     (`goal_image publish`). Values may be launch substitutions (`launch/cell.launch.py`).
-    `params_file`: the cell's parameters (default: the shipped config/cell.yaml)."""
+    `params_file`: the cell's parameters (default: the shipped config/cell.yaml). `tf_static`:
+    where the calibration and the driver's frames are (default the system's /tf_static, also
+    for a namespaced graph; `tf_static` for the namespace's own)."""
     camera = tuple((ours, (kinect, suffix)) for ours, suffix in KINECT2_STREAMS)
+    tf = (("tf_static", tf_static),)
     specs = [
         NodeSpec("segmentation", "ocmpc_perception", "segmentation", {"method": "depth"},
-                 remaps=camera),
-        NodeSpec("tracker", "ocmpc_perception", "tracker"),
-        NodeSpec("planner", "ocmpc_planner", "planner", {"max_steps": max_steps}),
+                 remaps=camera + tf),
+        NodeSpec("tracker", "ocmpc_perception", "tracker", remaps=tf),
+        NodeSpec("planner", "ocmpc_planner", "planner", {"max_steps": max_steps}, remaps=tf),
         NodeSpec("push_executor", "ocmpc_sawyer", "push_executor",
-                 {"speed_ratio": speed_ratio, "controller": controller}, remaps=camera),
+                 {"speed_ratio": speed_ratio, "controller": controller}, remaps=camera + tf),
     ]
     return _configured(specs, namespace, CELL_PARAMS if params_file is None else params_file)
 
