@@ -144,6 +144,10 @@ def test_the_executor_pushes_with_the_simulated_arm_through_the_graph(tmp_path):
         assert PUSH_STAMP in values and FRAME_STAMP in values
         probe.spin(1.0)
         assert _object_xy(probe)[0] - obj[0] > 0.005, (obj, _object_xy(probe))
+        # the arm counts the goal as a trajectory it followed (the demo's summary reads it)
+        counts = [{kv.key: kv.value for kv in st.values}
+                  for st in probe.history.get(topics.SIM_ARM_STATUS, [])]
+        assert counts and counts[-1]["trajectories"] == "1", counts
         # past the envelope: rejected, nothing moves
         status, _ = push([0.6, 0.0], [0.7, 0.0])
         assert status.level == DiagnosticStatus.ERROR and "rejected" in status.message

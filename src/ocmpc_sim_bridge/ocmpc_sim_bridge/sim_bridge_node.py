@@ -146,7 +146,8 @@ class SimBridgeNode(Node):
             self._controller = SimController(self, self._cell, self._world, ControllerDefaults(
                 float(p("controller_path_tolerance_rad")),
                 float(p("controller_goal_tolerance_rad")), float(p("controller_goal_time_s"))),
-                lambda: bool(self.get_parameter("fault_reject_trajectories").value))
+                lambda: bool(self.get_parameter("fault_reject_trajectories").value),
+                self._arm_counts)
             self._tick_s = 1.0 / float(p("joint_state_rate_hz"))
             self._owed_s = 0.0  # wall time not yet simulated (less than one physics step)
             self.create_timer(0.02, self._serve_frame_request)

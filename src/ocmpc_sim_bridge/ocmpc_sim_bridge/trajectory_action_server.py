@@ -73,8 +73,12 @@ class SimController:
     """The action server of the simulated arm (see the module docstring)."""
 
     def __init__(self, node, cell, world, defaults: ControllerDefaults,
-                 reject_all: callable, feedback_period_s: float = 0.1) -> None:
+                 reject_all: callable, arm_counts: dict[str, int],
+                 feedback_period_s: float = 0.1) -> None:
+        """`arm_counts`: the arm's trajectory counts (followed, rejected), which goals add to as
+        trajectories on the topic do."""
         self.node, self.cell, self.world = node, cell, world
+        self.arm_counts = arm_counts
         self.defaults, self.reject_all = defaults, reject_all
         self.feedback_period_s = feedback_period_s
         self.current: _Following | None = None
@@ -92,6 +96,7 @@ class SimController:
             why = str(exc)
         if why:
             self.counts["goals_rejected"] += 1
+            self.arm_counts["rejected"] += 1
             self.node.get_logger().warning(f"trajectory goal rejected: {why}")
             return GoalResponse.REJECT
         return GoalResponse.ACCEPT
@@ -124,6 +129,7 @@ class SimController:
             return FollowJointTrajectory.Result(
                 error_code=FollowJointTrajectory.Result.INVALID_GOAL, error_string=str(exc))
         self.counts["goals"] += 1
+        self.arm_counts["trajectories"] += 1
         following = _Following(handle, GoalMonitor(path, self.defaults.tolerances(goal)))
         self.current = following
         return await following.done
