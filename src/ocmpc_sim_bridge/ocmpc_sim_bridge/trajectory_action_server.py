@@ -135,11 +135,14 @@ class SimController:
         return await following.done
 
     def preempt(self, reason: str) -> None:
-        """End the running goal (a new goal or a topic trajectory replaces it)."""
+        """End the running goal (a new goal or a topic trajectory replaces it); one that has
+        just ended on its own is answered with its own end."""
         f = self.current
-        if f is not None and f.end is None:
+        if f is None:
+            return
+        if f.end is None:
             f.end = (FollowJointTrajectory.Result.INVALID_GOAL, reason)
-            self.serve()
+        self.serve()
 
     def serve(self) -> None:
         """Feedback for the running goal, and its end once decided (executor thread)."""
