@@ -35,9 +35,10 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-async def _watch(port: int, timeout_s: float, enough: int) -> tuple[dict, dict]:
+async def _watch(port: int, timeout_s: float, enough: int, subscribed) -> tuple[dict, dict]:
     """(advertised channels by topic, decoded messages by topic) once every wanted topic has
-    `enough` messages (the latched /tf_static: one) or the time is up."""
+    `enough` messages (the latched /tf_static: one) or the time is up; `subscribed()` is called
+    once every wanted channel is subscribed."""
     deadline = time.monotonic() + timeout_s
     while True:  # the server starts a few seconds after the process
         try:
@@ -50,6 +51,7 @@ async def _watch(port: int, timeout_s: float, enough: int) -> tuple[dict, dict]:
                 raise
             await asyncio.sleep(0.5)
     channels, got, subscriptions = {}, {t: [] for t in WANTED}, {}
+    called = False
     async with ws:
         while time.monotonic() < deadline and not all(
                 len(v) >= (1 if t == "/tf_static" else enough) for t, v in got.items()):
@@ -67,6 +69,9 @@ async def _watch(port: int, timeout_s: float, enough: int) -> tuple[dict, dict]:
                     await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
                         {"id": i, "channelId": channels[t]["id"]} for i, t in
                         subscriptions.items() if t in {c["topic"] for c in new}]}))
+                    if new and set(channels) == set(WANTED) and not called:
+                        called = True
+                        subscribed()
                 continue
             assert frame[0] == 0x01  # message data: subscription id, log time, payload
             sub, = struct.unpack_from("<I", frame, 1)
@@ -80,9 +85,13 @@ def test_a_foxglove_client_sees_camera_markers_and_diagnostics_during_an_episode
     specs = demo_graph(seed=3, n_objects=2, goal_distance_m=0.06, max_steps=6, robot="finger",
                        camera={"camera": "model", "noise": "none"},
                        planner={"compile": False}, live_view={"port": port})
+    goal = next(s for s in specs if s.name == "goal_publisher")
     with ProcessGraph(tmp_path, isolated_test_env()) as g:
-        g.start_all(specs)
-        channels, got = asyncio.run(_watch(port, 120, enough=2))
+        # the goal (and so the episode) only once the client listens: plan markers are not
+        # latched, and a short episode could end before a loaded machine has the client connected
+        g.start_all([s for s in specs if s is not goal])
+        channels, got = asyncio.run(_watch(port, 120, enough=2, subscribed=lambda: g.start_spec(
+            goal)))
         logs = "\n".join(f"--- {n}\n{g.log(n)[-1200:]}" for n in g.procs)
     assert all(got[t] for t in WANTED), ({t: len(v) for t, v in got.items()}, logs)
     for topic, cls in WANTED.items():  # ROS 2 CDR with the message definition as schema
