@@ -8,6 +8,7 @@ file first and their own overrides after it.
 
 from __future__ import annotations
 
+import textwrap
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,8 +31,8 @@ class Parameter:
 
 
 def _value_yaml(value: object) -> str:
-    return yaml.safe_dump(value, default_flow_style=True, width=10_000).strip().removesuffix(
-        "\n...").removesuffix("...").strip()
+    """One value as YAML on one line (a scalar's document end marker dropped)."""
+    return yaml.safe_dump(value, default_flow_style=True, width=10_000).split("\n...")[0].strip()
 
 
 def render(sections: dict[str, list[Parameter]], header: str) -> str:
@@ -48,8 +49,6 @@ def render(sections: dict[str, list[Parameter]], header: str) -> str:
 
 
 def _wrap(text: str, width: int) -> list[str]:
-    import textwrap
-
     return textwrap.wrap(text, width) if text else []
 
 

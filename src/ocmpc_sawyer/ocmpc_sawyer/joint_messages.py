@@ -12,14 +12,12 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-
-def duration(seconds: float) -> Duration:
-    sec = int(np.floor(seconds))
-    return Duration(sec=sec, nanosec=int(round((seconds - sec) * 1e9)) % 1_000_000_000)
+from ocmpc_core.stamps import seconds  # a Duration has the same sec / nanosec as a Time
 
 
-def seconds_of(d: Duration) -> float:
-    return d.sec + 1e-9 * d.nanosec
+def duration(t_s: float) -> Duration:
+    sec = int(np.floor(t_s))
+    return Duration(sec=sec, nanosec=int(round((t_s - sec) * 1e9)) % 1_000_000_000)
 
 
 def trajectory_to_msg(
@@ -52,7 +50,7 @@ def goal_tolerances(goal: FollowJointTrajectory.Goal) -> tuple[dict, dict, float
     goal asks them (0: the controller's default, negative: not checked)."""
     return ({t.name: t.position for t in goal.path_tolerance},
             {t.name: t.position for t in goal.goal_tolerance},
-            seconds_of(goal.goal_time_tolerance))
+            seconds(goal.goal_time_tolerance))
 
 
 def trajectory_from_msg(msg: JointTrajectory) -> tuple[list[str], np.ndarray, np.ndarray]:
@@ -61,7 +59,7 @@ def trajectory_from_msg(msg: JointTrajectory) -> tuple[list[str], np.ndarray, np
     for i, p in enumerate(msg.points):
         if len(p.positions) != len(names):
             raise ValueError(f"point {i} has {len(p.positions)} positions for {len(names)} joints")
-    times = np.array([seconds_of(p.time_from_start) for p in msg.points])
+    times = np.array([seconds(p.time_from_start) for p in msg.points])
     positions = np.array([list(p.positions) for p in msg.points], dtype=np.float64)
     return names, times, positions.reshape(len(msg.points), len(names))
 

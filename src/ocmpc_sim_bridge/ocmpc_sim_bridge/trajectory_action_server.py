@@ -20,6 +20,7 @@ publishes feedback and ends goals (rclpy goal handles belong to the executor's t
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -73,7 +74,7 @@ class SimController:
     """The action server of the simulated arm (see the module docstring)."""
 
     def __init__(self, node, cell, world, defaults: ControllerDefaults,
-                 reject_all: callable, arm_counts: dict[str, int],
+                 reject_all: Callable[[], bool], arm_counts: dict[str, int],
                  feedback_period_s: float = 0.1) -> None:
         """`arm_counts`: the arm's trajectory counts (followed, rejected), which goals add to as
         trajectories on the topic do."""
