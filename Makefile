@@ -21,7 +21,7 @@ WS := source $(INSTALL)/setup.bash
 export MUJOCO_GL := egl
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: all bootstrap build lint test test-fast demo train-recorded bench bench-report bench-flow bench-recorded bench-arm bench-camera bench-demo bench-cell bench-perception bench-cem bench-ik train clean
+.PHONY: all bootstrap build lint test test-fast demo train-recorded bench bench-report bench-flow bench-recorded bench-arm bench-camera bench-demo bench-cell bench-perception bench-cem bench-ik bench-ray train clean
 all: test
 
 bootstrap: $(VENV)/.installed
@@ -206,14 +206,15 @@ ARM_EPISODES ?= 30
 # thread of this 2-core CPU, so this is ~1.5 days here; on a GPU machine: make bench-flow
 # FLOW_DEVICE=cuda FLOW_WORKERS=8. Every finished episode goes into docs/flow_episodes.jsonl
 # (committed): a stopped run resumes where it was, in a later session or on another machine;
-# BENCH_EPISODES=20 makes the table of the first 20 seeds of every cell from it.
+# BENCH_EPISODES=20 makes the table of the first 20 seeds of every cell from it. RAY=HEAD:6379
+# runs the episodes as Ray tasks on that cluster (RAY=local: a local instance; docs/cluster.md).
 FLOW_DEVICE ?= cpu
 FLOW_WORKERS ?= 2
 bench-flow: build
 	@mkdir -p out/bench
 	$(RUN) ocmpc_evaluation benchmark --scenario $(BENCH_SCENARIOS) --method flow,flow_gt \
 	  --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --device $(FLOW_DEVICE) --workers $(FLOW_WORKERS) \
-	  --episode-log docs/flow_episodes.jsonl --json out/bench/flow.json
+	  $(if $(RAY),--ray $(RAY)) --episode-log docs/flow_episodes.jsonl --json out/bench/flow.json
 	$(MAKE) bench-report
 
 bench-arm: build
@@ -238,6 +239,11 @@ bench-ik: build
 
 bench-cem: build
 	$(WS) && scripts/ros2run ocmpc_evaluation bench_cem --doc docs/speed.md
+
+# benchmark episodes as Ray tasks against local worker processes (docs/cluster.md; RAY=HOST:PORT
+# measures a running cluster instead of a new local instance)
+bench-ray: build
+	$(WS) && scripts/ros2run ocmpc_evaluation bench_ray $(if $(RAY),--address $(RAY)) --doc docs/cluster.md
 
 clean:
 	rm -rf ros_ws/build ros_ws/install ros_ws/build-py* ros_ws/install-py* ros_ws/log out

@@ -30,6 +30,7 @@ setup(
             'interaction_probe = ocmpc_evaluation.interaction_probe:main',
             'imp_plan_probe = ocmpc_evaluation.imp_plan_probe:main',
             'bench_ik = ocmpc_evaluation.bench_ik:main',
+            'bench_ray = ocmpc_evaluation.bench_ray:main',
         ],
     },
 )

@@ -18,8 +18,10 @@ import os
 import shlex
 import sys
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -271,8 +273,24 @@ def _choices(text: str, allowed: tuple[str, ...], what: str) -> list[str]:
     return items
 
 
-def run(jobs: list[Job], config: BenchmarkConfig, workers: int, progress: bool = True):
-    """Run the jobs; yields (job, record or None, extras, error) in completion order."""
+class Finished(NamedTuple):
+    """One job's end: its record, or why there is none. `task_failed`: the episode's task died
+    or raised on a Ray cluster (not logged as skipped, so a resumed run tries it again), unlike a
+    scenario that could not be laid out for the seed."""
+
+    job: Job
+    record: EpisodeRecord | None
+    extras: dict
+    error: str
+    task_failed: bool = False
+
+
+def run(jobs: list[Job], config: BenchmarkConfig, workers: int, progress: bool = True,
+        ray_address: str | None = None, digests: dict[str, str] | None = None,
+        ray_cpus: int | None = None) -> Iterator[Finished]:
+    """Run the jobs in this process, in `workers` processes, or as Ray tasks (`ray_address`:
+    "local" or a cluster's; `cluster_episodes`); yields one `Finished` per job in completion
+    order."""
     from tqdm import tqdm
 
     bar = tqdm(
@@ -282,7 +300,16 @@ def run(jobs: list[Job], config: BenchmarkConfig, workers: int, progress: bool =
         disable=not progress,
         file=sys.stderr,
     )
-    if workers <= 1:
+    pool = None
+    if ray_address is not None:
+        from . import cluster_episodes
+
+        results = (
+            out if out is not None else
+            Finished(job, None, {}, f"failed on the cluster: {why}", task_failed=True)
+            for job, out, why in cluster_episodes.run(
+                jobs, config, ray_address, digests or {}, _init_worker, _run_job, ray_cpus))
+    elif workers <= 1:
         _init_worker(config)
         results = map(_run_job, jobs)
     else:
@@ -293,10 +320,10 @@ def run(jobs: list[Job], config: BenchmarkConfig, workers: int, progress: bool =
     try:
         for out in results:
             bar.update(1)
-            yield out
+            yield out if isinstance(out, Finished) else Finished(*out)
     finally:
         bar.close()
-        if workers > 1:
+        if pool is not None:
             pool.terminate()
 
 
@@ -382,6 +409,12 @@ def main(argv: list[str] | None = None) -> None:
                     help="the forward model ocmpc and no_correction plan with (e.g. "
                     "models/forward_in_recorded, fine-tuned on pushes recorded through the graph)")
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
+    ap.add_argument(
+        "--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
+        help="run each episode as a Ray task: on a new local Ray instance, or on the cluster at "
+        "ADDRESS (auto, host:port, ray://host:port); needs ray (docs/cluster.md)")
+    ap.add_argument("--ray-cpus", type=int, default=None,
+                    help="with --ray and no address: CPUs of the local instance (default all)")
     ap.add_argument(
         "--threads",
         type=int,
@@ -485,7 +518,9 @@ def main(argv: list[str] | None = None) -> None:
         f"benchmark: {len(scenarios)} scenario(s) x {len(methods)} method(s) x {a.episodes} "
         "episode(s), "
         f"goals {config.distance_m:.3f} m away, pushes up to {a.push_length:.3f} m, "
-        f"{a.steps} steps, {a.workers} worker(s), pushes by the {a.robot}",
+        f"{a.steps} steps, "
+        + (f"Ray tasks on {a.ray}" if a.ray else f"{a.workers} worker(s)")
+        + f", pushes by the {a.robot}",
         file=sys.stderr,
     )
     t0 = time.perf_counter()
@@ -498,17 +533,25 @@ def main(argv: list[str] | None = None) -> None:
                 records.setdefault((s, m), []).append(record)
         errors += [f"{s} seed {seed}: {why}" for (s, m, seed), why in log.skipped.items()
                    if m in methods and s in scenarios and a.seed <= seed < a.seed + a.episodes]
-    for job, record, extra, error in run(jobs, config, a.workers, not a.no_progress):
-        if record is None:
-            errors.append(f"{job.scenario} seed {job.seed}: {error}")
+    from ocmpc_core.ray_tasks import ClusterError
+
+    try:
+        for job, record, extra, error, task_failed in run(
+            jobs, config, a.workers, not a.no_progress, a.ray, weights, a.ray_cpus
+        ):
+            if record is None:
+                who = f"{job.scenario} {job.method}" if task_failed else job.scenario
+                errors.append(f"{who} seed {job.seed}: {error}")
+                if log is not None and not task_failed:
+                    log.skip((job.scenario, job.method, job.seed), error)
+                continue
             if log is not None:
-                log.skip((job.scenario, job.method, job.seed), error)
-            continue
-        if log is not None:
-            log.add(record)
-        records.setdefault((job.scenario, job.method), []).append(record)
-        if extra:
-            extras[(job.scenario, job.method)] = extra
+                log.add(record)
+            records.setdefault((job.scenario, job.method), []).append(record)
+            if extra:
+                extras[(job.scenario, job.method)] = extra
+    except ClusterError as e:
+        raise SystemExit(f"benchmark: {e}") from None
     rows = [
         summarise(sorted(records[(s, m)], key=lambda r: r.seed), a.steps, a.seed)
         for s in scenarios
@@ -528,6 +571,7 @@ def main(argv: list[str] | None = None) -> None:
             "episodes": a.episodes,
             "seed": a.seed,
             "workers": a.workers,
+            "ray": a.ray,
             "wall_time_s": round(wall, 1),  # this run's; episodes from the log not counted
             "episodes_from_log": len(logged) if log is not None else 0,
             "weights": weights,  # sha256 prefixes of the weights files planned with

@@ -57,6 +57,11 @@ class EpisodeRecord:
             "robot_s": round(self.robot_s, 2),
         }
 
+    def outcome(self) -> dict:
+        """What the episode did, without how long it took (planning and robot times differ
+        from run to run and machine to machine; the pushes' effects must not)."""
+        return {k: v for k, v in self.to_json().items() if k not in ("plan_ms", "robot_s")}
+
 
 def summarise(records: list[EpisodeRecord], steps: int, seed: int) -> dict:
     """One results row for a (scenario, method) cell of the table; the JSON keys the issue

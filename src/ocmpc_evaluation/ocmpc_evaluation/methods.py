@@ -125,6 +125,7 @@ class Method:
     weights: tuple[str, ...]  # the WEIGHTS it plans with
     build: Callable[[Setting], object]  # its controller (a PushController)
     oracle: bool = False  # observes the true centres every step (a ceiling, not a method)
+    on_device: bool = False  # its controller runs on --device (a GPU task on a Ray cluster)
 
 
 METHODS: dict[str, Method] = {
@@ -144,8 +145,9 @@ METHODS: dict[str, Method] = {
     "imp_inv": Method("the paper's Imp-Inv: an implicit inverse model", ("imp_inv",),
                       _implicit_inverse),
     "flow": Method("the paper's Flow baseline: predicted pixel flow, CEM", ("flow",),
-                   _flow("flow")),
-    "flow_gt": Method("Flow trained on ground-truth flow", ("flow_gt",), _flow("flow_gt")),
+                   _flow("flow"), on_device=True),
+    "flow_gt": Method("Flow trained on ground-truth flow", ("flow_gt",), _flow("flow_gt"),
+                      on_device=True),
 }
 
 for _name, _method in METHODS.items():  # a registry error shows at import, not mid-run

@@ -105,8 +105,8 @@ def _init_worker(width: int, height: int) -> None:
     _cell = PushCell(CellConfig(image_width=width, image_height=height))
 
 
-def _collect_shard(job: tuple[int, str, dict]) -> tuple[int, int]:
-    shard, out, args = job
+def _shard_videos(shard: int, args: dict) -> tuple[list[dict], dict]:
+    """Shard `shard`'s videos and its file attributes, from this process's cell."""
     first = shard * args["videos_per_shard"]
     videos = range(first, min(first + args["videos_per_shard"], args["videos"]))
     data = [collect_video(_cell, v, args) for v in videos]
@@ -121,8 +121,41 @@ def _collect_shard(job: tuple[int, str, dict]) -> tuple[int, int]:
         "envelope": json.dumps(asdict(cfg.envelope)),
         "protocol": args["protocol"],
     }
+    return data, attrs
+
+
+def _collect_shard(job: tuple[int, str, dict]) -> tuple[int, int]:
+    """A local worker writes its shard itself (the same folder as the driver's)."""
+    shard, out, args = job
+    data, attrs = _shard_videos(shard, args)
     write_shard(shard_path(out, shard), data, attrs, with_depth=args["depth"])
-    return shard, len(videos)
+    return shard, len(data)
+
+
+def shard_task(shard: int, args: dict) -> tuple[list[dict], dict]:
+    """A Ray task: the shard's videos, returned to the driver, which alone writes shards (a
+    worker killed mid-shard leaves nothing behind; its retry is written once)."""
+    if _cell is None or [_cell.camera.width, _cell.camera.height] != list(args["size"]):
+        _init_worker(*args["size"])
+    return _shard_videos(shard, args)
+
+
+def _shards_on_ray(address: str, out: Path, todo: list[int], args: dict):
+    """(shard, videos written) as the cluster's tasks finish; a shard whose task failed every
+    try is reported and left for a rerun (the same command resumes it)."""
+    from ocmpc_core.ray_tasks import Resources, connected, run_tasks
+
+    with connected(address) as ray:
+        for shard, result, why in run_tasks(ray, shard_task, todo, lambda s: (s, args),
+                                            lambda s: Resources(cpus=1)):
+            if result is None:
+                print(f"collect: shard {shard} failed on the cluster, left for a rerun: {why}",
+                      file=sys.stderr)
+                yield shard, 0
+                continue
+            data, attrs = result
+            write_shard(shard_path(out, shard), data, attrs, with_depth=args["depth"])
+            yield shard, len(data)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -154,6 +187,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--videos-per-shard", type=int, default=25)
+    ap.add_argument(
+        "--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
+        help="collect each shard as a Ray task (a new local instance, or the cluster at ADDRESS); "
+        "the tasks return videos and this process writes the shards (docs/cluster.md)")
     a = ap.parse_args(argv)
     try:
         objects = [int(v) for v in a.objects.split(",")]
@@ -199,7 +236,17 @@ def main(argv: list[str] | None = None) -> int:
     bar = tqdm(total=a.videos, initial=done_videos, unit="video", desc="collect", file=sys.stderr)
     t0 = time.perf_counter()
     new_videos = 0
-    if todo:
+    if todo and a.ray is not None:
+        from ocmpc_core.ray_tasks import ClusterError
+
+        try:
+            for _, n in _shards_on_ray(a.ray, out, todo, args):
+                new_videos += n
+                bar.update(n)
+        except ClusterError as exc:
+            print(f"collect: {exc}", file=sys.stderr)
+            return 2
+    elif todo:
         ctx = mp.get_context("spawn")
         with ctx.Pool(
             min(a.workers, len(todo)), initializer=_init_worker, initargs=tuple(a.size)
@@ -208,14 +255,16 @@ def main(argv: list[str] | None = None) -> int:
                 new_videos += n
                 bar.update(n)
     bar.close()
+    missing = n_shards - len(complete_shards(out))
     elapsed = time.perf_counter() - t0
     pushes = new_videos * a.steps
     rate = f", {pushes / elapsed:.0f} pushes/s" if pushes else ""
     print(
         f"collect: {out}: {n_shards} shards, {a.videos} videos x {a.steps} pushes "
         f"({new_videos} new videos in {elapsed:.1f} s{rate})"
+        + (f"; {missing} shard(s) failed: run the same command again" if missing else "")
     )
-    return 0
+    return 1 if missing else 0
 
 
 if __name__ == "__main__":
