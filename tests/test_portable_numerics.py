@@ -34,7 +34,21 @@ def test_the_subsampled_shortcut_is_the_strided_conv(layout):
     torch.testing.assert_close(ours(x), ref(x), rtol=0, atol=1e-6)
 
 
-@pytest.mark.parametrize("isa", ["AVX2", None], ids=["avx2", "native"])
+def _beyond_avx2() -> bool:
+    """Whether this CPU has an ISA oneDNN prefers to AVX2 (AVX-512, AVX-VNNI, AMX); where it has
+    none, the machine's own ISA *is* AVX2 and one run covers both cases."""
+    try:
+        flags = next(line for line in open("/proc/cpuinfo") if line.startswith("flags")).split()
+    except (OSError, StopIteration):
+        return True  # unknown: run both
+    return any(f.startswith(("avx512", "avx_vnni", "amx")) for f in flags)
+
+
+ISAS = [pytest.param("AVX2", id="avx2"), pytest.param(None, id="native")] if _beyond_avx2() \
+    else [pytest.param("AVX2", id="avx2-is-native")]
+
+
+@pytest.mark.parametrize("isa", ISAS)
 def test_every_family_trains_at_tiny_widths(tiny_folder, tmp_path, isa):
     env = dict(os.environ)
     env.pop("ONEDNN_MAX_CPU_ISA", None)

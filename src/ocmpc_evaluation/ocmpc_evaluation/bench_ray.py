@@ -20,7 +20,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--scenario", default="two_objects")
     ap.add_argument("--method", default="ocmpc")
     ap.add_argument("--episodes", type=int, default=8)
-    ap.add_argument("--steps", type=int, default=10, help="push budget per episode (default 10)")
+    ap.add_argument("--steps", type=int, default=40, help="push budget per episode (default 40)")
     ap.add_argument("--workers", type=int, default=2, help="local processes (default 2)")
     ap.add_argument("--address", default=None, help="a running cluster (default: a new local "
                     "instance with --workers CPUs)")
