@@ -10,7 +10,13 @@ import pytest
 
 from ocmpc_evaluation import benchmark
 from ocmpc_evaluation.episode_metrics import EpisodeRecord, summarise
-from ocmpc_evaluation.scenarios import OBJECTS, SCENARIOS, blocks_path, make_scenario
+from ocmpc_evaluation.scenarios import (
+    INDIRECT_DISTANCE_M,
+    OBJECTS,
+    SCENARIOS,
+    blocks_path,
+    make_scenario,
+)
 from ocmpc_sim_bridge.push_cell import circles_apart
 
 CONFIG = benchmark.BenchmarkConfig()
@@ -27,7 +33,14 @@ def test_scenarios_keep_the_distance_and_the_workspace(cell, kind):
         want = np.full(s.n_objects, CONFIG.distance_m)
         if kind == "around":
             want[1] = 0.0
-        assert np.allclose(s.distances_m(), want, atol=0.003), s.distances_m()
+        if kind == "indirect":  # A (a tool) starts at its goal, B's goal is 10-15 cm away
+            lo, hi = INDIRECT_DISTANCE_M
+            assert s.distances_m()[0] < 0.003 and lo - 0.003 < s.distances_m()[1] < hi + 0.003
+            assert s.keep_out == (1,) and s.goal_objects == (1,)
+            away = s.goal[1, :2] - s.start[1, :2]  # A is behind B, against B's way to its goal
+            assert np.dot(s.start[0, :2] - s.start[1, :2], away) < 0
+        else:
+            assert np.allclose(s.distances_m(), want, atol=0.003), s.distances_m()
         assert circles_apart(s.start[:, :2], s.radii) and circles_apart(s.goal[:, :2], s.radii)
         np.testing.assert_allclose(cell.poses()[:, :2], s.start[:, :2], atol=1e-9)
         for poses in (s.start, s.goal):

@@ -129,10 +129,17 @@ def _init_worker(config: BenchmarkConfig) -> None:
     _WORKER.update(config=config, cell=make_cell(config), bank=ModelBank(config))
 
 
+def keep_out_radius_m(cell, scenario: Scenario) -> float:
+    """The keep-out radius for a scenario's keep-out objects: the largest one's bounding radius,
+    the finger's radius and 5 mm."""
+    radii = [cell.objects[k].bounding_radius for k in scenario.keep_out] or [0.0]
+    return max(radii) + cell.config.finger_radius_m + 0.005
+
+
 def build_controller(method: str, cell, config: BenchmarkConfig, seed: int, bank: ModelBank,
-                     sensor: CellSensor | None = None):
+                     sensor: CellSensor | None = None, scenario: Scenario | None = None):
     """The controller for `method` (the `methods.METHODS` registry), over the cell's camera and
-    push envelope."""
+    push envelope, told the scenario's keep-out objects."""
     from ocmpc_planner.cem import CEMConfig
     from ocmpc_planner.mpc import MPCConfig
 
@@ -145,6 +152,9 @@ def build_controller(method: str, cell, config: BenchmarkConfig, seed: int, bank
         horizon_cost=config.horizon_cost,
         stall_steps=config.stall_steps,
         compile=config.compile,
+        **({"keep_out": scenario.keep_out, "keep_out_radius_m": keep_out_radius_m(cell, scenario)}
+           if scenario is not None and scenario.keep_out else {}),
+        goal_objects=scenario.goal_objects if scenario is not None else (),
     )
     return METHODS[method].build(Setting(sensor.camera, cell.config.envelope, mpc_config, seed,
                                          bank, config))
@@ -184,9 +194,14 @@ def run_episode(
     goal_rgb = sensor.see(cell.goal_image(scenario.goal))
     goal_px = cam.project(np.column_stack([scenario.goal[:, :2], heights]))
     distances, centres_px = true_state()
-    episode = PushEpisode(controller, EpisodeConfig(success_m=stop_m, max_steps=steps))
+    episode = PushEpisode(controller, EpisodeConfig(success_m=stop_m, max_steps=steps,
+                                                    goal_objects=scenario.goal_objects))
     episode.start(rgb, centres_px, goal_rgb, goal_px)
-    record = EpisodeRecord(scenario.kind, method, scenario.seed, [distances])
+    record = EpisodeRecord(scenario.kind, method, scenario.seed, [distances],
+                           goal_objects=scenario.goal_objects)
+    start_xy = np.array([o.xy for o in cell.object_states()])
+    farthest = np.zeros(len(start_xy))
+    radius = keep_out_radius_m(cell, scenario)
     extras: dict = {"frames": [rgb], "goal": goal_rgb, "pushes_px": []} if keep_frames else {}
     while not episode.finished:
         t0 = time.perf_counter()
@@ -195,7 +210,9 @@ def run_episode(
         if isinstance(outcome, Report) and episode.finished:
             break  # non-finite plans ended the episode
         planned = outcome if isinstance(outcome, PlannedPush) else None  # None: a skipped step
-        if planned is not None:
+        if planned is not None and _breaks_keep_out(cell, scenario, radius, planned.push):
+            record.refused_pushes += 1  # refused as an executor would: the push did not happen
+        elif planned is not None:
             pushed = cell.push(planned.push[0], planned.push[1])
             record.refused_pushes += not pushed.executed
             if pushed.executed and cell.last_execution is not None:  # the arm did it
@@ -204,6 +221,8 @@ def run_episode(
         predicted = None if planned is None else planned.predicted_px
         rgb = sensor.see(cell.render(depth=False, segmentation=False).rgb)
         distances, centres_px = true_state()
+        xy = np.array([o.xy for o in cell.object_states()])
+        farthest = np.maximum(farthest, np.linalg.norm(xy - start_xy, axis=1))
         if oracle:
             episode.set_observation(rgb, centres_px)
         elif detect:
@@ -230,7 +249,19 @@ def run_episode(
                 ]
                 extras["cem_frame"] = extras["frames"][-2]
     record.distances_m = np.array(record.distances_m)
+    record.max_displacement_m = farthest.tolist()
     return record, extras
+
+
+def _breaks_keep_out(cell, scenario: Scenario, radius_m: float, push: np.ndarray) -> bool:
+    """The world's check (the executors'): does the push come within `radius_m` of where a
+    keep-out object truly is?"""
+    if not scenario.keep_out:
+        return False
+    from ocmpc_core.keep_out import KeepOut
+
+    xy = np.array([cell.object_states()[k].xy for k in scenario.keep_out])
+    return not bool(KeepOut(xy, radius_m).clear(push[0], push[1]))
 
 
 def _run_job(job: Job) -> tuple[Job, EpisodeRecord | None, dict, str]:
@@ -247,7 +278,8 @@ def _run_job(job: Job) -> tuple[Job, EpisodeRecord | None, dict, str]:
     except RuntimeError as e:
         return job, None, {}, str(e)
     sensor = CellSensor(cell, sim_camera(config), job.seed)  # one per episode: its noise stream
-    controller = build_controller(job.method, cell, config, job.seed, _WORKER["bank"], sensor)
+    controller = build_controller(job.method, cell, config, job.seed, _WORKER["bank"], sensor,
+                                  scenario)
     record, extras = run_episode(
         cell,
         scenario,

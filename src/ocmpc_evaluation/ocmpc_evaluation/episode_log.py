@@ -36,7 +36,8 @@ def record_from_json(d: dict) -> EpisodeRecord:
     return EpisodeRecord(d["scenario"], d["method"], int(d["seed"]),
                          np.asarray(d["distances_m"], dtype=np.float64), list(d["plan_ms"]),
                          int(d["refused_pushes"]), int(d["arm_link_contacts"]),
-                         float(d["robot_s"]))
+                         float(d["robot_s"]), list(d.get("max_displacement_m", [])),
+                         tuple(d.get("goal_objects", ())))
 
 
 class EpisodeLog:

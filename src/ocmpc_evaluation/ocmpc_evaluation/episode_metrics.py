@@ -27,6 +27,10 @@ class EpisodeRecord:
     arm_link_contacts: int = 0  # robot "sawyer": sim steps an arm link (not the finger) touched
     # the table or an object
     robot_s: float = 0.0  # robot "sawyer": simulated seconds the arm moved (all pushes)
+    # per object: the farthest it was from its start during the episode (m): what a blocker or a
+    # tool object suffered (empty in logs written before it was recorded)
+    max_displacement_m: list[float] = field(default_factory=list)
+    goal_objects: tuple[int, ...] = ()  # the objects success and the curve count (empty: all)
 
     @property
     def pushes(self) -> int:
@@ -40,10 +44,14 @@ class EpisodeRecord:
                 f"episode has {len(d) - 1} pushes, more than the {steps} steps asked for"
             )
         held = np.concatenate([d, np.repeat(d[-1:], steps + 1 - len(d), axis=0)])
-        return held.mean(axis=1)
+        return self.goal_columns(held).mean(axis=1)
 
     def succeeded(self, threshold_m: float) -> bool:
-        return bool((np.asarray(self.distances_m)[-1] < threshold_m).all())
+        return bool((self.goal_columns(np.asarray(self.distances_m))[-1] < threshold_m).all())
+
+    def goal_columns(self, d: np.ndarray) -> np.ndarray:
+        """The columns of per-object rows (pushes + 1, N) that the task scores."""
+        return d[:, list(self.goal_objects)] if self.goal_objects else d
 
     def to_json(self) -> dict:
         return {
@@ -55,6 +63,9 @@ class EpisodeRecord:
             "refused_pushes": self.refused_pushes,
             "arm_link_contacts": self.arm_link_contacts,
             "robot_s": round(self.robot_s, 2),
+            **({"max_displacement_m": [round(float(v), 5) for v in self.max_displacement_m]}
+               if self.max_displacement_m else {}),
+            **({"goal_objects": list(self.goal_objects)} if self.goal_objects else {}),
         }
 
     def outcome(self) -> dict:
@@ -71,8 +82,8 @@ def summarise(records: list[EpisodeRecord], steps: int, seed: int) -> dict:
         raise ValueError("no episodes to summarise")
     if len({(r.scenario, r.method) for r in records}) != 1:
         raise ValueError("summarise takes the episodes of one (scenario, method) pair")
-    first = np.concatenate([np.asarray(r.distances_m)[0] for r in records])
-    last = np.concatenate([np.asarray(r.distances_m)[-1] for r in records])
+    first = np.concatenate([r.goal_columns(np.asarray(r.distances_m))[0] for r in records])
+    last = np.concatenate([r.goal_columns(np.asarray(r.distances_m))[-1] for r in records])
     plan_ms = [t for r in records for t in r.plan_ms]
     row = {
         "scenario": records[0].scenario,
@@ -94,4 +105,7 @@ def summarise(records: list[EpisodeRecord], steps: int, seed: int) -> dict:
     }
     for t in SUCCESS_THRESHOLDS_M:
         row[f"success_rate_{round(t * 100)}cm"] = float(np.mean([r.succeeded(t) for r in records]))
+    moved = [r.max_displacement_m for r in records if r.max_displacement_m]
+    if len(moved) == len(records):  # per object, over the episodes
+        row["max_displacement_median_m"] = np.round(np.median(moved, axis=0), 5).tolist()
     return row

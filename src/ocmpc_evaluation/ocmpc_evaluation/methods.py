@@ -93,9 +93,11 @@ def _object_centric(forward: str, correction: str | None) -> Callable[[Setting],
 
 
 def _greedy(s: Setting):
-    from ocmpc_planner.baselines.greedy_push import GreedyPushPlanner
+    from ocmpc_planner.baselines.greedy_push import GreedyPushConfig, GreedyPushPlanner
 
-    return GreedyPushPlanner(s.camera, s.envelope, s.bank.get("correction"))
+    keep = {"keep_out": s.mpc.keep_out, "keep_out_radius_m": s.mpc.keep_out_radius_m}
+    return GreedyPushPlanner(s.camera, s.envelope, s.bank.get("correction"),
+                             GreedyPushConfig(**keep))
 
 
 def _implicit_plan(s: Setting):

@@ -6,7 +6,11 @@ scenarios in which the other object lies on the straight path of the first to it
 greedy straight push would shove it (both objects move, so a shoved one can be pushed back on its
 own way). `around` is the paper's harder subset: the mover's straight path to its goal passes
 through the blocker, and the blocker's goal is where it stands, so the plan must go around it and
-success needs the blocker back within the threshold of its start. Goals keep each object's yaw
+success needs the blocker back within the threshold of its start. `indirect` needs a model of
+interaction: object 1 (B) must move 10-15 cm (its own range, not `distance_m`) but the finger may
+not touch it (a keep-out object), so only object 0 (A), pushed into it, can move it. A starts a
+few cm behind B; it is a tool: the goal image shows it where it starts, its goal does not count
+(`Scenario.goal_objects`), and only B is scored. Goals keep each object's yaw
 (the task is position; the success metric measures position only). Every scenario is a pure
 function of (kind, seed, distance, shapes): the same seed gives the same episode for every method.
 """
@@ -19,7 +23,9 @@ import numpy as np
 
 from ocmpc_sim_bridge.push_cell import PushCell, circles_apart
 
-SCENARIOS = ("one_object", "two_objects", "obstacle", "three_objects", "four_objects", "around")
+SCENARIOS = ("one_object", "two_objects", "obstacle", "three_objects", "four_objects", "around",
+             "indirect")
+INDIRECT_DISTANCE_M = (0.10, 0.15)  # how far B's goal is from its start in `indirect`
 OBJECTS = {"one_object": 1, "three_objects": 3, "four_objects": 4}  # the others: 2
 
 
@@ -31,6 +37,8 @@ class Scenario:
     start: np.ndarray  # (N, 3) x, y, yaw
     goal: np.ndarray  # (N, 3)
     radii: np.ndarray  # (N,) bounding radii (m)
+    keep_out: tuple[int, ...] = ()  # objects the finger must not touch
+    goal_objects: tuple[int, ...] = ()  # objects whose goals count (cost, success); empty: all
 
     @property
     def n_objects(self) -> int:
@@ -83,6 +91,23 @@ def _one_by_one(
     return start, goal
 
 
+def _indirect(rng: np.random.Generator, lo: np.ndarray, hi: np.ndarray,
+              radii: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """B (1): a start and a goal 10-15 cm away. A (0): a start 3-8 cm clear of B on the side
+    away from B's goal (within 60 degrees of straight behind), its goal where it starts (A is a
+    tool: its goal is not scored and the planners are told it does not count)."""
+    start, goal = np.empty((2, 2)), np.empty((2, 2))
+    start[1] = rng.uniform(lo[1], hi[1])
+    angle = rng.uniform(-np.pi, np.pi)
+    goal[1] = start[1] + rng.uniform(*INDIRECT_DISTANCE_M) * np.array([np.cos(angle),
+                                                                        np.sin(angle)])
+    behind = angle + np.pi + rng.uniform(-np.pi / 3, np.pi / 3)
+    gap = radii.sum() + rng.uniform(0.03, 0.08)
+    start[0] = start[1] + gap * np.array([np.cos(behind), np.sin(behind)])
+    goal[0] = start[0]
+    return start, goal
+
+
 def make_scenario(
     cell: PushCell,
     kind: str,
@@ -112,6 +137,8 @@ def make_scenario(
     for _ in range(tries):
         if n > 2:  # object by object: a joint draw of 3-4 fitting layouts is rarely accepted
             start, goal = _one_by_one(rng, lo, hi, radii, distance_m, tries)
+        elif kind == "indirect":
+            start, goal = _indirect(rng, lo, hi, radii)
         else:
             start = rng.uniform(lo, hi)
             angle = rng.uniform(-np.pi, np.pi, n)
@@ -130,7 +157,8 @@ def make_scenario(
         start_poses, goal_poses = np.column_stack([start, yaw]), np.column_stack([goal, goal_yaw])
         cell.reset(seed, n_objects=n, shapes=shapes, poses=start_poses)
         settled = cell.poses()  # objects come to rest a hair away from where they were placed
-        return Scenario(kind, seed, tuple(shapes), settled, goal_poses, radii)
+        roles = {"keep_out": (1,), "goal_objects": (1,)} if kind == "indirect" else {}
+        return Scenario(kind, seed, tuple(shapes), settled, goal_poses, radii, **roles)
     raise RuntimeError(
         f"no {kind} layout with goals {distance_m:.3f} m away fits the workspace "
         f"(seed {seed}, bounding radii {np.round(radii, 3).tolist()} m)"

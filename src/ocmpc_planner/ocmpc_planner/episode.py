@@ -73,6 +73,9 @@ class EpisodeConfig:
     on_disagreement: str = "keep_planning"
     # done only on a frame whose detections were checked against the estimate (the node: yes)
     done_needs_detections: bool = False
+    # the objects whose goals decide "done" (indices in the goal's order; empty: all); the others
+    # are tools that may end anywhere (`indirect`: A pushed to move B)
+    goal_objects: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
         if (
@@ -267,8 +270,10 @@ class PushEpisode:
     def _judge(self, rgb: np.ndarray | None = None,
                detections_px: np.ndarray | None = None) -> Report:
         distances = self.controller.estimated_distances_m()
-        d = None if distances is None else np.asarray(distances, float)
         c = self.config
+        d = None if distances is None else np.asarray(distances, float)
+        if d is not None and c.goal_objects:
+            d = d[list(c.goal_objects)]
         gap = self._disagreement_m(detections_px)
         if d is not None and float(d.max()) < c.success_m and gap is not None \
                 and np.nanmax(gap, initial=0.0) > c.success_m:

@@ -166,10 +166,14 @@ class RolloutCost(nn.Module):
         homography_t: torch.Tensor,
         feature_weight: float,
         horizon_cost: str = "all_steps",
+        trace_centres: bool = False,
     ) -> None:
+        """`trace_centres`: also return the predicted centres before each push (S, H, N, 2),
+        for constraints on where pushes go (keep-out objects)."""
         super().__init__()
         if horizon_cost not in ("final", "all_steps"):
             raise ValueError(f"horizon_cost must be 'final' or 'all_steps', got {horizon_cost!r}")
+        self.trace_centres = trace_centres
         self.dynamics = FoldedDynamics(net)
         self.register_buffer("homography_t", homography_t.float())
         # a tensor, not a float: the compiler would bake a float in and recompile for each lambda
@@ -188,17 +192,27 @@ class RolloutCost(nn.Module):
         m: torch.Tensor,
         goal_b: torch.Tensor,
         goal_f: torch.Tensor,
+        goal_weight: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        """b, f, m: the current state (1, N, ...) ; goal_b, goal_f (1, N, ...)."""
+        """b, f, m: the current state (1, N, ...) ; goal_b, goal_f (1, N, ...); goal_weight
+        (1, N): how much each object's goal counts (None: all 1; 0: a tool object)."""
         S, H = pushes_m.shape[0], pushes_m.shape[1]
         px = self.to_pixels(pushes_m)
         b, f, m = b.expand(S, -1, -1), f.expand(S, -1, -1), m.expand(S, -1)
         cost = torch.zeros(S, dtype=b.dtype, device=b.device)
+        trace = []
         for t in range(H):
+            if self.trace_centres:
+                trace.append(b)
             b, f = self.dynamics(b, f, m, px[:, t])
-            if self.all_steps or t == H - 1:
+            if (self.all_steps or t == H - 1) and goal_weight is None:
                 cost = cost + ((b - goal_b) ** 2).sum((1, 2))
                 cost = cost + self.lam * ((f - goal_f) ** 2).sum((1, 2))
+            elif self.all_steps or t == H - 1:
+                per_object = ((b - goal_b) ** 2).sum(2) + self.lam * ((f - goal_f) ** 2).sum(2)
+                cost = cost + (goal_weight * per_object).sum(1)
+        if self.trace_centres:
+            return cost, torch.stack(trace, 1)
         return cost
 
 
@@ -253,13 +267,14 @@ def warm_up(
     horizon_cost: str = "all_steps",
     objects: tuple[int, ...] = (1, 2),
     device: torch.device | str = "cpu",
+    trace_centres: bool = False,
 ) -> bool:
     """Compile the rollout ahead of the first plan for each (samples, horizon) of `searches` and
     one object and several (two code paths), so no plan waits for the compiler. The
     compiled code is reused by every later `CompiledOrEager(RolloutCost(...))` in this process.
     Returns whether it compiled (False: planning will run eager)."""
     discard_broken_kernels()  # what an earlier process killed mid-compile left behind
-    rollout = RolloutCost(net, torch.eye(3), 1.0, horizon_cost).to(device)
+    rollout = RolloutCost(net, torch.eye(3), 1.0, horizon_cost, trace_centres).to(device)
     compiled = CompiledOrEager(rollout, compile=True)
     with torch.no_grad():
         for n in objects:

@@ -17,8 +17,9 @@ import torch
 
 from ocmpc_core.camera_model import CameraModel
 from ocmpc_core.image_tensor import rgb_to_tensor
+from ocmpc_core.keep_out import KeepOut, stroke_clearance
 from ocmpc_core.model_view import require_view_camera
-from ocmpc_core.push_envelope import PushEnvelope
+from ocmpc_core.push_envelope import PushEnvelope, PushRejected
 from ocmpc_models.correction_model import CorrectionModel
 from ocmpc_models.forward_model import ForwardModel, ForwardModelConfig, ObjectStates
 from ocmpc_perception.segmentation import SegmentationConfig
@@ -55,8 +56,19 @@ class MPCConfig:
     # fast_rollout.py); "eager": through `ForwardModel.predict` as trained (the reference path)
     rollout: str = "fast"
     compile: bool = False  # torch.compile the fast rollout (falls back to eager if it cannot)
+    # objects the finger must not touch (indices in the goal's object order): every push of a
+    # sampled sequence keeps `keep_out_radius_m` from their predicted centres (ocmpc_core.keep_out)
+    # or the sequence is out; the search's starts are drawn around the other objects only
+    keep_out: tuple[int, ...] = ()
+    keep_out_radius_m: float = 0.07
+    # the objects whose goals the cost counts (empty: all); the others are tools, free to end
+    # anywhere (the episode's `goal_objects` says the same for "done")
+    goal_objects: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
+        if any(int(k) < 0 for k in self.keep_out) or not self.keep_out_radius_m > 0:
+            raise ValueError(f"keep_out must be object indices >= 0 and keep_out_radius_m "
+                             f"positive, got {self.keep_out} and {self.keep_out_radius_m}")
         if self.horizon_cost not in ("final", "all_steps"):
             raise ValueError(
                 f"horizon_cost must be 'final' or 'all_steps', got {self.horizon_cost!r}"
@@ -97,7 +109,8 @@ class ObjectCentricMPC(TrackedState):
         c = self.config
         self.plane = TablePlane(camera, c.centre_height_m, c.table_z)
         self.fast = RolloutCost(
-            model.dynamics, self.plane.homography(), c.feature_weight, c.horizon_cost
+            model.dynamics, self.plane.homography(), c.feature_weight, c.horizon_cost,
+            trace_centres=bool(c.keep_out),
         ).to(self.device)
         self.fast_cost = CompiledOrEager(self.fast, compile=c.compile, gate=compile_gate)
         self._encoded: tuple | None = None  # (image key, b, (state, occupancy)) of the last plan
@@ -153,17 +166,26 @@ class ObjectCentricMPC(TrackedState):
         goal, lam = self.goal, self.config.feature_weight
         fast = self.config.rollout == "fast" and batched
         mask = state.mask.to(state.f.dtype)
+        keep = self._keep_out_indices(state.b.shape[1])
+        weight = self._goal_weight(state.b.shape[1])
 
         def cost(pushes_m: torch.Tensor) -> torch.Tensor:
             if fast:
                 pushes_m = pushes_m.to(self.device)
-                c = self.fast_cost(pushes_m, state.b, state.f, mask, goal.b, goal.f)
+                goals = (goal.b, goal.f) if weight is None else (goal.b, goal.f, weight)
+                out = self.fast_cost(pushes_m, state.b, state.f, mask, *goals)
+                c, trace = out if keep else (out, None)
                 first = self.fast.to_pixels(pushes_m[:, :1])
                 blocked = starts_on_objects(occupied, first).to(self.device)
+                if keep:
+                    blocked = blocked | self._touches_keep_out(pushes_m, trace[:, :, keep])
                 return torch.where(blocked, torch.full_like(c, float("inf")), c).cpu()
             pushes_px = self.pushes_to_pixels(pushes_m)
 
             def distance(s: ObjectStates) -> torch.Tensor:
+                if weight is not None:
+                    per_object = ((s.b - goal.b) ** 2).sum(2) + lam * ((s.f - goal.f) ** 2).sum(2)
+                    return (weight * per_object).sum(1)
                 return ((s.b - goal.b) ** 2).sum((1, 2)) + lam * ((s.f - goal.f) ** 2).sum((1, 2))
 
             def rollout_cost(states: list[ObjectStates]) -> torch.Tensor:
@@ -174,16 +196,17 @@ class ObjectCentricMPC(TrackedState):
                 )
 
             if batched:
-                c = rollout_cost(self.model.predict(state.expand(len(pushes_m)), pushes_px))
+                rollouts = [self.model.predict(state.expand(len(pushes_m)), pushes_px)]
             else:
-                c = torch.cat(
-                    [
-                        rollout_cost(self.model.predict(state, pushes_px[i : i + 1]))
-                        for i in range(len(pushes_m))
-                    ]
-                )
+                rollouts = [self.model.predict(state, pushes_px[i : i + 1])
+                            for i in range(len(pushes_m))]
+            c = torch.cat([rollout_cost(states) for states in rollouts])
             # the executor cannot lower the finger onto an object: such first pushes do nothing
             blocked = starts_on_objects(occupied, pushes_px).to(self.device)
+            if keep:  # the centres before each push: now, then after each predicted push
+                trace = torch.cat([torch.stack([state.b.expand(len(r[0].b), -1, -1)]
+                                               + [s.b for s in r[:-1]], 1) for r in rollouts])
+                blocked = blocked | self._touches_keep_out(pushes_m, trace[:, :, keep])
             return torch.where(blocked, torch.full_like(c, float("inf")), c).cpu()
 
         mean = (
@@ -192,17 +215,57 @@ class ObjectCentricMPC(TrackedState):
             else None
         )
         anchors = self.pixels_to_metres(self.tracker.b)
+        anchors = anchors[[i for i in range(len(anchors)) if i not in keep]]  # starts: not there
         result = self._search().plan(cost, anchors=anchors, mean=mean)
         self.last = result
         if self.fast_cost.gate is not None:  # a gate not started yet starts after the first plan
             self.fast_cost.gate.start()
         push = result.actions[0]
+        if keep:  # scored against the estimate, checked again as the executor will check it
+            try:
+                self.keep_out().check(push[0], push[1])
+            except PushRejected as e:
+                raise RuntimeError(f"the best push breaks the keep-out: {e}") from None
         push_px = self.pushes_to_pixels(torch.from_numpy(push).float())[None]
         if fast:
             predicted, _ = self.fast.dynamics(state.b, state.f, mask, push_px)
         else:
             predicted = self.model.step(state, push_px).b
         return push, predicted[0].cpu().numpy(), result
+
+    def _goal_weight(self, n_objects: int) -> torch.Tensor | None:
+        """(1, N): 1 for the objects whose goals count, 0 for tools; None when all count."""
+        if not self.config.goal_objects:
+            return None
+        if max(self.config.goal_objects) >= n_objects or min(self.config.goal_objects) < 0:
+            raise ValueError(f"goal_objects {self.config.goal_objects} out of range for a goal "
+                             f"of {n_objects} object(s)")
+        w = torch.zeros(1, n_objects, device=self.device)
+        w[0, list(self.config.goal_objects)] = 1.0
+        return w
+
+    def _keep_out_indices(self, n_objects: int) -> list[int]:
+        keep = sorted({int(k) for k in self.config.keep_out})
+        if keep and keep[-1] >= n_objects:
+            raise ValueError(f"keep_out names object {keep[-1]}, but the goal has {n_objects}")
+        return keep
+
+    def keep_out(self) -> KeepOut:
+        """The keep-out objects where the estimate has them now (what the executor checks)."""
+        keep = self._keep_out_indices(len(self.tracker.b))
+        return KeepOut(self.pixels_to_metres(self.tracker.b[keep]), self.config.keep_out_radius_m,
+                       tuple(f"object {k}" for k in keep))
+
+    def _touches_keep_out(self, pushes_m: torch.Tensor, centres_px: torch.Tensor) -> torch.Tensor:
+        """(S,) bool: whether any push of a sequence passes within the keep-out radius of a
+        keep-out object's centre before that push. pushes_m (S, H, 2, 2); centres_px (S, H, K,
+        2), predicted."""
+        S, H, K = centres_px.shape[:3]
+        centres_m = self.pixels_to_metres(centres_px.reshape(-1, 2).cpu().numpy())
+        p = pushes_m.cpu().numpy()
+        gap = stroke_clearance(p[:, :, 0], p[:, :, 1], centres_m.reshape(S, H, K, 2))
+        return torch.from_numpy((gap < self.config.keep_out_radius_m).any((1, 2))).to(
+            pushes_m.device)
 
     def _current_state(self) -> tuple[ObjectStates, torch.Tensor]:
         """The encoded current state and the occupancy map, computed once per image and estimate
@@ -226,7 +289,8 @@ class ObjectCentricMPC(TrackedState):
     def _search(self) -> CrossEntropyPlanner:
         """The paper's CEM, or the wider one while the estimate has stalled."""
         c = self.config
-        distance = float(np.linalg.norm(self.tracker.b - self.goal_pixels(), axis=1).sum())
+        gaps = np.linalg.norm(self.tracker.b - self.goal_pixels(), axis=1)
+        distance = float(gaps[list(c.goal_objects)].sum() if c.goal_objects else gaps.sum())
         if distance < self.best_distance_px - c.stall_progress_px:
             self.best_distance_px, self.stalled_plans = distance, 0
         else:
@@ -264,7 +328,7 @@ def compile_rollout(model: ForwardModel, config: MPCConfig, device: str = "cpu")
     that must not wait); returns a line for the log."""
     t0 = time.perf_counter()
     ok = warm_up(model.dynamics, model.config.feature_dim, searches_of(config),
-                 config.horizon_cost, device=device)
+                 config.horizon_cost, device=device, trace_centres=bool(config.keep_out))
     if not ok:
         return "torch.compile is unavailable here: planning runs eager (slower, same plans)"
     return f"planning rollout compiled in {time.perf_counter() - t0:.1f} s"
@@ -281,7 +345,7 @@ def compile_in_background(model: ForwardModel, config: MPCConfig, device: str = 
     def warm() -> bool:
         _warm_cache_in_subprocess(model.config, config, device)
         return warm_up(model.dynamics, model.config.feature_dim, searches_of(config),
-                       config.horizon_cost, device=device)
+                       config.horizon_cost, device=device, trace_centres=bool(config.keep_out))
 
     return BackgroundCompile(warm, start=start)
 
@@ -297,7 +361,8 @@ def _warm_cache_in_subprocess(model_config, config: MPCConfig, device: str) -> b
     from dataclasses import asdict
 
     job = {"model": asdict(model_config), "searches": searches_of(config),
-           "horizon_cost": config.horizon_cost, "device": device}
+           "horizon_cost": config.horizon_cost, "device": device,
+           "trace_centres": bool(config.keep_out)}
     return run_compile_child(["-m", "ocmpc_planner.mpc", json.dumps(job)], timeout_s=900)
 
 
@@ -312,4 +377,5 @@ if __name__ == "__main__":  # the child of `_warm_cache_in_subprocess`
     job = json.loads(sys.argv[1])
     net = ForwardModel(ForwardModelConfig(**job["model"])).dynamics
     sys.exit(0 if warm_up(net, job["model"]["feature_dim"], [tuple(s) for s in job["searches"]],
-                          job["horizon_cost"], device=job["device"]) else 1)
+                          job["horizon_cost"], device=job["device"],
+                          trace_centres=job["trace_centres"]) else 1)

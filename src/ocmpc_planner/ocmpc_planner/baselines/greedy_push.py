@@ -18,6 +18,7 @@ import numpy as np
 import torch
 
 from ocmpc_core.camera_model import CameraModel
+from ocmpc_core.keep_out import KeepOut
 from ocmpc_core.model_view import require_view_camera
 from ocmpc_core.push_envelope import PushEnvelope
 from ocmpc_models.analytic_model import AnalyticModel
@@ -37,6 +38,10 @@ class GreedyPushConfig:
     finger_clearance_px: int = 3
     standoff_step_m: float = 0.002  # resolution of the search for a free start behind the object
     max_standoff_m: float = 0.15
+    # objects not to touch (indices in the goal's order): never pushed themselves, and a push
+    # toward another object's goal that passes within the radius of one is not made
+    keep_out: tuple[int, ...] = ()
+    keep_out_radius_m: float = 0.07
     # a push that left its object in place starts this much farther back next time
     backoff_m: float = 0.005
     max_backoff_m: float = 0.03
@@ -92,7 +97,10 @@ class GreedyPushPlanner(TrackedState):
         c, p = self.config, self.plane
         xy, goal = p.pixels_to_metres(self.tracker.b), p.pixels_to_metres(self.goal_px)
         gap = goal - xy
-        order = list(np.argsort(-np.linalg.norm(gap, axis=1)))
+        keep = [int(k) for k in c.keep_out]
+        order = [int(i) for i in np.argsort(-np.linalg.norm(gap, axis=1)) if int(i) not in keep]
+        if not order:
+            raise RuntimeError("every object is a keep-out object: nothing to push")
         if (
             self._last is not None
             and np.linalg.norm(self.tracker.b[self._last[0]] - self._last[1]) < 0.5
@@ -107,11 +115,28 @@ class GreedyPushPlanner(TrackedState):
                 order.remove(j)
         elif self._last is not None:
             self._backoff[self._last[0]] = 0.0
-        k = int(order[0])
+        keep_out = KeepOut(xy[keep], c.keep_out_radius_m, tuple(f"object {k}" for k in keep))
+        occupied = occupancy(self.image, c.segmentation, c.finger_clearance_px).numpy()
+        for k in order:  # the farthest object whose straight push keeps clear
+            push = self._push_toward_goal(k, xy, gap, occupied)
+            if keep_out.clear(push[0], push[1]):
+                break
+        else:
+            raise RuntimeError("no greedy push keeps clear of the keep-out objects")
         self._last = (k, self.tracker.b[k].copy())
+        push_px = p.pushes_to_pixels(torch.from_numpy(push)[None])[0]
+        b = torch.from_numpy(self.tracker.b).float()[None]
+        predicted = self.dynamics.step_b(
+            b, torch.ones(1, len(xy), dtype=torch.bool), push_px[None]
+        )[0].numpy()
+        return push, predicted, None
+
+    def _push_toward_goal(self, k: int, xy: np.ndarray, gap: np.ndarray,
+                          occupied: np.ndarray) -> np.ndarray:
+        """(2, 2) metres: object k's push, from just off it, through its centre to its goal."""
+        c = self.config
         remaining = float(np.linalg.norm(gap[k]))
         direction = gap[k] / max(remaining, 1e-9)
-        occupied = occupancy(self.image, c.segmentation, c.finger_clearance_px).numpy()
         standoff = c.max_standoff_m
         for s in np.arange(0.0, c.max_standoff_m, c.standoff_step_m):
             u, v = np.round(
@@ -125,10 +150,4 @@ class GreedyPushPlanner(TrackedState):
         start = xy[k] - standoff * direction
         end = start + direction * (standoff + remaining)
         start, end = self.envelope.clip(start, end)
-        push = np.stack([start, end])
-        push_px = p.pushes_to_pixels(torch.from_numpy(push)[None])[0]
-        b = torch.from_numpy(self.tracker.b).float()[None]
-        predicted = self.dynamics.step_b(
-            b, torch.ones(1, len(xy), dtype=torch.bool), push_px[None]
-        )[0].numpy()
-        return push, predicted, None
+        return np.stack([start, end])

@@ -1,0 +1,167 @@
+"""Objects the robot must not touch (issue 27): the one stroke check, the planners that sample
+around it, the benchmark's `indirect` scenario and the world's refusal."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from ocmpc_core.keep_out import KeepOut, stroke_clearance
+from ocmpc_core.push_envelope import PushRejected
+from ocmpc_evaluation import benchmark
+from ocmpc_evaluation.episode_log import record_from_json
+from ocmpc_evaluation.episode_metrics import EpisodeRecord, summarise
+from ocmpc_evaluation.scenarios import make_scenario
+
+
+def test_stroke_clearance_is_the_distance_to_the_segment():
+    starts, ends = np.array([[0.0, 0.0]]), np.array([[1.0, 0.0]])
+    centres = np.array([[0.5, 0.3], [-0.4, 0.3], [1.3, -0.4], [0.2, 0.0]])
+    np.testing.assert_allclose(stroke_clearance(starts, ends, centres)[0], [0.3, 0.5, 0.5, 0.0])
+    # a zero-length stroke: the distance to its point
+    assert stroke_clearance(np.zeros(2), np.zeros(2), np.array([[3.0, 4.0]]))[0] == 5.0
+
+
+def test_keep_out_check_names_the_object_and_the_clearance():
+    zone = KeepOut(np.array([[0.6, 0.0], [0.7, 0.1]]), 0.05, ("B", "C"))
+    zone.check([0.5, -0.1], [0.55, -0.1])  # 0.11 m from B: fine
+    with pytest.raises(PushRejected, match=r"passes 0\.020 m from keep-out C at \(0\.700, 0\.100\)"
+                                           r" m; it must keep 0\.050 m"):
+        zone.check([0.65, 0.12], [0.75, 0.12])
+    clear = zone.clear(np.array([[0.5, -0.1], [0.65, 0.12]]),
+                       np.array([[0.55, -0.1], [0.75, 0.12]]))
+    assert clear.tolist() == [True, False]
+    with pytest.raises(ValueError, match="finite"):
+        KeepOut(np.array([[np.nan, 0.0]]), 0.05)
+
+
+def _indirect_mpc(cell, seed: int, **overrides):
+    """The benchmark's ocmpc controller for an `indirect` episode (MPCConfig `overrides`)."""
+    config = replace(benchmark.BenchmarkConfig(), compile=False)
+    bank = benchmark.ModelBank(config)
+    scenario = make_scenario(cell, "indirect", seed, config.distance_m)
+    sensor = benchmark.CellSensor(cell, benchmark.sim_camera(config), seed)
+    mpc = benchmark.build_controller("ocmpc", cell, config, seed, bank, sensor, scenario)
+    if overrides:
+        mpc = type(mpc)(bank.get("forward_in"), mpc.camera, mpc.envelope, None,
+                        replace(mpc.config, **overrides), seed=3)
+    return scenario, sensor, mpc
+
+
+def _start(cell, scenario, sensor, mpc, goal_shift_px=(0.0, 0.0)) -> None:
+    """Start `mpc` on the scenario's first frame, with the true centres (A's goal shifted)."""
+    heights = np.array([o.height for o in cell.objects])
+    cam = sensor.camera
+    goal_px = cam.project(np.column_stack([scenario.goal[:, :2], heights]))
+    goal_px[0] += goal_shift_px
+    rgb = sensor.see(cell.render(depth=False, segmentation=False).rgb)
+    mpc.start(rgb, cam.project(np.column_stack([scenario.start[:, :2], heights])),
+              sensor.see(cell.goal_image(scenario.goal)), goal_px)
+
+
+@pytest.mark.parametrize("seed", [1000, 1001])
+def test_the_planner_samples_and_sends_only_pushes_that_keep_clear(cell, seed):
+    scenario, sensor, mpc = _indirect_mpc(cell, seed)
+    assert mpc.config.keep_out == (1,) and mpc.config.goal_objects == (1,)
+    radius = mpc.config.keep_out_radius_m
+    assert radius == pytest.approx(cell.objects[1].bounding_radius + 0.015)
+    _start(cell, scenario, sensor, mpc)
+    push, _, record = mpc.plan()
+    b_now = mpc.pixels_to_metres(mpc.tracker.b)[1]
+    assert stroke_clearance(push[0], push[1], b_now[None])[0] >= radius
+    for it in record.history:  # every sequence the search kept has a first push clear of B
+        finite = np.isfinite(it["costs"])
+        assert finite.any()
+        first = it["samples"][finite, 0]
+        assert (stroke_clearance(first[:, 0], first[:, 1], b_now[None])[:, 0] >= radius).all()
+    # the search's starts were drawn around A only: the first iteration's starts are near A
+    starts = record.history[0]["samples"][:, 0, 0]
+    a, b = scenario.start[0, :2], scenario.start[1, :2]
+    near_a = np.linalg.norm(starts - a, axis=1) < np.linalg.norm(starts - b, axis=1)
+    assert near_a.mean() > 0.6
+
+
+def test_fast_and_reference_rollouts_plan_the_same_push_with_keep_out_and_tools(cell):
+    pushes = {}
+    for rollout in ("fast", "eager"):
+        scenario, sensor, mpc = _indirect_mpc(cell, 1002, rollout=rollout)
+        _start(cell, scenario, sensor, mpc)
+        pushes[rollout] = mpc.plan()[0]
+    np.testing.assert_allclose(pushes["fast"], pushes["eager"], atol=1e-4)
+
+
+def test_a_tool_objects_goal_does_not_count_in_the_cost(cell):
+    """With A a tool (goal_objects=(1,)), moving A's goal changes no sample's cost."""
+    costs = []
+    for shift in (0.0, 30.0):
+        scenario, sensor, mpc = _indirect_mpc(cell, 1003)
+        _start(cell, scenario, sensor, mpc, goal_shift_px=(shift, 0.0))
+        costs.append(mpc.plan()[2].history[0]["costs"])
+    np.testing.assert_allclose(costs[0], costs[1], rtol=1e-5)
+
+
+def test_greedy_never_pushes_a_keep_out_object_and_says_when_no_push_keeps_clear(cell):
+    from ocmpc_planner.baselines.greedy_push import GreedyPushConfig, GreedyPushPlanner
+
+    config = benchmark.BenchmarkConfig()
+    scenario = make_scenario(cell, "two_objects", 5, config.distance_m)
+    sensor = benchmark.CellSensor(cell, benchmark.sim_camera(config), 5)
+    cam, heights = sensor.camera, np.array([o.height for o in cell.objects])
+    rgb = sensor.see(cell.render(depth=False, segmentation=False).rgb)
+    start_px = cam.project(np.column_stack([scenario.start[:, :2], heights]))
+    goal_px = cam.project(np.column_stack([scenario.goal[:, :2], heights]))
+    for radius, far in ((0.01, True), (2.0, False)):
+        greedy = GreedyPushPlanner(cam, cell.config.envelope, None,
+                                   GreedyPushConfig(keep_out=(0,), keep_out_radius_m=radius))
+        greedy.start(rgb, start_px, rgb, goal_px)
+        if far:
+            push = greedy.plan()[0]
+            # it pushes object 1 (toward its goal), never object 0
+            to_goal = scenario.goal[1, :2] - scenario.start[1, :2]
+            assert np.dot(push[1] - push[0], to_goal) > 0
+            assert stroke_clearance(push[0], push[1], scenario.start[None, 0, :2])[0] >= radius
+        else:
+            with pytest.raises(RuntimeError, match="no greedy push keeps clear"):
+                greedy.plan()
+
+
+def test_the_world_refuses_a_push_into_a_keep_out_object(cell):
+    """The benchmark's executor check: a controller that pushes B straight gets every such push
+    refused and B does not move."""
+    scenario = make_scenario(cell, "indirect", 1004, 0.225)
+
+    class PushesB:
+        def start(self, *a):
+            pass
+
+        def plan(self):
+            b = cell.poses()[1, :2]
+            return np.stack([b - [0.06, 0.0], b + [0.0, 0.0]]), None, None
+
+        def observe(self, *a):
+            pass
+
+        def estimated_distances_m(self):
+            return np.array([0.0, 1.0])
+
+        def pixels_to_metres(self, px):
+            return px
+
+    before = cell.poses()[1, :2].copy()
+    record, _ = benchmark.run_episode(cell, scenario, "analytic", PushesB(), steps=3,
+                                      stop_m=0.01)
+    assert record.refused_pushes == 3
+    np.testing.assert_allclose(cell.poses()[1, :2], before, atol=1e-6)
+    assert record.max_displacement_m[1] < 1e-6
+
+
+def test_records_score_only_the_goal_objects_and_keep_the_displacements():
+    # object 0 a tool far from its goal, object 1 scored within 1 cm
+    r = EpisodeRecord("indirect", "ocmpc", 7, np.array([[0.0, 0.12], [0.3, 0.008]]),
+                      [5.0], max_displacement_m=[0.31, 0.12], goal_objects=(1,))
+    assert r.succeeded(0.02) and r.curve(1).tolist() == [0.12, 0.008]
+    again = record_from_json(r.to_json())
+    assert again.outcome() == r.outcome() and again.goal_objects == (1,)
+    row = summarise([r, again], 1, 7)
+    assert row["success_rate_2cm"] == 1.0 and row["max_displacement_median_m"] == [0.31, 0.12]
+    assert row["mean_initial_distance_m"] == pytest.approx(0.12)
