@@ -15,7 +15,7 @@ from tf2_msgs.msg import TFMessage
 from ocmpc_bringup.process_graph import ProcessGraph, isolated_ros_env
 from ocmpc_core import image_codec, topics
 from ocmpc_core.camera_model import CameraModel
-from ocmpc_core.pose_messages import add_tf_message, msg_to_poses, push_to_msg
+from ocmpc_core.pose_messages import add_tf_message, msg_to_poses, poses_to_msg, push_to_msg
 from ocmpc_core.push_answer import PushAnswer
 from ocmpc_core.stamps import seconds
 from ocmpc_core.static_transforms import StaticTransforms
@@ -175,6 +175,34 @@ def test_bad_pushes_are_answered_and_the_node_keeps_serving(graph):
     assert "exactly 2 poses" in probe.history[topics.PUSH_STATUS][n].message
     status = _send_push(probe, [0.45, -0.2], [0.47, -0.2])  # empty corner: a valid, harmless push
     assert status.level == DiagnosticStatus.OK
+
+
+def test_a_push_into_a_keep_out_object_is_refused_with_its_reason(graph):
+    _, probe = graph
+    zones_pub = probe.node.create_publisher(PoseArray, topics.KEEP_OUT, topics.LATCHED_QOS)
+    xyz, _ = msg_to_poses(probe.latest[topics.SIM_OBJECT_POSES])
+    header = Header(frame_id=topics.BASE_FRAME)
+    zones_pub.publish(poses_to_msg(xyz[1:2], None, header))  # object 1 must not be touched
+    try:
+        probe.spin_until(lambda: zones_pub.get_subscription_count() > 0, 20,
+                         "sim_bridge to subscribe /ocmpc/keep_out")
+        past = xyz[1, :2] + [0.0, 0.06]  # a stroke 6 cm beside it: inside the 7 cm radius
+        status = probe.spin_until(
+            lambda: (s := _send_push(probe, past - [0.02, 0.0], past + [0.02, 0.0])).level
+            == DiagnosticStatus.ERROR and s, 20, "the zones to arrive and the push refused")
+        assert "rejected: push passes 0.060 m from keep-out zone 0 of /ocmpc/keep_out" \
+            in status.message, \
+            status.message
+        assert "it must keep 0.070 m" in status.message
+        np.testing.assert_array_equal(msg_to_poses(probe.latest[topics.SIM_OBJECT_POSES])[0],
+                                      xyz)  # nothing moved
+        status = _send_push(probe, [0.45, -0.2], [0.47, -0.2])  # far from it: done
+        assert status.level == DiagnosticStatus.OK, status.message
+    finally:
+        zones_pub.publish(PoseArray(header=header))  # no keep-out objects for the other tests
+        probe.spin_until(lambda: _send_push(probe, [0.45, -0.2], [0.47, -0.2]).level
+                         == DiagnosticStatus.OK, 20, "the zones cleared")
+        probe.node.destroy_publisher(zones_pub)
 
 
 def test_reset_service_draws_a_new_scene(graph):

@@ -34,6 +34,9 @@
     workspace_y_max: 0.22
     # longest allowed push (m); read at start
     max_push_length_m: 0.05
+    # no push may pass closer than this to a keep-out object's centre (m; its bounding radius +
+    # the finger's + a margin); read at start
+    keep_out_radius_m: 0.07
     # table top height in base (m)
     table_z: 0.0
     # the robot's base frame: pushes, objects and the camera pose are in it
@@ -123,6 +126,13 @@
     on_disagreement: keep_planning
     # declare done only on a frame whose detections agree with the estimate
     done_needs_detections: true
+    # objects the finger must not touch, as comma-separated indices in the goal's object order
+    # (e.g. '1'; empty: none): no push passes within keep_out_radius_m of them; published on
+    # /ocmpc/keep_out for the executors
+    keep_out: ''
+    # the objects whose goals count (cost and done), comma-separated indices; the others are
+    # tools that may end anywhere (empty: all count)
+    goal_objects: ''
     # 'fast' (the forward model's rollout rearranged, same outputs) or 'eager' (the model as
     # trained: the reference)
     rollout: fast

@@ -33,6 +33,9 @@ TF_STATIC = "tf_static"
 
 PUSH = "ocmpc/push"  # geometry_msgs/PoseArray [start, end] in `base`
 PUSH_STATUS = "ocmpc/push/status"  # diagnostic_msgs/DiagnosticStatus: OK done / ERROR rejected
+# geometry_msgs/PoseArray (latched, `base`): where the objects the finger must not touch are, from
+# the planner's estimate before each push; executors refuse a push within keep_out_radius_m
+KEEP_OUT = "ocmpc/keep_out"
 GOAL_IMAGE = "ocmpc/goal_image"  # sensor_msgs/Image: what the user wants the table to look like
 
 # geometry_msgs/PoseArray: centres by object id (NaN: unseen)
@@ -82,6 +85,7 @@ GRAPH_TOPICS: dict[str, tuple[str, bool]] = {
     TF_STATIC: ("tf2_msgs/msg/TFMessage", True),
     PUSH: ("geometry_msgs/msg/PoseArray", False),
     PUSH_STATUS: ("diagnostic_msgs/msg/DiagnosticStatus", False),
+    KEEP_OUT: ("geometry_msgs/msg/PoseArray", True),
     GOAL_IMAGE: ("sensor_msgs/msg/Image", True),
     DETECTED_OBJECTS: ("geometry_msgs/msg/PoseArray", False),
     GOAL_OBJECTS: ("geometry_msgs/msg/PoseArray", True),

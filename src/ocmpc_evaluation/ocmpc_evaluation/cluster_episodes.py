@@ -5,13 +5,15 @@ does not depend on where it ran.
 Weights travel once per worker, not once per episode: the driver puts the bytes of every weights
 file the methods plan with into Ray's object store once; a worker fetches them on its first
 episode, checks each file's sha256 against the driver's digests (the episode log's), writes them
-to a folder of its own and builds its cell and models there, then reuses them for every later
-episode of the run. Workers need the workspace installed (the packages), not the weights.
+to a folder named by those digests and builds its cell and models from there, then reuses them
+for every later episode of the run. Workers need the workspace installed (the packages), not the
+weights.
 """
 
 from __future__ import annotations
 
 import hashlib
+import os
 import tempfile
 from collections.abc import Callable, Iterator
 from dataclasses import replace
@@ -52,11 +54,17 @@ def _prepare_worker(config, boxed_ref: list, digests: dict[str, str],
         if wrong:
             raise RuntimeError(f"weights {', '.join(wrong)} arrived with another sha256 than "
                                "the driver's")
-        folder = Path(tempfile.mkdtemp(prefix="ocmpc_weights_"))
+        # one folder per set of weights on a node, named by their digests (reused by the node's
+        # other workers and later runs; each file written whole, then renamed into place)
+        key = hashlib.sha256(repr(sorted(digests.items())).encode()).hexdigest()[:16]
+        folder = Path(tempfile.gettempdir()) / f"ocmpc_weights_{key}"
+        folder.mkdir(exist_ok=True)
         fields = {}
         for name, files in payload.items():
             for file_name, data in files.items():
-                (folder / file_name).write_bytes(data)
+                part = folder / f".{file_name}.{os.getpid()}"
+                part.write_bytes(data)
+                os.replace(part, folder / file_name)
             stem = next(f for f in files if f.endswith(".safetensors"))[: -len(".safetensors")]
             fields[WEIGHTS[name].config_field] = str(folder / stem)
         init_worker(replace(config, **fields))

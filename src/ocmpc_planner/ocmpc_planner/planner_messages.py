@@ -54,6 +54,14 @@ def prediction_message(planned: PlannedPush, camera: CameraModel, config: MPCCon
     return poses_to_msg(camera.pixel_to_plane(planned.predicted_px, plane_z), None, header)
 
 
+def keep_out_message(controller, header: Header) -> PoseArray:
+    """/ocmpc/keep_out: the keep-out objects' centres where the controller estimates them now
+    (on the table plane)."""
+    zones = controller.keep_out().centres_m
+    z = controller.config.table_z
+    return poses_to_msg(np.column_stack([zones, np.full(len(zones), z)]), None, header)
+
+
 def first_push_line(inputs_since_s: float, started_s: float, rollout: str) -> str:
     """The log line of an episode's first push: how long after the planner had everything it
     needs (perf_counter seconds) and after the node started, and which rollout planned it."""

@@ -58,6 +58,7 @@ class PlannerNode(Node):
         self.pub_status = self.create_publisher(DiagnosticStatus, topics.PLANNER_STATUS, qos)
         self.pub_pred = self.create_publisher(PoseArray, topics.PREDICTED_OBJECTS, qos)
         self.pub_markers = self.create_publisher(MarkerArray, topics.PLAN_MARKERS, qos)
+        self.pub_keep_out = self.create_publisher(PoseArray, topics.KEEP_OUT, topics.LATCHED_QOS)
         self.pub_push = self.create_publisher(PoseArray, topics.PUSH, qos)
         keep = lambda name: lambda m: setattr(self, name, m)  # noqa: E731
         store = lambda buffer: lambda m: buffer.put(m.header.stamp, m)  # noqa: E731
@@ -172,6 +173,8 @@ class PlannerNode(Node):
                           "frames_behind": self.frames.count_newer(self.plan_from_s),
                           "rollout": self.episode.controller.rollout_path,
                           "samples": messages.searched_samples(self.episode.controller)}
+        if self.mpc_config.keep_out:  # where they are now, for the executor's check
+            self.pub_keep_out.publish(messages.keep_out_message(self.episode.controller, header))
         self.pub_push.publish(push_to_msg(*outcome.push, self.mpc_config.table_z, header))
         self.episode.push_sent(seconds(header.stamp), self._now())
         if self.inputs_since_s is not None:  # the episode's first push

@@ -12,7 +12,11 @@ from dataclasses import dataclass, replace
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 
-from ocmpc_core.envelope_parameters import declare_push_envelope
+from ocmpc_core.envelope_parameters import (
+    declare_keep_out_radius,
+    declare_push_envelope,
+    object_indices,
+)
 from ocmpc_core.node_runtime import (
     declare_push_subscribers,
     declare_push_timeout,
@@ -110,6 +114,16 @@ def declare_planner_parameters(node: Node) -> PlannerSettings:
     # plans unloaded: the same with one or two)
     declare_torch_threads(node, 1)
     envelope = declare_push_envelope(node)
+    declare("keep_out", "", ParameterDescriptor(
+        description="objects the finger must not touch, as comma-separated indices in the goal's "
+                    "object order (e.g. '1'; empty: none): no push passes within "
+                    "keep_out_radius_m of them; published on /ocmpc/keep_out for the executors",
+        read_only=True))
+    declare("goal_objects", "", ParameterDescriptor(
+        description="the objects whose goals count (cost and done), comma-separated indices; "
+                    "the others are tools that may end anywhere (empty: all count)",
+        read_only=True))
+    keep_out_radius_m = declare_keep_out_radius(node)
     p = lambda n: node.get_parameter(n).value  # noqa: E731
     device = str(p("device"))
     if device.startswith("cuda"):
@@ -131,10 +145,14 @@ def declare_planner_parameters(node: Node) -> PlannerSettings:
                             iterations=p("stall_iterations"), horizon=p("horizon")),
         rollout=str(p("rollout")),
         compile=bool(p("compile")) and str(p("rollout")) == "fast",
+        keep_out=object_indices(p("keep_out"), "keep_out"),
+        keep_out_radius_m=keep_out_radius_m,
+        goal_objects=object_indices(p("goal_objects"), "goal_objects"),
     )
     episode = EpisodeConfig(p("success_m"), p("max_steps"), p("max_plan_failures"),
                             push_timeout_s, str(p("on_disagreement")),
-                            done_needs_detections=bool(p("done_needs_detections")))
+                            done_needs_detections=bool(p("done_needs_detections")),
+                            goal_objects=mpc.goal_objects)
     return PlannerSettings(str(p("forward_model")), mpc, episode, envelope, int(p("seed")), device,
                            push_subscribers)
 

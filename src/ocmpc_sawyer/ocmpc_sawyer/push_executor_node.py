@@ -36,7 +36,7 @@ from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory
 
 from ocmpc_core import image_codec, topics
-from ocmpc_core.envelope_parameters import declare_push_envelope
+from ocmpc_core.envelope_parameters import KeepOutSubscription, declare_push_envelope
 from ocmpc_core.image_codec import ImageDecodeError
 from ocmpc_core.node_runtime import (
     CameraSubscription,
@@ -92,6 +92,7 @@ class PushExecutorNode(Node):
         d("depth_max_age_s", 2.0,
           float_range("an older depth frame cannot check a start (s)", 0.1, 60.0))
         envelope = declare_push_envelope(self)
+        self.keep_out = KeepOutSubscription(self)  # pushes too close to a keep-out object: refused
         p = lambda n: self.get_parameter(n).value  # noqa: E731
         check = StartCheckConfig(p("start_check_radius_m"), p("start_check_height_m")) \
             if p("start_check") else None
@@ -182,6 +183,7 @@ class PushExecutorNode(Node):
         now, q_start = time.monotonic(), self.q
         try:
             start, end = push_from_msg(msg, topics.BASE_FRAME)
+            self.keep_out.check(start, end)
             motion = self.execution.start(start, end, q_start, self._age(), now,
                                           self._latest_depth, self.interface == "action")
         except (PushMessageError, PushRejected, NotStarted) as exc:

@@ -38,8 +38,13 @@ from trajectory_msgs.msg import JointTrajectory
 
 from ocmpc_core import image_codec, topics
 from ocmpc_core.camera_model import T_LINK_OPTICAL
-from ocmpc_core.envelope_parameters import declare_push_envelope
-from ocmpc_core.node_runtime import NodeDiagnostics, float_range, int_range, run_node
+from ocmpc_core.envelope_parameters import KeepOutSubscription, declare_push_envelope
+from ocmpc_core.node_runtime import (
+    NodeDiagnostics,
+    float_range,
+    int_range,
+    run_node,
+)
 from ocmpc_core.pose_messages import (
     PushMessageError,
     poses_to_msg,
@@ -98,6 +103,7 @@ class SimBridgeNode(Node):
             "robot:=sawyer: goal time tolerance of a goal that gives none (0: no limit)",
             0.0, 600.0))
         envelope = declare_push_envelope(self)
+        self.keep_out = KeepOutSubscription(self)  # pushes too close to a keep-out object: refused
 
         p = lambda name: self.get_parameter(name).value  # noqa: E731 - local accessor
         shapes = tuple(s.strip() for s in str(p("shapes")).split(",") if s.strip())
@@ -196,6 +202,7 @@ class SimBridgeNode(Node):
     def _on_push(self, msg: PoseArray) -> None:
         try:
             start, end = push_from_msg(msg, topics.BASE_FRAME)
+            self.keep_out.check(start, end)
             if self.get_parameter("fault_ignore_pushes").value:  # a lying executor (tests)
                 self._answer(msg, DiagnosticStatus.OK, "done", self._publish_frame())
                 return
