@@ -101,6 +101,20 @@ def test_a_task_that_raises_is_reported_by_item_and_the_others_finish(ray_instan
     assert "ValueError: bad item 1" in got[1][1]
 
 
+def _dies(x: int) -> int:
+    if x == 2:
+        os._exit(1)  # the worker process dies on every try
+    return x
+
+
+def test_a_task_whose_worker_dies_on_every_try_is_reported_after_its_retries(ray_instance):
+    ray_instance.cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    got = {item: (out, why) for item, out, why in run_tasks(
+        ray_instance, _dies, range(4), lambda x: (x,), lambda x: Resources(max_retries=1))}
+    assert {k: v[0] for k, v in got.items()} == {0: 0, 1: 1, 2: None, 3: 3}, got
+    assert "died" in got[2][1].lower() or "crash" in got[2][1].lower(), got[2][1]
+
+
 COLLECT = ["--videos", "8", "--videos-per-shard", "2", "--steps", "6", "--size", "64", "64",
            "--seed", "5"]
 
