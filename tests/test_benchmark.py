@@ -269,3 +269,17 @@ def test_one_registry_names_each_methods_weights_and_the_cli_reads_it(capsys):
         benchmark.main(["--help"])
     help_text = " ".join(capsys.readouterr().out.split())
     assert all(f"{name} ({m.summary})" in help_text for name, m in METHODS.items())
+
+
+def test_success_intervals_and_the_moved_column():
+    from ocmpc_evaluation.results_report import format_table, wilson_interval
+
+    assert np.allclose(wilson_interval(50, 100), (0.4038, 0.5962), atol=1e-4)
+    assert np.allclose(wilson_interval(0, 10), (0.0, 0.2775), atol=1e-4)
+    assert np.allclose(wilson_interval(100, 100), (0.9630, 1.0), atol=1e-4)
+    row = {"scenario": "around", "method": "ocmpc", "episodes": 100, "success_rate_2cm": 0.5,
+           "success_rate_5cm": 0.7, "mean_initial_distance_m": 0.1, "mean_final_distance_m": 0.05,
+           "pushes_mean": 30.0, "plan_ms_median": 20.0, "max_displacement_median_m": [0.2, 0.012]}
+    assert "| 40-60 % | 0.200 / 0.012 |" in format_table([row])
+    del row["max_displacement_median_m"]  # episodes logged before it was recorded
+    assert format_table([row]).endswith("| 40-60 % | - |")

@@ -155,19 +155,34 @@ def plot_strip(extras: dict[str, dict], path: Path, columns: int = STRIP_COLUMNS
     plt.close(fig)
 
 
+def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """The 95 % (Wilson score) interval of a success rate from `successes` of `n` episodes."""
+    if n == 0:
+        return 0.0, 1.0
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
 def format_table(rows: list[dict]) -> str:
+    """The results table; the last two columns: the 2 cm rate's 95 % interval, and per object
+    the median over episodes of how far it ever was from its start (what a blocker suffered),
+    where the episodes recorded it."""
     head = (
         "| scenario | method | episodes | success 2 cm | success 5 cm | initial m | final m "
-        "| pushes | plan ms |"
+        "| pushes | plan ms | 2 cm 95 % | moved m (median, per object) |"
     )
-    lines = [head, "|" + "---|" * 9]
+    lines = [head, "|" + "---|" * 11]
     for r in rows:
+        lo, hi = wilson_interval(round(r["success_rate_2cm"] * r["episodes"]), r["episodes"])
+        moved = " / ".join(f"{v:.3f}" for v in r.get("max_displacement_median_m", [])) or "-"
         lines.append(
             f"| {r['scenario']} | {r['method']} | {r['episodes']} | "
             f"{100 * r['success_rate_2cm']:.0f} % | "
             f"{100 * r['success_rate_5cm']:.0f} % | {r['mean_initial_distance_m']:.3f} | "
             f"{r['mean_final_distance_m']:.3f} | {r['pushes_mean']:.1f} | "
-            f"{r['plan_ms_median']:.1f} |"
+            f"{r['plan_ms_median']:.1f} | {100 * lo:.0f}-{100 * hi:.0f} % | {moved} |"
         )
     return "\n".join(lines)
 
