@@ -15,8 +15,32 @@ import torch
 
 from .image_tensor import rgb_to_tensor
 from .push_dataset import DatasetError, camera_of, complete_shards, open_shard
+from .shard_images import ShardImages
 
 VAL_EVERY_NTH_VIDEO = 20
+
+
+# above this many bytes of images a collection stays in its shards (`ShardImages`); 3 GiB keeps
+# a training process well within 6 GB with the model, batches and the frame cache
+IN_MEMORY_LIMIT_BYTES = 3 << 30
+
+
+def _selection(paths, keep, max_videos: int | None) -> list[tuple[Path, np.ndarray, tuple]]:
+    """(shard, the indices of its selected videos, one video's image shape) per shard that has
+    any, in order, `max_videos` at most."""
+    out, total = [], 0
+    for path in paths:
+        with open_shard(path) as f:
+            idx = f["video_index"][:]
+            sel = np.flatnonzero([keep(int(v)) for v in idx])
+            if max_videos is not None:
+                sel = sel[: max(0, max_videos - total)]
+            if len(sel):
+                out.append((path, sel, tuple(f["images"].shape[1:])))
+                total += len(sel)
+        if max_videos is not None and total >= max_videos:
+            break
+    return out
 
 
 class NoVideosSelected(DatasetError):
@@ -51,6 +75,14 @@ class TransitionData:
     def image_size(self) -> int:
         return self.images.shape[2]
 
+    def memory_note(self) -> str:
+        """'' in memory; else a note saying the images are read from the shards, and why."""
+        if not isinstance(self.images, ShardImages):
+            return ""
+        size = self.images.nbytes / 2**30
+        return (f" (images read from the shards as batches need them: {size:.1f} GiB is over "
+                f"the {IN_MEMORY_LIMIT_BYTES / 2**30:.0f} GiB in-memory limit)")
+
     @classmethod
     def load(
         cls,
@@ -58,14 +90,19 @@ class TransitionData:
         keep=lambda video_index: True,
         max_videos: int | None = None,
         progress: bool = False,
+        in_memory_limit_bytes: int = IN_MEMORY_LIMIT_BYTES,
     ) -> "TransitionData":
         """Load every complete shard of `folder` (videos whose global index passes `keep`); a list
-        of folders is loaded one by one and `concat`enated (`max_videos` applies to each)."""
+        of folders is loaded one by one and `concat`enated (`max_videos` applies to each).
+
+        Images beyond `in_memory_limit_bytes` stay in the shards (`ShardImages`: read as batches
+        ask, an LRU cache), so memory stays bounded whatever the dataset's size; below it they
+        are read into memory as before (the small-data path keeps its speed)."""
         if isinstance(folder, (list, tuple)):
             parts = []
             for f in folder:
                 try:
-                    parts.append(cls.load(f, keep, max_videos, progress))
+                    parts.append(cls.load(f, keep, max_videos, progress, in_memory_limit_bytes))
                 except NoVideosSelected:
                     continue  # e.g. a small folder without validation videos
             if not parts:
@@ -81,29 +118,29 @@ class TransitionData:
             for k in ("images", "centres_px", "centres_m", "actions_px", "ids", "video_index")
         }
         K = T = None
-        items = shards.values()
+        selected = _selection(shards.values(), keep, max_videos)
+        image_bytes = sum(len(sel) * int(np.prod(shape)) for _, sel, shape in selected)
+        stream = image_bytes > in_memory_limit_bytes
+        streamed: list[tuple[Path, int]] = []
+        items = selected
         if progress:
             from tqdm import tqdm
 
             items = tqdm(items, desc=f"load {Path(folder).name}", unit="shard")
         total = 0
-        for path in items:
+        for path, sel, shape in items:
             with open_shard(path) as f:
                 idx = f["video_index"][:]
-                sel = np.flatnonzero([keep(int(v)) for v in idx])
-                if max_videos is not None:
-                    sel = sel[: max(0, max_videos - total)]
-                if len(sel) == 0:
-                    continue
                 for key in parts:  # whole-dataset reads: h5py fancy indexing is ~10x slower
+                    if key == "images" and stream:
+                        streamed += [(path, int(i)) for i in sel]
+                        continue
                     parts[key].append(f[key][:][sel] if key != "video_index" else idx[sel])
                 k, t, _, _ = camera_of(f)
                 if K is not None and not (np.allclose(K, k) and np.allclose(T, t)):
                     raise DatasetError(f"{path}: camera differs from the other shards of {folder}")
                 K, T = k, t
                 total += len(sel)
-            if max_videos is not None and total >= max_videos:
-                break
         if not total:
             raise NoVideosSelected(f"{folder}: no videos selected")
         n_max = max(a.shape[2] for a in parts["centres_px"])
@@ -119,8 +156,10 @@ class TransitionData:
                 for a in parts["ids"]
             ]
         )
+        images = (ShardImages(streamed, shape[1:], shape[0]) if stream
+                  else np.concatenate(parts["images"]))
         return cls(
-            images=np.concatenate(parts["images"]),
+            images=images,
             centres_px=np.concatenate([pad(a) for a in parts["centres_px"]]),
             centres_m=np.concatenate([pad(a) for a in parts["centres_m"]]),
             actions_px=np.concatenate(parts["actions_px"]),
@@ -139,6 +178,9 @@ class TransitionData:
         extrinsics only where the collections' cameras did)."""
         if len(parts) == 1:
             return parts[0]
+        if any(isinstance(p.images, ShardImages) for p in parts):
+            raise DatasetError("collections larger than the in-memory limit are read from their "
+                               "shards and cannot be joined with others: train on one folder")
         sizes = {p.image_size for p in parts}
         if len(sizes) > 1:
             raise DatasetError(f"collections have different image sizes {sorted(sizes)}: import "

@@ -341,7 +341,8 @@ def main(argv: list[str] | None = None) -> int:
             print(
                 f"train_forward: {train_data.videos} train / {val_data.videos} val videos x "
                 f"{train_data.steps} "
-                f"pushes, loaded in {time.perf_counter() - t0:.0f} s; config {asdict(config)}",
+                f"pushes, loaded in {time.perf_counter() - t0:.0f} s{train_data.memory_note()}; "
+                f"config {asdict(config)}",
                 file=sys.stderr,
             )
         t0 = time.perf_counter()
