@@ -165,3 +165,19 @@ def test_records_score_only_the_goal_objects_and_keep_the_displacements():
     row = summarise([r, again], 1, 7)
     assert row["success_rate_2cm"] == 1.0 and row["max_displacement_median_m"] == [0.31, 0.12]
     assert row["mean_initial_distance_m"] == pytest.approx(0.12)
+
+
+def test_keep_out_or_goal_objects_beyond_the_goal_end_the_episode_before_it_starts(cell):
+    from ocmpc_planner.episode import EpisodeConfig, PushEpisode
+
+    for overrides, config, why in (
+            ({"keep_out": (5,)}, EpisodeConfig(), "keep_out names object 5"),
+            ({}, EpisodeConfig(goal_objects=(3,)), "goal_objects (3,)")):
+        scenario, sensor, mpc = _indirect_mpc(cell, 1005, **overrides)
+        episode = PushEpisode(mpc, config)
+        heights = np.array([o.height for o in cell.objects])
+        px = sensor.camera.project(np.column_stack([scenario.start[:, :2], heights]))
+        rgb = sensor.see(cell.render(depth=False, segmentation=False).rgb)
+        report = episode.start(rgb, px, rgb, px)
+        assert report.state == "failed" and why in report.message, report.message
+        assert "not starting" in report.message

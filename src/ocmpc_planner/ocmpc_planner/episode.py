@@ -146,7 +146,14 @@ class PushEpisode:
                 f"goal has {len(goal_px)} object(s), the scene {len(centres_px)}; not starting",
                 0,
             )
-        self.controller.start(rgb, centres_px, goal_rgb, goal_px)
+        try:
+            if any(not 0 <= k < len(goal_px) for k in self.config.goal_objects):
+                raise ValueError(f"goal_objects {self.config.goal_objects} out of range for a "
+                                 f"goal of {len(goal_px)} object(s)")
+            self.controller.start(rgb, centres_px, goal_rgb, goal_px)
+        except ValueError as exc:  # e.g. keep_out naming an object the goal does not have
+            self.phase = FAILED
+            return Report(FAILED, ERROR, f"{exc}; not starting", 0)
         return self._judge()
 
     def plan(self, now_s: float = 0.0) -> PlannedPush | Report:

@@ -142,6 +142,7 @@ class ObjectCentricMPC(TrackedState):
         centres_px, goal_px = np.asarray(centres_px, float), np.asarray(goal_px, float)
         if centres_px.shape != goal_px.shape:
             raise ValueError(f"goal has {len(goal_px)} object(s), the scene {len(centres_px)}")
+        self._keep_out_indices(len(goal_px)), self._goal_weight(len(goal_px))  # in range?
         mask = torch.ones(1, len(goal_px), dtype=torch.bool, device=self.device)
         self.goal = self.model.encode(
             rgb_to_tensor(goal_rgb, self.device),
