@@ -283,3 +283,32 @@ def test_success_intervals_and_the_moved_column():
     assert "| 40-60 % | 0.200 / 0.012 |" in format_table([row])
     del row["max_displacement_median_m"]  # episodes logged before it was recorded
     assert format_table([row]).endswith("| 40-60 % | - |")
+
+
+def test_a_skipped_step_adds_no_row_to_the_record(cell):
+    """A plan that fails (every sample out, say) moves nothing: the record keeps one row per
+    push, so an episode never has more rows than its push budget allows."""
+    scenario = make_scenario(cell, "one_object", 3, CONFIG.distance_m)
+
+    class FailsEveryOtherPlan:
+        calls = 0
+
+        def start(self, *a):
+            pass
+
+        def plan(self):
+            self.calls += 1
+            if self.calls % 2:
+                raise RuntimeError("every sampled push sequence had a non-finite cost")
+            return np.array([[0.45, -0.2], [0.47, -0.2]]), None, None  # an empty corner
+
+        def observe(self, *a):
+            pass
+
+        def estimated_distances_m(self):
+            return np.array([1.0])
+
+    record, _ = benchmark.run_episode(cell, scenario, "analytic", FailsEveryOtherPlan(),
+                                      steps=3, stop_m=0.01)
+    assert record.pushes == 3 and record.distances_m.shape == (4, 1)
+    assert len(record.plan_ms) == 6  # every plan is timed, the failed ones too

@@ -61,7 +61,7 @@ def connected(address: str | None, num_cpus: int | None = None) -> Iterator[obje
             address="local" if local else address,
             num_cpus=num_cpus if local else None,
             include_dashboard=False,
-            runtime_env={"env_vars": {**WORKER_ENV, **_pythonpath()}},
+            runtime_env={"env_vars": {**WORKER_ENV, **(_pythonpath() if local else {})}},
             logging_level="WARNING",
             log_to_driver=False,
         )
@@ -74,8 +74,8 @@ def connected(address: str | None, num_cpus: int | None = None) -> Iterator[obje
 
 
 def _pythonpath() -> dict[str, str]:
-    """The driver's PYTHONPATH (the sourced workspace), for workers of a local instance started
-    before it was set; a cluster's own nodes have theirs."""
+    """The driver's PYTHONPATH (the sourced workspace), for the workers of a local instance; a
+    cluster's nodes have their own (their workspace, sourced where `ray start` ran)."""
     path = os.environ.get("PYTHONPATH")
     return {"PYTHONPATH": path} if path else {}
 

@@ -230,7 +230,8 @@ def run_episode(
             episode.observe(rgb, predicted, np.array([d.pixel for d in found]).reshape(-1, 2))
         else:
             episode.observe(rgb, predicted)
-        record.distances_m.append(distances)
+        if planned is not None:  # a row per push (a skipped step moved nothing)
+            record.distances_m.append(distances)
         if keep_frames and planned is not None:
             cem = planned.record
             extras["frames"].append(rgb)
