@@ -21,7 +21,7 @@ WS := source $(INSTALL)/setup.bash
 export MUJOCO_GL := egl
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: all bootstrap build lint test test-fast demo train-recorded bench bench-report bench-flow bench-recorded bench-arm bench-camera bench-demo bench-cell bench-perception bench-cem bench-ik bench-ray train clean
+.PHONY: all bootstrap build lint test test-fast demo train-recorded bench bench-report bench-flow bench-recorded bench-arm bench-camera bench-demo bench-cell bench-perception bench-cem bench-ik bench-ray bench-indirect train clean
 all: test
 
 bootstrap: $(VENV)/.installed
@@ -216,6 +216,24 @@ bench-flow: build
 	  --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --device $(FLOW_DEVICE) --workers $(FLOW_WORKERS) \
 	  $(if $(RAY),--ray $(RAY)) --episode-log docs/flow_episodes.jsonl --json out/bench/flow.json
 	$(MAKE) bench-report
+
+# Where interaction decides (issue 27; docs/interaction.md): `indirect` (only a model of
+# interaction can move the keep-out object B: push A into it) for ocmpc, its w/o-IN ablation and
+# the analytic baseline, then what the blocker suffered in `around` and `obstacle` (~35 min here).
+INDIRECT_TITLE := indirect: B must move 10-15 cm and the finger may not touch it (keep-out)
+MOVED_TITLE := What the blocker suffered: around and obstacle (moved m: mover / blocker)
+bench-indirect: build
+	@mkdir -p out/bench
+	$(RUN) ocmpc_evaluation benchmark --scenario indirect --method ocmpc,no_interaction,analytic \
+	  --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --episode-log out/bench/indirect.jsonl \
+	  --json out/bench/indirect.json --no-progress
+	$(RUN) ocmpc_evaluation results_report --json out/bench/indirect.json --doc docs/interaction.md \
+	  --section "indirect=$(INDIRECT_TITLE)"
+	$(RUN) ocmpc_evaluation benchmark --scenario around,obstacle --method ocmpc,no_interaction \
+	  --steps 90 --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --episode-log out/bench/moved.jsonl \
+	  --json out/bench/moved.json --no-progress
+	$(RUN) ocmpc_evaluation results_report --json out/bench/moved.json --doc docs/interaction.md \
+	  --section "blocker_moved=$(MOVED_TITLE)"
 
 bench-arm: build
 	@mkdir -p out/bench
