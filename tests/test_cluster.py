@@ -29,10 +29,15 @@ def ray_instance():
 
 
 def _task_pids(title: str) -> list[int]:
-    """Pids of Ray workers running a task of this function now (Ray titles them `ray::NAME`)."""
-    out = subprocess.run(["ps", "-eo", "pid=,args="], capture_output=True, text=True).stdout
-    return [int(line.split()[0]) for line in out.splitlines()
-            if line.split()[1:2] == [f"ray::{title}"]]
+    """Pids of this test's Ray workers running a task of this function now (Ray titles them
+    `ray::NAME`; ours are children of the raylet this process started, so another Ray run on
+    the machine is left alone)."""
+    out = subprocess.run(["ps", "-eo", "pid=,ppid=,args="], capture_output=True,
+                         text=True).stdout
+    rows = [line.split(None, 2) for line in out.splitlines() if len(line.split()) >= 3]
+    parent = {int(pid): int(ppid) for pid, ppid, _ in rows}
+    return [int(pid) for pid, ppid, args in rows if args.split()[0] == f"ray::{title}"
+            and parent.get(int(ppid)) == os.getpid()]
 
 
 class Killer(threading.Thread):
