@@ -12,8 +12,9 @@ import time
 
 import numpy as np
 import pytest
+from test_collection import _read_all  # the shards' arrays, as the collection test reads them
 
-from ocmpc_core.push_dataset import complete_shards, open_shard
+from ocmpc_core.push_dataset import complete_shards
 from ocmpc_core.ray_tasks import ClusterError, Resources, connected, run_tasks
 from ocmpc_evaluation import benchmark
 
@@ -122,15 +123,6 @@ def test_a_task_whose_worker_dies_on_every_try_is_reported_after_its_retries(ray
 
 COLLECT = ["--videos", "8", "--videos-per-shard", "2", "--steps", "6", "--size", "64", "64",
            "--seed", "5"]
-
-
-def _read_all(folder) -> dict:
-    data: dict = {}
-    for _, path in sorted(complete_shards(folder).items()):
-        with open_shard(path) as f:
-            for key in ("images", "actions_m", "centres_px", "video_index"):
-                data.setdefault(key, []).append(f[key][:])
-    return {k: np.concatenate(v) for k, v in data.items()}
 
 
 def test_collect_on_ray_writes_every_video_once_after_a_killed_worker(ray_instance, tmp_path):

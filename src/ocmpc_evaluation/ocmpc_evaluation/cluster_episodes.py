@@ -23,7 +23,7 @@ from ocmpc_core.ray_tasks import Resources, connected, run_tasks
 
 from .methods import METHODS, WEIGHTS, ModelBank
 
-_WORKER_RUN: dict = {}  # this worker's run: the object id its weights came from, their folder
+_WORKER_RUN: dict = {}  # this worker's run: the object id its weights came from
 
 
 def weights_payload(config, methods: list[str]) -> dict[str, dict[str, bytes]]:
@@ -68,7 +68,7 @@ def _prepare_worker(config, boxed_ref: list, digests: dict[str, str],
             stem = next(f for f in files if f.endswith(".safetensors"))[: -len(".safetensors")]
             fields[WEIGHTS[name].config_field] = str(folder / stem)
         init_worker(replace(config, **fields))
-        _WORKER_RUN.update(ref=ref.hex(), folder=folder)
+        _WORKER_RUN["ref"] = ref.hex()
 
 
 def episode_task(job, config, boxed_ref: list, digests: dict[str, str], init_worker: Callable,
