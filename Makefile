@@ -47,15 +47,17 @@ $(INSTALL)/.built: $(VENV)/.installed $(SOURCES) $(wildcard interfaces/*/* inter
 lint: bootstrap
 	$(VENV)/bin/ruff check .
 
-# the whole suite, two tests at a time (graph tests each in a ROS domain of their own; their
-# observers are waited for by the nodes, push_subscribers, not by sleeps)
+# the whole suite, three tests at a time on two cores (graph tests wait on DDS and simulated
+# pushes, each in a ROS domain of their own; four at a time ran slower); a module whose tests
+# share one graph or Ray instance is an xdist_group: its tests run on one worker
+PYTEST := $(PY) -m pytest tests -n 3 --dist loadgroup
 test: build lint
-	$(WS) && $(PY) -m pytest tests -n 2
+	$(WS) && $(PYTEST)
 
 # quick feedback on the pure cores: lint + every test that starts no ROS graph, trains no model
 # and compiles nothing (markers `graph`, `slow`; tests/conftest.py)
 test-fast: build lint
-	$(WS) && $(PY) -m pytest tests -q -m "not graph and not slow" -n 2
+	$(WS) && $(PYTEST) -q -m "not graph and not slow"
 
 demo: build
 	$(WS) && scripts/ros2run ocmpc_bringup demo --out out/demo

@@ -53,14 +53,26 @@ def cell():
 
 
 @pytest.fixture(scope="session")
-def tiny_folder(tmp_path_factory):
+def tiny_folder(tmp_path_factory, worker_id):
     """Two tiny collections, `train` and `val`, from the real cell at 64 px (the real collect
-    command).
-    """
+    command). Collected once per run: xdist workers share it through their common base folder
+    (the first one collects under a lock, the others wait and read)."""
+    if worker_id == "master":  # no xdist: this session's own folder
+        return _collect_tiny(tmp_path_factory.mktemp("tiny"))
+    from filelock import FileLock
+
+    shared = tmp_path_factory.getbasetemp().parent  # this run's, common to its workers
+    with FileLock(str(shared / "tiny.lock")):
+        if not (shared / "tiny" / "complete").exists():
+            _collect_tiny(shared / "tiny")
+            (shared / "tiny" / "complete").touch()
+    return shared / "tiny"
+
+
+def _collect_tiny(folder):
     import subprocess
     import sys
 
-    folder = tmp_path_factory.mktemp("tiny")
     for name, seed, videos in (("train", 0, 12), ("val", 1, 4)):
         subprocess.run(
             [

@@ -18,7 +18,7 @@ from ocmpc_core.push_dataset import complete_shards
 from ocmpc_core.ray_tasks import ClusterError, Resources, connected, run_tasks
 from ocmpc_evaluation import benchmark
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("ray_instance")]  # one instance
 
 
 @pytest.fixture(scope="module")

@@ -227,12 +227,29 @@ def test_a_late_answer_to_an_earlier_push_does_not_end_the_push_in_flight(tmp_pa
     assert all(c == 0 for c in codes.values()), codes
 
 
+@pytest.mark.parametrize("case", ["missing", "corrupt", "truncated", "wrong_shape", "pickled"])
+def test_each_bad_model_file_is_refused_by_the_planners_loader_naming_file_and_reason(
+        tmp_path, case):
+    """What the planner node calls at start (`ForwardModel.load`), for each bad file; the node
+    turns any such WeightsError into its exit (the next test runs the node on two of them)."""
+    from ocmpc_models.weights_file import WeightsError
+
+    stem, text = _bad_files(tmp_path)[case]
+    with pytest.raises(WeightsError) as refused:
+        ForwardModel.load(stem)
+    assert text in str(refused.value) and os.path.basename(stem) in str(refused.value)
+    assert not (tmp_path / "EXECUTED").exists(), "a pickle in a weights file was executed"
+
+
 def test_bad_model_files_stop_the_planner_with_the_file_named_and_pickles_never_run(tmp_path):
+    """Two planner processes, a missing file and a pickle (each a WeightsError, as every case of
+    the test above): exit code 2, the file and reason in the log, no traceback, nothing run."""
     env = isolated_test_env()
+    cases = {k: v for k, v in _bad_files(tmp_path).items() if k in ("missing", "pickled")}
     with ProcessGraph(tmp_path / "logs", env) as g:
-        for case, (stem, text) in _bad_files(tmp_path).items():
+        for case, (stem, text) in cases.items():
             g.start(case, "ocmpc_planner", "planner", ros_args=["-p", f"forward_model:={stem}"])
-        for case, (stem, text) in _bad_files(tmp_path).items():
+        for case, (stem, text) in cases.items():
             assert g.wait(case, 60) == 2, g.log(case)
             log = g.log(case)
             assert text in log and os.path.basename(stem) in log and "Traceback" not in log, log

@@ -12,6 +12,9 @@ from ocmpc_models.unet_segmenter import UNetConfig, UNetSegmenter
 from ocmpc_perception.segmentation import SegmentationConfig, detect_objects
 from ocmpc_training.train_segmentation import iou, load_pairs, train
 
+# the annotated set is made once: its tests run on one worker
+pytestmark = pytest.mark.xdist_group("annotated")
+
 
 @pytest.fixture(scope="module")
 def annotated(tmp_path_factory):

@@ -35,10 +35,25 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+NODES = {"segmentation", "tracker", "planner", "sim_bridge", "live_view"}
+
+
+def _diagnosed(arrays: list) -> set[str]:
+    """The nodes that reported in these /diagnostics arrays."""
+    return {s.name for array in arrays for s in array.status}
+
+
+def _enough(got: dict, enough: int) -> bool:
+    """Every wanted topic has `enough` messages (the latched /tf_static: one), and /diagnostics
+    has a report from every node (planner and tracker import torch and report seconds after the
+    others: a count of arrays alone raced them)."""
+    return all(len(v) >= (1 if t == "/tf_static" else enough) for t, v in got.items()) and \
+        NODES <= _diagnosed(got["/diagnostics"])
+
+
 async def _watch(port: int, timeout_s: float, enough: int, subscribed) -> tuple[dict, dict]:
-    """(advertised channels by topic, decoded messages by topic) once every wanted topic has
-    `enough` messages (the latched /tf_static: one) or the time is up; `subscribed()` is called
-    once every wanted channel is subscribed."""
+    """(advertised channels by topic, decoded messages by topic) once `_enough` holds or the time
+    is up; `subscribed()` is called once every wanted channel is subscribed."""
     deadline = time.monotonic() + timeout_s
     while True:  # the server starts a few seconds after the process
         try:
@@ -53,8 +68,7 @@ async def _watch(port: int, timeout_s: float, enough: int, subscribed) -> tuple[
     channels, got, subscriptions = {}, {t: [] for t in WANTED}, {}
     called = False
     async with ws:
-        while time.monotonic() < deadline and not all(
-                len(v) >= (1 if t == "/tf_static" else enough) for t, v in got.items()):
+        while time.monotonic() < deadline and not _enough(got, enough):
             try:
                 frame = await asyncio.wait_for(ws.recv(), 1.0)
             except asyncio.TimeoutError:
@@ -103,7 +117,7 @@ def test_a_foxglove_client_sees_camera_markers_and_diagnostics_during_an_episode
     assert jpeg.format == "jpeg" and image.shape == (128, 128, 3)
     markers = [m for array in got["/ocmpc/plan/markers"] for m in array.markers]
     assert len(markers) > 10  # DELETEALL, samples, elites, the chosen push, goals
-    nodes = {s.name for array in got["/diagnostics"] for s in array.status}
-    assert {"segmentation", "tracker", "planner", "sim_bridge", "live_view"} <= nodes, nodes
+    nodes = _diagnosed(got["/diagnostics"])
+    assert NODES <= nodes, (nodes, logs)
     frames = {t.child_frame_id for t in got["/tf_static"][0].transforms}
     assert "camera_color_optical_frame" in frames

@@ -19,7 +19,7 @@ from ocmpc_core.pose_messages import msg_to_poses, poses_to_msg
 
 from ros_probe import FAST_CAMERA, Probe, isolated_test_env
 
-pytestmark = pytest.mark.graph
+pytestmark = [pytest.mark.graph, pytest.mark.xdist_group("robustness_graph")]  # one graph
 SEED = 11
 NODES = ("sim_bridge", "segmentation", "tracker", "planner")
 _stamp = [2_000_000_000]

@@ -15,7 +15,7 @@ from ocmpc_core.pose_messages import msg_to_poses
 
 from ros_probe import FAST_CAMERA, Probe, isolated_test_env
 
-pytestmark = pytest.mark.graph
+pytestmark = [pytest.mark.graph, pytest.mark.xdist_group("segmentation_graph")]  # one graph
 SEED = 7
 
 

@@ -22,7 +22,7 @@ from ocmpc_core.static_transforms import StaticTransforms
 
 from ros_probe import FAST_CAMERA, Probe, isolated_test_env
 
-pytestmark = pytest.mark.graph
+pytestmark = [pytest.mark.graph, pytest.mark.xdist_group("sim_bridge_graph")]  # one graph
 
 
 @pytest.fixture(scope="module")
@@ -102,6 +102,13 @@ def _frame_after(probe, stamp_s: float) -> Image:
         20,
         "a frame after the push",
     )
+
+
+def test_this_modules_tests_share_one_worker_and_its_graph(request):
+    """Under `make test` (xdist --dist loadgroup) the module's xdist_group holds: every test here
+    runs on one worker, so the module's graph starts once (pytest 9.2 broke it silently)."""
+    if request.config.getoption("dist", "no") == "loadgroup":
+        assert request.node.nodeid.endswith("@sim_bridge_graph"), request.node.nodeid
 
 
 def test_camera_topics_are_consistent(graph):
@@ -187,15 +194,22 @@ def test_a_push_into_a_keep_out_object_is_refused_with_its_reason(graph):
         probe.spin_until(lambda: zones_pub.get_subscription_count() > 0, 20,
                          "sim_bridge to subscribe /ocmpc/keep_out")
         past = xyz[1, :2] + [0.0, 0.06]  # a stroke 6 cm beside it: inside the 7 cm radius
-        status = probe.spin_until(
-            lambda: (s := _send_push(probe, past - [0.02, 0.0], past + [0.02, 0.0])).level
-            == DiagnosticStatus.ERROR and s, 20, "the zones to arrive and the push refused")
+
+        def refused():  # until the zones arrive the push is executed (and may nudge the scene)
+            before = msg_to_poses(probe.latest[topics.SIM_OBJECT_POSES])[0]
+            s = _send_push(probe, past - [0.02, 0.0], past + [0.02, 0.0])
+            return (s, before) if s.level == DiagnosticStatus.ERROR else None
+
+        status, before = probe.spin_until(refused, 20, "the zones to arrive and the push refused")
         assert "rejected: push passes 0.060 m from keep-out zone 0 of /ocmpc/keep_out" \
             in status.message, \
             status.message
         assert "it must keep 0.070 m" in status.message
+        n = len(probe.history[topics.SIM_OBJECT_POSES])
+        probe.spin_until(lambda: len(probe.history[topics.SIM_OBJECT_POSES]) > n, 10,
+                         "the poses after the refusal")
         np.testing.assert_array_equal(msg_to_poses(probe.latest[topics.SIM_OBJECT_POSES])[0],
-                                      xyz)  # nothing moved
+                                      before)  # the refused push moved nothing
         status = _send_push(probe, [0.45, -0.2], [0.47, -0.2])  # far from it: done
         assert status.level == DiagnosticStatus.OK, status.message
     finally:
