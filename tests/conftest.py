@@ -28,10 +28,14 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if TRAINING_FIXTURES & set(getattr(item, "fixturenames", ())):
             item.add_marker(pytest.mark.slow)
-    # the long tests first (graphs, then training), so two workers finish together: xdist hands
-    # out tests in this order
-    items.sort(key=lambda item: 0 if item.get_closest_marker("graph") else
-               1 if item.get_closest_marker("slow") else 2)
+    # the long tests first, so the workers finish together (xdist hands out tests in this order):
+    # graphs and training interleaved, as a graph mostly waits (DDS, the simulated arm) while a
+    # training test computes; then the quick ones
+    graphs = [i for i in items if i.get_closest_marker("graph")]
+    slow = [i for i in items if i.get_closest_marker("slow") and i not in graphs]
+    quick = [i for i in items if i not in graphs and i not in slow]
+    longest = [i for pair in zip(graphs, slow) for i in pair]
+    items[:] = longest + graphs[len(slow):] + slow[len(graphs):] + quick
 
 
 @pytest.fixture(scope="session", autouse=True)

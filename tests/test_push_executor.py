@@ -135,23 +135,35 @@ def test_the_sent_velocities_stop_where_the_path_turns(execution):
     assert np.abs(v[inner]).max() > 0 and np.allclose(v[inner], seg, atol=np.abs(seg).max())
 
 
+@pytest.fixture(scope="module")
+def default_executor(tmp_path_factory):
+    """One graph for the tests of the default configuration (they run on one worker: their
+    xdist_group); each reads where the object is now."""
+    with executor_graph(tmp_path_factory.mktemp("executor"), [], []) as graph:
+        yield graph
+
+
+SHARED = pytest.mark.xdist_group("default_executor")
+
+
 @pytest.mark.graph
-def test_the_executor_pushes_with_the_simulated_arm_through_the_graph(tmp_path):
-    with executor_graph(tmp_path, [], []) as (g, probe, push, obj):
-        # a push from behind the object through its centre: done, the object moved
-        status, values = push(obj - [0.07, 0.0], obj - [0.02, 0.0])
-        assert status.level == DiagnosticStatus.OK and status.message == "done", status
-        assert PUSH_STAMP in values and FRAME_STAMP in values
-        probe.spin(1.0)
-        assert _object_xy(probe)[0] - obj[0] > 0.005, (obj, _object_xy(probe))
-        # the arm counts the goal as a trajectory it followed (the demo's summary reads it)
-        counts = [{kv.key: kv.value for kv in st.values}
-                  for st in probe.history.get(topics.SIM_ARM_STATUS, [])]
-        assert counts and counts[-1]["trajectories"] == "1", counts
-        # past the envelope: rejected, nothing moves
-        status, _ = push([0.6, 0.0], [0.7, 0.0])
-        assert status.level == DiagnosticStatus.ERROR and "rejected" in status.message
-        assert g.procs["push_executor"].poll() is None and g.procs["sim_bridge"].poll() is None
+@SHARED
+def test_the_executor_pushes_with_the_simulated_arm_through_the_graph(default_executor):
+    g, probe, push, _ = default_executor
+    obj = _object_xy(probe)
+    done_before = _trajectories(probe)
+    # a push from behind the object through its centre: done, the object moved
+    status, values = push(obj - [0.07, 0.0], obj - [0.02, 0.0])
+    assert status.level == DiagnosticStatus.OK and status.message == "done", status
+    assert PUSH_STAMP in values and FRAME_STAMP in values
+    probe.spin(1.0)
+    assert _object_xy(probe)[0] - obj[0] > 0.005, (obj, _object_xy(probe))
+    # the arm counts the goal as a trajectory it followed (the demo's summary reads it)
+    assert _trajectories(probe) == done_before + 1, probe.history.get(topics.SIM_ARM_STATUS)
+    # past the envelope: rejected, nothing moves
+    status, _ = push([0.6, 0.0], [0.7, 0.0])
+    assert status.level == DiagnosticStatus.ERROR and "rejected" in status.message
+    assert g.procs["push_executor"].poll() is None and g.procs["sim_bridge"].poll() is None
 
 
 @contextmanager
@@ -200,6 +212,13 @@ def executor_graph(tmp_path, bridge_args: list[str], executor_args: list[str]):
             probe.close()
         codes = g.stop_all()
     assert all(c == 0 for c in codes.values()), codes
+
+
+def _trajectories(probe) -> int:
+    """Trajectories the bridge's arm has followed, by its latest status (0 before any)."""
+    statuses = probe.history.get(topics.SIM_ARM_STATUS, [])
+    return int({kv.key: kv.value for kv in statuses[-1].values}["trajectories"]) if statuses \
+        else 0
 
 
 def _object_xy(probe) -> np.ndarray:
@@ -286,7 +305,9 @@ def test_a_goal_the_controller_aborts_is_not_executed_with_its_error(tmp_path):
 
 
 @pytest.mark.graph
-def test_a_goal_preempted_on_the_controller_is_not_executed_and_the_next_push_is_done(tmp_path):
+@SHARED
+def test_a_goal_preempted_on_the_controller_is_not_executed_and_the_next_push_is_done(
+        default_executor):
     """Another command to the controller mid-push (here: a hold on its topic) preempts the goal,
     as the JTC does; the executor answers "not executed" naming it, then serves the next push."""
     from trajectory_msgs.msg import JointTrajectoryPoint
@@ -294,21 +315,22 @@ def test_a_goal_preempted_on_the_controller_is_not_executed_and_the_next_push_is
     from ocmpc_sawyer.joint_messages import duration
     from ocmpc_sawyer.sawyer_kinematics import JOINT_NAMES
 
-    with executor_graph(tmp_path, [], []) as (g, probe, push, obj):
-        hold = probe.node.create_publisher(JointTrajectory, topics.JOINT_TRAJECTORY,
-                                           topics.RELIABLE_QOS)
+    g, probe, push, _ = default_executor
+    obj = _object_xy(probe)
+    hold = probe.node.create_publisher(JointTrajectory, topics.JOINT_TRAJECTORY,
+                                       topics.RELIABLE_QOS)
 
-        def hold_mid_push():
-            probe.spin(1.5)  # the goal runs: the arm is on its way to the start
-            q = list(probe.latest[topics.JOINT_STATES].position)
-            hold.publish(JointTrajectory(joint_names=list(JOINT_NAMES), points=[
-                JointTrajectoryPoint(positions=q, time_from_start=duration(0.5))]))
+    def hold_mid_push():
+        probe.spin(1.5)  # the goal runs: the arm is on its way to the start
+        q = list(probe.latest[topics.JOINT_STATES].position)
+        hold.publish(JointTrajectory(joint_names=list(JOINT_NAMES), points=[
+            JointTrajectoryPoint(positions=q, time_from_start=duration(0.5))]))
 
-        away = obj + [0.0, -0.12 if obj[1] > 0 else 0.12]  # a push that touches nothing
-        status, _ = push(away, away + [0.04, 0.0], during=hold_mid_push)
-        assert status.level == DiagnosticStatus.WARN and "INVALID_GOAL: preempted by a " \
-            "trajectory on the controller's topic" in status.message, status
-        probe.spin(1.0)
-        status, _ = push(obj - [0.07, 0.0], obj - [0.02, 0.0])
-        assert status.level == DiagnosticStatus.OK and status.message == "done", status
-        assert _object_xy(probe)[0] - obj[0] > 0.005
+    away = obj + [0.0, -0.12 if obj[1] > 0 else 0.12]  # a push that touches nothing
+    status, _ = push(away, away + [0.04, 0.0], during=hold_mid_push)
+    assert status.level == DiagnosticStatus.WARN and "INVALID_GOAL: preempted by a " \
+        "trajectory on the controller's topic" in status.message, status
+    probe.spin(1.0)
+    status, _ = push(obj - [0.07, 0.0], obj - [0.02, 0.0])
+    assert status.level == DiagnosticStatus.OK and status.message == "done", status
+    assert _object_xy(probe)[0] - obj[0] > 0.005
