@@ -278,7 +278,7 @@ def test_bad_model_files_stop_the_planner_with_the_file_named_and_pickles_never_
 def test_graph_rides_out_a_30_hz_camera_a_killed_tracker_and_a_reset_during_a_push(tmp_path):
     env = isolated_test_env()
     with ProcessGraph(tmp_path, env) as g:
-        # six pushes: two, the tracker killed and restarted, two more, a fifth with a reset, the last
+        # six pushes: two, the tracker killed and restarted, two more, one with a reset, a last
         _start_graph(g, ["-p", "max_steps:=6"], rate_hz=30.0)
         probe = Probe(g.domain_id)
         try:
