@@ -14,6 +14,9 @@ from ocmpc_planner.fast_rollout import CompiledOrEager, FoldedDynamics, RolloutC
 from ocmpc_planner.mpc import MPCConfig, ObjectCentricMPC
 from ocmpc_planner.table_plane import TablePlane
 
+# one worker runs these: each compile after the first finds the kernels in inductor's on-disk cache
+# (CI starts with none: three compiling side by side took 253 CPU-s, one after another 124)
+pytestmark = pytest.mark.xdist_group("inductor_cache")
 # Stated tolerance: float32 rounding of the rearranged sums, on coordinates of up to 128 px
 LOCATION_TOL_PX, FEATURE_TOL, COST_REL_TOL = 1e-4, 1e-5, 1e-5
 
