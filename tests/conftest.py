@@ -32,8 +32,9 @@ def pytest_collection_modifyitems(config, items):
     # graphs and training interleaved, as a graph mostly waits (DDS, the simulated arm) while a
     # training test computes; then the quick ones
     graphs = [i for i in items if i.get_closest_marker("graph")]
-    slow = [i for i in items if i.get_closest_marker("slow") and i not in graphs]
-    quick = [i for i in items if i not in graphs and i not in slow]
+    slow = [i for i in items if i.get_closest_marker("slow") and not i.get_closest_marker("graph")]
+    quick = [i for i in items if not i.get_closest_marker("graph") and not
+             i.get_closest_marker("slow")]
     longest = [i for pair in zip(graphs, slow) for i in pair]
     items[:] = longest + graphs[len(slow):] + slow[len(graphs):] + quick
 

@@ -334,3 +334,4 @@ def test_a_goal_preempted_on_the_controller_is_not_executed_and_the_next_push_is
     status, _ = push(obj - [0.07, 0.0], obj - [0.02, 0.0])
     assert status.level == DiagnosticStatus.OK and status.message == "done", status
     assert _object_xy(probe)[0] - obj[0] > 0.005
+    probe.node.destroy_publisher(hold)  # the graph is shared: leave the controller topic as found
