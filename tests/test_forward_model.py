@@ -147,12 +147,22 @@ def test_training_loss_falls_and_resume_continues(tiny_data, tmp_path):
     assert last < 0.6 * first, f"training loss went {first:.3f} -> {last:.3f}"
     assert (tmp_path / "a" / "loss.png").stat().st_size > 1000
     # stopping at 100 and resuming to 150 gives the same weights as one run of 150
-    train(TINY, train_data, val_data, steps=100, work=tmp_path / "b", resume=False, **kwargs)
-    resumed, _ = train(
+    _, first_run = train(TINY, train_data, val_data, steps=100, work=tmp_path / "b",
+                         resume=False, **kwargs)
+    resumed, history = train(
         TINY, train_data, val_data, steps=150, work=tmp_path / "b", resume=True, **kwargs
     )
     for (k, v), w in zip(model.state_dict().items(), resumed.state_dict().values()):
         torch.testing.assert_close(v, w, rtol=1e-4, atol=1e-5, msg=k)
+    # the card's wall time is both runs' together, and it says there were two
+    from ocmpc_training.trainer import TrainingTime
+
+    one, two = TrainingTime.of(first_run), TrainingTime.of(history)
+    assert TrainingTime.of(rows).runs == 1 and one.runs == 1 and two.runs == 2
+    walls = [h["wall_s"] for h in history]
+    assert walls == sorted(walls) and two.wall_s > one.wall_s > 0
+    assert [h["run"] for h in history if h["step"] <= 100] == [1] * 4 and two.peak_rss_gb > 0.1
+    assert "2 runs, resumed from checkpoints" in two.note()
 
 
 def test_a_whole_frame_feature_reads_a_map_of_its_size_and_a_crop_feature_any_size():

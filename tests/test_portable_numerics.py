@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 from torch import nn
@@ -22,6 +23,19 @@ FAMILIES = ("crop_encoder", "forward", "forward_no_in", "implicit", "flow", "cor
 def test_images_reach_the_networks_in_nchw_memory():
     x = rgb_to_tensor(torch.zeros(2, 5, 7, 3, dtype=torch.uint8))
     assert x.shape == (2, 3, 5, 7) and x.is_contiguous()
+
+
+@pytest.mark.parametrize("shape", [(5, 7, 3), (4, 5, 7, 3), (3, 2, 6, 5, 3)])
+def test_images_convert_to_the_same_floats_as_the_plain_formula(shape):
+    """The one-pass conversion equals `movedim -> contiguous -> float / 255` bit for bit, for
+    numpy and torch inputs, with and without a batch axis."""
+    rgb = np.random.default_rng(0).integers(0, 256, shape, dtype=np.uint8)
+    ref = torch.from_numpy(rgb).movedim(-1, -3).contiguous().float() / 255.0
+    ref = ref[None] if rgb.ndim == 3 else ref
+    for given in (rgb, torch.from_numpy(rgb)):
+        out = rgb_to_tensor(given)
+        assert out.dtype == torch.float32 and out.is_contiguous()
+        assert torch.equal(out, ref)
 
 
 @pytest.mark.parametrize("layout", [torch.contiguous_format, torch.channels_last])

@@ -77,7 +77,7 @@ class ShardImages:
             path, local = self.videos[vi]  # (h5py's fancy indexing is several times slower)
             ts = t[positions]
             lo, hi = int(ts.min()), int(ts.max()) + 1
-            block = self._file(path)["images"][local, lo:hi]
+            block = self._dataset(path)[local, lo:hi]
             self.reads += 1
             out[positions] = block[ts - lo]
             for ti in np.unique(ts).tolist():
@@ -90,11 +90,13 @@ class ShardImages:
         while len(self._cache) * self.frame_bytes > self.cache_bytes and len(self._cache) > 1:
             self._cache.popitem(last=False)
 
-    def _file(self, path: Path):
+    def _dataset(self, path: Path):
+        """The shard's `images` dataset, opened once per process (looking it up in the file on
+        every read took a fifth of a batch's read time)."""
         if self._pid != os.getpid():  # a new process: its own handles
             self._files, self._pid = {}, os.getpid()
         if path not in self._files:
-            self._files[path] = open_shard(path)
+            self._files[path] = open_shard(path)["images"]
         return self._files[path]
 
     def __getstate__(self) -> dict:  # to a spawned worker: no handles, no cache

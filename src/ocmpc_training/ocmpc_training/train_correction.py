@@ -1,4 +1,4 @@
-"""`ros2 run ocmpc_perception train_correction`: train the correction model C on collected videos.
+"""`ros2 run ocmpc_training train_correction`: train the correction model C on collected videos.
 
 Pairs (first frame of a video, a later frame of it) with the true centres; each step jitters the
 true centres of the later frame and regresses the way back. Progress bar, validation on held-out
@@ -25,7 +25,7 @@ from ocmpc_core.transition_data import TransitionData, is_validation_video
 from ocmpc_models.correction_model import CorrectionConfig, CorrectionModel
 from ocmpc_models.weights_file import WeightsError
 
-from .trainer import Trainer
+from .trainer import Trainer, TrainingTime
 
 PANELS = [("rmse_px", "offset RMSE (px)", True),
           ("error_after_px", "val error after C (px)", False)]
@@ -162,7 +162,8 @@ def main(argv: list[str] | None = None) -> int:
         work=Path(a.work) if a.work else Path("out/train") / Path(a.out).name,
         resume=a.resume,
     )
-    wall = time.perf_counter() - t0
+    timing = TrainingTime.of(history)
+    wall = timing.wall_s or time.perf_counter() - t0
     out = Path(a.out)
     val = [h for h in history if h["split"] == "val"][-1]
     model.save(
@@ -176,6 +177,7 @@ def main(argv: list[str] | None = None) -> int:
             "lr": a.lr,
             "seed": a.seed,
             "wall_time_s": round(wall, 1),
+            "runs": timing.runs,
             "val_error_before_px": round(val["error_before_px"], 3),
             "val_error_after_px": round(val["error_after_px"], 3),
         },
@@ -193,7 +195,7 @@ def main(argv: list[str] | None = None) -> int:
                 "",
                 "## How it was made",
                 "",
-                "- Command: `ros2 run ocmpc_perception train_correction "
+                "- Command: `ros2 run ocmpc_training train_correction "
                 f"{' '.join(sys.argv[1:])}`",
                 *([f"- Initialised from `{a.init}` (fine-tuned)"] if a.init else []),
                 f"- Data: {', '.join(f'`{d}`' for d in a.data)}: {train_data.videos} training "
@@ -202,7 +204,8 @@ def main(argv: list[str] | None = None) -> int:
                 f"{val_data.videos} validation videos; jitters uniform in a "
                 f"{config.max_jitter_px:.0f} px disc",
                 f"- Training: {a.steps} steps, batch {a.batch}, Adam lr {a.lr}, seed {a.seed}",
-                f"- Wall time: {wall / 60:.1f} min on {a.device} ({platform.machine()}, "
+                f"- Wall time: {timing.note() if timing.wall_s else f'{wall / 60:.1f} min'} "
+                f"on {a.device} ({platform.machine()}, "
                 f"{os.cpu_count()} CPU cores, "
                 f"torch {torch.__version__}, {torch.get_num_threads()} threads)",
                 f"- Held-out jittered centres: mean error {val['error_before_px']:.2f} px before, "

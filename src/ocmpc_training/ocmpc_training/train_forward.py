@@ -1,4 +1,4 @@
-"""`ros2 run ocmpc_planner train_forward`: train the forward model on collected random-push videos.
+"""`ros2 run ocmpc_training train_forward`: train the forward model on random-push videos.
 
 Seeded, with a progress bar, periodic validation on held-out videos (every 20th video index),
 atomic checkpoints (`<work>/checkpoint.*`, safetensors + JSON, `--resume` continues from them),
@@ -28,7 +28,7 @@ from ocmpc_models.forward_model import ForwardModel, ForwardModelConfig
 from ocmpc_models.implicit_model import ImplicitForwardModel, ImplicitModelConfig
 from ocmpc_models.weights_file import WeightsError
 
-from .trainer import Trainer
+from .trainer import BOOKKEEPING, Trainer, TrainingTime
 
 
 def _batch_losses(model, batch: dict) -> dict:
@@ -128,6 +128,12 @@ def _made_from(stem: str) -> str:
             f"pushes, {t.get('steps')} steps")
 
 
+def _command(argv: list[str]) -> str:
+    """The arguments that make these weights: `--resume` only says a run went on from a
+    checkpoint (the card counts the runs), the weights are those of one uninterrupted run."""
+    return " ".join(x for x in argv if x != "--resume")
+
+
 def write_model_card(
     out: Path,
     model: torch.nn.Module,
@@ -138,6 +144,7 @@ def write_model_card(
     wall_s: float,
     device: str,
     world: int,
+    timing: TrainingTime | None = None,
 ) -> None:
     """`<out>.md`: how these weights were made (the evaluation section is added by eval_forward
     --card).
@@ -180,8 +187,9 @@ def write_model_card(
         "",
         "## How it was made",
         "",
-        f"- Command: `ros2 run ocmpc_planner train_forward {' '.join(sys.argv[1:])}` (part of "
-        f"`make {'train-recorded' if a.init and not a.dynamics_only else 'train'}`)",
+        f"- Command: `ros2 run ocmpc_training train_forward {_command(sys.argv[1:])}`"
+        + (f" (part of `make {os.environ['OCMPC_MAKE_TARGET']}`)"
+           if os.environ.get("OCMPC_MAKE_TARGET") else ""),
         *([f"- Initialised from `{a.init}` ({_made_from(a.init)}; its card says more), then "
            + ("its dynamics trained further" if a.dynamics_only else "fine-tuned")
            + " on the data below"] if a.init else []),
@@ -193,7 +201,8 @@ def write_model_card(
         f"- Training: {a.steps} steps, batch {a.batch}, Adam lr {a.lr}, seed {a.seed}"
         + (" — the dynamics and the action embedding only, on features encoded once "
            "(cosine-decayed lr)" if a.dynamics_only else ""),
-        f"- Wall time: {wall_s / 60:.1f} min on {device} x{world} ({platform.machine()}, "
+        f"- Wall time: {timing.note() if timing and timing.wall_s else f'{wall_s / 60:.1f} min'}"
+        f" on {device} x{world} ({platform.machine()}, "
         f"{os.cpu_count()} CPU cores, "
         f"torch {torch.__version__}, {torch.get_num_threads()} threads)",
         "- Final validation: "
@@ -359,7 +368,8 @@ def main(argv: list[str] | None = None) -> int:
     except (DatasetError, WeightsError) as exc:
         print(f"train_forward: {exc}", file=sys.stderr)
         return 2
-    wall = time.perf_counter() - t0
+    timing = TrainingTime.of(history)
+    wall = timing.wall_s or time.perf_counter() - t0  # (the dynamics stage keeps no wall time)
     if rank == 0:
         val = [h for h in history if h["split"] == "val"][-1]
         model.save(
@@ -377,11 +387,14 @@ def main(argv: list[str] | None = None) -> int:
                 "device": device,
                 "world_size": world,
                 "wall_time_s": round(wall, 1),
-                "final_val": {k: round(v, 5) for k, v in val.items() if k not in ("split",)},
+                "runs": timing.runs,
+                "peak_rss_gb": timing.peak_rss_gb,
+                "final_val": {k: round(v, 5) for k, v in val.items() if k not in BOOKKEEPING},
             },
         )
         plot_history(history, work / "loss.png", LOSS_PANELS)
-        write_model_card(out, model, history, train_data, val_data, a, wall, device, world)
+        write_model_card(out, model, history, train_data, val_data, a, wall, device, world,
+                         timing)
         print(
             f"train_forward: wrote {out}.safetensors/.json/.md in {wall:.0f} s; val loss "
             f"{val['total']:.4f}, "

@@ -1,4 +1,4 @@
-"""`ros2 run ocmpc_perception train_segmentation --images DIR --masks DIR --out models/segmenter`.
+"""`ros2 run ocmpc_training train_segmentation --images DIR --masks DIR --out models/segmenter`.
 
 Pairs are PNG files of the same name in the two folders (mask: non-zero = object). Every 5th pair
 is held out; the rest is augmented with flips and 90-degree turns. Reports held-out IoU, writes the
@@ -129,7 +129,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     out.with_suffix(".md").write_text(
         f"# Model card: `{out.name}`\n\nU-Net segmenter (width {a.width}) trained by "
-        f"`ros2 run ocmpc_perception train_segmentation {' '.join(sys.argv[1:])}` on "
+        f"`ros2 run ocmpc_training train_segmentation {' '.join(sys.argv[1:])}` on "
         f"{int((~held).sum())} "
         f"annotated images ({int(held.sum())} held out) in {wall:.0f} s; held-out IoU "
         f"{score:.3f}.\n"

@@ -8,14 +8,19 @@ rest: Adam (optionally scheduled), a progress bar, train rows of running means e
 steps, validation every `val_every` steps and at the end, atomic checkpoints in `work` after each
 validation (weights + optimizer tensors as safetensors, the step, history and sampling state as
 JSON) and `resume` from them, DistributedDataParallel when `world` > 1, the loss plot. Nothing is
-pickled.
+pickled. Every history row also says how long training has run (`wall_s`, summed over resumed
+runs), in which run (`run`: 1, then 2 after the first resume, ...) and the process's peak
+resident memory so far (`peak_rss_gb`), so a model card can report a training split across
+sessions honestly.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import resource
 import sys
+import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -67,9 +72,37 @@ def save_checkpoint(
     os.replace(tmp, work / "checkpoint_state.json")
 
 
+BOOKKEEPING = ("split", "step", "wall_s", "run", "peak_rss_gb")  # history keys that are no loss
+
+
 def _postfix(row: dict) -> dict[str, str]:
     return {k: f"{v:.3f}" for k, v in row.items()
-            if k not in ("split", "step") and isinstance(v, float)}
+            if k not in BOOKKEEPING and isinstance(v, float)}
+
+
+@dataclass(frozen=True)
+class TrainingTime:
+    """What a history says about how a training ran: over every resumed run."""
+    wall_s: float  # training time summed over the runs (loading the data not counted)
+    runs: int  # 1, or how many runs it took (resumed from checkpoints)
+    peak_rss_gb: float  # the largest peak resident memory of any run
+
+    @classmethod
+    def of(cls, history: list[dict]) -> "TrainingTime":
+        rows = [h for h in history if "wall_s" in h]
+        if not rows:
+            return cls(0.0, 1, 0.0)
+        return cls(rows[-1]["wall_s"], rows[-1]["run"], max(h["peak_rss_gb"] for h in rows))
+
+    def note(self) -> str:
+        """e.g. '143.2 min (2 runs, resumed from checkpoints), peak memory 4.1 GB'."""
+        runs = f" ({self.runs} runs, resumed from checkpoints)" if self.runs > 1 else ""
+        return f"{self.wall_s / 60:.1f} min{runs}, peak memory {self.peak_rss_gb:.1f} GB"
+
+
+def peak_rss_gb() -> float:
+    """This process's peak resident memory so far (Linux reports KiB)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
 
 
 @dataclass
@@ -96,7 +129,8 @@ class Trainer:
         """Train `model` in place; returns the history (train and val rows)."""
         opt = torch.optim.Adam(model.parameters() if params is None else params, lr=self.lr)
         sched = self.schedule(opt, max(self.steps, 1)) if self.schedule else None
-        start, history = 0, []
+        start, history, prior_wall_s, run = 0, [], 0.0, 1
+        t_start = time.perf_counter()
         if self.work is not None:
             self.work.mkdir(parents=True, exist_ok=True)
         state_file = self.work / "checkpoint_state.json" if self.work is not None else None
@@ -106,6 +140,9 @@ class Trainer:
                 type(model).load(self.work / "checkpoint_model", self.device).state_dict())
             _restore_optimizer(opt, self.work / "checkpoint_optim")
             start, history = state["step"], state["history"]
+            if history:  # checkpoints from before the bookkeeping rows have no wall time
+                prior_wall_s = history[-1].get("wall_s", 0.0)
+                run = history[-1].get("run", 1) + 1
             rng.bit_generator.state = state["rng"]
             for _ in range(start if sched is not None else 0):
                 sched.step()
@@ -120,6 +157,10 @@ class Trainer:
                    disable=not self.progress or self.rank != 0, file=sys.stderr)
         running: dict[str, float] = {}
         count = 0
+        def bookkeeping() -> dict:
+            return {"wall_s": round(prior_wall_s + time.perf_counter() - t_start, 1), "run": run,
+                    "peak_rss_gb": round(peak_rss_gb(), 3)}
+
         for step in range(start + 1, self.steps + 1):
             model.train()
             losses = step_losses(net, rng)
@@ -134,13 +175,15 @@ class Trainer:
             bar.update(1)
             if step % self.log_every == 0 or step == self.steps:
                 history.append({"split": "train", "step": step,
-                                **summarize({k: v / count for k, v in running.items()})})
+                                **summarize({k: v / count for k, v in running.items()}),
+                                **bookkeeping()})
                 bar.set_postfix(_postfix(history[-1]))
                 running, count = {}, 0
             if validate is not None and (step % self.val_every == 0 or step == self.steps):
                 model.eval()
                 with torch.no_grad():
-                    history.append({"split": "val", "step": step, **validate(model)})
+                    history.append({"split": "val", "step": step, **validate(model),
+                                    **bookkeeping()})
                 if self.rank == 0 and self.work is not None:
                     save_checkpoint(self.work, model, opt, step, history,
                                     rng.bit_generator.state)
