@@ -21,7 +21,7 @@ WS := source $(INSTALL)/setup.bash
 export MUJOCO_GL := egl
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: all bootstrap build lint test test-fast demo train-recorded bench bench-report bench-flow bench-recorded bench-arm bench-camera bench-demo bench-cell bench-perception bench-cem bench-ik bench-ray bench-indirect train clean
+.PHONY: all bootstrap build lint test test-fast demo train-recorded bench bench-report bench-flow bench-recorded bench-arm bench-camera bench-demo bench-cell bench-perception bench-cem bench-ik bench-ray bench-indirect train train-paper clean
 all: test
 
 bootstrap: $(VENV)/.installed
@@ -63,7 +63,8 @@ demo: build
 	$(WS) && scripts/ros2run ocmpc_bringup demo --out out/demo
 
 # The shipped models, end to end: collect -> train (IN, w/o IN, the baselines, correction, segmenter)
-# -> evaluate -> cards.
+# -> evaluate -> cards. Its forward models are the small ones (`*_small`, 28,500 transitions);
+# `make train-paper` makes the default `forward_in` / `forward_no_in` at the paper's scale.
 # ~160 min on the 2-core CPU machine: collection ~1.5 min, the two forward models ~45 min in parallel,
 # correction ~11 min, the Imp-Plan and Imp-Inv baselines ~50 min in parallel, the Flow and Flow-GT
 # baselines ~50 min in parallel, segmenter ~1 min.
@@ -73,17 +74,17 @@ RUN := $(WS) && scripts/ros2run
 train: build
 	$(RUN) ocmpc_sim_bridge collect --out $(DATA) --videos 1000 --steps 30 --objects 1,2 --seed 0
 	$(RUN) ocmpc_sim_bridge collect --out $(TEST_DATA) --videos 100 --steps 30 --objects 1,2 --seed 1
-	$(RUN) ocmpc_training train_forward --data $(DATA) --out models/forward_in --steps 6000 --threads 1 & pid=$$!; \
-	$(RUN) ocmpc_training train_forward --data $(DATA) --out models/forward_no_in --rounds 0 --steps 6000 --threads 1; \
+	$(RUN) ocmpc_training train_forward --data $(DATA) --out models/forward_in_small --steps 6000 --threads 1 & pid=$$!; \
+	$(RUN) ocmpc_training train_forward --data $(DATA) --out models/forward_no_in_small --rounds 0 --steps 6000 --threads 1; \
 	wait $$pid
 	$(RUN) ocmpc_training train_forward --model flow --data $(DATA) --out models/flow --steps 3000 --threads 1 & pid=$$!; \
 	$(RUN) ocmpc_training train_forward --model flow_gt --data $(DATA) --out models/flow_gt --steps 3000 --threads 1; \
 	wait $$pid
-	$(RUN) ocmpc_evaluation eval_forward --data $(TEST_DATA) --model models/forward_in --no-in models/forward_no_in \
+	$(RUN) ocmpc_evaluation eval_forward --data $(TEST_DATA) --model models/forward_in_small --no-in models/forward_no_in_small \
 	  --flow models/flow --flow-gt models/flow_gt --json docs/eval_forward.json --figure docs/eval_forward.png \
-	  --card models/forward_in.md --card models/forward_no_in.md --card models/flow.md --card models/flow_gt.md
+	  --card models/forward_in_small.md --card models/forward_no_in_small.md --card models/flow.md --card models/flow_gt.md
 	$(RUN) ocmpc_training train_correction --data $(DATA) --out models/correction --steps 3000 --threads 2
-	$(RUN) ocmpc_evaluation eval_correction --data $(TEST_DATA) --model models/forward_in --correction models/correction \
+	$(RUN) ocmpc_evaluation eval_correction --data $(TEST_DATA) --model models/forward_in_small --correction models/correction \
 	  --json docs/correction_ablation.json --card models/correction.md
 	$(RUN) ocmpc_training train_forward --model implicit --data $(DATA) --out out/train/imp_plan_joint --steps 2500 --threads 2 & pid=$$!; \
 	$(RUN) ocmpc_training train_forward --model implicit_inverse --data $(DATA) --out models/imp_inv --steps 2000 --threads 1; \
@@ -93,6 +94,26 @@ train: build
 	$(RUN) ocmpc_sim_bridge make_segmentation_set --out data/segmentation_set --images 30
 	$(RUN) ocmpc_training train_segmentation --images data/segmentation_set/images \
 	  --masks data/segmentation_set/masks --out models/segmenter
+
+# The default forward models at the paper's scale (issue 27, docs/interaction.md): 10,000 videos x
+# 60 pushes (600,000 transitions, 5.8 GB of lzf shards, ~45 min here), 200 held-out videos, IN and
+# w/o IN trained side by side with the same 14,000 steps (~2.4 h here, one thread each; images
+# stream from the shards, ~4.3 GB resident each), evaluated beside the small models. Every step
+# resumes: rerunning the target keeps complete shards and continues from the checkpoints.
+PAPER_DATA := data/sim_paper
+PAPER_TEST := data/sim_paper_test
+PAPER_TRAIN = $(RUN) ocmpc_training train_forward --data $(PAPER_DATA) --steps 14000 --threads 1 --resume
+train-paper: export OCMPC_MAKE_TARGET = train-paper
+train-paper: build
+	$(RUN) ocmpc_sim_bridge collect --out $(PAPER_DATA) --videos 10000 --steps 60 --objects 1,2 --seed 100 --workers 2
+	$(RUN) ocmpc_sim_bridge collect --out $(PAPER_TEST) --videos 200 --steps 60 --objects 1,2 --seed 101 --workers 2
+	$(PAPER_TRAIN) --out models/forward_in --work out/train/paper_forward_in --rounds 1 & pid=$$!; \
+	$(PAPER_TRAIN) --out models/forward_no_in --work out/train/paper_forward_no_in --rounds 0; \
+	wait $$pid
+	$(RUN) ocmpc_evaluation eval_forward --data $(PAPER_TEST) --model models/forward_in --no-in models/forward_no_in \
+	  --also "ocmpc (IN) small=models/forward_in_small" --also "w/o IN small=models/forward_no_in_small" \
+	  --json docs/eval_forward_paper.json --figure docs/eval_forward_paper.png --doc docs/eval_forward_paper.md \
+	  --card models/forward_in.md --card models/forward_no_in.md
 
 # Learning from recordings (docs/recording.md): random pushes through the graph on the simulated
 # arm (Kinect V2 qhd with noise) recorded into shards, the shipped forward model fine-tuned on them,

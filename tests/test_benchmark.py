@@ -128,7 +128,8 @@ def test_every_method_runs_a_short_episode(cell, method):
         np.linalg.norm(cell.poses()[:, :2] - scenario.goal[:, :2], axis=1),
         atol=1e-9,
     )
-    if method in ("ocmpc", "no_interaction", "no_correction", "imp_plan", "flow", "flow_gt"):
+    if method in ("ocmpc", "no_interaction", "ocmpc_small", "no_interaction_small",
+                  "no_correction", "imp_plan", "flow", "flow_gt"):
         assert len(extras["cem"]) == 3  # the CEM record of the first plan, for the samples figure
 
 

@@ -52,6 +52,9 @@ class BenchmarkConfig:
     # packages
     forward_model: str = "models/forward_in"
     no_in_model: str = "models/forward_no_in"
+    # the forward models trained on 21x less data (issue 27), kept to compare with
+    forward_small_model: str = "models/forward_in_small"
+    no_in_small_model: str = "models/forward_no_in_small"
     correction_model: str = "models/correction"
     implicit_model: str = "models/imp_plan"
     inverse_model: str = "models/imp_inv"

@@ -28,6 +28,8 @@ COLOURS = {
     "no_correction": "C3",
     "imp_plan": "C4",
     "imp_inv": "C5",
+    "ocmpc_small": "C8",
+    "no_interaction_small": "C9",
 }
 
 
