@@ -91,13 +91,14 @@ class ShardImages:
             self._cache.popitem(last=False)
 
     def _dataset(self, path: Path):
-        """The shard's `images` dataset, opened once per process (looking it up in the file on
-        every read took a fifth of a batch's read time)."""
+        """The shard's `images` dataset, looked up in its (once opened) file on every read: a
+        dataset object kept open grows memory without bound as its chunks are read (measured:
+        +1.6 GB over 200 batches of 64 across 400 shards; a fresh lookup stays at its cache)."""
         if self._pid != os.getpid():  # a new process: its own handles
             self._files, self._pid = {}, os.getpid()
         if path not in self._files:
-            self._files[path] = open_shard(path)["images"]
-        return self._files[path]
+            self._files[path] = open_shard(path)
+        return self._files[path]["images"]
 
     def __getstate__(self) -> dict:  # to a spawned worker: no handles, no cache
         state = dict(self.__dict__)
