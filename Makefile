@@ -102,7 +102,7 @@ train: build
 # resumes: rerunning the target keeps complete shards and continues from the checkpoints.
 PAPER_DATA := data/sim_paper
 PAPER_TEST := data/sim_paper_test
-PAPER_TRAIN = $(RUN) ocmpc_training train_forward --data $(PAPER_DATA) --steps 14000 --threads 1 --resume
+PAPER_TRAIN = $(RUN) ocmpc_training train_forward --data $(PAPER_DATA) --steps 14000 --decay-from 0.6 --threads 1 --resume
 train-paper: export OCMPC_MAKE_TARGET = train-paper
 train-paper: build
 	$(RUN) ocmpc_sim_bridge collect --out $(PAPER_DATA) --videos 10000 --steps 60 --objects 1,2 --seed 100 --workers 2
@@ -247,12 +247,12 @@ INDIRECT_TITLE := indirect: B must move 10-15 cm and the finger may not touch it
 MOVED_TITLE := What the blocker suffered: around and obstacle (moved m: mover / blocker)
 bench-indirect: build
 	@mkdir -p out/bench
-	$(RUN) ocmpc_evaluation benchmark --scenario indirect --method ocmpc,no_interaction,analytic \
+	$(RUN) ocmpc_evaluation benchmark --scenario indirect --method ocmpc,no_interaction,ocmpc_small,no_interaction_small,analytic \
 	  --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --episode-log out/bench/indirect.jsonl \
 	  --json out/bench/indirect.json --no-progress
 	$(RUN) ocmpc_evaluation results_report --json out/bench/indirect.json --doc docs/interaction.md \
 	  --section "indirect=$(INDIRECT_TITLE)"
-	$(RUN) ocmpc_evaluation benchmark --scenario around,obstacle --method ocmpc,no_interaction \
+	$(RUN) ocmpc_evaluation benchmark --scenario around,obstacle --method ocmpc,no_interaction,ocmpc_small,no_interaction_small \
 	  --steps 90 --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --episode-log out/bench/moved.jsonl \
 	  --json out/bench/moved.json --no-progress
 	$(RUN) ocmpc_evaluation results_report --json out/bench/moved.json --doc docs/interaction.md \

@@ -343,3 +343,20 @@ def test_weights_resolve_by_path_without_ros_installed(tmp_path, monkeypatch):
     assert resolve_weights(str(tmp_path / "m"), "ocmpc_planner") == tmp_path / "m"
     with pytest.raises(WeightsError, match="not found"):
         resolve_weights(str(tmp_path / "missing"), "ocmpc_planner")
+
+
+def test_the_lr_stays_constant_then_decays_on_a_cosine_to_zero():
+    from ocmpc_training.trainer import constant_then_cosine
+
+    opt = torch.optim.Adam([torch.nn.Parameter(torch.zeros(1))], lr=1e-3)
+    sched = constant_then_cosine(0.6)(opt, 100)
+    lrs = []
+    for _ in range(101):
+        lrs.append(opt.param_groups[0]["lr"])
+        opt.step()
+        sched.step()
+    assert lrs[:60] == [1e-3] * 60  # until the decay starts: as without a schedule
+    assert all(a > b for a, b in zip(lrs[60:100], lrs[61:100]))
+    assert abs(lrs[80] - 0.5e-3) < 1e-9 and lrs[100] == 0.0
+    with pytest.raises(ValueError):
+        constant_then_cosine(1.0)

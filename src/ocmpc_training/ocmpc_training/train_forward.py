@@ -28,7 +28,7 @@ from ocmpc_models.forward_model import ForwardModel, ForwardModelConfig
 from ocmpc_models.implicit_model import ImplicitForwardModel, ImplicitModelConfig
 from ocmpc_models.weights_file import WeightsError
 
-from .trainer import BOOKKEEPING, Trainer, TrainingTime
+from .trainer import BOOKKEEPING, Trainer, TrainingTime, constant_then_cosine
 
 
 def _batch_losses(model, batch: dict) -> dict:
@@ -62,10 +62,12 @@ def train(
     rank: int = 0,
     world: int = 1,
     init: torch.nn.Module | None = None,
+    decay_from: float | None = None,
 ) -> tuple[torch.nn.Module, list[dict]]:
     """Train one model of `config` (the one `Trainer` loop); returns the trained model and the
     loss history (train and val rows). `init`: a trained model of this config to start from
-    (fine-tuning)."""
+    (fine-tuning). `decay_from`: the lr stays constant for that share of the steps, then
+    decays to zero on a cosine (None: constant throughout)."""
     torch.manual_seed(seed)
     rng = np.random.default_rng([seed, rank])
     model = model_class(config)(config).to(device)
@@ -83,7 +85,8 @@ def train(
 
     trainer = Trainer("train_forward", steps, lr, val_every=val_every, work=work, resume=resume,
                       panels=LOSS_PANELS, progress=progress, rank=rank, world=world,
-                      device=device)
+                      device=device,
+                      schedule=None if decay_from is None else constant_then_cosine(decay_from))
     history = trainer.fit(model, step_losses, rng, validate, summarize=_with_rmse)
     return model, history
 
@@ -198,7 +201,9 @@ def write_model_card(
         f"({train_data.videos * train_data.steps} transitions), {val_data.videos} validation "
         "videos; "
         f"{train_data.image_size} px images, up to {train_data.mask.shape[1]} objects",
-        f"- Training: {a.steps} steps, batch {a.batch}, Adam lr {a.lr}, seed {a.seed}"
+        f"- Training: {a.steps} steps, batch {a.batch}, Adam lr {a.lr}"
+        + (f" (constant for {a.decay_from:.0%} of the steps, then a cosine to 0)"
+           if a.decay_from is not None else "") + f", seed {a.seed}"
         + (" — the dynamics and the action embedding only, on features encoded once "
            "(cosine-decayed lr)" if a.dynamics_only else ""),
         f"- Wall time: {timing.note() if timing and timing.wall_s else f'{wall_s / 60:.1f} min'}"
@@ -258,6 +263,9 @@ def main(argv: list[str] | None = None) -> int:
         "--max-videos", type=int, default=None, help="use at most this many training videos"
     )
     ap.add_argument("--resume", action="store_true", help="continue from the checkpoint in --work")
+    ap.add_argument("--decay-from", type=float, default=None, metavar="FRACTION",
+                    help="keep the lr for this share of the steps, then decay it to zero on a "
+                    "cosine (default: constant lr, as the small models were trained)")
     ap.add_argument("--dynamics-only", action="store_true",
                     help="implicit models with --init: train only the dynamics (and the action "
                     "embedding), on features encoded once (ocmpc_planner/implicit_dynamics.py)")
@@ -364,7 +372,7 @@ def main(argv: list[str] | None = None) -> int:
             model, history = train(config, train_data, val_data, steps=a.steps, batch=a.batch,
                                    lr=a.lr, device=device, work=work, seed=a.seed,
                                    resume=a.resume, val_every=a.val_every, rank=rank,
-                                   world=world, init=init)
+                                   world=world, init=init, decay_from=a.decay_from)
     except (DatasetError, WeightsError) as exc:
         print(f"train_forward: {exc}", file=sys.stderr)
         return 2
@@ -383,6 +391,7 @@ def main(argv: list[str] | None = None) -> int:
                 "steps": a.steps,
                 "batch": a.batch,
                 "lr": a.lr,
+                "decay_from": a.decay_from,
                 "seed": a.seed,
                 "device": device,
                 "world_size": world,

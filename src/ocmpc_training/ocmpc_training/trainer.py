@@ -17,6 +17,7 @@ sessions honestly.
 from __future__ import annotations
 
 import json
+import math
 import os
 import resource
 import sys
@@ -98,6 +99,26 @@ class TrainingTime:
         """e.g. '143.2 min (2 runs, resumed from checkpoints), peak memory 4.1 GB'."""
         runs = f" ({self.runs} runs, resumed from checkpoints)" if self.runs > 1 else ""
         return f"{self.wall_s / 60:.1f} min{runs}, peak memory {self.peak_rss_gb:.1f} GB"
+
+
+def constant_then_cosine(decay_from: float) -> Callable[[torch.optim.Optimizer, int], object]:
+    """A schedule for `Trainer`: the lr as given for the first `decay_from` share of the steps,
+    then a cosine to zero at the last step. Until the decay starts it equals no schedule, so a
+    constant-lr run resumed with it before that point is the same as one run with it."""
+    if not 0.0 <= decay_from < 1.0:
+        raise ValueError(f"decay_from must be in [0, 1), got {decay_from}")
+
+    def schedule(opt: torch.optim.Optimizer, steps: int):
+        start = decay_from * steps
+
+        def factor(step: int) -> float:
+            if step < start:
+                return 1.0
+            return 0.5 * (1.0 + math.cos(math.pi * min(1.0, (step - start) / (steps - start))))
+
+        return torch.optim.lr_scheduler.LambdaLR(opt, factor)
+
+    return schedule
 
 
 def peak_rss_gb() -> float:
