@@ -377,7 +377,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"train_forward: {exc}", file=sys.stderr)
         return 2
     timing = TrainingTime.of(history)
-    wall = timing.wall_s or time.perf_counter() - t0  # (the dynamics stage keeps no wall time)
+    wall = timing.wall_s or time.perf_counter() - t0  # (no history rows: this run's time)
     if rank == 0:
         val = [h for h in history if h["split"] == "val"][-1]
         model.save(
