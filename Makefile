@@ -71,6 +71,7 @@ demo: build
 DATA := data/sim_l12
 TEST_DATA := data/sim_l12_test
 RUN := $(WS) && scripts/ros2run
+train: export OCMPC_MAKE_TARGET = train
 train: build
 	$(RUN) ocmpc_sim_bridge collect --out $(DATA) --videos 1000 --steps 30 --objects 1,2 --seed 0
 	$(RUN) ocmpc_sim_bridge collect --out $(TEST_DATA) --videos 100 --steps 30 --objects 1,2 --seed 1
@@ -123,6 +124,7 @@ REC_TEST := data/graph_arm_test
 # chosen on the recorded folder's own validation videos (19, 39): 1-step RMSE 2.20 px before,
 # 1.36 / 1.33 / 1.30 / 1.36 / 1.37 px after 100 ... 500 steps
 FINETUNE := --steps 300 --lr 3e-4
+train-recorded: export OCMPC_MAKE_TARGET = train-recorded
 train-recorded: build
 	$(RUN) ocmpc_bringup record_pushes --out $(REC_TRAIN) --videos 40 --pushes-per-video 10 --seed 100
 	$(RUN) ocmpc_bringup record_pushes --out $(REC_TEST) --videos 10 --pushes-per-video 20 --seed 200

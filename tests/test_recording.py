@@ -185,7 +185,8 @@ def test_a_pushing_dataset_folder_imports_into_shards_that_train(cell, tmp_path,
                           "--steps", "2", "--batch", "2", "--val-every", "2"]) == 0
     card = tuned.with_suffix(".md").read_text()
     assert f"Initialised from `{model}` (trained on `{out}`: 1 videos x 4 pushes, 3 steps" in card
-    assert card.count(f"`{out}`") == 3 and "make train-recorded" in card
+    # no make target is claimed unless the run says it is one's (OCMPC_MAKE_TARGET)
+    assert card.count(f"`{out}`") == 3 and "(part of `make" not in card
 
 
 @pytest.mark.parametrize("line, message", [
