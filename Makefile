@@ -166,7 +166,9 @@ BENCH_EPISODES ?= 100
 BENCH_SEED ?= 1000
 BENCH_SCENARIOS := one_object,two_objects,obstacle
 # every method but the Flow baselines, whose CEM plans take ~10 s each on this CPU (bench-flow)
-BENCH_METHODS := ocmpc,analytic,analytic_oracle,no_interaction,no_correction,imp_plan,imp_inv
+BENCH_METHODS := ocmpc,analytic,analytic_oracle,no_interaction,no_correction,imp_plan,imp_inv,$(SMALL_METHODS)
+# ocmpc and its w/o-IN ablation with the forward models trained on 21x less data (issue 27)
+SMALL_METHODS := ocmpc_small,no_interaction_small
 HARDER_SCENARIOS := three_objects,four_objects,around
 BENCH_SUPPLEMENTS := \
   --supplement "Three and four objects, and around a blocker that must stay (the paper's harder subset); 90 pushes=out/bench/harder.json" \
@@ -181,8 +183,9 @@ FLOW_TITLE := The Flow baselines (make bench-flow), the main table's scenarios a
 FLOW_SUPPLEMENT = $(if $(wildcard out/bench/flow.json),--supplement "$(FLOW_TITLE)=out/bench/flow.json")
 bench: build
 	@mkdir -p out/bench
-	$(RUN) ocmpc_evaluation benchmark --scenario $(HARDER_SCENARIOS) --method ocmpc,no_interaction,analytic \
-	  --steps 90 --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --json out/bench/harder.json
+	$(RUN) ocmpc_evaluation benchmark --scenario $(HARDER_SCENARIOS) --method ocmpc,no_interaction,analytic,$(SMALL_METHODS) \
+	  --steps 90 --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --json out/bench/harder.json \
+	  --episode-log out/bench/harder.jsonl
 	$(RUN) ocmpc_evaluation interaction_probe --episodes-json out/bench/harder.json --doc docs/interaction.md
 	$(RUN) ocmpc_evaluation benchmark --scenario $(BENCH_SCENARIOS) --method ocmpc --horizon-cost final \
 	  --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --json out/bench/final_cost.json
@@ -199,7 +202,7 @@ bench: build
 	$(RUN) ocmpc_evaluation benchmark --scenario two_objects --method ocmpc --workers 1 --threads 2 \
 	  --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --json out/bench/one_worker.json
 	$(RUN) ocmpc_evaluation benchmark --scenario $(BENCH_SCENARIOS) --method $(BENCH_METHODS) --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) \
-	  --json out/bench/results.json --figures docs \
+	  --json out/bench/results.json --episode-log out/bench/results.jsonl --figures docs \
 	  $(BENCH_SUPPLEMENTS) $(FLOW_SUPPLEMENT)
 
 # docs/results.md again from the runs' JSON files (after editing docs/results_notes.md; no episodes)
@@ -249,12 +252,12 @@ INDIRECT_TITLE := indirect: B must move 10-15 cm and the finger may not touch it
 MOVED_TITLE := What the blocker suffered: around and obstacle (moved m: mover / blocker)
 bench-indirect: build
 	@mkdir -p out/bench
-	$(RUN) ocmpc_evaluation benchmark --scenario indirect --method ocmpc,no_interaction,ocmpc_small,no_interaction_small,analytic \
+	$(RUN) ocmpc_evaluation benchmark --scenario indirect --method ocmpc,no_interaction,$(SMALL_METHODS),analytic \
 	  --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --episode-log out/bench/indirect.jsonl \
 	  --json out/bench/indirect.json --no-progress
 	$(RUN) ocmpc_evaluation results_report --json out/bench/indirect.json --doc docs/interaction.md \
 	  --section "indirect=$(INDIRECT_TITLE)"
-	$(RUN) ocmpc_evaluation benchmark --scenario around,obstacle --method ocmpc,no_interaction,ocmpc_small,no_interaction_small \
+	$(RUN) ocmpc_evaluation benchmark --scenario around,obstacle --method ocmpc,no_interaction,$(SMALL_METHODS) \
 	  --steps 90 --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --episode-log out/bench/moved.jsonl \
 	  --json out/bench/moved.json --no-progress
 	$(RUN) ocmpc_evaluation results_report --json out/bench/moved.json --doc docs/interaction.md \

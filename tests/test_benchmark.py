@@ -257,6 +257,15 @@ def test_an_episode_log_resumes_a_run_and_refuses_other_settings(tmp_path, capsy
     log.write_text("\n".join([json.dumps(settings), *lines[1:]]) + "\n")
     with pytest.raises(SystemExit, match="other settings: weights"):
         benchmark.main([*args, "--episodes", "2"])
+    # with --figures the episode drawn for them runs again (the log keeps no frames); the others
+    # are read back
+    figures_log, figures = tmp_path / "figures.jsonl", tmp_path / "figures"
+    with_figures = [*args[:-1], str(figures_log), "--episodes", "2", "--figures", str(figures)]
+    benchmark.main([*with_figures, "--json", str(tmp_path / "third.json")])
+    benchmark.main([*with_figures, "--json", str(tmp_path / "fourth.json")])
+    fourth = json.loads((tmp_path / "fourth.json").read_text())
+    assert fourth["config"]["episodes_from_log"] == 1 and fourth["rows"][0]["episodes"] == 2
+    assert (figures / "results_strip_one_object.png").stat().st_size > 1000
 
 
 def test_one_registry_names_each_methods_weights_and_the_cli_reads_it(capsys):

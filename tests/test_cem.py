@@ -54,7 +54,11 @@ def test_starts_are_drawn_near_the_objects_first():
     anchors = np.array([[0.5, -0.15], [0.8, 0.15]])
     planner = CrossEntropyPlanner(ENV, CEMConfig(iterations=1), seed=3)
     result = planner.plan(lambda p: torch.zeros(len(p)), anchors=anchors)
-    starts = result.history[0]["samples"][:, :, 0].reshape(-1, 2)
+    samples = result.history[0]["samples"]
+    chains = int(round(planner.config.chain_fraction * len(samples)))
+    # every push of the independent samples, and the first of each chain (the rest follow it)
+    starts = np.concatenate([samples[: len(samples) - chains, :, 0].reshape(-1, 2),
+                             samples[len(samples) - chains :, 0, 0]])
     nearest = np.min(np.linalg.norm(starts[:, None] - anchors[None], axis=-1), axis=1)
     assert np.median(nearest) < 0.06
 
@@ -101,3 +105,39 @@ def test_a_non_greedy_plan_appears_where_the_greedy_push_collides():
         f"CEM first push {first.round(3).tolist()}, B moved {b_moved_plan:.3f} m vs greedy "
         f"{b_moved_greedy:.3f} m"
     )
+
+
+def test_chained_samples_start_each_push_where_the_one_before_ended():
+    anchors = np.array([[0.6, 0.0]])
+    config = CEMConfig(samples=100, iterations=1, horizon=4, chain_fraction=0.5)
+    result = CrossEntropyPlanner(ENV, config, seed=4).plan(
+        lambda p: torch.zeros(len(p)), anchors=anchors)
+    samples = result.history[0]["samples"]  # (S, H, 2, 2)
+    continued = np.linalg.norm(samples[:, 1:, 0] - samples[:, :-1, 1], axis=-1).max(1) < 1e-6
+    inside = np.array([all(ENV.x_min < x < ENV.x_max and ENV.y_min < y < ENV.y_max
+                           for x, y in seq.reshape(-1, 2)) for seq in samples])
+    # the last half are chains (those that stay off the envelope's edge, where clipping bends
+    # them, continue exactly); the first half are drawn push by push and do not
+    assert continued[50:][inside[50:]].all() and inside[50:].sum() > 25
+    assert not continued[:50].any()
+    lengths = np.linalg.norm(samples[50:, :, 1] - samples[50:, :, 0], axis=-1)
+    assert np.allclose(lengths[inside[50:]], ENV.max_length_m, atol=1e-5)
+
+
+def test_a_chain_reaches_a_goal_no_single_push_sequence_of_independent_starts_finds():
+    # one object pushed in a line: the cost is where the finger ends, 20 cm away from a start
+    # that must lie on the object; chains find the straight stroke far more often
+    anchors = np.array([[0.55, -0.10]])
+    goal = torch.tensor([0.55 + 0.20, -0.10])
+
+    def cost(pushes: torch.Tensor) -> torch.Tensor:
+        on_object = torch.linalg.norm(pushes[:, 0, 0] - torch.tensor([0.55, -0.10]), dim=-1)
+        continued = torch.linalg.norm(pushes[:, 1:, 0] - pushes[:, :-1, 1], dim=-1).sum(1)
+        return (torch.linalg.norm(pushes[:, -1, 1] - goal, dim=-1) + on_object + continued)
+
+    def best(fraction: float) -> float:
+        config = CEMConfig(samples=200, iterations=1, horizon=4, chain_fraction=fraction)
+        return float(np.median([CrossEntropyPlanner(ENV, config, seed=s).plan(
+            cost, anchors=anchors).cost for s in range(5)]))
+
+    assert best(0.5) < 0.5 * best(0.0)

@@ -65,15 +65,18 @@ def test_the_planner_samples_and_sends_only_pushes_that_keep_clear(cell, seed):
     assert mpc.config.keep_out == (1,) and mpc.config.goal_objects == (1,)
     radius = mpc.config.keep_out_radius_m
     assert radius == pytest.approx(cell.objects[1].bounding_radius + 0.015)
+    # the search keeps a margin beyond the executors' radius (the estimate may be a few mm off)
+    planned = radius + mpc.config.keep_out_margin_m
+    assert mpc.config.keep_out_margin_m > 0
     _start(cell, scenario, sensor, mpc)
     push, _, record = mpc.plan()
     b_now = mpc.pixels_to_metres(mpc.tracker.b)[1]
-    assert stroke_clearance(push[0], push[1], b_now[None])[0] >= radius
+    assert stroke_clearance(push[0], push[1], b_now[None])[0] >= planned
     for it in record.history:  # every sequence the search kept has a first push clear of B
         finite = np.isfinite(it["costs"])
         assert finite.any()
         first = it["samples"][finite, 0]
-        assert (stroke_clearance(first[:, 0], first[:, 1], b_now[None])[:, 0] >= radius).all()
+        assert (stroke_clearance(first[:, 0], first[:, 1], b_now[None])[:, 0] >= planned).all()
     # the search's starts were drawn around A only: the first iteration's starts are near A
     starts = record.history[0]["samples"][:, 0, 0]
     a, b = scenario.start[0, :2], scenario.start[1, :2]
@@ -127,8 +130,10 @@ def test_greedy_never_pushes_a_keep_out_object_and_says_when_no_push_keeps_clear
 
 def test_the_world_refuses_a_push_into_a_keep_out_object(cell):
     """The benchmark's executor check: a controller that pushes B straight gets every such push
-    refused and B does not move."""
+    refused, B does not move, and the controller observes the next frame without the push's
+    prediction (nothing moved: as the tracker node drops it on a `rejected` answer)."""
     scenario = make_scenario(cell, "indirect", 1004, 0.225)
+    observed = []
 
     class PushesB:
         def start(self, *a):
@@ -136,10 +141,10 @@ def test_the_world_refuses_a_push_into_a_keep_out_object(cell):
 
         def plan(self):
             b = cell.poses()[1, :2]
-            return np.stack([b - [0.06, 0.0], b + [0.0, 0.0]]), None, None
+            return np.stack([b - [0.06, 0.0], b + [0.0, 0.0]]), np.ones((2, 2)), None
 
-        def observe(self, *a):
-            pass
+        def observe(self, rgb, predicted_px, *a):
+            observed.append(predicted_px)
 
         def estimated_distances_m(self):
             return np.array([0.0, 1.0])
@@ -151,6 +156,7 @@ def test_the_world_refuses_a_push_into_a_keep_out_object(cell):
     record, _ = benchmark.run_episode(cell, scenario, "analytic", PushesB(), steps=3,
                                       stop_m=0.01)
     assert record.refused_pushes == 3
+    assert observed == [None] * 3
     np.testing.assert_allclose(cell.poses()[1, :2], before, atol=1e-6)
     assert record.max_displacement_m[1] < 1e-6
 

@@ -101,6 +101,9 @@
     iterations: 3
     # planning horizon H
     horizon: 5
+    # share of the CEM's samples around the objects that are chained pushes (each starts where the
+    # one before it ended)
+    chain_fraction: 0.5
     # plans without progress before the wider search (0: never)
     stall_steps: 3
     # wider search: CEM samples
@@ -133,6 +136,9 @@
     # the objects whose goals count (cost and done), comma-separated indices; the others are
     # tools that may end anywhere (empty: all count)
     goal_objects: ''
+    # plans keep this much more than keep_out_radius_m from a keep-out object's estimate (the
+    # executors check its true place)
+    keep_out_margin_m: 0.01
     # 'fast' (the forward model's rollout rearranged, same outputs) or 'eager' (the model as
     # trained: the reference)
     rollout: fast

@@ -63,6 +63,8 @@ class BenchmarkConfig:
     feature_weight: float = 100.0
     horizon_cost: str = "all_steps"
     fresh_fraction: float = 0.5
+    chain_fraction: float = 0.5  # as CEMConfig: share of the fresh samples that are chains
+    keep_out_margin_m: float = 0.01  # ocmpc family: planned this much clear of the keep-out radius
     samples: int = 200  # CEM samples per iteration (the paper's; fewer: a quick look)
     stall_steps: int = 3  # plans without progress before the wider search (0: never)
     turn_goals: bool = False  # goal yaw drawn at random instead of kept
@@ -150,12 +152,15 @@ def build_controller(method: str, cell, config: BenchmarkConfig, seed: int, bank
         raise ValueError(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
     sensor = sensor or CellSensor(cell, sim_camera(config), seed)
     mpc_config = MPCConfig(
-        CEMConfig(samples=config.samples, fresh_fraction=config.fresh_fraction),
+        CEMConfig(samples=config.samples, fresh_fraction=config.fresh_fraction,
+                  chain_fraction=config.chain_fraction),
+        stall_cem=replace(MPCConfig().stall_cem, chain_fraction=config.chain_fraction),
         feature_weight=config.feature_weight,
         horizon_cost=config.horizon_cost,
         stall_steps=config.stall_steps,
         compile=config.compile,
-        **({"keep_out": scenario.keep_out, "keep_out_radius_m": keep_out_radius_m(cell, scenario)}
+        **({"keep_out": scenario.keep_out, "keep_out_radius_m": keep_out_radius_m(cell, scenario),
+            "keep_out_margin_m": config.keep_out_margin_m}
            if scenario is not None and scenario.keep_out else {}),
         goal_objects=scenario.goal_objects if scenario is not None else (),
     )
@@ -213,15 +218,19 @@ def run_episode(
         if isinstance(outcome, Report) and episode.finished:
             break  # non-finite plans ended the episode
         planned = outcome if isinstance(outcome, PlannedPush) else None  # None: a skipped step
+        executed = False
         if planned is not None and _breaks_keep_out(cell, scenario, radius, planned.push):
             record.refused_pushes += 1  # refused as an executor would: the push did not happen
         elif planned is not None:
             pushed = cell.push(planned.push[0], planned.push[1])
-            record.refused_pushes += not pushed.executed
-            if pushed.executed and cell.last_execution is not None:  # the arm did it
+            executed = pushed.executed
+            record.refused_pushes += not executed
+            if executed and cell.last_execution is not None:  # the arm did it
                 record.arm_link_contacts += cell.last_execution.link_contacts
                 record.robot_s += cell.last_execution.duration_s
-        predicted = None if planned is None else planned.predicted_px
+        # a push that did not happen has no prediction to correct (the tracker node drops it on a
+        # `not executed` / `rejected` answer too: push_window.py)
+        predicted = planned.predicted_px if executed else None
         rgb = sensor.see(cell.render(depth=False, segmentation=False).rgb)
         distances, centres_px = true_state()
         xy = np.array([o.xy for o in cell.object_states()])
@@ -411,6 +420,18 @@ def main(argv: list[str] | None = None) -> None:
         help="share of warm-started CEM samples drawn around the objects",
     )
     ap.add_argument(
+        "--chain-fraction",
+        type=float,
+        default=BenchmarkConfig.chain_fraction,
+        help="share of the CEM's samples around the objects that are chained pushes",
+    )
+    ap.add_argument(
+        "--keep-out-margin",
+        type=float,
+        default=BenchmarkConfig.keep_out_margin_m,
+        help="ocmpc family: plan this much (m) clear of the executors' keep-out radius",
+    )
+    ap.add_argument(
         "--stall-steps",
         type=int,
         default=BenchmarkConfig.stall_steps,
@@ -515,6 +536,8 @@ def main(argv: list[str] | None = None) -> None:
         feature_weight=a.feature_weight,
         horizon_cost=a.horizon_cost,
         fresh_fraction=a.fresh_fraction,
+        chain_fraction=a.chain_fraction,
+        keep_out_margin_m=a.keep_out_margin,
         stall_steps=a.stall_steps,
         turn_goals=a.turn_goals,
         associate=a.associate,
@@ -546,8 +569,12 @@ def main(argv: list[str] | None = None) -> None:
             log = EpisodeLog(a.episode_log, settings)
         except ValueError as e:
             raise SystemExit(f"benchmark: {e}") from None
-        logged = [j for j in jobs if (j.scenario, j.method, j.seed) in log]
-        jobs = [j for j in jobs if (j.scenario, j.method, j.seed) not in log]
+        # an episode drawn for the figures runs again: the log keeps no frames
+        rerun = {(j.scenario, j.method, j.seed) for j in jobs if j.keep_frames}
+        logged = [j for j in jobs if (j.scenario, j.method, j.seed) in log
+                  and (j.scenario, j.method, j.seed) not in rerun]
+        jobs = [j for j in jobs if (j.scenario, j.method, j.seed) not in log
+                or (j.scenario, j.method, j.seed) in rerun]
         print(f"benchmark: {len(logged)} episode(s) already in {a.episode_log}, "
               f"{len(jobs)} to run", file=sys.stderr)
     print(
@@ -565,6 +592,8 @@ def main(argv: list[str] | None = None) -> None:
     errors: list[str] = []
     if log is not None:
         for (s, m, seed), record in log.records.items():
+            if (s, m, seed) in rerun:
+                continue
             if s in scenarios and m in methods and a.seed <= seed < a.seed + a.episodes:
                 records.setdefault((s, m), []).append(record)
         errors += [f"{s} seed {seed}: {why}" for (s, m, seed), why in log.skipped.items()

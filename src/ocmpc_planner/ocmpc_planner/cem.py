@@ -31,10 +31,20 @@ class CEMConfig:
     min_std: float = 1e-3  # keeps the refit Gaussian from collapsing to a point
     # on a warm start, this share of the first samples is drawn around the anchors
     fresh_fraction: float = 0.5
+    # this share of the samples drawn around the anchors are chains: each push after the first
+    # starts where the one before it ended and turns its direction a little, so the finger keeps
+    # pushing what it pushed (a stroke longer than one push, or an object driven into another);
+    # independent starts around the objects' current centres rarely meet an object again once
+    # the first push has moved it
+    chain_fraction: float = 0.5
+    chain_turn_rad: float = 0.3  # std of the turn between a chain's pushes
 
     def __post_init__(self) -> None:
         if not 1 <= self.elites <= self.samples:
             raise ValueError(f"need 1 <= elites <= samples, got {self.elites} and {self.samples}")
+        if not (0.0 <= self.chain_fraction <= 1.0 and 0.0 <= self.fresh_fraction <= 1.0):
+            raise ValueError("fresh_fraction and chain_fraction must be within [0, 1], got "
+                             f"{self.fresh_fraction} and {self.chain_fraction}")
         if self.iterations < 1 or self.horizon < 1:
             raise ValueError("iterations and horizon must be >= 1")
 
@@ -61,6 +71,16 @@ def to_pushes(params: torch.Tensor, envelope: PushEnvelope) -> torch.Tensor:
     return torch.stack([start, end], dim=-2)
 
 
+def chain(first: torch.Tensor, turns: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor:
+    """Push sequences that continue a first push: (C, 4) [sx, sy, dx, dy], (C, H-1) turns (rad)
+    and (C, H-1) lengths (m) -> (C, H, 4), each push starting where the one before it ended."""
+    angle = torch.atan2(first[:, 3], first[:, 2])[:, None] + torch.cumsum(turns, 1)
+    d = torch.stack([torch.cos(angle), torch.sin(angle)], -1) * lengths[..., None]
+    d = torch.cat([first[:, None, 2:], d], 1)  # (C, H, 2)
+    starts = first[:, None, :2] + torch.cumsum(d, 1) - d
+    return torch.cat([starts, d], -1)
+
+
 class CrossEntropyPlanner:
     """`cost_fn((S, H, 2, 2) pushes in metres) -> (S,)` scores sequences; lower is better."""
 
@@ -79,6 +99,17 @@ class CrossEntropyPlanner:
             else np.mean(anchors, axis=0)
         )
         return np.tile(np.array([*centre, 0.0, 0.0]), (H, 1))
+
+    def _chains(self, first: torch.Tensor) -> torch.Tensor:
+        """(C, 4) first pushes -> (C, H, 4) chains: full-length pushes, small turns."""
+        c, g = self.config, self.generator
+        n, steps = len(first), c.horizon - 1
+        first = first.clone()
+        length = torch.linalg.norm(first[:, 2:], dim=1, keepdim=True).clamp(min=1e-9)
+        first[:, 2:] *= self.envelope.max_length_m / length
+        turns = c.chain_turn_rad * torch.randn(n, steps, generator=g, dtype=torch.float64)
+        lengths = torch.full((n, steps), self.envelope.max_length_m, dtype=torch.float64)
+        return chain(first, turns, lengths)
 
     def warm_start(self, previous: CEMResult) -> np.ndarray:
         """The previous mean without its executed first step, the last step repeated at the end."""
@@ -124,6 +155,9 @@ class CrossEntropyPlanner:
                     params[S - fresh :, :, 2:] = half * torch.randn(
                         fresh, H, 2, generator=g, dtype=torch.float64
                     )
+                chains = int(round(c.chain_fraction * fresh))
+                if chains and H > 1:
+                    params[S - chains :] = self._chains(params[S - chains :, 0])
             pushes = to_pushes(params, env)
             params = torch.cat(
                 [pushes[..., 0, :], pushes[..., 1, :] - pushes[..., 0, :]], -1

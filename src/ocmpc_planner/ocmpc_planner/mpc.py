@@ -61,14 +61,20 @@ class MPCConfig:
     # or the sequence is out; the search's starts are drawn around the other objects only
     keep_out: tuple[int, ...] = ()
     keep_out_radius_m: float = 0.07
+    # sampled sequences keep this much more than the executors' radius: the best plans lie on the
+    # radius, and the estimate of a shoved object is a few mm off, so the executor (which checks
+    # the object's true place) would refuse about every other one
+    keep_out_margin_m: float = 0.01
     # the objects whose goals the cost counts (empty: all); the others are tools, free to end
     # anywhere (the episode's `goal_objects` says the same for "done")
     goal_objects: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
-        if any(int(k) < 0 for k in self.keep_out) or not self.keep_out_radius_m > 0:
-            raise ValueError(f"keep_out must be object indices >= 0 and keep_out_radius_m "
-                             f"positive, got {self.keep_out} and {self.keep_out_radius_m}")
+        if any(int(k) < 0 for k in self.keep_out) or not self.keep_out_radius_m > 0 \
+                or self.keep_out_margin_m < 0:
+            raise ValueError(f"keep_out must be object indices >= 0, keep_out_radius_m positive "
+                             f"and keep_out_margin_m >= 0, got {self.keep_out}, "
+                             f"{self.keep_out_radius_m} and {self.keep_out_margin_m}")
         if self.horizon_cost not in ("final", "all_steps"):
             raise ValueError(
                 f"horizon_cost must be 'final' or 'all_steps', got {self.horizon_cost!r}"
@@ -258,14 +264,15 @@ class ObjectCentricMPC(TrackedState):
                        tuple(f"object {k}" for k in keep))
 
     def _touches_keep_out(self, pushes_m: torch.Tensor, centres_px: torch.Tensor) -> torch.Tensor:
-        """(S,) bool: whether any push of a sequence passes within the keep-out radius of a
-        keep-out object's centre before that push. pushes_m (S, H, 2, 2); centres_px (S, H, K,
-        2), predicted."""
+        """(S,) bool: whether any push of a sequence passes within the keep-out radius (and the
+        planning margin) of a keep-out object's centre before that push. pushes_m (S, H, 2, 2);
+        centres_px (S, H, K, 2), predicted."""
         S, H, K = centres_px.shape[:3]
         centres_m = self.pixels_to_metres(centres_px.reshape(-1, 2).cpu().numpy())
         p = pushes_m.cpu().numpy()
         gap = stroke_clearance(p[:, :, 0], p[:, :, 1], centres_m.reshape(S, H, K, 2))
-        return torch.from_numpy((gap < self.config.keep_out_radius_m).any((1, 2))).to(
+        radius = self.config.keep_out_radius_m + self.config.keep_out_margin_m
+        return torch.from_numpy((gap < radius).any((1, 2))).to(
             pushes_m.device)
 
     def _current_state(self) -> tuple[ObjectStates, torch.Tensor]:

@@ -58,6 +58,9 @@ def declare_planner_parameters(node: Node) -> PlannerSettings:
     declare("elites", cem.elites, int_range("CEM elites K", 1, 10000))
     declare("iterations", cem.iterations, int_range("CEM iterations tau", 1, 100))
     declare("horizon", cem.horizon, int_range("planning horizon H", 1, 50))
+    declare("chain_fraction", cem.chain_fraction, float_range(
+        "share of the CEM's samples around the objects that are chained pushes (each starts "
+        "where the one before it ended)", 0.0, 1.0))
     wide = MPCConfig().stall_cem
     declare("stall_steps", MPCConfig.stall_steps, int_range(
         "plans without progress before the wider search (0: never)", 0, 1000))
@@ -124,6 +127,9 @@ def declare_planner_parameters(node: Node) -> PlannerSettings:
                     "the others are tools that may end anywhere (empty: all count)",
         read_only=True))
     keep_out_radius_m = declare_keep_out_radius(node)
+    declare("keep_out_margin_m", MPCConfig.keep_out_margin_m, float_range(
+        "plans keep this much more than keep_out_radius_m from a keep-out object's estimate (the "
+        "executors check its true place)", 0.0, 0.5))
     p = lambda n: node.get_parameter(n).value  # noqa: E731
     device = str(p("device"))
     if device.startswith("cuda"):
@@ -137,16 +143,19 @@ def declare_planner_parameters(node: Node) -> PlannerSettings:
             elites=p("elites"),
             iterations=p("iterations"),
             horizon=p("horizon"),
+            chain_fraction=p("chain_fraction"),
         ),
         feature_weight=p("feature_weight"),
         horizon_cost=str(p("horizon_cost")),
         stall_steps=p("stall_steps"),
         stall_cem=CEMConfig(samples=p("stall_samples"), elites=p("elites"),
-                            iterations=p("stall_iterations"), horizon=p("horizon")),
+                            iterations=p("stall_iterations"), horizon=p("horizon"),
+                            chain_fraction=p("chain_fraction")),
         rollout=str(p("rollout")),
         compile=bool(p("compile")) and str(p("rollout")) == "fast",
         keep_out=object_indices(p("keep_out"), "keep_out"),
         keep_out_radius_m=keep_out_radius_m,
+        keep_out_margin_m=p("keep_out_margin_m"),
         goal_objects=object_indices(p("goal_objects"), "goal_objects"),
     )
     episode = EpisodeConfig(p("success_m"), p("max_steps"), p("max_plan_failures"),
