@@ -5,8 +5,9 @@ pushes unrolled without looking at any later image; the error of the predicted c
 1, 5 and 10, in pixels and in cm on the table (through the recorded camera). Models: the learned
 model (IN), the "w/o IN" ablation, the paper's analytic baseline, and "no motion" for scale.
 Windows are split into "collided" (at some step of the window two or more objects moved > 2 mm,
-i.e. the push was passed on) and "not collided". Writes a JSON table and a figure of unrolled
-predictions next to the truth.
+i.e. the push was passed on) and "not collided"; "shoved" scores, in those windows, only the
+objects moved by another object. Writes a JSON table and a figure of unrolled predictions next
+to the truth.
 """
 
 from __future__ import annotations
@@ -29,6 +30,8 @@ from ocmpc_models.weights_file import WeightsError
 
 HORIZONS = (1, 5, 10)
 MOVED_M = 0.002
+SHOVED = ("shoved: in those windows, only the objects that moved more than 2 mm at a push that "
+          "moved another object more (pushed on by it, not by the finger)")
 OBJECT_TOP_Z = 0.035  # centres are top-face projections: convert px -> metres on this plane
 
 
@@ -42,6 +45,18 @@ def collided_windows(
     multi = step_moves.sum(-1) >= 2  # (V, T)
     t = starts[:, None] + np.arange(horizon)[None]
     return multi[videos[:, None], t].any(1)
+
+
+def shoved_objects(
+    data: TransitionData, starts: np.ndarray, videos: np.ndarray, horizon: int
+) -> np.ndarray:
+    """(W, N): which objects, within [t, t + horizon), moved more than MOVED_M at a step in
+    which another object moved more: pushed on by another object rather than by the finger
+    (the shoved ones, whose motion only a model of interaction can predict)."""
+    d = np.nan_to_num(np.linalg.norm(np.diff(data.centres_m, axis=1), axis=-1))  # (V, T, N)
+    shoved = (d > MOVED_M) & (d < d.max(-1, keepdims=True))
+    t = starts[:, None] + np.arange(horizon)[None]
+    return shoved[videos[:, None], t].any(1)
 
 
 @torch.no_grad()
@@ -108,6 +123,7 @@ def summarise(data: TransitionData, result: dict, camera: CameraModel) -> list[d
     rows = []
     for h in HORIZONS:
         collided = collided_windows(data, result["starts"], result["videos"], h)
+        shoved = shoved_objects(data, result["starts"], result["videos"], h)
         for name, err in result["errors"].items():
             e_px = err[:, h - 1]
             pred = result["predictions"][name][:, h - 1]
@@ -136,6 +152,11 @@ def summarise(data: TransitionData, result: dict, camera: CameraModel) -> list[d
                         "error_cm": float(np.nanmean(e_cm[sel])) if sel.any() else None,
                     }
                 )
+            # the shoved objects alone (object-level selection): where interaction decides
+            rows.append({"model": name, "steps": h, "split": "shoved",
+                         "windows": int(shoved.any(1).sum()),
+                         "error_px": float(np.nanmean(e_px[shoved])) if shoved.any() else None,
+                         "error_cm": float(np.nanmean(e_cm[shoved])) if shoved.any() else None})
     return rows
 
 
@@ -207,7 +228,7 @@ def markdown_table(rows: list[dict], models: list[str]) -> str:
         + " |"
     )
     lines = [head, "|" + "---|" * (3 + len(HORIZONS))]
-    for split in ("all", "collided", "not_collided"):
+    for split in ("all", "collided", "not_collided", "shoved"):
         for name in models:
             cells = [
                 next(
@@ -242,8 +263,7 @@ def write_card_section(
         f"({data.videos} held-out videos x {data.steps} pushes): mean error of the predicted "
         "centre after "
         "k pushes unrolled from the true state, over all objects; collided = a window in which "
-        "some push "
-        f"moved two or more objects.\n\n{table}\n\nFigure: `{figure}`\n"
+        f"some push moved two or more objects; {SHOVED}.\n\n{table}\n\nFigure: `{figure}`\n"
     )
     card.write_text(text)
 
@@ -258,7 +278,7 @@ def write_doc(path: Path, table: str, a: argparse.Namespace, data: TransitionDat
         f"{data.videos} held-out videos x {data.steps} pushes, {len(result['starts'])} windows "
         "with every object seen in every frame; mean error of the predicted centre after k "
         "pushes unrolled from the first frame's centres, against the centres in the data "
-        "(collided: a window in which some push moved two or more objects).\n\n"
+        f"(collided: a window in which some push moved two or more objects; {SHOVED}).\n\n"
         f"{table}\n\n![unrolled predictions]({figure.name})\n")
 
 
