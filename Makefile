@@ -21,7 +21,7 @@ WS := source $(INSTALL)/setup.bash
 export MUJOCO_GL := egl
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: all bootstrap build lint test test-fast demo train-recorded bench bench-report bench-flow bench-recorded bench-arm bench-camera bench-demo bench-cell bench-perception bench-cem bench-ik bench-ray bench-indirect train train-paper clean
+.PHONY: all bootstrap build lint test test-fast demo train-recorded bench bench-report bench-flow bench-recorded bench-arm bench-camera bench-demo bench-cell bench-perception bench-cem bench-ik bench-ray bench-indirect bench-models train train-paper clean
 all: test
 
 bootstrap: $(VENV)/.installed
@@ -262,6 +262,22 @@ bench-indirect: build
 	  --json out/bench/moved.json --no-progress
 	$(RUN) ocmpc_evaluation results_report --json out/bench/moved.json --doc docs/interaction.md \
 	  --section "blocker_moved=$(MOVED_TITLE)"
+
+# The main table's and the harder scenarios with the paper-scale forward models beside the small
+# ones (issue 27), as sections of docs/interaction.md; resumable (episode logs). ~90 min here.
+MODEL_METHODS := ocmpc,no_interaction,$(SMALL_METHODS),analytic
+bench-models: build
+	@mkdir -p out/bench
+	$(RUN) ocmpc_evaluation benchmark --scenario $(HARDER_SCENARIOS) --method ocmpc,no_interaction,analytic,$(SMALL_METHODS) \
+	  --steps 90 --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --json out/bench/harder.json \
+	  --episode-log out/bench/harder.jsonl --no-progress
+	$(RUN) ocmpc_evaluation results_report --json out/bench/harder.json --doc docs/interaction.md \
+	  --section "models_harder=Three and four objects, around: the paper-scale models beside the small ones (90 pushes)"
+	$(RUN) ocmpc_evaluation benchmark --scenario $(BENCH_SCENARIOS) --method $(MODEL_METHODS) \
+	  --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --json out/bench/models_main.json \
+	  --episode-log out/bench/models_main.jsonl --no-progress
+	$(RUN) ocmpc_evaluation results_report --json out/bench/models_main.json --doc docs/interaction.md \
+	  --section "models_main=The main table's scenarios: the paper-scale models beside the small ones (60 pushes)"
 
 bench-arm: build
 	@mkdir -p out/bench

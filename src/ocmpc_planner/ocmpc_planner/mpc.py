@@ -62,8 +62,8 @@ class MPCConfig:
     keep_out: tuple[int, ...] = ()
     keep_out_radius_m: float = 0.07
     # sampled sequences keep this much more than the executors' radius: the best plans lie on the
-    # radius, and the estimate of a shoved object is a few mm off, so the executor (which checks
-    # the object's true place) would refuse about every other one
+    # radius and the estimate of a shoved object is 2-4 mm off, so the executors (which check its
+    # true place) refused ~4 pushes an `indirect` episode without it (docs/interaction.md)
     keep_out_margin_m: float = 0.01
     # the objects whose goals the cost counts (empty: all); the others are tools, free to end
     # anywhere (the episode's `goal_objects` says the same for "done")
