@@ -166,9 +166,9 @@ BENCH_EPISODES ?= 100
 BENCH_SEED ?= 1000
 BENCH_SCENARIOS := one_object,two_objects,obstacle
 # every method but the Flow baselines, whose CEM plans take ~10 s each on this CPU (bench-flow)
-BENCH_METHODS := ocmpc,analytic,analytic_oracle,no_interaction,no_correction,imp_plan,imp_inv,$(SMALL_METHODS)
 # ocmpc and its w/o-IN ablation with the forward models trained on 21x less data (issue 27)
 SMALL_METHODS := ocmpc_small,no_interaction_small
+BENCH_METHODS := ocmpc,analytic,analytic_oracle,no_interaction,no_correction,imp_plan,imp_inv,$(SMALL_METHODS)
 HARDER_SCENARIOS := three_objects,four_objects,around
 BENCH_SUPPLEMENTS := \
   --supplement "Three and four objects, and around a blocker that must stay (the paper's harder subset); 90 pushes=out/bench/harder.json" \

@@ -70,8 +70,11 @@ def test_every_node_reports_on_diagnostics_and_a_stalled_camera_turns_warn(tmp_p
             probe.spin_until(lambda: names <= set(entries), 90,
                              f"an entry from each of {sorted(names)}")
             seg = lambda: entries["segmentation"][-1][1]  # noqa: E731
-            probe.spin_until(lambda: seg().level == DiagnosticStatus.OK, 30,
-                             "segmentation OK while frames arrive")
+            counted = lambda: {kv.key: kv.value for kv in seg().values}.get("objects")  # noqa: E731
+            # two objects that a push left touching are one blob for a frame or two: wait for an
+            # OK entry that counts both
+            probe.spin_until(lambda: seg().level == DiagnosticStatus.OK and counted() == "2", 30,
+                             "segmentation OK with both objects while frames arrive")
             values = {kv.key: kv.value for kv in seg().values}
             assert float(values["frame_age_s"]) < 1.0 and values["objects"] == "2", values
             executor = {kv.key for kv in entries["push_executor"][-1][1].values}
