@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
 import sys
 from pathlib import Path
 
@@ -258,7 +259,7 @@ def write_card_section(
     text = card.read_text() if card.exists() else f"# Model card: `{card.stem}`\n"
     text = text.split(marker)[0].rstrip() + "\n\n"
     text += (
-        f"{marker}\n\n`ros2 run ocmpc_evaluation eval_forward {' '.join(sys.argv[1:])}` on "
+        f"{marker}\n\n`ros2 run ocmpc_evaluation eval_forward {shlex.join(sys.argv[1:])}` on "
         f"`{a.data}` "
         f"({data.videos} held-out videos x {data.steps} pushes): mean error of the predicted "
         "centre after "
@@ -274,7 +275,7 @@ def write_doc(path: Path, table: str, a: argparse.Namespace, data: TransitionDat
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(
         f"# Forward models on `{a.data}`\n\n"
-        f"Written by `ros2 run ocmpc_evaluation eval_forward {' '.join(sys.argv[1:])}`: "
+        f"Written by `ros2 run ocmpc_evaluation eval_forward {shlex.join(sys.argv[1:])}`: "
         f"{data.videos} held-out videos x {data.steps} pushes, {len(result['starts'])} windows "
         "with every object seen in every frame; mean error of the predicted centre after k "
         "pushes unrolled from the first frame's centres, against the centres in the data "
