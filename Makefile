@@ -170,6 +170,10 @@ BENCH_SCENARIOS := one_object,two_objects,obstacle
 SMALL_METHODS := ocmpc_small,no_interaction_small
 BENCH_METHODS := ocmpc,analytic,analytic_oracle,no_interaction,no_correction,imp_plan,imp_inv,$(SMALL_METHODS)
 HARDER_SCENARIOS := three_objects,four_objects,around
+# the harder scenarios' run, shared by bench and bench-models (resumable: its episode log)
+HARDER_BENCH = $(RUN) ocmpc_evaluation benchmark --scenario $(HARDER_SCENARIOS) \
+  --method ocmpc,no_interaction,analytic,$(SMALL_METHODS) --steps 90 --episodes $(BENCH_EPISODES) \
+  --seed $(BENCH_SEED) --json out/bench/harder.json --episode-log out/bench/harder.jsonl
 BENCH_SUPPLEMENTS := \
   --supplement "Three and four objects, and around a blocker that must stay (the paper's harder subset); 90 pushes=out/bench/harder.json" \
   --supplement "Ablation: the paper's cost on the final predicted state only (ocmpc, --horizon-cost final)=out/bench/final_cost.json" \
@@ -183,9 +187,7 @@ FLOW_TITLE := The Flow baselines (make bench-flow), the main table's scenarios a
 FLOW_SUPPLEMENT = $(if $(wildcard out/bench/flow.json),--supplement "$(FLOW_TITLE)=out/bench/flow.json")
 bench: build
 	@mkdir -p out/bench
-	$(RUN) ocmpc_evaluation benchmark --scenario $(HARDER_SCENARIOS) --method ocmpc,no_interaction,analytic,$(SMALL_METHODS) \
-	  --steps 90 --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --json out/bench/harder.json \
-	  --episode-log out/bench/harder.jsonl
+	$(HARDER_BENCH)
 	$(RUN) ocmpc_evaluation interaction_probe --episodes-json out/bench/harder.json --doc docs/interaction.md
 	$(RUN) ocmpc_evaluation benchmark --scenario $(BENCH_SCENARIOS) --method ocmpc --horizon-cost final \
 	  --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --json out/bench/final_cost.json
@@ -268,9 +270,7 @@ bench-indirect: build
 MODEL_METHODS := ocmpc,no_interaction,$(SMALL_METHODS),analytic
 bench-models: build
 	@mkdir -p out/bench
-	$(RUN) ocmpc_evaluation benchmark --scenario $(HARDER_SCENARIOS) --method ocmpc,no_interaction,analytic,$(SMALL_METHODS) \
-	  --steps 90 --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --json out/bench/harder.json \
-	  --episode-log out/bench/harder.jsonl --no-progress
+	$(HARDER_BENCH) --no-progress
 	$(RUN) ocmpc_evaluation results_report --json out/bench/harder.json --doc docs/interaction.md \
 	  --section "models_harder=Three and four objects, around: the paper-scale models beside the small ones (90 pushes)"
 	$(RUN) ocmpc_evaluation benchmark --scenario $(BENCH_SCENARIOS) --method $(MODEL_METHODS) \

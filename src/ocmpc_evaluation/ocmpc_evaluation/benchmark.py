@@ -83,6 +83,11 @@ class Job:
     seed: int
     keep_frames: bool = False  # for the figures: every frame and the first CEM record
 
+    @property
+    def key(self) -> tuple[str, str, int]:
+        """The episode log's key: (scenario, method, seed)."""
+        return self.scenario, self.method, self.seed
+
 
 def make_cell(config: BenchmarkConfig):
     """A cell with the benchmark's camera whose push envelope (the executor's check) has the
@@ -570,11 +575,9 @@ def main(argv: list[str] | None = None) -> None:
         except ValueError as e:
             raise SystemExit(f"benchmark: {e}") from None
         # an episode drawn for the figures runs again: the log keeps no frames
-        rerun = {(j.scenario, j.method, j.seed) for j in jobs if j.keep_frames}
-        logged = [j for j in jobs if (j.scenario, j.method, j.seed) in log
-                  and (j.scenario, j.method, j.seed) not in rerun]
-        jobs = [j for j in jobs if (j.scenario, j.method, j.seed) not in log
-                or (j.scenario, j.method, j.seed) in rerun]
+        rerun = {j.key for j in jobs if j.keep_frames}
+        logged = [j for j in jobs if j.key in log and j.key not in rerun]
+        jobs = [j for j in jobs if j.key not in log or j.key in rerun]
         print(f"benchmark: {len(logged)} episode(s) already in {a.episode_log}, "
               f"{len(jobs)} to run", file=sys.stderr)
     print(

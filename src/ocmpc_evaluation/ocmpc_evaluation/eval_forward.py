@@ -36,16 +36,24 @@ SHOVED = ("shoved: in those windows, only the objects that moved more than 2 mm 
 OBJECT_TOP_Z = 0.035  # centres are top-face projections: convert px -> metres on this plane
 
 
+def _step_moves_m(data: TransitionData) -> np.ndarray:
+    """(V, T, N): how far each push moved each object (metres; 0 where it was not seen)."""
+    return np.nan_to_num(np.linalg.norm(np.diff(data.centres_m, axis=1), axis=-1))
+
+
+def _in_window(per_step: np.ndarray, starts: np.ndarray, videos: np.ndarray,
+               horizon: int) -> np.ndarray:
+    """Whether `per_step` (V, T, ...) holds at any step of [t, t + horizon) of each window."""
+    t = starts[:, None] + np.arange(horizon)[None]
+    return per_step[videos[:, None], t].any(1)
+
+
 def collided_windows(
     data: TransitionData, starts: np.ndarray, videos: np.ndarray, horizon: int
 ) -> np.ndarray:
     """Whether, within [t, t + horizon), a step moved two or more objects by more than MOVED_M."""
-    step_moves = (
-        np.linalg.norm(np.diff(data.centres_m, axis=1), axis=-1) > MOVED_M
-    )  # (V, T, N); NaN -> False
-    multi = step_moves.sum(-1) >= 2  # (V, T)
-    t = starts[:, None] + np.arange(horizon)[None]
-    return multi[videos[:, None], t].any(1)
+    multi = (_step_moves_m(data) > MOVED_M).sum(-1) >= 2  # (V, T)
+    return _in_window(multi, starts, videos, horizon)
 
 
 def shoved_objects(
@@ -54,10 +62,8 @@ def shoved_objects(
     """(W, N): which objects, within [t, t + horizon), moved more than MOVED_M at a step in
     which another object moved more: pushed on by another object rather than by the finger
     (the shoved ones, whose motion only a model of interaction can predict)."""
-    d = np.nan_to_num(np.linalg.norm(np.diff(data.centres_m, axis=1), axis=-1))  # (V, T, N)
-    shoved = (d > MOVED_M) & (d < d.max(-1, keepdims=True))
-    t = starts[:, None] + np.arange(horizon)[None]
-    return shoved[videos[:, None], t].any(1)
+    d = _step_moves_m(data)
+    return _in_window((d > MOVED_M) & (d < d.max(-1, keepdims=True)), starts, videos, horizon)
 
 
 @torch.no_grad()
