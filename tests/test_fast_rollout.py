@@ -263,17 +263,22 @@ def test_compiling_in_a_process_that_has_rendered_does_not_crash():
 
 @pytest.mark.parametrize("n", [1, 4])
 def test_the_planners_encoder_gives_the_trained_encoders_features(n):
-    """for_planning folds the BatchNorms into the convolutions (channels-last): features equal to
-    1e-5; the trained model keeps its BatchNorms and its training mode."""
+    """for_planning folds the BatchNorms into the convolutions (channels-last) and convolves a few
+    crops without oneDNN (n=1: 2 crops) but not many (n=4: 8): features equal to 1e-5 either way,
+    oneDNN switched back on after; the trained model keeps its BatchNorms and its training mode."""
     model = ForwardModel.load("models/forward_in").train()
     planning = model.for_planning()
     g = torch.Generator().manual_seed(n)
     images, b = torch.rand(2, 3, 128, 128, generator=g), torch.rand(2, n, 2, generator=g) * 100
     mask = torch.ones(2, n, dtype=torch.bool)
-    with torch.no_grad():
+    with torch.no_grad(), torch.profiler.profile() as prof:
         got = planning.encode(images, b + 14, mask).f
+    with torch.no_grad():
         want = model.eval().encode(images, b + 14, mask).f
     torch.testing.assert_close(got, want, rtol=0, atol=1e-5)
+    kernels = {e.key for e in prof.key_averages()}
+    assert ("aten::mkldnn_convolution" in kernels) == (n == 4), kernels
+    assert torch.backends.mkldnn.enabled
     assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in planning.encoder.modules())
     assert any(isinstance(m, torch.nn.BatchNorm2d) for m in model.encoder.modules())
 

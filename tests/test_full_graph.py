@@ -23,7 +23,7 @@ def test_closed_loop_through_the_graph(tmp_path, cell):
     env = isolated_test_env()
     with ProcessGraph(tmp_path, env) as g:
         # two push subscribers, the executor and this probe: the episode waits for the probe
-        g.start_all(demo_graph(seed=3, n_objects=2, goal_distance_m=0.08, max_steps=8,
+        g.start_all(demo_graph(seed=3, n_objects=2, goal_distance_m=0.08, max_steps=5,
                                planner={"push_subscribers": 2}))
         probe = Probe(g.domain_id)
         try:

@@ -118,8 +118,10 @@ def main(argv: list[str] | None = None) -> None:
         encode_ms = _encode_times(model, rgb, b, a.device, a.repeats)
         log.print(
             f"  {n} object(s), state encoding (crops + encoder): as trained "
-            f"{encode_ms['trained']:.2f} ms, folded BN + channels-last (what the planner runs) "
-            f"{encode_ms['planning']:.2f} ms x{encode_ms['trained'] / encode_ms['planning']:.2f}"
+            f"{encode_ms['trained']:.2f} ms; folded BN + channels-last, oneDNN "
+            f"{encode_ms['folded']:.2f} ms x{encode_ms['trained'] / encode_ms['folded']:.2f}; "
+            f"and native convolutions (what the planner runs) {encode_ms['planning']:.2f} ms "
+            f"x{encode_ms['trained'] / encode_ms['planning']:.2f}"
         )
         log.print(
             f"  {n} object(s), replan of one observation: {row(same)}\n"
@@ -135,13 +137,19 @@ def main(argv: list[str] | None = None) -> None:
 
 
 def _encode_times(model, rgb, b, device: str, repeats: int) -> dict[str, float]:
-    """Median ms of one state encoding with the model as trained and as the planner runs it
-    (`ForwardModel.for_planning`), interleaved."""
+    """Median ms of one state encoding with the model as trained, with its BatchNorms folded
+    (every convolution through oneDNN), and as the planner runs it (`ForwardModel.for_planning`:
+    folded, a few crops convolved without oneDNN), interleaved."""
+    import copy
+
     import torch
 
     from ocmpc_core.image_tensor import rgb_to_tensor
 
-    encoders = {"trained": model.eval(), "planning": model.for_planning()}
+    planning = model.for_planning()
+    onednn_only = copy.deepcopy(planning)
+    onednn_only.encoder.native_conv_max_batch = 0
+    encoders = {"trained": model.eval(), "folded": onednn_only, "planning": planning}
     centres = torch.from_numpy(b).float()[None].to(device)
     mask = torch.ones(1, len(b), dtype=torch.bool, device=device)
     times: dict[str, list[float]] = {k: [] for k in encoders}

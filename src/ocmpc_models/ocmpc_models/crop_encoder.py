@@ -8,6 +8,9 @@ here: trained from scratch, with a configurable width so the weights stay small.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
+
 import torch
 from torch import nn
 from torch.nn import functional as F
@@ -99,18 +102,39 @@ class CropEncoder(nn.Module):
         self.map_hw = map_hw
         self.head = nn.Linear(c * (map_hw or 1) ** 2, out_dim)
         self.memory_format = torch.contiguous_format  # channels_last in `fold_batch_norm`'s copy
+        self.native_conv_max_batch = 0  # `fold_batch_norm`'s copy: NATIVE_CONV_MAX_BATCH
 
     def forward(self, crops: torch.Tensor) -> torch.Tensor:
         """(..., C, s, s) crops -> (..., out_dim)."""
         lead = crops.shape[:-3]
         x = crops.reshape(-1, *crops.shape[-3:]).contiguous(memory_format=self.memory_format)
-        x = self.stages(self.stem(x))
+        with onednn(len(x) > self.native_conv_max_batch or x.device.type != "cpu"):
+            x = self.stages(self.stem(x))
         if self.map_hw is None:
             return self.head(x.mean(dim=(2, 3))).reshape(*lead, -1)
         if x.shape[-1] != self.map_hw or x.shape[-2] != self.map_hw:
             raise ValueError(f"input gives a {tuple(x.shape[-2:])} map, the head reads "
                              f"{self.map_hw} x {self.map_hw}")
         return self.head(x.flatten(1)).reshape(*lead, -1)
+
+
+# at most this many crops, the inference copy convolves with torch's own CPU kernels (im2col +
+# GEMM) instead of oneDNN's: on a handful of 32 px crops oneDNN's per-call cost dominates (two
+# crops, the planner's usual state: 1.4 against 2.6 ms on the 2-core AMD EPYC; 4: 2.2 vs 2.9),
+# from ~8 crops on oneDNN is faster (32: 7 vs 48 ms); the same function to float rounding
+NATIVE_CONV_MAX_BATCH = 4
+
+
+@contextmanager
+def onednn(enabled: bool) -> Iterator[None]:
+    """CPU convolutions through oneDNN (torch's default) or not, restored afterwards. The switch
+    is process-wide: for inference on the thread that plans, not beside a training thread."""
+    before = torch.backends.mkldnn.enabled
+    torch.backends.mkldnn.enabled = enabled
+    try:
+        yield
+    finally:
+        torch.backends.mkldnn.enabled = before
 
 
 def _fold_into(conv: nn.Conv2d, bn: nn.BatchNorm2d) -> None:
@@ -124,9 +148,11 @@ def _fold_into(conv: nn.Conv2d, bn: nn.BatchNorm2d) -> None:
 @torch.no_grad()
 def fold_batch_norm(encoder: CropEncoder) -> CropEncoder:
     """An inference copy of `encoder` with every BatchNorm folded into the convolution before
-    it, in channels-last memory (oneDNN's own layout: no reorder around each convolution): the
-    same function in eval mode (to float rounding, ~1e-6), ~1.3x faster on small crops; what the
-    planner encodes with (the model itself keeps its BatchNorms for training)."""
+    it, in channels-last memory (oneDNN's own layout: no reorder around each convolution), and
+    batches of at most NATIVE_CONV_MAX_BATCH crops convolved without oneDNN: the same function in
+    eval mode (to float rounding, ~1e-6), 1.3x (folding) and ~1.8x (native convolutions, two
+    crops) faster; what the planner encodes with (the model itself keeps its BatchNorms for
+    training)."""
     import copy
 
     folded = copy.deepcopy(encoder).eval()
@@ -143,4 +169,5 @@ def fold_batch_norm(encoder: CropEncoder) -> CropEncoder:
         else:
             setattr(owner, bn, nn.Identity())
     folded.memory_format = torch.channels_last
+    folded.native_conv_max_batch = NATIVE_CONV_MAX_BATCH
     return folded.to(memory_format=torch.channels_last).requires_grad_(False)
