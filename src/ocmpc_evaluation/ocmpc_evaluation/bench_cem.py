@@ -116,6 +116,8 @@ def main(argv: list[str] | None = None) -> None:
             ) + f"; x{np.median(loop) / med['compiled']:.0f} vs the loop"
 
         encode_ms = _encode_times(model, rgb, b, a.device, a.repeats)
+        gflop = _plan_gflop(mpcs["fast"])
+        gemm = _gemm_gflops(200 * n, model.config.hidden, 4 * model.config.hidden, a.device)
         log.print(
             f"  {n} object(s), state encoding (crops + encoder): as trained "
             f"{encode_ms['trained']:.2f} ms; folded BN + channels-last, oneDNN "
@@ -130,10 +132,40 @@ def main(argv: list[str] | None = None) -> None:
             f"{'compiled' if compiled else 'compile FELL BACK TO EAGER'}, first compiled plan "
             f"{first_s:.1f} s; pushes vs eager: max {diff_mm['fast']:.4f} mm (fast), "
             f"{diff_mm['compiled']:.4f} mm (compiled); wider search on a stall (S={w.samples}, "
-            f"tau={w.iterations}, compiled, new frames) {np.median(wide):.1f}"
+            f"tau={w.iterations}, compiled, new frames) {np.median(wide):.1f}\n"
+            f"    a replan is {gflop:.2f} GFLOP of matrix products (counted on the fast path): "
+            f"{1000 * gflop / np.median(same['compiled']):.0f} GFLOP/s compiled; this CPU's own "
+            f"GEMM of the rollout's largest shape ({200 * n}x{model.config.hidden} @ "
+            f"{model.config.hidden}x{4 * model.config.hidden}) runs at {gemm:.0f} GFLOP/s"
         )
     cell.close()
     log.write(a.doc)
+
+
+def _plan_gflop(mpc) -> float:
+    """GFLOP of one replan (the search alone: the encoding is reused), as torch counts them."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    with FlopCounterMode(display=False) as counter:
+        mpc.plan()
+    return counter.get_total_flops() / 1e9
+
+
+def _gemm_gflops(m: int, k: int, n: int, device: str, repeats: int = 50) -> float:
+    """GFLOP/s of this machine's (m, k) @ (k, n) float32 GEMM: what the rollout's matrix products
+    could reach at best."""
+    import torch
+
+    x, w = torch.randn(m, k, device=device), torch.randn(k, n, device=device)
+    times = []
+    for r in range(repeats + 5):
+        t0 = time.perf_counter()
+        torch.mm(x, w)
+        if device != "cpu":
+            torch.cuda.synchronize()
+        if r >= 5:
+            times.append(time.perf_counter() - t0)
+    return 2 * m * k * n / float(np.median(times)) / 1e9
 
 
 def _encode_times(model, rgb, b, device: str, repeats: int) -> dict[str, float]:
