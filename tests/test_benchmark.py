@@ -232,6 +232,18 @@ def test_a_cuda_device_without_one_is_refused():
                         "--device", "cuda", "--no-progress"])
 
 
+def test_the_horizon_option_sets_both_searches(cell):
+    """`--horizon`: the paper's CEM and the wider one on a stall plan sequences of that length."""
+    config = replace(CONFIG, compile=False, horizon=3)
+    bank = benchmark.ModelBank(config)
+    controller = benchmark.build_controller("ocmpc", cell, config, 0, bank)
+    assert controller.config.cem.horizon == controller.config.stall_cem.horizon == 3
+    scenario = make_scenario(cell, "one_object", 3, config.distance_m)
+    _, extras = benchmark.run_episode(cell, scenario, "ocmpc", controller, steps=1, stop_m=0.01,
+                                      keep_frames=True)
+    assert all(it["samples_px"].shape[:2] == (config.samples, 3) for it in extras["cem"])
+
+
 def test_an_episode_log_resumes_a_run_and_refuses_other_settings(tmp_path, capsys):
     log = tmp_path / "episodes.jsonl"
     args = ["--scenario", "one_object", "--method", "analytic", "--steps", "2", "--workers", "1",

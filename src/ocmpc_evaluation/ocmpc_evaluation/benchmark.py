@@ -66,6 +66,7 @@ class BenchmarkConfig:
     chain_fraction: float = 0.5  # as CEMConfig: share of the fresh samples that are chains
     keep_out_margin_m: float = 0.01  # ocmpc family: planned this much clear of the keep-out radius
     samples: int = 200  # CEM samples per iteration (the paper's; fewer: a quick look)
+    horizon: int = 5  # pushes per planned sequence (the paper's), both searches
     stall_steps: int = 3  # plans without progress before the wider search (0: never)
     turn_goals: bool = False  # goal yaw drawn at random instead of kept
     # the tracker also snaps estimates to segmentation detections (as the node can)
@@ -158,8 +159,9 @@ def build_controller(method: str, cell, config: BenchmarkConfig, seed: int, bank
     sensor = sensor or CellSensor(cell, sim_camera(config), seed)
     mpc_config = MPCConfig(
         CEMConfig(samples=config.samples, fresh_fraction=config.fresh_fraction,
-                  chain_fraction=config.chain_fraction),
-        stall_cem=replace(MPCConfig().stall_cem, chain_fraction=config.chain_fraction),
+                  chain_fraction=config.chain_fraction, horizon=config.horizon),
+        stall_cem=replace(MPCConfig().stall_cem, chain_fraction=config.chain_fraction,
+                          horizon=config.horizon),
         feature_weight=config.feature_weight,
         horizon_cost=config.horizon_cost,
         stall_steps=config.stall_steps,
@@ -431,6 +433,12 @@ def main(argv: list[str] | None = None) -> None:
         help="share of the CEM's samples around the objects that are chained pushes",
     )
     ap.add_argument(
+        "--horizon",
+        type=int,
+        default=BenchmarkConfig.horizon,
+        help="pushes per planned sequence (default: the paper's 5)",
+    )
+    ap.add_argument(
         "--keep-out-margin",
         type=float,
         default=BenchmarkConfig.keep_out_margin_m,
@@ -543,6 +551,7 @@ def main(argv: list[str] | None = None) -> None:
         fresh_fraction=a.fresh_fraction,
         chain_fraction=a.chain_fraction,
         keep_out_margin_m=a.keep_out_margin,
+        horizon=a.horizon,
         stall_steps=a.stall_steps,
         turn_goals=a.turn_goals,
         associate=a.associate,
