@@ -279,6 +279,13 @@ def test_the_planners_encoder_gives_the_trained_encoders_features(n):
     kernels = {e.key for e in prof.key_averages()}
     assert ("aten::mkldnn_convolution" in kernels) == (n == 4), kernels
     assert torch.backends.mkldnn.enabled
+    torch.backends.mkldnn.enabled = False  # a user's own choice: kept, whatever the batch
+    try:
+        with torch.no_grad():
+            planning.encode(images, b + 14, mask)
+        assert not torch.backends.mkldnn.enabled
+    finally:
+        torch.backends.mkldnn.enabled = True
     assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in planning.encoder.modules())
     assert any(isinstance(m, torch.nn.BatchNorm2d) for m in model.encoder.modules())
 

@@ -9,7 +9,7 @@ here: trained from scratch, with a configurable width so the weights stay small.
 from __future__ import annotations
 
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 
 import torch
 from torch import nn
@@ -108,7 +108,8 @@ class CropEncoder(nn.Module):
         """(..., C, s, s) crops -> (..., out_dim)."""
         lead = crops.shape[:-3]
         x = crops.reshape(-1, *crops.shape[-3:]).contiguous(memory_format=self.memory_format)
-        with onednn(len(x) > self.native_conv_max_batch or x.device.type != "cpu"):
+        native = x.device.type == "cpu" and len(x) <= self.native_conv_max_batch
+        with without_onednn() if native else nullcontext():  # else: as the user set torch
             x = self.stages(self.stem(x))
         if self.map_hw is None:
             return self.head(x.mean(dim=(2, 3))).reshape(*lead, -1)
@@ -126,11 +127,12 @@ NATIVE_CONV_MAX_BATCH = 4
 
 
 @contextmanager
-def onednn(enabled: bool) -> Iterator[None]:
-    """CPU convolutions through oneDNN (torch's default) or not, restored afterwards. The switch
-    is process-wide: for inference on the thread that plans, not beside a training thread."""
+def without_onednn() -> Iterator[None]:
+    """CPU convolutions with torch's own kernels, not oneDNN's (torch's default), and the setting
+    as it was afterwards. The switch is process-wide: for inference on the thread that plans, not
+    beside a training thread."""
     before = torch.backends.mkldnn.enabled
-    torch.backends.mkldnn.enabled = enabled
+    torch.backends.mkldnn.enabled = False
     try:
         yield
     finally:
