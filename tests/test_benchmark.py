@@ -280,6 +280,20 @@ def test_an_episode_log_resumes_a_run_and_refuses_other_settings(tmp_path, capsy
     assert (figures / "results_strip_one_object.png").stat().st_size > 1000
 
 
+def test_the_benchmarks_planner_defaults_are_the_planners():
+    """BenchmarkConfig repeats the planner's defaults as literals (benchmark.py keeps torch out of
+    its imports): they must be the planner node's, or the benchmark measures another planner."""
+    from ocmpc_planner.cem import CEMConfig
+    from ocmpc_planner.mpc import MPCConfig
+
+    cem, mpc = CEMConfig(), MPCConfig()
+    assert (CONFIG.samples, CONFIG.horizon, CONFIG.fresh_fraction, CONFIG.chain_fraction) == (
+        cem.samples, cem.horizon, cem.fresh_fraction, cem.chain_fraction)
+    assert (CONFIG.keep_out_margin_m, CONFIG.stall_steps, CONFIG.horizon_cost,
+            CONFIG.feature_weight) == (mpc.keep_out_margin_m, mpc.stall_steps, mpc.horizon_cost,
+                                       mpc.feature_weight)
+
+
 def test_one_registry_names_each_methods_weights_and_the_cli_reads_it(capsys):
     from ocmpc_evaluation.methods import METHODS, WEIGHTS, ModelBank
 
