@@ -37,3 +37,25 @@ def test_absent_objects_are_not_moved():
     with torch.no_grad():
         out = model.correct(model.templates(images, b), images, b, torch.tensor([[True, False]]))
     assert torch.equal(out[0, 1], b[0, 1])
+
+
+def test_the_trackers_inference_copy_corrects_as_the_model_as_trained():
+    """The tracker corrects with `for_inference`'s copy (BatchNorms folded, few crops without
+    oneDNN): the same centres to 1e-4 px on the shipped model; the model handed in keeps its
+    BatchNorms and its training mode; folding a folded copy returns it."""
+    from ocmpc_perception.tracker import ObjectTracker
+
+    model = CorrectionModel.load("models/correction").train()
+    tracker = ObjectTracker(model)
+    assert model.training and not tracker.correction.training
+    g = torch.Generator().manual_seed(0)
+    first, now = torch.rand(2, 1, 3, 128, 128, generator=g)
+    b = torch.rand(1, 3, 2, generator=g) * 80 + 24
+    with torch.no_grad():
+        got = tracker.correction.correct(tracker.correction.templates(first, b), now, b + 2)
+        want = model.eval().correct(model.templates(first, b), now, b + 2)
+    torch.testing.assert_close(got, want, rtol=0, atol=1e-4)
+    assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in tracker.correction.modules())
+    assert any(isinstance(m, torch.nn.BatchNorm2d) for m in model.modules())
+    assert tracker.correction.for_inference() is tracker.correction
+    assert ObjectTracker(tracker.correction).correction is tracker.correction

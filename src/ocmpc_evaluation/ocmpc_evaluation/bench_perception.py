@@ -92,13 +92,39 @@ def main(argv: list[str] | None = None) -> None:
         tracker.initialise(frames[0].rgb, np.array([s.pixel for s in states]))
         it = iter(frames * 2)
         med, p90 = _ms(lambda: tracker.update(next(it).rgb, None, None), a.frames)
+        steps = _correction_ms(correction, frames[0].rgb, frames[1].rgb,
+                               np.array([s.pixel for s in states]), a.frames)
         log.print(
             f"  {size}x{size} tracker update (C on 2 objects) median {med:6.2f} ms, p90 "
-            f"{p90:6.2f} ms"
+            f"{p90:6.2f} ms; its correction alone: as trained {steps['trained']:.2f} ms, as the "
+            f"tracker runs it (BatchNorms folded, few crops without oneDNN) "
+            f"{steps['inference']:.2f} ms x{steps['trained'] / steps['inference']:.2f}"
         )
         cell.close()
     _kinect_frames(log, a.frames, _ms)
     log.write(a.doc)
+
+
+def _correction_ms(correction, first_rgb, rgb, centres, n: int) -> dict[str, float]:
+    """Median ms of one correction (the model's iterations on every object) with the model as
+    trained and with the tracker's inference copy, interleaved."""
+    import torch
+
+    from ocmpc_core.image_tensor import rgb_to_tensor
+
+    b = torch.from_numpy(centres).float()[None]
+    first, image = rgb_to_tensor(first_rgb), rgb_to_tensor(rgb)
+    models = {"trained": correction.eval(), "inference": correction.for_inference()}
+    times: dict[str, list[float]] = {k: [] for k in models}
+    with torch.no_grad():
+        templates = {k: m.templates(first, b) for k, m in models.items()}
+        for r in range(n + 5):
+            for k, m in models.items():
+                t0 = time.perf_counter()
+                m.correct(templates[k], image, b + 1.5)
+                if r >= 5:
+                    times[k].append(1000 * (time.perf_counter() - t0))
+    return {k: float(np.median(v)) for k, v in times.items()}
 
 
 def _kinect_frames(log, n: int, ms) -> None:

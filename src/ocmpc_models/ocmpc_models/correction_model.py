@@ -15,7 +15,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from .crop_encoder import CropEncoder, crop_at
+from .crop_encoder import CropEncoder, crop_at, fold_batch_norm
 from .weights_file import WeightsFileModule
 
 
@@ -36,6 +36,20 @@ class CorrectionModel(WeightsFileModule, nn.Module):
         super().__init__()
         self.config = c = config or CorrectionConfig()
         self.net = CropEncoder(6, c.width, 2)
+
+    def for_inference(self) -> "CorrectionModel":
+        """An eval-mode copy whose network has its BatchNorms folded into its convolutions and
+        convolves a few crops without oneDNN (`fold_batch_norm`): the same offsets to float
+        rounding, faster, for tracking (the tracker corrects after every frame). A copy that is
+        folded already is returned as it is."""
+        if getattr(self, "folded", False):
+            return self
+        import copy
+
+        inference = copy.deepcopy(self).eval()
+        inference.net = fold_batch_norm(self.net)
+        inference.folded = True
+        return inference
 
     def templates(self, first_images: torch.Tensor, first_b: torch.Tensor) -> torch.Tensor:
         """(B, 3, H, W) in [0, 1] and (B, N, 2) px -> (B, N, 3, s, s) appearance crops."""

@@ -55,7 +55,8 @@ class ObjectTracker:
     def __init__(
         self, correction: CorrectionModel | None = None, config: TrackerConfig | None = None
     ) -> None:
-        self.correction = correction
+        # its inference copy (BatchNorms folded): the model handed in may be trained further
+        self.correction = None if correction is None else correction.for_inference()
         self.config = config or TrackerConfig()
         self.b: np.ndarray | None = None
         self._templates: torch.Tensor | None = None
