@@ -185,22 +185,20 @@ class ProcessGraph:
                 f"{self.log(name)[-2000:]}"
             ) from exc
 
-    def stop(self, name: str, grace_s: float = 5.0, interrupted: bool = False) -> int:
+    def stop(self, name: str, grace_s: float = 5.0) -> int:
         """SIGINT (the node's clean shutdown path), then SIGTERM, then SIGKILL; returns the exit
-        code. `interrupted`: SIGINT was sent already (by `stop_all`), wait for it, do not repeat
-        it.
+        code.
         """
         proc = self.procs[name]
         for sig, wait_s in (
-            (None if interrupted else signal.SIGINT, grace_s),
+            (signal.SIGINT, grace_s),
             (signal.SIGTERM, 2.0),
             (signal.SIGKILL, 2.0),
         ):
             if proc.poll() is not None:
                 break
             try:
-                if sig is not None:
-                    os.killpg(proc.pid, sig)
+                os.killpg(proc.pid, sig)
             except ProcessLookupError:
                 break
             try:
@@ -224,19 +222,8 @@ class ProcessGraph:
         self._logs.pop(name).close()
         return code
 
-    def stop_all(self, grace_s: float = 5.0) -> dict[str, int]:
-        """SIGINT to every node at once, so their shutdowns overlap (one after another, a
-        six-node graph took 3.4 s to stop, its slowest node 0.9 s), then each one as `stop`
-        does; the exit codes by name."""
-        running = [name for name, proc in self.procs.items() if proc.poll() is None]
-        for name in running:
-            try:
-                os.killpg(self.procs[name].pid, signal.SIGINT)
-            except ProcessLookupError:
-                pass
-        t0 = time.monotonic()
-        return {name: self.stop(name, max(0.0, grace_s - (time.monotonic() - t0)),
-                                interrupted=name in running) for name in list(self.procs)}
+    def stop_all(self) -> dict[str, int]:
+        return {name: self.stop(name) for name in list(self.procs)}
 
     def __enter__(self) -> "ProcessGraph":
         if threading.current_thread() is threading.main_thread():  # (signals: main thread only)
