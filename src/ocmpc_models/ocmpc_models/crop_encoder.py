@@ -153,8 +153,8 @@ def fold_batch_norm(encoder: CropEncoder) -> CropEncoder:
     it, in channels-last memory (oneDNN's own layout: no reorder around each convolution), and
     batches of at most NATIVE_CONV_MAX_BATCH crops convolved without oneDNN: the same function in
     eval mode (to float rounding, ~1e-6), 1.3x (folding) and ~1.8x (native convolutions, two
-    crops) faster; what the planner encodes with (the model itself keeps its BatchNorms for
-    training)."""
+    crops) faster; what the planner encodes with and the tracker corrects with (the models
+    themselves keep their BatchNorms for training)."""
     import copy
 
     folded = copy.deepcopy(encoder).eval()
