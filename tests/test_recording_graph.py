@@ -7,7 +7,6 @@ from __future__ import annotations
 import hashlib
 import json
 import subprocess
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -120,11 +119,6 @@ def test_random_pushes_are_recorded_and_a_killed_recorder_loses_only_its_video(t
     env = isolated_test_env()
     specs = recording_graph(str(out), pushes=40, pushes_per_video=3, seed=3, robot="finger",
                             camera={"camera": "model", "noise": "none"})
-    # the finger's table is at rest when a push is answered: decide on the next frame after
-    # 0.1 s (the default's 0.5 s is for an arm; frames at 10 Hz, not 2): the same recording, less
-    # waiting
-    quick = {"random_pusher": {"settle_s": 0.1}, "sim_bridge": {"publish_rate_hz": 10.0}}
-    specs = [replace(s, parameters={**s.parameters, **quick.get(s.name, {})}) for s in specs]
     with ProcessGraph(tmp_path / "logs", env) as g:
         g.start_all(specs)
         probe = Probe(g.domain_id)
