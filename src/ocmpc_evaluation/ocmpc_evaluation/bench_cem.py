@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from .measurement_doc import MeasurementLog
+from .measurement_doc import MeasurementLog, interleaved_medians_ms
 
 PATHS = {  # name -> MPCConfig overrides
     "eager": {"rollout": "eager"},
@@ -184,16 +184,10 @@ def _encode_times(model, rgb, b, device: str, repeats: int) -> dict[str, float]:
     encoders = {"trained": model.eval(), "folded": onednn_only, "planning": planning}
     centres = torch.from_numpy(b).float()[None].to(device)
     mask = torch.ones(1, len(b), dtype=torch.bool, device=device)
-    times: dict[str, list[float]] = {k: [] for k in encoders}
     with torch.no_grad():
-        for r in range(5 * repeats + 5):
-            for name, m in encoders.items():
-                t0 = time.perf_counter()
-                m.encode(rgb_to_tensor(rgb, device), centres, mask)
-                if r >= 5:  # warm-up
-                    times[name].append(1000 * (time.perf_counter() - t0))
-    return {k: float(np.median(v)) for k, v in times.items()}
-
+        return interleaved_medians_ms(
+            {name: (lambda m=m: m.encode(rgb_to_tensor(rgb, device), centres, mask))
+             for name, m in encoders.items()}, 5 * repeats)
 
 if __name__ == "__main__":
     main()

@@ -16,7 +16,7 @@ import numpy as np
 from ocmpc_sim_bridge.push_cell import CellConfig, PushCell
 from ocmpc_sim_bridge.push_sampling import random_push
 
-from .measurement_doc import MeasurementLog
+from .measurement_doc import MeasurementLog, interleaved_medians_ms
 
 
 def _ms(fn, n: int) -> tuple[float, float]:
@@ -115,17 +115,11 @@ def _correction_ms(correction, first_rgb, rgb, centres, n: int) -> dict[str, flo
     b = torch.from_numpy(centres).float()[None]
     first, image = rgb_to_tensor(first_rgb), rgb_to_tensor(rgb)
     models = {"trained": correction.eval(), "inference": correction.for_inference()}
-    times: dict[str, list[float]] = {k: [] for k in models}
     with torch.no_grad():
         templates = {k: m.templates(first, b) for k, m in models.items()}
-        for r in range(n + 5):
-            for k, m in models.items():
-                t0 = time.perf_counter()
-                m.correct(templates[k], image, b + 1.5)
-                if r >= 5:
-                    times[k].append(1000 * (time.perf_counter() - t0))
-    return {k: float(np.median(v)) for k, v in times.items()}
-
+        return interleaved_medians_ms(
+            {k: (lambda k=k, m=m: m.correct(templates[k], image, b + 1.5))
+             for k, m in models.items()}, n)
 
 def _kinect_frames(log, n: int, ms) -> None:
     """What the segmentation node does per Kinect frame: model view (crop + resize of colour and

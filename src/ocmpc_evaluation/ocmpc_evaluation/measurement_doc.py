@@ -11,7 +11,10 @@ import os
 import platform
 import re
 import shlex
+import statistics
 import sys
+import time
+from collections.abc import Callable
 from pathlib import Path
 
 
@@ -61,3 +64,17 @@ class MeasurementLog:
                 + "\n".join(self.lines) + "\n```\n")
         write_section(path, self.section, body)
         print(f"wrote section '{self.section}' of {path}")
+
+
+def interleaved_medians_ms(variants: dict[str, Callable[[], object]], repeats: int,
+                           warmup: int = 5) -> dict[str, float]:
+    """Median ms of each variant's call, the variants called in turn `warmup + repeats` times
+    (the first `warmup` rounds not counted), so the machine's load hits them alike."""
+    times: dict[str, list[float]] = {name: [] for name in variants}
+    for r in range(warmup + repeats):
+        for name, call in variants.items():
+            t0 = time.perf_counter()
+            call()
+            if r >= warmup:
+                times[name].append(1000 * (time.perf_counter() - t0))
+    return {name: statistics.median(t) for name, t in times.items()}

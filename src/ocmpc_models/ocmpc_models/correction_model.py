@@ -42,13 +42,12 @@ class CorrectionModel(WeightsFileModule, nn.Module):
         convolves a few crops without oneDNN (`fold_batch_norm`): the same offsets to float
         rounding, faster, for tracking (the tracker corrects after every frame). A copy that is
         folded already is returned as it is."""
-        if getattr(self, "folded", False):
-            return self
+        if not any(isinstance(m, nn.BatchNorm2d) for m in self.net.modules()):
+            return self  # folded already
         import copy
 
         inference = copy.deepcopy(self).eval()
         inference.net = fold_batch_norm(self.net)
-        inference.folded = True
         return inference
 
     def templates(self, first_images: torch.Tensor, first_b: torch.Tensor) -> torch.Tensor:
