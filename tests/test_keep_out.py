@@ -187,3 +187,34 @@ def test_keep_out_or_goal_objects_beyond_the_goal_end_the_episode_before_it_star
         report = episode.start(rgb, px, rgb, px)
         assert report.state == "failed" and why in report.message, report.message
         assert "not starting" in report.message
+
+
+def test_the_simulator_as_a_model_predicts_the_cells_own_push():
+    """sim_model_probe's ceiling plans with the cell's physics: one push rolled out from the
+    world's state lands where the cell's own push puts the objects; a push that misses every
+    object is not simulated, and a sequence passing over the keep-out object scores infinity."""
+    from ocmpc_evaluation.sim_model_probe import SimulatedPushes
+    from ocmpc_sim_bridge.push_cell import PushCell
+
+    cell = PushCell()
+    scenario = make_scenario(cell, "indirect", 500, 0.225)
+    sim = SimulatedPushes(cell, threads=2)
+    before, state = cell.poses(), sim.state()
+    np.testing.assert_allclose(sim.poses(state[None])[0], before, atol=1e-9)
+    towards_b = (before[1, :2] - before[0, :2]) / np.linalg.norm(before[1, :2] - before[0, :2])
+    start = before[0, :2] - towards_b * (scenario.radii[0] + 0.015)
+    starts = np.stack([start, before[0, :2] + 0.15 * towards_b[::-1]])  # A's push; a far miss
+    ends = starts + 0.05 * towards_b
+    predicted = sim.poses(sim.push(np.stack([state, state]), starts, ends))
+    assert sim.pushes_simulated == 1  # the miss moves nothing and costs no simulation
+    np.testing.assert_array_equal(predicted[1], before)
+    cell.push(starts[0], ends[0])
+    after = cell.poses()
+    assert np.linalg.norm(after[0, :2] - before[0, :2]) > 0.01  # A moved
+    np.testing.assert_allclose(predicted[0, :, :2], after[:, :2], atol=1e-4)
+    over_b = np.array([[[before[1, :2] - 0.02 * towards_b, before[1, :2] + 0.02 * towards_b]]])
+    goal = scenario.goal[:, :2]
+    costs = sim.costs(sim.state(), np.concatenate([over_b, over_b * 0 + ends[0]]), goal, [1], [1],
+                      0.07)
+    assert np.isinf(costs[0]) and np.isfinite(costs[1])
+    np.testing.assert_allclose(costs[1], np.sum((after[1, :2] - goal[1]) ** 2), rtol=1e-6)

@@ -79,6 +79,11 @@ def test_a_demo_episode_bag_holds_the_graph_and_replays_to_the_same_tracking(tmp
     # replay everything but perception's own outputs into fresh segmentation + tracker nodes
     live = _tracked_by_stamp(deserialize_message(m.raw, PoseArray)
                              for m in bag_messages(bag, {topics.resolved(topics.TRACKED_OBJECTS)}))
+    # the episode starts once the tracker tracks (the demo's observer joins the push subscribers
+    # then): an estimate of the scene before the first push is in the bag
+    first_push = min(stamp_key(deserialize_message(m.raw, PoseArray).header.stamp)
+                     for m in bag_messages(bag, {topics.resolved(topics.PUSH)}))
+    assert min(live) < first_push, (min(live), first_push)
     env = isolated_test_env()
     specs = {s.name: s for s in demo_graph()}
     with ProcessGraph(tmp_path / "replay_logs", env) as g:

@@ -28,6 +28,7 @@ setup(
             'bench_cem = ocmpc_evaluation.bench_cem:main',
             'graph_demos = ocmpc_evaluation.graph_demos:main',
             'interaction_probe = ocmpc_evaluation.interaction_probe:main',
+            'sim_model_probe = ocmpc_evaluation.sim_model_probe:main',
             'imp_plan_probe = ocmpc_evaluation.imp_plan_probe:main',
             'bench_ik = ocmpc_evaluation.bench_ik:main',
             'bench_ray = ocmpc_evaluation.bench_ray:main',

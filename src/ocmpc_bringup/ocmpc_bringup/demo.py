@@ -26,6 +26,10 @@ from ocmpc_core.stamps import seconds
 from .demo_graph import PROFILE_VARIABLES, demo_graph
 from .process_graph import ProcessGraph, isolated_ros_env
 
+# tracked estimates the observer waits for before it subscribes to the pushes (two: the recorder,
+# which subscribed to the tracker's topic at its start, has most likely matched its publisher too)
+TRACKED_BEFORE_PUSHES = 2
+
 
 class DemoObserver:
     """Follows the episode over DDS: frames, tracked estimates, pushes, ground truth, planner
@@ -53,16 +57,29 @@ class DemoObserver:
             (PoseArray, topics.TRACKED_OBJECTS, topics.RELIABLE_QOS),
             (PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS),
             (PoseArray, SIM_GOAL_POSES, topics.LATCHED_QOS),
-            (PoseArray, topics.PUSH, topics.RELIABLE_QOS),
             (DiagnosticStatus, topics.PLANNER_STATUS, topics.RELIABLE_QOS),
             (DiagnosticStatus, topics.PUSH_STATUS, topics.RELIABLE_QOS),
             (DiagnosticStatus, topics.SIM_ARM_STATUS, topics.RELIABLE_QOS),
             (Image, topics.GOAL_MATCH_IMAGE, topics.LATCHED_QOS),
         ]
         for msg_type, topic, qos in subs:
-            self.node.create_subscription(
-                msg_type, topic, lambda m, t=topic: self.history.setdefault(t, []).append(m), qos
-            )
+            self._subscribe(msg_type, topic, qos)
+        self._push_type, self._joined = PoseArray, False
+        # The planner's first push waits for this observer's /ocmpc/push subscription (its
+        # push_subscribers), made once the tracker's estimates arrive: the tracker (a torch
+        # import and a model load) can come up seconds after the planner, and the episode's
+        # gif and bag show its estimates from the first push on.
+        self.node.create_timer(0.05, self._join_pushes_once_tracking)
+
+    def _subscribe(self, msg_type, topic: str, qos) -> None:
+        self.node.create_subscription(
+            msg_type, topic, lambda m, t=topic: self.history.setdefault(t, []).append(m), qos)
+
+    def _join_pushes_once_tracking(self) -> None:
+        tracking = len(self.history.get(self.topics.TRACKED_OBJECTS, [])) >= TRACKED_BEFORE_PUSHES
+        if tracking and not self._joined:
+            self._joined = True
+            self._subscribe(self._push_type, self.topics.PUSH, self.topics.RELIABLE_QOS)
 
     def first_from(self, topic: str, stamp_s: float):
         """The first message on `topic` stamped `stamp_s` or later (None if there is none)."""
@@ -195,7 +212,7 @@ def run_episode(
         )
         rec = DemoObserver(graph.domain_id)
         t = rec.topics
-        graph.start_all(specs)  # the first push waits for this observer and the recorder
+        graph.start_all(specs)  # the first push waits for the tracker (this observer) and recorder
         if live_port is not None:
             print(f"live view: ws://127.0.0.1:{live_port} (Foxglove: Open connection -> Foxglove "
                   "WebSocket; layout: docs/foxglove_layout.json)", flush=True)

@@ -363,6 +363,12 @@ class PushCell:
                 return True
         return False
 
+    @property
+    def object_qpos_addresses(self) -> list[int]:
+        """Where each object's free joint (x, y, z, quaternion) starts in `qpos`."""
+        self._require_reset()
+        return list(self._qadr)
+
     def poses(self) -> np.ndarray:
         """(N, 3) of (x, y, yaw): what `set_poses` and `render_configuration` take."""
         return np.array([[*s.xy, s.yaw] for s in self.object_states()])
