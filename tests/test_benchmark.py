@@ -290,8 +290,9 @@ def test_the_benchmarks_planner_defaults_are_the_planners():
     assert (CONFIG.samples, CONFIG.horizon, CONFIG.fresh_fraction, CONFIG.chain_fraction) == (
         cem.samples, cem.horizon, cem.fresh_fraction, cem.chain_fraction)
     assert (CONFIG.keep_out_margin_m, CONFIG.stall_steps, CONFIG.horizon_cost,
-            CONFIG.feature_weight) == (mpc.keep_out_margin_m, mpc.stall_steps, mpc.horizon_cost,
-                                       mpc.feature_weight)
+            CONFIG.feature_weight, CONFIG.tool_weight) == (
+        mpc.keep_out_margin_m, mpc.stall_steps, mpc.horizon_cost, mpc.feature_weight,
+        mpc.tool_weight)
 
 
 def test_one_registry_names_each_methods_weights_and_the_cli_reads_it(capsys):

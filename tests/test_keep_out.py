@@ -218,3 +218,63 @@ def test_the_simulator_as_a_model_predicts_the_cells_own_push():
                       0.07)
     assert np.isinf(costs[0]) and np.isfinite(costs[1])
     np.testing.assert_allclose(costs[1], np.sum((after[1, :2] - goal[1]) ** 2), rtol=1e-6)
+
+
+def test_behind_cost_is_zero_where_the_tool_would_push_the_goal_object_to_its_goal():
+    import torch
+
+    from ocmpc_planner.fast_rollout import behind_cost
+
+    goal_b = torch.tensor([[[0.0, 0.0], [100.0, 50.0]]])  # A's goal (unused), B's goal
+    radius = torch.tensor([[6.0, 4.0]])
+    goal_w, tool_w = torch.tensor([[0.0, 1.0]]), torch.tensor([[1.0, 0.0]])
+    b_at = torch.tensor([[[40.0, 50.0], [50.0, 50.0]]])  # A touching B, on its far side
+    b_off = torch.tensor([[[50.0, 40.0], [50.0, 50.0]]])  # A beside B
+    costs = behind_cost(torch.cat([b_at, b_off]), goal_b, goal_w, tool_w, radius)
+    assert costs[0] == pytest.approx(0.0, abs=1e-9)
+    assert costs[1] == pytest.approx(10.0 ** 2 + 10.0 ** 2)
+    # no tools, no term
+    assert behind_cost(b_off, goal_b, goal_w, torch.zeros(1, 2), radius).item() == 0.0
+
+
+def test_object_radii_are_each_blobs_extent_and_touching_objects_share_theirs():
+    from ocmpc_planner.table_plane import object_radii_px
+
+    v, u = np.mgrid[:100, :100]
+    centres = np.array([[30.0, 40.0], [50.0, 40.0], [90.0, 90.0]])
+    apart = (np.hypot(u - 30, v - 40) <= 10) | (np.hypot(u - 50, v - 40) <= 5)
+    np.testing.assert_allclose(object_radii_px(apart, centres), [10.0, 5.0, 0.0], atol=0.5)
+    touching = (np.hypot(u - 30, v - 40) <= 10) | (np.hypot(u - 45, v - 40) <= 5)
+    radii = object_radii_px(touching, np.array([[30.0, 40.0], [45.0, 40.0]]))
+    # split by nearness: the larger exact, the smaller overstated (the MPC takes the smaller of
+    # the scene's and the goal image's)
+    assert radii[0] == pytest.approx(10.0, abs=0.5) and 5.0 <= radii[1] <= 10.0
+
+
+def test_the_tool_weight_draws_the_tool_towards_its_pushing_pose(cell):
+    """indirect: with the tool term, the first plan is predicted to bring A closer to the pose
+    behind B from which it would push B to B's goal; without it the cost is flat until a
+    shove is predicted, so the plan has no reason to."""
+    import torch
+
+    from ocmpc_perception.segmentation import object_mask
+    from ocmpc_planner.fast_rollout import behind_cost
+    from ocmpc_planner.table_plane import object_radii_px
+
+    predicted = {}
+    for weight in (0.0, 0.3):
+        scenario, sensor, mpc = _indirect_mpc(cell, 1004, tool_weight=weight)
+        assert mpc.config.tool_weight == weight
+        _start(cell, scenario, sensor, mpc)
+        _, predicted[weight], _ = mpc.plan()
+    radius = torch.from_numpy(object_radii_px(object_mask(mpc.image, mpc.config.segmentation),
+                                              mpc.tracker.b)).float()[None]
+    assert (radius > 3).all()  # px: both objects found in the image
+    w = torch.tensor([[0.0, 1.0]])
+
+    def behind(b: np.ndarray) -> float:
+        b = torch.as_tensor(b, dtype=torch.float32)[None]
+        return behind_cost(b, mpc.goal.b, w, 1 - w, radius).item()
+
+    assert behind(predicted[0.3]) < behind(mpc.tracker.b)
+    assert behind(predicted[0.3]) < behind(predicted[0.0])

@@ -65,6 +65,7 @@ class BenchmarkConfig:
     fresh_fraction: float = 0.5
     chain_fraction: float = 0.5  # as CEMConfig: share of the fresh samples that are chains
     keep_out_margin_m: float = 0.01  # ocmpc family: planned this much clear of the keep-out radius
+    tool_weight: float = 0.3  # ocmpc family: MPCConfig.tool_weight (tools to their pushing poses)
     samples: int = 200  # CEM samples per iteration (the paper's; fewer: a quick look)
     horizon: int = 5  # pushes per planned sequence (the paper's), both searches
     stall_steps: int = 3  # plans without progress before the wider search (0: never)
@@ -170,6 +171,7 @@ def build_controller(method: str, cell, config: BenchmarkConfig, seed: int, bank
             "keep_out_margin_m": config.keep_out_margin_m}
            if scenario is not None and scenario.keep_out else {}),
         goal_objects=scenario.goal_objects if scenario is not None else (),
+        tool_weight=config.tool_weight,
     )
     return METHODS[method].build(Setting(sensor.camera, cell.config.envelope, mpc_config, seed,
                                          bank, config))
@@ -445,6 +447,12 @@ def main(argv: list[str] | None = None) -> None:
         help="ocmpc family: plan this much (m) clear of the executors' keep-out radius",
     )
     ap.add_argument(
+        "--tool-weight",
+        type=float,
+        default=BenchmarkConfig.tool_weight,
+        help="ocmpc family: weight of the tools' distance to their pushing poses (0: off)",
+    )
+    ap.add_argument(
         "--stall-steps",
         type=int,
         default=BenchmarkConfig.stall_steps,
@@ -551,6 +559,7 @@ def main(argv: list[str] | None = None) -> None:
         fresh_fraction=a.fresh_fraction,
         chain_fraction=a.chain_fraction,
         keep_out_margin_m=a.keep_out_margin,
+        tool_weight=a.tool_weight,
         horizon=a.horizon,
         stall_steps=a.stall_steps,
         turn_goals=a.turn_goals,

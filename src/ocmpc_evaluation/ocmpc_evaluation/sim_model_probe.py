@@ -111,10 +111,15 @@ class SimulatedPushes:
         return out
 
     def costs(self, state: np.ndarray, pushes_m: np.ndarray, goal_xy: np.ndarray,
-              goal_objects: list[int], keep_out: list[int], clearance_m: float) -> np.ndarray:
+              goal_objects: list[int], keep_out: list[int], clearance_m: float,
+              tool_weight: float = 0.0) -> np.ndarray:
         """(S,) ocmpc's cost of each sequence (S, H, 2, 2) rolled out from `state`: the goal
         objects' squared distances (m^2) summed over the horizon; infinity where a push comes
-        within `clearance_m` of a keep-out object's centre before it."""
+        within `clearance_m` of a keep-out object's centre before it.
+
+        `tool_weight` > 0 adds, per push, that weight times ocmpc's `behind_cost`: each other
+        object's (a tool's) squared distance to the pose from which it would push a goal object
+        straight to its goal, a cost that is not flat before a shove (MPCConfig.tool_weight)."""
         from ocmpc_core.keep_out import stroke_clearance
 
         S, H = pushes_m.shape[:2]
@@ -127,13 +132,29 @@ class SimulatedPushes:
                 dead |= (stroke_clearance(starts, ends, centres) < clearance_m).any(1)
             live = np.flatnonzero(~dead)
             states[live] = self.push(states[live], starts[live], ends[live])
-            xy = self.poses(states)[:, goal_objects, :2]
-            cost += ((xy - goal_xy[goal_objects]) ** 2).sum((1, 2))
+            xy = self.poses(states)[:, :, :2]
+            cost += ((xy[:, goal_objects] - goal_xy[goal_objects]) ** 2).sum((1, 2))
+            if tool_weight:
+                cost += tool_weight * self._behind(xy, goal_xy, goal_objects)
         return np.where(dead, np.inf, cost)
+
+    def _behind(self, xy: np.ndarray, goal_xy: np.ndarray, goal_objects: list[int]) -> np.ndarray:
+        """(S,) ocmpc's `behind_cost` (m^2) of the objects at `xy` (S, N, 2), with the objects'
+        bounding radii."""
+        import torch
+
+        from ocmpc_planner.fast_rollout import behind_cost
+
+        goal_weight = np.zeros((1, xy.shape[1]))
+        goal_weight[0, goal_objects] = 1.0
+        radii = (self.reach - self.cell.config.finger_radius_m)[None]
+        t = lambda a: torch.from_numpy(np.ascontiguousarray(a, dtype=np.float64))  # noqa: E731
+        return behind_cost(t(xy), t(goal_xy[None]), t(goal_weight), t(1 - goal_weight),
+                           t(radii)).numpy()
 
 
 def run_episode(cell, scenario, cem_config, steps: int, stop_m: float, margin_m: float,
-                seed: int, threads: int) -> dict:
+                seed: int, threads: int, tool_weight: float = 0.0) -> dict:
     """One closed-loop episode planned with the simulator as the model, from the cell's start."""
     import torch
 
@@ -162,7 +183,7 @@ def run_episode(cell, scenario, cem_config, steps: int, stop_m: float, margin_m:
 
         def cost(p: torch.Tensor) -> torch.Tensor:
             return torch.from_numpy(sim.costs(state, p.numpy(), goal_xy, goals, keep,
-                                              radius + margin_m))
+                                              radius + margin_m, tool_weight))
 
         mean = None if last is None else planner.warm_start(last)
         last = planner.plan(cost, anchors=anchors, mean=mean)
@@ -193,6 +214,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--iterations", type=int, default=CEMConfig.iterations)
     ap.add_argument("--margin-m", type=float, default=0.01, help="ocmpc's keep-out margin")
     ap.add_argument("--stop-m", type=float, default=0.01)
+    ap.add_argument("--tool-weight", type=float, default=0.0,
+                    help="weight of the tools' distance to their pushing poses (0: ocmpc's cost)")
     ap.add_argument("--threads", type=int, default=min(2, os.cpu_count() or 1))
     ap.add_argument("--json", default=None, help="write every episode to this file")
     ap.add_argument("--doc", default=None, help="also write the results into this markdown page")
@@ -210,14 +233,15 @@ def main(argv: list[str] | None = None) -> None:
     for seed in range(a.seed, a.seed + a.episodes):
         scenario = make_scenario(cell, a.scenario, seed, 0.225)
         rows.append(run_episode(cell, scenario, cem, a.steps, a.stop_m, a.margin_m, seed,
-                                a.threads))
+                                a.threads, a.tool_weight))
         r = rows[-1]
         print(f"seed {seed}: {r['initial_m']:.3f} -> {r['final_m']:.3f} m in {r['pushes']} "
               f"pushes ({r['refused']} refused), {r['wall_s']:.0f} s", flush=True)
     ok = sum(r["success_2cm"] for r in rows)
     lo, hi = wilson_interval(ok, len(rows))
     log.print(f"{a.scenario}, seeds {a.seed}-{a.seed + a.episodes - 1}, CEM {a.samples} samples x "
-              f"{a.horizon} pushes x {a.iterations} iterations, keep-out margin {a.margin_m} m:")
+              f"{a.horizon} pushes x {a.iterations} iterations, keep-out margin {a.margin_m} m, "
+              f"tool weight {a.tool_weight}:")
     log.print(f"  success 2 cm {ok}/{len(rows)} = {100 * ok / len(rows):.0f} % "
               f"(95 %: {100 * lo:.0f}-{100 * hi:.0f} %), 5 cm "
               f"{100 * np.mean([r['success_5cm'] for r in rows]):.0f} %; final distance median "

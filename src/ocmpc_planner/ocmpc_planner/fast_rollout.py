@@ -193,9 +193,13 @@ class RolloutCost(nn.Module):
         goal_b: torch.Tensor,
         goal_f: torch.Tensor,
         goal_weight: torch.Tensor | None = None,
+        tool_weight: torch.Tensor | None = None,
+        radius: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """b, f, m: the current state (1, N, ...) ; goal_b, goal_f (1, N, ...); goal_weight
-        (1, N): how much each object's goal counts (None: all 1; 0: a tool object)."""
+        (1, N): how much each object's goal counts (None: all 1; 0: a tool object);
+        tool_weight, radius (1, N): the weight of each tool's `behind_cost` and every object's
+        extent (px), with goal_weight."""
         S, H = pushes_m.shape[0], pushes_m.shape[1]
         px = self.to_pixels(pushes_m)
         b, f, m = b.expand(S, -1, -1), f.expand(S, -1, -1), m.expand(S, -1)
@@ -211,9 +215,29 @@ class RolloutCost(nn.Module):
             elif self.all_steps or t == H - 1:
                 per_object = ((b - goal_b) ** 2).sum(2) + self.lam * ((f - goal_f) ** 2).sum(2)
                 cost = cost + (goal_weight * per_object).sum(1)
+                if tool_weight is not None:
+                    cost = cost + behind_cost(b, goal_b, goal_weight, tool_weight, radius)
         if self.trace_centres:
             return cost, torch.stack(trace, 1)
         return cost
+
+
+def behind_cost(b: torch.Tensor, goal_b: torch.Tensor, goal_weight: torch.Tensor,
+                tool_weight: torch.Tensor, radius: torch.Tensor) -> torch.Tensor:
+    """(S,) how far the tools are from pushing the goal objects: for each goal object g and tool
+    t, the squared distance (px^2) of t to the pose from which it would push g straight to g's
+    goal (touching g on its far side from the goal), weighted goal_weight[g] * tool_weight[t].
+
+    Where only a tool can move a goal object (`indirect`: the finger may not touch it), the goal
+    cost stays flat until a sampled sequence is predicted to shove it; this term is not flat
+    before that (the simulator as the model: docs/interaction.md). b, goal_b (S or 1, N, 2);
+    the weights and radius (1, N)."""
+    to_goal = goal_b - b
+    u = to_goal / torch.linalg.norm(to_goal, dim=2, keepdim=True).clamp(min=1e-6)
+    reach = (radius[:, :, None] + radius[:, None, :])[..., None]  # (1, G, T, 1)
+    pose = b[:, :, None] - reach * u[:, :, None]  # (S, G, T, 2): where t pushes g from
+    gap = ((b[:, None] - pose) ** 2).sum(3)  # (S, G, T)
+    return (goal_weight[:, :, None] * tool_weight[:, None, :] * gap).sum((1, 2))
 
 
 class CompiledOrEager:

@@ -22,13 +22,13 @@ from ocmpc_core.model_view import require_view_camera
 from ocmpc_core.push_envelope import PushEnvelope, PushRejected
 from ocmpc_models.correction_model import CorrectionModel
 from ocmpc_models.forward_model import ForwardModel, ForwardModelConfig, ObjectStates
-from ocmpc_perception.segmentation import SegmentationConfig
+from ocmpc_perception.segmentation import SegmentationConfig, object_mask
 from ocmpc_perception.tracker import ObjectTracker, TrackerConfig
 
 from .background_compile import BackgroundCompile, run_compile_child
 from .cem import CEMConfig, CEMResult, CrossEntropyPlanner
-from .fast_rollout import CompiledOrEager, RolloutCost, warm_up
-from .table_plane import TablePlane, occupancy, starts_on_objects
+from .fast_rollout import CompiledOrEager, RolloutCost, behind_cost, warm_up
+from .table_plane import TablePlane, object_radii_px, occupancy, starts_on_objects
 from .tracked_state import TrackedState
 
 
@@ -68,6 +68,10 @@ class MPCConfig:
     # the objects whose goals the cost counts (empty: all); the others are tools, free to end
     # anywhere (the episode's `goal_objects` says the same for "done")
     goal_objects: tuple[int, ...] = ()
+    # with goal_objects: this weight times each tool's squared distance to the pose from which
+    # it would push a goal object straight to its goal (`fast_rollout.behind_cost`); where only
+    # a tool can move a goal object, the goal cost alone is flat until a shove is predicted
+    tool_weight: float = 0.3
 
     def __post_init__(self) -> None:
         if any(int(k) < 0 for k in self.keep_out) or not self.keep_out_radius_m > 0 \
@@ -79,6 +83,8 @@ class MPCConfig:
             raise ValueError(
                 f"horizon_cost must be 'final' or 'all_steps', got {self.horizon_cost!r}"
             )
+        if not self.tool_weight >= 0:
+            raise ValueError(f"tool_weight must be >= 0, got {self.tool_weight}")
         if self.rollout not in ("fast", "eager"):
             raise ValueError(f"rollout must be 'fast' or 'eager', got {self.rollout!r}")
 
@@ -112,6 +118,7 @@ class ObjectCentricMPC(TrackedState):
         self.goal: ObjectStates | None = None
         self.image: np.ndarray | None = None
         self.last: CEMResult | None = None
+        self.radius_px: torch.Tensor | None = None  # (1, N) object extents for the tool term
         c = self.config
         self.plane = TablePlane(camera, c.centre_height_m, c.table_z)
         self.fast = RolloutCost(
@@ -157,7 +164,22 @@ class ObjectCentricMPC(TrackedState):
         )
         self.tracker.initialise(rgb, centres_px)
         self.image, self.last = rgb, None
+        self.radius_px = self._object_radii(rgb, centres_px, goal_rgb, goal_px)
         self.best_distance_px, self.stalled_plans = float("inf"), 0
+
+    def _object_radii(self, rgb: np.ndarray, centres_px: np.ndarray, goal_rgb: np.ndarray,
+                      goal_px: np.ndarray) -> torch.Tensor | None:
+        """(1, N) each object's extent (px) for the tool term, None without one: the smaller of
+        what the scene and the goal image show (objects that touch in one are split between
+        their centres, which overstates the smaller one); objects are rigid, so it is kept for
+        the episode."""
+        c = self.config
+        if not (c.tool_weight and c.goal_objects):
+            return None
+        now = object_radii_px(object_mask(rgb, c.segmentation), centres_px)
+        goal = object_radii_px(object_mask(goal_rgb, c.segmentation), goal_px)
+        radii = np.where((now > 0) & (goal > 0), np.minimum(now, goal), np.maximum(now, goal))
+        return torch.from_numpy(radii).float()[None].to(self.device)
 
     @torch.no_grad()
     def plan(self, batched: bool = True) -> tuple[np.ndarray, np.ndarray, CEMResult]:
@@ -170,16 +192,20 @@ class ObjectCentricMPC(TrackedState):
         if self.goal is None:
             raise RuntimeError("MPC.plan called before start")
         state, occupied = self._current_state()
+        radius = self.radius_px
         goal, lam = self.goal, self.config.feature_weight
         fast = self.config.rollout == "fast" and batched
         mask = state.mask.to(state.f.dtype)
         keep = self._keep_out_indices(state.b.shape[1])
         weight = self._goal_weight(state.b.shape[1])
+        tool = (None if weight is None or not self.config.tool_weight
+                else self.config.tool_weight * (1 - weight))
 
         def cost(pushes_m: torch.Tensor) -> torch.Tensor:
             if fast:
                 pushes_m = pushes_m.to(self.device)
-                goals = (goal.b, goal.f) if weight is None else (goal.b, goal.f, weight)
+                goals = ((goal.b, goal.f) if weight is None else (goal.b, goal.f, weight)
+                         if tool is None else (goal.b, goal.f, weight, tool, radius))
                 out = self.fast_cost(pushes_m, state.b, state.f, mask, *goals)
                 c, trace = out if keep else (out, None)
                 first = self.fast.to_pixels(pushes_m[:, :1])
@@ -192,7 +218,8 @@ class ObjectCentricMPC(TrackedState):
             def distance(s: ObjectStates) -> torch.Tensor:
                 if weight is not None:
                     per_object = ((s.b - goal.b) ** 2).sum(2) + lam * ((s.f - goal.f) ** 2).sum(2)
-                    return (weight * per_object).sum(1)
+                    behind = 0 if tool is None else behind_cost(s.b, goal.b, weight, tool, radius)
+                    return (weight * per_object).sum(1) + behind
                 return ((s.b - goal.b) ** 2).sum((1, 2)) + lam * ((s.f - goal.f) ** 2).sum((1, 2))
 
             def rollout_cost(states: list[ObjectStates]) -> torch.Tensor:

@@ -130,6 +130,9 @@ def declare_planner_parameters(node: Node) -> PlannerSettings:
     declare("keep_out_margin_m", MPCConfig.keep_out_margin_m, float_range(
         "plans keep this much more than keep_out_radius_m from a keep-out object's estimate (the "
         "executors check its true place)", 0.0, 0.5))
+    declare("tool_weight", MPCConfig.tool_weight, float_range(
+        "with goal_objects: weight of each tool's squared distance to the pose from which it "
+        "would push a goal object straight to its goal (0: off)", 0.0, 100.0))
     p = lambda n: node.get_parameter(n).value  # noqa: E731
     device = str(p("device"))
     if device.startswith("cuda"):
@@ -157,6 +160,7 @@ def declare_planner_parameters(node: Node) -> PlannerSettings:
         keep_out_radius_m=keep_out_radius_m,
         keep_out_margin_m=p("keep_out_margin_m"),
         goal_objects=object_indices(p("goal_objects"), "goal_objects"),
+        tool_weight=p("tool_weight"),
     )
     episode = EpisodeConfig(p("success_m"), p("max_steps"), p("max_plan_failures"),
                             push_timeout_s, str(p("on_disagreement")),

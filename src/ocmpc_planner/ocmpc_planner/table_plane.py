@@ -68,6 +68,34 @@ def occupancy(rgb: np.ndarray, config: SegmentationConfig, clearance_px: int) ->
     return torch.from_numpy(mask.astype(bool))
 
 
+def object_radii_px(mask: np.ndarray, centres_px: np.ndarray) -> np.ndarray:
+    """(N,) each object's extent in pixels: the farthest pixel of its blob in `mask` (H, W) from
+    its centre. A blob holding several centres (objects that touch) is split between them by
+    nearness; 0 for a centre on no blob and with no pixels nearer to it."""
+    centres = np.asarray(centres_px, dtype=np.float64).reshape(-1, 2)
+    radii = np.zeros(len(centres))
+    count, labels = cv2.connectedComponents(np.asarray(mask, dtype=np.uint8))
+    v, u = np.nonzero(labels)
+    if len(u) == 0 or len(centres) == 0:
+        return radii
+    pixels, blob = np.column_stack([u, v]).astype(np.float64), labels[v, u]
+    d = np.linalg.norm(pixels[:, None, :] - centres[None], axis=2)  # (P, N)
+    h, w = labels.shape
+    iu = np.clip(np.round(centres[:, 0]).astype(int), 0, w - 1)
+    iv = np.clip(np.round(centres[:, 1]).astype(int), 0, h - 1)
+    own = labels[iv, iu]  # the blob under each centre (0: none)
+    for i in range(len(centres)):
+        if own[i] == 0:  # off every blob (a centre a little off its object): its nearest pixels
+            mine = d[:, i][d.argmin(1) == i]
+        else:
+            shared = np.flatnonzero(own == own[i])
+            in_blob = blob == own[i]
+            nearest = shared[d[in_blob][:, shared].argmin(1)]
+            mine = d[in_blob, i][nearest == i]
+        radii[i] = mine.max() if len(mine) else 0.0
+    return radii
+
+
 def starts_on_objects(occupied: torch.Tensor, pushes_px: torch.Tensor) -> torch.Tensor:
     """(S,) bool: whether the first push of each (S, H, 2, 2) pixel sequence starts on an occupied
     pixel.
