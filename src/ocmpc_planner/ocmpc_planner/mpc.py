@@ -204,8 +204,8 @@ class ObjectCentricMPC(TrackedState):
         def cost(pushes_m: torch.Tensor) -> torch.Tensor:
             if fast:
                 pushes_m = pushes_m.to(self.device)
-                goals = ((goal.b, goal.f) if weight is None else (goal.b, goal.f, weight)
-                         if tool is None else (goal.b, goal.f, weight, tool, radius))
+                goals = (goal.b, goal.f, *(() if weight is None else (weight,)),
+                         *(() if tool is None else (tool, radius)))
                 out = self.fast_cost(pushes_m, state.b, state.f, mask, *goals)
                 c, trace = out if keep else (out, None)
                 first = self.fast.to_pixels(pushes_m[:, :1])
