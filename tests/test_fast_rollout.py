@@ -147,15 +147,19 @@ def test_fast_and_eager_paths_plan_the_same_pushes_and_encode_once_per_observati
 
 
 @pytest.mark.slow
-def test_compiling_before_serving_leaves_nothing_to_compile_in_the_first_plans(cell):
+@pytest.mark.parametrize("roles", [{}, {"keep_out": (0,), "goal_objects": (0,)}],
+                         ids=["all_goals", "keep_out_and_a_tool"])
+def test_compiling_before_serving_leaves_nothing_to_compile_in_the_first_plans(cell, roles):
     """The planner node compiles at start (compile_rollout); its first plan, and the first wider
-    search, must not wait for the compiler (each new graph there is seconds on this CPU)."""
+    search, must not wait for the compiler (each new graph there is seconds on this CPU) — also
+    with a keep-out object and a tool, whose plans pass the rollout more arguments (another
+    graph)."""
     from torch._dynamo.utils import counters
 
     from ocmpc_planner.mpc import compile_rollout
 
     model = ForwardModel.load("models/forward_in")
-    config = MPCConfig(compile=True, feature_weight=37.0, stall_steps=1)
+    config = MPCConfig(compile=True, feature_weight=37.0, stall_steps=1, **roles)
     assert "compiled in" in compile_rollout(model, config)
     graphs = counters["stats"]["unique_graphs"]
     states = cell.reset(seed=4, n_objects=2)

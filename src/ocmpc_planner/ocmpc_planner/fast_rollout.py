@@ -292,11 +292,16 @@ def warm_up(
     objects: tuple[int, ...] = (1, 2),
     device: torch.device | str = "cpu",
     trace_centres: bool = False,
+    goal_terms: int = 0,
 ) -> bool:
     """Compile the rollout ahead of the first plan for each (samples, horizon) of `searches` and
     one object and several (two code paths), so no plan waits for the compiler. The
     compiled code is reused by every later `CompiledOrEager(RolloutCost(...))` in this process.
-    Returns whether it compiled (False: planning will run eager)."""
+    `goal_terms`: how many of RolloutCost's optional goal arguments the plans pass (0; 1:
+    goal_weight; 3: and the tool term's), each a graph of its own. Returns whether it compiled
+    (False: planning will run eager)."""
+    if goal_terms not in (0, 1, 3):
+        raise ValueError(f"goal_terms must be 0, 1 or 3, got {goal_terms}")
     discard_broken_kernels()  # what an earlier process killed mid-compile left behind
     rollout = RolloutCost(net, torch.eye(3), 1.0, horizon_cost, trace_centres).to(device)
     compiled = CompiledOrEager(rollout, compile=True)
@@ -306,6 +311,8 @@ def warm_up(
                 # distinct tensors, none a view (aliasing and views are guarded on)
                 b, goal_b = (torch.rand(1, n, 2, device=device) * 100 for _ in range(2))
                 f, goal_f = (torch.randn(1, n, feature_dim, device=device) for _ in range(2))
+                extra = (torch.ones(1, n, device=device), torch.zeros(1, n, device=device),
+                         torch.full((1, n), 5.0, device=device))[:goal_terms]
                 compiled(torch.rand(samples, horizon, 2, 2, device=device), b, f,
-                         torch.ones(1, n, device=device), goal_b, goal_f)
+                         torch.ones(1, n, device=device), goal_b, goal_f, *extra)
     return compiled.is_compiled

@@ -358,12 +358,20 @@ def searches_of(config: MPCConfig) -> list[tuple[int, int]]:
     return sorted({(c.samples, c.horizon) for c in (config.cem, config.stall_cem)})
 
 
+def goal_terms_of(config: MPCConfig) -> int:
+    """How many optional goal arguments `config`'s plans pass to the rollout (`warm_up`)."""
+    if not config.goal_objects:
+        return 0
+    return 3 if config.tool_weight else 1
+
+
 def compile_rollout(model: ForwardModel, config: MPCConfig, device: str = "cpu") -> str:
     """Compile the fast rollout for every search `config` will run, blocking (before a first plan
     that must not wait); returns a line for the log."""
     t0 = time.perf_counter()
     ok = warm_up(model.dynamics, model.config.feature_dim, searches_of(config),
-                 config.horizon_cost, device=device, trace_centres=bool(config.keep_out))
+                 config.horizon_cost, device=device, trace_centres=bool(config.keep_out),
+                 goal_terms=goal_terms_of(config))
     if not ok:
         return "torch.compile is unavailable here: planning runs eager (slower, same plans)"
     return f"planning rollout compiled in {time.perf_counter() - t0:.1f} s"
@@ -380,7 +388,8 @@ def compile_in_background(model: ForwardModel, config: MPCConfig, device: str = 
     def warm() -> bool:
         _warm_cache_in_subprocess(model.config, config, device)
         return warm_up(model.dynamics, model.config.feature_dim, searches_of(config),
-                       config.horizon_cost, device=device, trace_centres=bool(config.keep_out))
+                       config.horizon_cost, device=device, trace_centres=bool(config.keep_out),
+                       goal_terms=goal_terms_of(config))
 
     return BackgroundCompile(warm, start=start)
 
@@ -397,7 +406,7 @@ def _warm_cache_in_subprocess(model_config, config: MPCConfig, device: str) -> b
 
     job = {"model": asdict(model_config), "searches": searches_of(config),
            "horizon_cost": config.horizon_cost, "device": device,
-           "trace_centres": bool(config.keep_out)}
+           "trace_centres": bool(config.keep_out), "goal_terms": goal_terms_of(config)}
     return run_compile_child(["-m", "ocmpc_planner.mpc", json.dumps(job)], timeout_s=900)
 
 
@@ -413,4 +422,5 @@ if __name__ == "__main__":  # the child of `_warm_cache_in_subprocess`
     net = ForwardModel(ForwardModelConfig(**job["model"])).dynamics
     sys.exit(0 if warm_up(net, job["model"]["feature_dim"], [tuple(s) for s in job["searches"]],
                           job["horizon_cost"], device=job["device"],
-                          trace_centres=job["trace_centres"]) else 1)
+                          trace_centres=job["trace_centres"], goal_terms=job["goal_terms"])
+             else 1)
