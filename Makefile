@@ -21,7 +21,7 @@ WS := source $(INSTALL)/setup.bash
 export MUJOCO_GL := egl
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: all bootstrap build lint test test-fast demo train-recorded bench bench-report bench-flow bench-recorded bench-arm bench-camera bench-demo bench-cell bench-perception bench-cem bench-ik bench-ray bench-indirect bench-models train train-paper clean
+.PHONY: all bootstrap build lint test test-fast demo train-recorded bench bench-report bench-flow bench-recorded bench-arm bench-camera bench-demo bench-cell bench-perception bench-cem bench-ik bench-ray bench-indirect bench-ceiling bench-models train train-paper clean
 all: test
 
 bootstrap: $(VENV)/.installed
@@ -264,6 +264,15 @@ bench-indirect: build
 	  --json out/bench/moved.json --no-progress
 	$(RUN) ocmpc_evaluation results_report --json out/bench/moved.json --doc docs/interaction.md \
 	  --section "blocker_moved=$(MOVED_TITLE)"
+
+# indirect with the simulator itself as the planner's model (a ceiling for any learned model under
+# ocmpc's search; no stall widening), without and with the tool term, dev seeds 500-519;
+# sections of docs/interaction.md. ~30 min here (both cores).
+bench-ceiling: build
+	$(RUN) ocmpc_evaluation sim_model_probe --episodes 20 --seed 500 --samples 200 --horizon 5 \
+	  --tool-weight 0 --json out/bench/ceiling_tool0.json --doc docs/interaction.md
+	$(RUN) ocmpc_evaluation sim_model_probe --episodes 20 --seed 500 --samples 200 --horizon 5 \
+	  --tool-weight 0.3 --json out/bench/ceiling_tool0.3.json --doc docs/interaction.md
 
 # The main table's and the harder scenarios with the paper-scale forward models beside the small
 # ones (issue 27), as sections of docs/interaction.md; resumable (episode logs). ~90 min here.

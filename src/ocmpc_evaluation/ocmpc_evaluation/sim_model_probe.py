@@ -228,7 +228,8 @@ def main(argv: list[str] | None = None) -> None:
 
     cem = CEMConfig(samples=a.samples, horizon=a.horizon, iterations=a.iterations)
     log = MeasurementLog("sim_model_probe", f"`{a.scenario}` planned with the simulator as the "
-                         "model (a ceiling)", argv)
+                         f"model (a ceiling), tool weight {a.tool_weight}", argv,
+                         section=f"sim_model_probe_tool{a.tool_weight:g}")
     cell, rows = PushCell(), []
     for seed in range(a.seed, a.seed + a.episodes):
         scenario = make_scenario(cell, a.scenario, seed, 0.225)
