@@ -251,6 +251,19 @@ def test_object_radii_are_each_blobs_extent_and_touching_objects_share_theirs():
     assert radii[0] == pytest.approx(10.0, abs=0.5) and 5.0 <= radii[1] <= 10.0
 
 
+def test_object_extents_take_the_smaller_view_and_a_missed_object_the_largest():
+    from ocmpc_planner.table_plane import object_extents_px
+
+    v, u = np.mgrid[:100, :100]
+    disc = lambda x, y, r: np.hypot(u - x, v - y) <= r  # noqa: E731
+    scene_px = np.array([[30.0, 40.0], [45.0, 40.0], [80.0, 80.0]])  # 0 and 1 touch; 2 unseen
+    goal_px = np.array([[30.0, 70.0], [60.0, 20.0], [10.0, 90.0]])  # apart; 2 unseen again
+    scene = disc(30, 40, 10) | disc(45, 40, 5)
+    goal = disc(30, 70, 10) | disc(60, 20, 5)
+    extents = object_extents_px(scene, scene_px, goal, goal_px)
+    np.testing.assert_allclose(extents, [10.0, 5.0, 10.0], atol=0.5)
+
+
 def test_the_tool_weight_draws_the_tool_towards_its_pushing_pose(cell):
     """indirect: with the tool term, the first plan is predicted to bring A closer to the pose
     behind B from which it would push B to B's goal; without it the cost is flat until a

@@ -107,11 +107,13 @@ def test_a_qos_override_in_a_params_file_reaches_the_camera_subscription(tmp_pat
                          if i.node_name == "segmentation"]
                 return infos[0] if infos else None
 
-            colour = probe.spin_until(lambda: subscription(topics.COLOR_IMAGE), 60,
-                                      "segmentation's colour subscription\n" + g.log(
-                                          "segmentation"))
+            # both discovered (graph discovery announces the node's endpoints one by one)
+            probe.spin_until(lambda: subscription(topics.COLOR_IMAGE)
+                             and subscription(topics.DEPTH_IMAGE), 60,
+                             "segmentation's colour and depth subscriptions\n" + g.log(
+                                 "segmentation"))
+            colour, depth = subscription(topics.COLOR_IMAGE), subscription(topics.DEPTH_IMAGE)
             assert colour.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
-            depth = subscription(topics.DEPTH_IMAGE)
             assert depth.qos_profile.reliability == ReliabilityPolicy.RELIABLE  # not overridden
         finally:
             probe.close()

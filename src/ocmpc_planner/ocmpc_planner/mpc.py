@@ -28,7 +28,7 @@ from ocmpc_perception.tracker import ObjectTracker, TrackerConfig
 from .background_compile import BackgroundCompile, run_compile_child
 from .cem import CEMConfig, CEMResult, CrossEntropyPlanner
 from .fast_rollout import CompiledOrEager, RolloutCost, behind_cost, warm_up
-from .table_plane import TablePlane, object_radii_px, occupancy, starts_on_objects
+from .table_plane import TablePlane, object_extents_px, occupancy, starts_on_objects
 from .tracked_state import TrackedState
 
 
@@ -169,16 +169,13 @@ class ObjectCentricMPC(TrackedState):
 
     def _object_radii(self, rgb: np.ndarray, centres_px: np.ndarray, goal_rgb: np.ndarray,
                       goal_px: np.ndarray) -> torch.Tensor | None:
-        """(1, N) each object's extent (px) for the tool term, None without one: the smaller of
-        what the scene and the goal image show (objects that touch in one are split between
-        their centres, which overstates the smaller one); objects are rigid, so it is kept for
-        the episode."""
+        """(1, N) each object's extent (px) for the tool term (`object_extents_px`), None
+        without one; objects are rigid, so it is kept for the episode."""
         c = self.config
         if not (c.tool_weight and c.goal_objects):
             return None
-        now = object_radii_px(object_mask(rgb, c.segmentation), centres_px)
-        goal = object_radii_px(object_mask(goal_rgb, c.segmentation), goal_px)
-        radii = np.where((now > 0) & (goal > 0), np.minimum(now, goal), np.maximum(now, goal))
+        radii = object_extents_px(object_mask(rgb, c.segmentation), centres_px,
+                                  object_mask(goal_rgb, c.segmentation), goal_px)
         return torch.from_numpy(radii).float()[None].to(self.device)
 
     @torch.no_grad()

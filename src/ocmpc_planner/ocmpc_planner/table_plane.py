@@ -96,6 +96,17 @@ def object_radii_px(mask: np.ndarray, centres_px: np.ndarray) -> np.ndarray:
     return radii
 
 
+def object_extents_px(scene_mask: np.ndarray, scene_px: np.ndarray, goal_mask: np.ndarray,
+                      goal_px: np.ndarray) -> np.ndarray:
+    """(N,) each object's extent (px) from two views of the same objects (the scene and the goal
+    image): the smaller where both show it (objects that touch in one are split between their
+    centres, which overstates the smaller one), the one that shows it, else the largest extent
+    found (an object the segmentation missed twice is taken as big as the biggest)."""
+    scene, goal = object_radii_px(scene_mask, scene_px), object_radii_px(goal_mask, goal_px)
+    radii = np.where((scene > 0) & (goal > 0), np.minimum(scene, goal), np.maximum(scene, goal))
+    return np.where(radii > 0, radii, radii.max(initial=0.0))
+
+
 def starts_on_objects(occupied: torch.Tensor, pushes_px: torch.Tensor) -> torch.Tensor:
     """(S,) bool: whether the first push of each (S, H, 2, 2) pixel sequence starts on an occupied
     pixel.
