@@ -29,6 +29,7 @@ from .process_graph import ProcessGraph, isolated_ros_env
 # tracked estimates the observer waits for before it subscribes to the pushes (two: the recorder,
 # which subscribed to the tracker's topic at its start, has most likely matched its publisher too)
 TRACKED_BEFORE_PUSHES = 2
+TRACKER_WAIT_WARN_S = 60.0  # then the demo says what the episode waits for
 
 
 class DemoObserver:
@@ -64,7 +65,7 @@ class DemoObserver:
         ]
         for msg_type, topic, qos in subs:
             self._subscribe(msg_type, topic, qos)
-        self._push_type, self._joined = PoseArray, False
+        self._push_type, self._joined, self._since = PoseArray, False, time.monotonic()
         # The planner's first push waits for this observer's /ocmpc/push subscription (its
         # push_subscribers), made once the tracker's estimates arrive: the tracker (a torch
         # import and a model load) can come up seconds after the planner, and the episode's
@@ -80,6 +81,11 @@ class DemoObserver:
         if tracking and not self._joined:
             self._joined = True
             self._subscribe(self._push_type, self.topics.PUSH, self.topics.RELIABLE_QOS)
+        elif not self._joined and time.monotonic() - self._since > TRACKER_WAIT_WARN_S:
+            self._since = float("inf")  # said once
+            print(f"demo: no tracked estimates on {self.topics.TRACKED_OBJECTS} after "
+                  f"{TRACKER_WAIT_WARN_S:.0f} s; the episode starts once the tracker tracks "
+                  "(see logs/tracker.log)", flush=True)
 
     def first_from(self, topic: str, stamp_s: float):
         """The first message on `topic` stamped `stamp_s` or later (None if there is none)."""
