@@ -15,7 +15,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from .crop_encoder import CropEncoder, crop_at, fold_batch_norm
+from .crop_encoder import CropEncoder, crop_at, with_folded_encoder
 from .weights_file import WeightsFileModule
 
 
@@ -44,11 +44,7 @@ class CorrectionModel(WeightsFileModule, nn.Module):
         folded already is returned as it is."""
         if not any(isinstance(m, nn.BatchNorm2d) for m in self.net.modules()):
             return self  # folded already
-        import copy
-
-        inference = copy.deepcopy(self).eval()
-        inference.net = fold_batch_norm(self.net)
-        return inference
+        return with_folded_encoder(self, "net")
 
     def templates(self, first_images: torch.Tensor, first_b: torch.Tensor) -> torch.Tensor:
         """(B, 3, H, W) in [0, 1] and (B, N, 2) px -> (B, N, 3, s, s) appearance crops."""

@@ -173,3 +173,14 @@ def fold_batch_norm(encoder: CropEncoder) -> CropEncoder:
     folded.memory_format = torch.channels_last
     folded.native_conv_max_batch = NATIVE_CONV_MAX_BATCH
     return folded.to(memory_format=torch.channels_last).requires_grad_(False)
+
+
+def with_folded_encoder(model: nn.Module, attribute: str) -> nn.Module:
+    """An eval-mode copy of `model` whose CropEncoder `attribute` is `fold_batch_norm`'s copy
+    (the encoder is copied once, by the fold); `model` itself is left as it is."""
+    import copy
+
+    encoder = getattr(model, attribute)
+    inference = copy.deepcopy(model, memo={id(encoder): encoder})  # shares it until replaced
+    setattr(inference, attribute, fold_batch_norm(encoder))
+    return inference.eval()

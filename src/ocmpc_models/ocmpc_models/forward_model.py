@@ -17,7 +17,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from .crop_encoder import CropEncoder, crop_at, fold_batch_norm
+from .crop_encoder import CropEncoder, crop_at, with_folded_encoder
 from .interaction_network import InteractionNetwork
 from .object_decoder import ObjectDecoder
 from .weights_file import WeightsFileModule
@@ -91,11 +91,7 @@ class ForwardModel(WeightsFileModule, nn.Module):
         """An eval-mode copy whose encoder has its BatchNorms folded into its convolutions: the
         same outputs (to ~1e-6) in fewer passes, for the planner, which encodes after every push.
         The model itself keeps its BatchNorms (training, fine-tuning, saving)."""
-        import copy
-
-        planning = copy.deepcopy(self).eval()
-        planning.encoder = fold_batch_norm(self.encoder)
-        return planning
+        return with_folded_encoder(self, "encoder")
 
     # ---- the three parts ------------------------------------------------------------------------
     def encode(self, images: torch.Tensor, b: torch.Tensor, mask: torch.Tensor) -> ObjectStates:
