@@ -68,14 +68,11 @@ class SimulatedPushes:
 
     def _starts_on_object(self, poses: np.ndarray, starts: np.ndarray) -> np.ndarray:
         """(S,) whether the finger at each start would touch an object (`PushCell.occupied`)."""
-        r, out = self.cell.config.finger_radius_m, np.zeros(len(starts), dtype=bool)
-        for k, spec in enumerate(self.cell.objects):
-            x, y, yaw = poses[:, k].T
-            c, s = np.cos(yaw), np.sin(yaw)
-            dx, dy = starts[:, 0] - x, starts[:, 1] - y
-            local = np.column_stack([c * dx + s * dy, -s * dx + c * dy])
-            out |= np.array([spec.contains(p, margin=-r) for p in local])
-        return out
+        from ocmpc_sim_bridge.push_cell import on_footprint
+
+        r, objects = self.cell.config.finger_radius_m, self.cell.objects
+        return np.array([on_footprint(objects, p, xy, r) for p, xy in zip(poses, starts)],
+                        dtype=bool)
 
     def push(self, states: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
         """States (S, nstate) after one push each [starts (S, 2) -> ends (S, 2)]."""

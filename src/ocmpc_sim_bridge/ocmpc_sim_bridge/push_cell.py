@@ -47,6 +47,17 @@ def circles_apart(
     )
 
 
+def on_footprint(objects: list[ObjectSpec], poses: np.ndarray, xy, clearance: float) -> bool:
+    """Whether the point `xy` lies on an object's footprint grown by `clearance`, the objects at
+    `poses` (N, 3) of (x, y, yaw)."""
+    for spec, (x, y, yaw) in zip(objects, poses):
+        c, s = np.cos(yaw), np.sin(yaw)
+        dx, dy = np.asarray(xy, dtype=np.float64) - (x, y)
+        if spec.contains(np.array([c * dx + s * dy, -s * dx + c * dy]), margin=-clearance):
+            return True
+    return False
+
+
 def _mujoco_xyaxes(camera: CameraModel) -> tuple[float, ...]:
     """MuJoCo cameras look along -z with image-up = +y: flip the optical frame's y and z."""
     R = camera.T_base_camera[:3, :3]
@@ -356,12 +367,7 @@ class PushCell:
         starts.
         """
         r = self.config.finger_radius_m if clearance is None else clearance
-        for spec, (x, y, yaw) in zip(self.objects, self.poses()):
-            c, s = np.cos(yaw), np.sin(yaw)
-            dx, dy = np.asarray(xy, dtype=np.float64) - (x, y)
-            if spec.contains(np.array([c * dx + s * dy, -s * dx + c * dy]), margin=-r):
-                return True
-        return False
+        return on_footprint(self.objects, self.poses(), xy, r)
 
     @property
     def object_qpos_addresses(self) -> list[int]:
