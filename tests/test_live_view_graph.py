@@ -51,6 +51,17 @@ def _enough(got: dict, enough: int) -> bool:
         NODES <= _diagnosed(got["/diagnostics"])
 
 
+def _markers_matched(got: dict) -> bool:
+    """Whether a live_view status on /diagnostics has the plan markers matched."""
+    for array in got["/diagnostics"]:
+        for status in array.status:
+            if status.name.endswith("live_view"):
+                values = {kv.key: kv.value for kv in status.values}
+                if "unmatched" in values and "plan/markers" not in values["unmatched"]:
+                    return True
+    return False
+
+
 async def _watch(port: int, timeout_s: float, enough: int, subscribed) -> tuple[dict, dict]:
     """(advertised channels by topic, decoded messages by topic) once `_enough` holds or the time
     is up; `subscribed()` is called once every wanted channel is subscribed."""
@@ -83,14 +94,17 @@ async def _watch(port: int, timeout_s: float, enough: int, subscribed) -> tuple[
                     await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
                         {"id": i, "channelId": channels[t]["id"]} for i, t in
                         subscriptions.items() if t in {c["topic"] for c in new}]}))
-                    if new and set(channels) == set(WANTED) and not called:
-                        called = True
-                        subscribed()
                 continue
             assert frame[0] == 0x01  # message data: subscription id, log time, payload
             sub, = struct.unpack_from("<I", frame, 1)
             topic = subscriptions[sub]
             got[topic].append(deserialize_message(frame[13:], WANTED[topic]))
+            # the goal once every channel is subscribed and the live view's own subscription to
+            # the plan markers has matched the planner's publisher (its diagnostics say so): a
+            # short episode could end before that on a loaded machine
+            if not called and set(channels) == set(WANTED) and _markers_matched(got):
+                called = True
+                subscribed()
     return channels, got
 
 

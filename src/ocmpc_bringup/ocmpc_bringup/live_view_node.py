@@ -62,13 +62,15 @@ class LiveViewNode(Node):
         self.sent = 0
         self.image_at = 0.0
         ns = self.get_namespace()
+        self.relayed = {}  # topic -> its subscription
         for topic, (msgtype, latched) in topics.GRAPH_TOPICS.items():
             if topic in NOT_RELAYED:
                 continue
             channel = self._channel(topics.resolved(topic, ns), msgtype)
-            self.create_subscription(message_class(msgtype), topic,
-                                     lambda raw, c=channel, k=latched: self._relay(c, raw, k),
-                                     _qos(topic, latched), raw=True)
+            self.relayed[topic] = self.create_subscription(
+                message_class(msgtype), topic,
+                lambda raw, c=channel, k=latched: self._relay(c, raw, k),
+                _qos(topic, latched), raw=True)
         self.image_channel = self._channel(topics.resolved(COMPRESSED, ns),
                                            "sensor_msgs/msg/CompressedImage")
         subscribe_camera_stream(self, Image, topics.COLOR_IMAGE, self._on_colour)
@@ -76,8 +78,12 @@ class LiveViewNode(Node):
                                             host=str(p("host")), port=int(p("port")),
                                             server_listener=self)
         self.url = f"ws://{p('host')}:{self.server.port}"
-        NodeDiagnostics(self, lambda: (DiagnosticStatus.OK, f"serving on {self.url}",
-                                       {"channels": len(self.channels), "sent": self.sent}))
+        # which relayed topics no publisher has matched yet (DDS matching): what a client cannot
+        # see arrive, e.g. a planner not started or not yet discovered
+        NodeDiagnostics(self, lambda: (DiagnosticStatus.OK, f"serving on {self.url}", {
+            "channels": len(self.channels), "sent": self.sent,
+            "unmatched": " ".join(sorted(t for t, sub in self.relayed.items()
+                                         if sub.get_publisher_count() == 0))}))
         self.get_logger().info(f"live view on {self.url}: {len(self.channels)} channels "
                                "(open it in Foxglove: Open connection -> Foxglove WebSocket)")
 
