@@ -257,8 +257,8 @@ bench-indirect: build
 	$(RUN) ocmpc_evaluation benchmark --scenario indirect --method ocmpc,no_interaction,$(SMALL_METHODS),analytic \
 	  --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --episode-log out/bench/indirect.jsonl \
 	  --json out/bench/indirect.json --no-progress
-	$(RUN) ocmpc_evaluation results_report --json out/bench/indirect.json --doc docs/interaction.md \
-	  --section "indirect=$(INDIRECT_TITLE)"
+	for doc in docs/interaction.md docs/results.md; do $(RUN) ocmpc_evaluation results_report \
+	  --json out/bench/indirect.json --doc $$doc --section "indirect=$(INDIRECT_TITLE)"; done
 	$(RUN) ocmpc_evaluation benchmark --scenario around,obstacle --method ocmpc,no_interaction,$(SMALL_METHODS) \
 	  --steps 90 --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --episode-log out/bench/moved.jsonl \
 	  --json out/bench/moved.json --no-progress
@@ -275,17 +275,18 @@ bench-ceiling: build
 	  --tool-weight 0.3 --json out/bench/ceiling_tool0.3.json --doc docs/interaction.md
 
 # The main table's and the harder scenarios with the paper-scale forward models beside the small
-# ones (issue 27), as sections of docs/interaction.md; resumable (episode logs). ~90 min here.
+# ones (issue 27), as sections of docs/results.md (kept when make bench rewrites it); resumable
+# (episode logs). ~70 min here.
 MODEL_METHODS := ocmpc,no_interaction,$(SMALL_METHODS),analytic
 bench-models: build
 	@mkdir -p out/bench
 	$(HARDER_BENCH) --no-progress
-	$(RUN) ocmpc_evaluation results_report --json out/bench/harder.json --doc docs/interaction.md \
+	$(RUN) ocmpc_evaluation results_report --json out/bench/harder.json --doc docs/results.md \
 	  --section "models_harder=Three and four objects, around: the paper-scale models beside the small ones (90 pushes)"
 	$(RUN) ocmpc_evaluation benchmark --scenario $(BENCH_SCENARIOS) --method $(MODEL_METHODS) \
 	  --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --json out/bench/models_main.json \
 	  --episode-log out/bench/models_main.jsonl --no-progress
-	$(RUN) ocmpc_evaluation results_report --json out/bench/models_main.json --doc docs/interaction.md \
+	$(RUN) ocmpc_evaluation results_report --json out/bench/models_main.json --doc docs/results.md \
 	  --section "models_main=The main table's scenarios: the paper-scale models beside the small ones (60 pushes)"
 
 bench-arm: build

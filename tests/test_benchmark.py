@@ -136,6 +136,9 @@ def test_every_method_runs_a_short_episode(cell, method):
 @pytest.mark.slow
 def test_command_line_writes_rows_and_report(tmp_path, capsys):
     out = tmp_path / "bench.json"
+    # a page written before: its text is replaced, the sections other targets wrote are kept
+    (tmp_path / "results.md").write_text(
+        "STALE-TEXT\n<!-- models_main -->\n### a table of bench-models\n<!-- /models_main -->\n")
     benchmark.main(
         [
             "--scenario",
@@ -165,6 +168,8 @@ def test_command_line_writes_rows_and_report(tmp_path, capsys):
     assert len(result["episodes"]) == 4
     report = (tmp_path / "results.md").read_text()
     assert "| one_object | ocmpc | 2 |" in report and "one_object, ocmpc >= 95 %" in report
+    assert "STALE-TEXT" not in report and report.count("### a table of bench-models") == 1
+    assert report.index("<!-- models_main -->") > report.index("## Goals")
     assert (tmp_path / "results_distance.png").stat().st_size > 1000
     with pytest.raises(SystemExit, match="unknown method"):
         benchmark.main(["--method", "ocmpc,magic"])

@@ -28,6 +28,15 @@ def machine() -> str:
     return ", ".join(parts)
 
 
+_SECTION = re.compile(r"<!-- ([\w.-]+) -->\n.*?<!-- /\1 -->", re.S)
+
+
+def section_blocks(text: str) -> list[str]:
+    """Every `<!-- name --> ... <!-- /name -->` block of a page, in order: what commands wrote
+    into it, which a command that rewrites the whole page keeps."""
+    return [m.group(0) for m in _SECTION.finditer(text)]
+
+
 def write_section(path: Path | str, name: str, body: str) -> None:
     """Replace (or append) the section `name` of the markdown file `path`."""
     path = Path(path)

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .measurement_doc import write_section
+from .measurement_doc import section_blocks, write_section
 
 GOALS = [  # (scenario, method, minimum 2 cm success rate)
     ("one_object", "ocmpc", 0.95),
@@ -305,9 +305,14 @@ def write_report(
             text += [f"![distance to goal per push, {', '.join(scenarios)}]({name})", ""]
     if result.get("skipped"):
         text += ["## Skipped scenarios", "", *[f"- {e}" for e in result["skipped"]], ""]
+    out = folder / "results.md"
+    hand = notes.read_text() if notes.is_file() else ""
+    kept = [b for b in (section_blocks(out.read_text()) if out.is_file() else []) if b not in hand]
+    if kept:  # sections other targets write here (make bench-models, bench-indirect)
+        text += ["## Runs written by their own targets (kept when `make bench` rewrites this "
+                 "page)", "", *[b + "\n" for b in kept]]
     if notes.is_file():
         text += [notes.read_text().rstrip(), ""]
-    out = folder / "results.md"
     out.write_text("\n".join(text))
     (folder / "results.json").write_text(
         json.dumps({k: v for k, v in result.items() if k != "episodes"}, indent=1)
