@@ -37,6 +37,26 @@ def test_samples_never_leave_the_envelope():
                 ENV.check(start, end)
 
 
+def test_a_repair_moves_every_sample_before_it_is_scored_and_refit():
+    """`repair` (here: no push may go further right than x = 0.6) sees every sample; the costs,
+    the kept samples and the refit Gaussian are those of the repaired pushes."""
+    target = np.array([[[0.55, 0.0], [0.65, 0.0]]] * 2)  # beyond the repair's reach
+    seen = []
+
+    def repair(pushes: torch.Tensor) -> torch.Tensor:
+        seen.append(len(pushes))
+        out = pushes.clone()
+        out[..., 1, 0] = out[..., 1, 0].clamp(max=0.6)
+        return out
+
+    planner = CrossEntropyPlanner(ENV, CEMConfig(samples=100, iterations=4, horizon=2), seed=2)
+    result = planner.plan(quadratic(target), repair=repair)
+    assert seen == [100] * 4
+    assert all((it["samples"][..., 1, 0] <= 0.6 + 1e-9).all() for it in result.history)
+    assert result.actions[:, 1, 0].max() <= 0.6 + 1e-9
+    assert (result.mean[:, 0] + result.mean[:, 2]).max() <= 0.6 + 1e-6  # refit on what ran
+
+
 def test_warm_start_lowers_the_cost_after_a_shift():
     target = np.array([[[0.6 + 0.02 * h, 0.0], [0.62 + 0.02 * h, 0.01]] for h in range(6)])
     config = CEMConfig(samples=60, elites=6, iterations=2, horizon=5)

@@ -6,7 +6,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from ocmpc_core.keep_out import KeepOut, stroke_clearance
+from ocmpc_core.keep_out import KeepOut, shorten_strokes, stroke_clearance
 from ocmpc_core.push_envelope import PushRejected
 from ocmpc_evaluation import benchmark
 from ocmpc_evaluation.episode_log import record_from_json
@@ -20,6 +20,29 @@ def test_stroke_clearance_is_the_distance_to_the_segment():
     np.testing.assert_allclose(stroke_clearance(starts, ends, centres)[0], [0.3, 0.5, 0.5, 0.0])
     # a zero-length stroke: the distance to its point
     assert stroke_clearance(np.zeros(2), np.zeros(2), np.array([[3.0, 4.0]]))[0] == 5.0
+
+
+def test_a_stroke_into_a_keep_out_radius_ends_where_it_would_enter_it():
+    centres, r = np.array([[0.0, 0.0], [0.3, 0.0]]), 0.1
+    starts = np.array([[-0.3, 0.0], [-0.3, 0.2], [0.05, 0.0], [0.15, 0.0], [-0.3, 0.05]])
+    ends = np.array([[0.5, 0.0], [0.5, 0.2], [0.0, 0.0], [0.16, 0.0], [-0.25, 0.05]])
+    cut = shorten_strokes(starts, ends, centres, r)
+    np.testing.assert_allclose(cut[0], [-0.1, 0.0], atol=1e-6)  # through both: the first met
+    np.testing.assert_allclose(cut[1], ends[1])  # passes 0.2 m away: as it was
+    np.testing.assert_allclose(cut[2], ends[2])  # starts inside: left for the check to refuse
+    np.testing.assert_allclose(cut[3], ends[3])  # starts inside the second's radius: left too
+    np.testing.assert_allclose(cut[4], ends[4])  # ends before it reaches the radius
+    assert stroke_clearance(starts[0], cut[0], centres).min() >= r
+    # at random: every cut stroke that starts clear keeps clear, along its own direction
+    rng = np.random.default_rng(0)
+    s = rng.uniform(-0.4, 0.4, (2000, 2))
+    e = s + rng.uniform(-0.1, 0.1, (2000, 2))
+    cut = shorten_strokes(s, e, centres, r)
+    clear_start = (np.linalg.norm(s[:, None] - centres, axis=2) >= r).all(1)
+    assert (stroke_clearance(s, cut, centres).min(1)[clear_start] >= r).all()
+    assert ((cut - s) * (e - s)).sum(1).min() >= 0
+    assert (np.linalg.norm(cut - s, axis=1) <= np.linalg.norm(e - s, axis=1) + 1e-12).all()
+    assert (~np.isclose(cut, e).all(1)).sum() > 50  # many were cut
 
 
 def test_keep_out_check_names_the_object_and_the_clearance():
@@ -77,6 +100,12 @@ def test_the_planner_samples_and_sends_only_pushes_that_keep_clear(cell, seed):
         assert finite.any()
         first = it["samples"][finite, 0]
         assert (stroke_clearance(first[:, 0], first[:, 1], b_now[None])[:, 0] >= planned).all()
+    # every sampled push that starts clear of B's estimate was cut at the planning radius (a
+    # push aimed at B, e.g. driving A into it, goes as far as it may), not thrown away
+    pushes = np.concatenate([it["samples"] for it in record.history]).reshape(-1, 2, 2)
+    starts_clear = np.linalg.norm(pushes[:, 0] - b_now, axis=1) >= planned
+    gap = stroke_clearance(pushes[:, 0], pushes[:, 1], b_now[None])[:, 0]
+    assert (gap[starts_clear] >= planned - 1e-6).all()
     # the search's starts were drawn around A only: the first iteration's starts are near A
     starts = record.history[0]["samples"][:, 0, 0]
     a, b = scenario.start[0, :2], scenario.start[1, :2]

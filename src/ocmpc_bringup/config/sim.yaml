@@ -220,6 +220,9 @@
     # plans keep this much more than keep_out_radius_m from a keep-out object's estimate (the
     # executors check its true place)
     keep_out_margin_m: 0.01
+    # sampled strokes end where they would come within keep_out_radius_m + keep_out_margin_m of
+    # a keep-out object's estimate (false: such samples are dropped)
+    shorten_strokes: true
     # with goal_objects: weight of each tool's squared distance to the pose from which it would
     # push a goal object straight to its goal (0: off)
     tool_weight: 0.3

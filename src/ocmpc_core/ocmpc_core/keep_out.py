@@ -67,3 +67,27 @@ class KeepOut:
             raise PushRejected(
                 f"push passes {gap[k]:.3f} m from keep-out {name} at ({x:.3f}, {y:.3f}) m; "
                 f"it must keep {self.radius_m:.3f} m")
+
+
+def shorten_strokes(starts: np.ndarray, ends: np.ndarray, centres: np.ndarray,
+                    radius_m: float) -> np.ndarray:
+    """Ends of the strokes cut where they would first come within `radius_m` of a centre, so a
+    push toward a keep-out object stops at its radius instead of being thrown away.
+
+    starts, ends: (..., 2); centres: (K, 2) -> ends (..., 2). A stroke that starts inside a
+    radius is left as it is (no part of it is clear: the check refuses it).
+    """
+    s = np.asarray(starts, dtype=np.float64)
+    e = np.asarray(ends, dtype=np.float64)
+    d = e - s
+    w = s[..., None, :] - np.asarray(centres, dtype=np.float64).reshape(-1, 2)  # (..., K, 2)
+    a = (d * d).sum(-1)[..., None]
+    b = 2 * (w * d[..., None, :]).sum(-1)
+    c = (w * w).sum(-1) - radius_m**2
+    disc = b * b - 4 * a * c
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = (-b - np.sqrt(np.maximum(disc, 0))) / (2 * a)
+    enters = (c >= 0) & (disc > 0) & (a > 0) & (t >= 0) & (t < 1)
+    t = np.where(enters, t * (1 - 1e-6), 1.0).min(-1)  # just outside the first radius met
+    t = np.where((c < 0).any(-1), 1.0, t)
+    return s + t[..., None] * d

@@ -66,6 +66,7 @@ class BenchmarkConfig:
     chain_fraction: float = 0.5  # as CEMConfig: share of the fresh samples that are chains
     keep_out_margin_m: float = 0.01  # ocmpc family: planned this much clear of the keep-out radius
     tool_weight: float = 0.3  # ocmpc family: MPCConfig.tool_weight (tools to their pushing poses)
+    shorten_strokes: bool = True  # ocmpc family: MPCConfig.shorten_strokes (keep-out)
     samples: int = 200  # CEM samples per iteration (the paper's; fewer: a quick look)
     horizon: int = 5  # pushes per planned sequence (the paper's), both searches
     stall_steps: int = 3  # plans without progress before the wider search (0: never)
@@ -168,7 +169,8 @@ def build_controller(method: str, cell, config: BenchmarkConfig, seed: int, bank
         stall_steps=config.stall_steps,
         compile=config.compile,
         **({"keep_out": scenario.keep_out, "keep_out_radius_m": keep_out_radius_m(cell, scenario),
-            "keep_out_margin_m": config.keep_out_margin_m}
+            "keep_out_margin_m": config.keep_out_margin_m,
+            "shorten_strokes": config.shorten_strokes}
            if scenario is not None and scenario.keep_out else {}),
         goal_objects=scenario.goal_objects if scenario is not None else (),
         tool_weight=config.tool_weight,
@@ -447,6 +449,12 @@ def main(argv: list[str] | None = None) -> None:
         help="ocmpc family: plan this much (m) clear of the executors' keep-out radius",
     )
     ap.add_argument(
+        "--no-shorten",
+        action="store_true",
+        help="ocmpc family: drop sampled pushes that enter a keep-out radius instead of "
+             "ending them at it",
+    )
+    ap.add_argument(
         "--tool-weight",
         type=float,
         default=BenchmarkConfig.tool_weight,
@@ -560,6 +568,7 @@ def main(argv: list[str] | None = None) -> None:
         chain_fraction=a.chain_fraction,
         keep_out_margin_m=a.keep_out_margin,
         tool_weight=a.tool_weight,
+        shorten_strokes=not a.no_shorten,
         horizon=a.horizon,
         stall_steps=a.stall_steps,
         turn_goals=a.turn_goals,

@@ -24,7 +24,7 @@ NOT_RESULT_SETTINGS = ("device", "torch_threads", "compile")
 
 # settings added after logs were written, with the value every earlier run had
 IMPLIED_SETTINGS = {"samples": 200, "chain_fraction": 0.0, "keep_out_margin_m": 0.0,
-                    "horizon": 5, "tool_weight": 0.0}
+                    "horizon": 5, "tool_weight": 0.0, "shorten_strokes": False}
 
 Key = tuple[str, str, int]  # scenario, method, seed
 

@@ -121,7 +121,10 @@ class CrossEntropyPlanner:
         cost_fn: Callable[[torch.Tensor], torch.Tensor],
         anchors: np.ndarray | None = None,
         mean: np.ndarray | None = None,
+        repair: Callable[[torch.Tensor], torch.Tensor] | None = None,
     ) -> CEMResult:
+        """`repair((S, H, 2, 2) pushes) -> pushes`, if given, moves each sample into a feasible
+        set before it is scored (the refit sees the repaired pushes: what would be executed)."""
         c, env = self.config, self.envelope
         g = self.generator
         H, S, K = c.horizon, c.samples, c.elites
@@ -159,6 +162,8 @@ class CrossEntropyPlanner:
                 if chains and H > 1:
                     params[S - chains :] = self._chains(params[S - chains :, 0])
             pushes = to_pushes(params, env)
+            if repair is not None:
+                pushes = repair(pushes)
             params = torch.cat(
                 [pushes[..., 0, :], pushes[..., 1, :] - pushes[..., 0, :]], -1
             )  # what was executed

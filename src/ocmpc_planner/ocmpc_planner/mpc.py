@@ -17,7 +17,7 @@ import torch
 
 from ocmpc_core.camera_model import CameraModel
 from ocmpc_core.image_tensor import rgb_to_tensor
-from ocmpc_core.keep_out import KeepOut, stroke_clearance
+from ocmpc_core.keep_out import KeepOut, shorten_strokes, stroke_clearance
 from ocmpc_core.model_view import require_view_camera
 from ocmpc_core.push_envelope import PushEnvelope, PushRejected
 from ocmpc_models.correction_model import CorrectionModel
@@ -65,6 +65,10 @@ class MPCConfig:
     # radius and the estimate of a shoved object is 2-4 mm off, so the executors (which check its
     # true place) refused ~4 pushes an `indirect` episode without it (docs/interaction.md)
     keep_out_margin_m: float = 0.01
+    # sampled strokes are cut where they would enter the radius (+ margin) of a keep-out object's
+    # estimate, so pushes aimed at it (a tool driven into it) go as far as they may rather than
+    # being thrown away (docs/interaction.md)
+    shorten_strokes: bool = True
     # the objects whose goals the cost counts (empty: all); the others are tools, free to end
     # anywhere (the episode's `goal_objects` says the same for "done")
     goal_objects: tuple[int, ...] = ()
@@ -247,7 +251,8 @@ class ObjectCentricMPC(TrackedState):
         )
         anchors = self.pixels_to_metres(self.tracker.b)
         anchors = anchors[[i for i in range(len(anchors)) if i not in keep]]  # starts: not there
-        result = self._search().plan(cost, anchors=anchors, mean=mean)
+        repair = self._shorten_near_keep_out if keep and self.config.shorten_strokes else None
+        result = self._search().plan(cost, anchors=anchors, mean=mean, repair=repair)
         self.last = result
         if self.fast_cost.gate is not None:  # a gate not started yet starts after the first plan
             self.fast_cost.gate.start()
@@ -286,6 +291,16 @@ class ObjectCentricMPC(TrackedState):
         keep = self._keep_out_indices(len(self.tracker.b))
         return KeepOut(self.pixels_to_metres(self.tracker.b[keep]), self.config.keep_out_radius_m,
                        tuple(f"object {k}" for k in keep))
+
+    def _shorten_near_keep_out(self, pushes_m: torch.Tensor) -> torch.Tensor:
+        """(S, H, 2, 2) sampled pushes with their strokes cut at the keep-out radius (and the
+        planning margin) around the keep-out objects' estimates now: a push aimed at a keep-out
+        object, e.g. driving a tool into it, goes as far as it may instead of scoring infinity.
+        Every push is still checked against the centres predicted before it."""
+        c, p = self.config, pushes_m.numpy().copy()
+        p[..., 1, :] = shorten_strokes(p[..., 0, :], p[..., 1, :], self.keep_out().centres_m,
+                                       c.keep_out_radius_m + c.keep_out_margin_m)
+        return torch.from_numpy(p).to(pushes_m.dtype)
 
     def _touches_keep_out(self, pushes_m: torch.Tensor, centres_px: torch.Tensor) -> torch.Tensor:
         """(S,) bool: whether any push of a sequence passes within the keep-out radius (and the

@@ -130,6 +130,10 @@ def declare_planner_parameters(node: Node) -> PlannerSettings:
     declare("keep_out_margin_m", MPCConfig.keep_out_margin_m, float_range(
         "plans keep this much more than keep_out_radius_m from a keep-out object's estimate (the "
         "executors check its true place)", 0.0, 0.5))
+    declare("shorten_strokes", MPCConfig.shorten_strokes, ParameterDescriptor(
+        description="sampled strokes end where they would come within keep_out_radius_m + "
+                    "keep_out_margin_m of a keep-out object's estimate (false: such samples "
+                    "are dropped)"))
     declare("tool_weight", MPCConfig.tool_weight, float_range(
         "with goal_objects: weight of each tool's squared distance to the pose from which it "
         "would push a goal object straight to its goal (0: off)", 0.0, 100.0))
@@ -159,6 +163,7 @@ def declare_planner_parameters(node: Node) -> PlannerSettings:
         keep_out=object_indices(p("keep_out"), "keep_out"),
         keep_out_radius_m=keep_out_radius_m,
         keep_out_margin_m=p("keep_out_margin_m"),
+        shorten_strokes=bool(p("shorten_strokes")),
         goal_objects=object_indices(p("goal_objects"), "goal_objects"),
         tool_weight=p("tool_weight"),
     )
