@@ -98,9 +98,15 @@ def test_a_demo_episode_bag_holds_the_graph_and_replays_to_the_same_tracking(tmp
                              "segmentation and tracker:\n" + g.log("tracker"))
             probe.spin_until(lambda: "correction model" in g.log("tracker"), 60,  # after that
                              "the tracker's correction model:\n" + g.log("tracker"))
+            # it starts once the fresh nodes' inputs are matched (a fixed discovery wait missed
+            # the first frames under the suite's load), at half speed: camera streams keep the
+            # latest frames, so a tracker slowed by the load would drop some
+            inputs = [topics.COLOR_IMAGE, topics.DEPTH_IMAGE, topics.GOAL_IMAGE,
+                      topics.PREDICTED_OBJECTS, topics.PUSH_STATUS]
             replay = subprocess.Popen(
                 [str(resolve_executable("ocmpc_recording", "replay")), str(bag), "--exclude",
-                 *REDONE], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                 *REDONE, "--await", *inputs, "--rate", "0.5"],
+                env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
             probe.spin_until(lambda: replay.poll() is not None, 240, "the replay to finish")
             probe.spin_until(lambda: True, 1)
             assert replay.returncode == 0, replay.stdout.read()

@@ -19,8 +19,16 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from .episode_bag import BagError, bag_messages, bag_topics, message_class
 
 
-def replay(bag: str, exclude: set[str], rate: float, wait_s: float) -> dict[str, int]:
-    exclude = {n if n.startswith("/") else f"/{n}" for n in exclude}  # a bag has full names
+def _full(name: str) -> str:
+    return name if name.startswith("/") else f"/{name}"  # a bag has full names
+
+
+def replay(bag: str, exclude: set[str], rate: float, wait_s: float,
+           await_topics: tuple[str, ...] = (), await_s: float = 60.0) -> dict[str, int]:
+    """`await_topics`: before the first message, wait (up to `await_s`) until each of these
+    topics' publishers has matched a subscription, instead of sleeping `wait_s` and hoping
+    discovery was done (a loaded machine can take longer)."""
+    exclude = {_full(n) for n in exclude}
     topics = [t for t in bag_topics(bag) if t.topic not in exclude]
     rclpy.init()
     node = rclpy.create_node("replay")
@@ -33,7 +41,16 @@ def replay(bag: str, exclude: set[str], rate: float, wait_s: float) -> dict[str,
                 durability=DurabilityPolicy.TRANSIENT_LOCAL if t.latched
                 else DurabilityPolicy.VOLATILE)
             pubs[t.topic] = node.create_publisher(message_class(t.msgtype), t.topic, qos)
-        time.sleep(wait_s)  # discovery: let the subscribers match before the first message
+        waited = [_full(t) for t in await_topics]
+        if missing := [t for t in waited if t not in pubs]:
+            raise BagError(f"--await names topics the replay does not publish: {missing}")
+        deadline = time.monotonic() + await_s
+        while unmatched := [t for t in waited if pubs[t].get_subscription_count() == 0]:
+            if time.monotonic() > deadline:
+                raise BagError(f"no subscriber matched within {await_s:.0f} s: {unmatched}")
+            time.sleep(0.05)
+        if not waited:
+            time.sleep(wait_s)  # discovery: let the subscribers match before the first message
         sent = {t: 0 for t in pubs}
         start = t0 = None
         for msg in bag_messages(bag, set(pubs)):
@@ -57,13 +74,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--exclude", nargs="*", default=[], help="topics not to publish")
     ap.add_argument("--rate", type=float, default=1.0, help="playback speed (default 1.0)")
     ap.add_argument("--wait", type=float, default=2.0, help="discovery wait before/after (s)")
+    ap.add_argument("--await", dest="await_topics", nargs="*", default=[], metavar="TOPIC",
+                    help="start once these topics' subscribers have matched (instead of the "
+                         "wait before), failing after --await-timeout")
+    ap.add_argument("--await-timeout", type=float, default=60.0)
     a = ap.parse_args(rclpy.utilities.remove_ros_args(argv if argv is not None else sys.argv)[1:]
                       if argv is None else argv)
     if a.rate <= 0:
         print("replay: --rate must be positive", file=sys.stderr)
         return 2
     try:
-        sent = replay(a.bag, set(a.exclude), a.rate, a.wait)
+        sent = replay(a.bag, set(a.exclude), a.rate, a.wait, tuple(a.await_topics),
+                      a.await_timeout)
     except BagError as exc:
         print(f"replay: {exc}", file=sys.stderr)
         return 2
