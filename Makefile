@@ -266,13 +266,16 @@ bench-indirect: build
 	  --section "blocker_moved=$(MOVED_TITLE)"
 
 # indirect with the simulator itself as the planner's model (a ceiling for any learned model under
-# ocmpc's search; no stall widening), without and with the tool term, dev seeds 500-519;
-# sections of docs/interaction.md. ~30 min here (both cores).
+# ocmpc's search; no stall widening), without and with the tool term, then with cut strokes too,
+# dev seeds 500-519;
+# sections of docs/interaction.md. ~40 min here (both cores).
 bench-ceiling: build
 	$(RUN) ocmpc_evaluation sim_model_probe --episodes 20 --seed 500 --samples 200 --horizon 5 \
 	  --tool-weight 0 --json out/bench/ceiling_tool0.json --doc docs/interaction.md
 	$(RUN) ocmpc_evaluation sim_model_probe --episodes 20 --seed 500 --samples 200 --horizon 5 \
 	  --tool-weight 0.3 --json out/bench/ceiling_tool0.3.json --doc docs/interaction.md
+	$(RUN) ocmpc_evaluation sim_model_probe --episodes 20 --seed 500 --samples 200 --horizon 5 \
+	  --tool-weight 0.3 --cut --json out/bench/ceiling_tool0.3_cut.json --doc docs/interaction.md
 
 # The main table's and the harder scenarios with the paper-scale forward models beside the small
 # ones (issue 27), as sections of docs/results.md (kept when make bench rewrites it); resumable

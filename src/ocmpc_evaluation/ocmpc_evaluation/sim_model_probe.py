@@ -151,11 +151,12 @@ class SimulatedPushes:
 
 
 def run_episode(cell, scenario, cem_config, steps: int, stop_m: float, margin_m: float,
-                seed: int, threads: int, tool_weight: float = 0.0) -> dict:
-    """One closed-loop episode planned with the simulator as the model, from the cell's start."""
+                seed: int, threads: int, tool_weight: float = 0.0, cut: bool = False) -> dict:
+    """One closed-loop episode planned with the simulator as the model, from the cell's start;
+    `cut`: sampled strokes end at the keep-out radius + margin, as ocmpc's `shorten_strokes`."""
     import torch
 
-    from ocmpc_core.keep_out import KeepOut
+    from ocmpc_core.keep_out import KeepOut, shorten_strokes
     from ocmpc_planner.cem import CrossEntropyPlanner
 
     from .benchmark import keep_out_radius_m
@@ -182,8 +183,14 @@ def run_episode(cell, scenario, cem_config, steps: int, stop_m: float, margin_m:
             return torch.from_numpy(sim.costs(state, p.numpy(), goal_xy, goals, keep,
                                               radius + margin_m, tool_weight))
 
+        def shorten(p: torch.Tensor, centres=cell.poses()[keep, :2]) -> torch.Tensor:
+            q = p.numpy().copy()
+            q[..., 1, :] = shorten_strokes(q[..., 0, :], q[..., 1, :], centres, radius + margin_m)
+            return torch.from_numpy(q)
+
         mean = None if last is None else planner.warm_start(last)
-        last = planner.plan(cost, anchors=anchors, mean=mean)
+        last = planner.plan(cost, anchors=anchors, mean=mean,
+                            repair=shorten if keep and cut else None)
         push, pushes = last.actions[0], pushes + 1
         true_keep = cell.poses()[keep, :2]
         if keep and not KeepOut(true_keep, radius).clear(push[0], push[1]):
@@ -213,6 +220,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--stop-m", type=float, default=0.01)
     ap.add_argument("--tool-weight", type=float, default=0.0,
                     help="weight of the tools' distance to their pushing poses (0: ocmpc's cost)")
+    ap.add_argument("--cut", action="store_true",
+                    help="end sampled strokes at the keep-out radius (ocmpc's shorten_strokes) "
+                         "instead of dropping them")
     ap.add_argument("--threads", type=int, default=min(2, os.cpu_count() or 1))
     ap.add_argument("--json", default=None, help="write every episode to this file")
     ap.add_argument("--doc", default=None, help="also write the results into this markdown page")
@@ -225,13 +235,14 @@ def main(argv: list[str] | None = None) -> None:
 
     cem = CEMConfig(samples=a.samples, horizon=a.horizon, iterations=a.iterations)
     log = MeasurementLog("sim_model_probe", f"`{a.scenario}` planned with the simulator as the "
-                         f"model (a ceiling), tool weight {a.tool_weight}", argv,
-                         section=f"sim_model_probe_tool{a.tool_weight:g}")
+                         f"model (a ceiling), tool weight {a.tool_weight}"
+                         + (", strokes cut at the keep-out radius" if a.cut else ""), argv,
+                         section=f"sim_model_probe_tool{a.tool_weight:g}{'_cut' if a.cut else ''}")
     cell, rows = PushCell(), []
     for seed in range(a.seed, a.seed + a.episodes):
         scenario = make_scenario(cell, a.scenario, seed, 0.225)
         rows.append(run_episode(cell, scenario, cem, a.steps, a.stop_m, a.margin_m, seed,
-                                a.threads, a.tool_weight))
+                                a.threads, a.tool_weight, a.cut))
         r = rows[-1]
         print(f"seed {seed}: {r['initial_m']:.3f} -> {r['final_m']:.3f} m in {r['pushes']} "
               f"pushes ({r['refused']} refused), {r['wall_s']:.0f} s", flush=True)
@@ -239,7 +250,7 @@ def main(argv: list[str] | None = None) -> None:
     lo, hi = wilson_interval(ok, len(rows))
     log.print(f"{a.scenario}, seeds {a.seed}-{a.seed + a.episodes - 1}, CEM {a.samples} samples x "
               f"{a.horizon} pushes x {a.iterations} iterations, keep-out margin {a.margin_m} m, "
-              f"tool weight {a.tool_weight}:")
+              f"tool weight {a.tool_weight}{', strokes cut' if a.cut else ''}:")
     log.print(f"  success 2 cm {ok}/{len(rows)} = {100 * ok / len(rows):.0f} % "
               f"(95 %: {100 * lo:.0f}-{100 * hi:.0f} %), 5 cm "
               f"{100 * np.mean([r['success_5cm'] for r in rows]):.0f} %; final distance median "
