@@ -51,8 +51,9 @@ lint: bootstrap
 # pushes, each in a ROS domain of their own; four at a time ran slower); a module whose tests
 # share one graph or Ray instance is an xdist_group: its tests run on one worker
 PYTEST := $(PY) -m pytest tests -n 3 --dist loadgroup
+# --durations: the slowest tests in every run (CI's log too), where the five minutes go
 test: build lint
-	$(WS) && $(PYTEST)
+	$(WS) && $(PYTEST) --durations=15
 
 # quick feedback on the pure cores: lint + every test that starts no ROS graph, trains no model
 # and compiles nothing (markers `graph`, `slow`; tests/conftest.py)
