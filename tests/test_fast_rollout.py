@@ -146,8 +146,19 @@ def test_fast_and_eager_paths_plan_the_same_pushes_and_encode_once_per_observati
         assert abs(rec_f.cost - rec_e.cost) <= COST_REL_TOL * abs(rec_e.cost)
 
 
+def test_the_compile_covers_one_object_only_where_a_goal_can_have_one():
+    """A config that names object 1 (a keep-out object, a goal object) cannot plan a one-object
+    goal (`start` refuses it), so its one-object graphs are not compiled (half the compile)."""
+    from ocmpc_planner.mpc import objects_of
+
+    assert objects_of(MPCConfig()) == (1, 2)
+    assert objects_of(MPCConfig(keep_out=(0,), goal_objects=(0,))) == (1, 2)
+    assert objects_of(MPCConfig(keep_out=(1,), goal_objects=(1,))) == (2,)
+    assert objects_of(MPCConfig(goal_objects=(0, 2))) == (2,)
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("roles", [{}, {"keep_out": (0,), "goal_objects": (0,)}],
+@pytest.mark.parametrize("roles", [{}, {"keep_out": (1,), "goal_objects": (1,)}],
                          ids=["all_goals", "keep_out_and_a_tool"])
 def test_compiling_before_serving_leaves_nothing_to_compile_in_the_first_plans(cell, roles):
     """The planner node compiles at start (compile_rollout); its first plan, and the first wider

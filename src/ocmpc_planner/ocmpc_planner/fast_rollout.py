@@ -295,7 +295,8 @@ def warm_up(
     goal_terms: int = 0,
 ) -> bool:
     """Compile the rollout ahead of the first plan for each (samples, horizon) of `searches` and
-    one object and several (two code paths), so no plan waits for the compiler. The
+    each object count of `objects` (one object and several are two code paths; a graph compiled
+    with two serves any number above one), so no plan waits for the compiler. The
     compiled code is reused by every later `CompiledOrEager(RolloutCost(...))` in this process.
     `goal_terms`: how many of RolloutCost's optional goal arguments the plans pass (0; 1:
     goal_weight; 3: and the tool term's), each a graph of its own. Returns whether it compiled

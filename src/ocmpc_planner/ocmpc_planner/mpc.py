@@ -377,13 +377,27 @@ def goal_terms_of(config: MPCConfig) -> int:
     return 3 if config.tool_weight else 1
 
 
+def objects_of(config: MPCConfig) -> tuple[int, ...]:
+    """The object counts whose rollout graphs `config`'s plans can need (`warm_up`): one object
+    and several, or only several where the config names an object beyond the first (`start`
+    refuses a goal with fewer objects than that)."""
+    named = (*config.keep_out, *config.goal_objects)
+    return (2,) if named and max(named) >= 1 else (1, 2)
+
+
+def warm_up_options(config: MPCConfig) -> dict:
+    """`warm_up`'s arguments for `config`'s plans (after the network and the feature size)."""
+    return {"searches": searches_of(config), "horizon_cost": config.horizon_cost,
+            "objects": objects_of(config), "trace_centres": bool(config.keep_out),
+            "goal_terms": goal_terms_of(config)}
+
+
 def compile_rollout(model: ForwardModel, config: MPCConfig, device: str = "cpu") -> str:
     """Compile the fast rollout for every search `config` will run, blocking (before a first plan
     that must not wait); returns a line for the log."""
     t0 = time.perf_counter()
-    ok = warm_up(model.dynamics, model.config.feature_dim, searches_of(config),
-                 config.horizon_cost, device=device, trace_centres=bool(config.keep_out),
-                 goal_terms=goal_terms_of(config))
+    ok = warm_up(model.dynamics, model.config.feature_dim, device=device,
+                 **warm_up_options(config))
     if not ok:
         return "torch.compile is unavailable here: planning runs eager (slower, same plans)"
     return f"planning rollout compiled in {time.perf_counter() - t0:.1f} s"
@@ -399,9 +413,8 @@ def compile_in_background(model: ForwardModel, config: MPCConfig, device: str = 
 
     def warm() -> bool:
         _warm_cache_in_subprocess(model.config, config, device)
-        return warm_up(model.dynamics, model.config.feature_dim, searches_of(config),
-                       config.horizon_cost, device=device, trace_centres=bool(config.keep_out),
-                       goal_terms=goal_terms_of(config))
+        return warm_up(model.dynamics, model.config.feature_dim, device=device,
+                       **warm_up_options(config))
 
     return BackgroundCompile(warm, start=start)
 
@@ -416,9 +429,7 @@ def _warm_cache_in_subprocess(model_config, config: MPCConfig, device: str) -> b
     import json
     from dataclasses import asdict
 
-    job = {"model": asdict(model_config), "searches": searches_of(config),
-           "horizon_cost": config.horizon_cost, "device": device,
-           "trace_centres": bool(config.keep_out), "goal_terms": goal_terms_of(config)}
+    job = {"model": asdict(model_config), "device": device, **warm_up_options(config)}
     return run_compile_child(["-m", "ocmpc_planner.mpc", json.dumps(job)], timeout_s=900)
 
 
@@ -433,6 +444,6 @@ if __name__ == "__main__":  # the child of `_warm_cache_in_subprocess`
     job = json.loads(sys.argv[1])
     net = ForwardModel(ForwardModelConfig(**job["model"])).dynamics
     sys.exit(0 if warm_up(net, job["model"]["feature_dim"], [tuple(s) for s in job["searches"]],
-                          job["horizon_cost"], device=job["device"],
-                          trace_centres=job["trace_centres"], goal_terms=job["goal_terms"])
+                          job["horizon_cost"], tuple(job["objects"]), job["device"],
+                          job["trace_centres"], job["goal_terms"])
              else 1)
