@@ -311,8 +311,8 @@ def write_report(
     if kept:  # sections other targets write here (make bench-models, bench-indirect)
         text += ["## Runs written by their own targets (kept when `make bench` rewrites this "
                  "page)", "", *[b + "\n" for b in kept]]
-    if notes.is_file():
-        text += [notes.read_text().rstrip(), ""]
+    if hand:
+        text += [hand.rstrip(), ""]
     out.write_text("\n".join(text))
     (folder / "results.json").write_text(
         json.dumps({k: v for k, v in result.items() if k != "episodes"}, indent=1)

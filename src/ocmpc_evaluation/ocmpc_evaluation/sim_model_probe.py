@@ -156,8 +156,9 @@ def run_episode(cell, scenario, cem_config, steps: int, stop_m: float, margin_m:
     `cut`: sampled strokes end at the keep-out radius + margin, as ocmpc's `shorten_strokes`."""
     import torch
 
-    from ocmpc_core.keep_out import KeepOut, shorten_strokes
+    from ocmpc_core.keep_out import KeepOut
     from ocmpc_planner.cem import CrossEntropyPlanner
+    from ocmpc_planner.mpc import cut_at_keep_out
 
     from .benchmark import keep_out_radius_m
 
@@ -183,14 +184,10 @@ def run_episode(cell, scenario, cem_config, steps: int, stop_m: float, margin_m:
             return torch.from_numpy(sim.costs(state, p.numpy(), goal_xy, goals, keep,
                                               radius + margin_m, tool_weight))
 
-        def shorten(p: torch.Tensor, centres=cell.poses()[keep, :2]) -> torch.Tensor:
-            q = p.numpy().copy()
-            q[..., 1, :] = shorten_strokes(q[..., 0, :], q[..., 1, :], centres, radius + margin_m)
-            return torch.from_numpy(q)
-
         mean = None if last is None else planner.warm_start(last)
-        last = planner.plan(cost, anchors=anchors, mean=mean,
-                            repair=shorten if keep and cut else None)
+        repair = (cut_at_keep_out(cell.poses()[keep, :2], radius + margin_m)
+                  if keep and cut else None)
+        last = planner.plan(cost, anchors=anchors, mean=mean, repair=repair)
         push, pushes = last.actions[0], pushes + 1
         true_keep = cell.poses()[keep, :2]
         if keep and not KeepOut(true_keep, radius).clear(push[0], push[1]):

@@ -251,7 +251,11 @@ class ObjectCentricMPC(TrackedState):
         )
         anchors = self.pixels_to_metres(self.tracker.b)
         anchors = anchors[[i for i in range(len(anchors)) if i not in keep]]  # starts: not there
-        repair = self._shorten_near_keep_out if keep and self.config.shorten_strokes else None
+        cfg = self.config
+        repair = None
+        if keep and cfg.shorten_strokes:  # cut against the estimate now, once per plan
+            repair = cut_at_keep_out(self.keep_out().centres_m,
+                                     cfg.keep_out_radius_m + cfg.keep_out_margin_m)
         result = self._search().plan(cost, anchors=anchors, mean=mean, repair=repair)
         self.last = result
         if self.fast_cost.gate is not None:  # a gate not started yet starts after the first plan
@@ -291,16 +295,6 @@ class ObjectCentricMPC(TrackedState):
         keep = self._keep_out_indices(len(self.tracker.b))
         return KeepOut(self.pixels_to_metres(self.tracker.b[keep]), self.config.keep_out_radius_m,
                        tuple(f"object {k}" for k in keep))
-
-    def _shorten_near_keep_out(self, pushes_m: torch.Tensor) -> torch.Tensor:
-        """(S, H, 2, 2) sampled pushes with their strokes cut at the keep-out radius (and the
-        planning margin) around the keep-out objects' estimates now: a push aimed at a keep-out
-        object, e.g. driving a tool into it, goes as far as it may instead of scoring infinity.
-        Every push is still checked against the centres predicted before it."""
-        c, p = self.config, pushes_m.numpy().copy()
-        p[..., 1, :] = shorten_strokes(p[..., 0, :], p[..., 1, :], self.keep_out().centres_m,
-                                       c.keep_out_radius_m + c.keep_out_margin_m)
-        return torch.from_numpy(p).to(pushes_m.dtype)
 
     def _touches_keep_out(self, pushes_m: torch.Tensor, centres_px: torch.Tensor) -> torch.Tensor:
         """(S,) bool: whether any push of a sequence passes within the keep-out radius (and the
@@ -363,6 +357,20 @@ class ObjectCentricMPC(TrackedState):
         """Which rollout scored the last plan: "compiled", "eager" (the fast rollout uncompiled)
         or "reference" (`ForwardModel.predict`)."""
         return self.fast_cost.last_path if self.config.rollout == "fast" else "reference"
+
+
+def cut_at_keep_out(centres_m: np.ndarray, radius_m: float):
+    """A CEM `repair`: (S, H, 2, 2) sampled pushes (metres) with their strokes cut where they
+    would come within `radius_m` of a keep-out centre (K, 2), so a push aimed at a keep-out
+    object, e.g. driving a tool into it, goes as far as it may instead of scoring infinity.
+    The planner still checks every push against the centres predicted before it."""
+
+    def repair(pushes_m: torch.Tensor) -> torch.Tensor:
+        p = pushes_m.numpy().copy()
+        p[..., 1, :] = shorten_strokes(p[..., 0, :], p[..., 1, :], centres_m, radius_m)
+        return torch.from_numpy(p).to(pushes_m.dtype)
+
+    return repair
 
 
 def searches_of(config: MPCConfig) -> list[tuple[int, int]]:
@@ -443,7 +451,7 @@ if __name__ == "__main__":  # the child of `_warm_cache_in_subprocess`
 
     job = json.loads(sys.argv[1])
     net = ForwardModel(ForwardModelConfig(**job["model"])).dynamics
-    sys.exit(0 if warm_up(net, job["model"]["feature_dim"], [tuple(s) for s in job["searches"]],
-                          job["horizon_cost"], tuple(job["objects"]), job["device"],
-                          job["trace_centres"], job["goal_terms"])
-             else 1)
+    options = {k: v for k, v in job.items() if k != "model"}
+    options["searches"] = [tuple(s) for s in options["searches"]]  # JSON has lists
+    options["objects"] = tuple(options["objects"])
+    sys.exit(0 if warm_up(net, job["model"]["feature_dim"], **options) else 1)
