@@ -49,8 +49,11 @@ lint: bootstrap
 
 # the whole suite, three tests at a time on two cores (graph tests wait on DDS and simulated
 # pushes, each in a ROS domain of their own; four at a time ran slower); a module whose tests
-# share one graph or Ray instance is an xdist_group: its tests run on one worker
-PYTEST := $(PY) -m pytest tests -n 3 --dist loadgroup
+# share one graph or Ray instance is an xdist_group: its tests run on one worker. The suite keeps
+# more threads busy than there are cores, where OpenMP's idle threads spinning for work (torch's
+# default) burn the cores the other tests need (a 2-thread training run: 25-31 CPU-s spinning
+# beside two busy loops, 8 CPU-s passive): its threads sleep when idle instead
+PYTEST := OMP_WAIT_POLICY=PASSIVE $(PY) -m pytest tests -n 3 --dist loadgroup
 # --durations: the slowest tests in every run (CI's log too), where the five minutes go
 test: build lint
 	$(WS) && $(PYTEST) --durations=15

@@ -1,6 +1,6 @@
 """Measured numbers reach docs/ through the command that measured them: one section each."""
 
-from ocmpc_evaluation.measurement_doc import MeasurementLog, write_section
+from ocmpc_evaluation.measurement_doc import MeasurementLog, cpu_name, machine, write_section
 
 
 def test_a_section_is_replaced_in_place_and_the_rest_of_the_page_kept(tmp_path):
@@ -65,3 +65,14 @@ def test_results_report_writes_a_runs_table_as_a_section(tmp_path):
     text = page.read_text()
     assert "### Kinect qhd" in text and "| one_object | ocmpc | 2 | 50 % | 100 % |" in text
     assert "ros2 run ocmpc_evaluation benchmark --camera kinect2_qhd" in text
+
+
+def test_the_machine_line_names_the_cpu_and_its_widest_vector_isa():
+    xeon = ("processor\t: 0\nvendor_id\t: GenuineIntel\nmodel name\t: Intel(R) Xeon(R) Processor\n"
+            "flags\t\t: fpu sse2 avx avx2 fma avx512f avx512bw amx_tile amx_bf16\n\n"
+            "processor\t: 1\nmodel name\t: other\n")
+    epyc = "model name\t: AMD EPYC 9B14\nflags\t\t: sse2 avx avx2 fma\n"
+    assert cpu_name(xeon) == "Intel(R) Xeon(R) Processor, AVX-512 + AMX"
+    assert cpu_name(epyc) == "AMD EPYC 9B14, AVX2"
+    assert cpu_name("model name\t: Old One\nflags\t: sse2\n") == "Old One"
+    assert cpu_name() in machine()
