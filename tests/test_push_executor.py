@@ -16,7 +16,7 @@ from ocmpc_core import topics
 from ocmpc_core.pose_messages import push_to_msg
 from ocmpc_core.push_answer import FRAME_STAMP, PUSH_STAMP
 from ocmpc_core.push_envelope import PushEnvelope, PushRejected
-from ocmpc_sawyer.push_execution import ExecutorConfig, NotStarted, PushExecution
+from ocmpc_sawyer.push_execution import ExecutorConfig, NotStarted, PushExecution, StaleWatch
 from ocmpc_sawyer.push_path import Unreachable
 from ocmpc_sawyer.start_check import StartOnObject, StartUnknown, check_start, occupied_share
 
@@ -119,6 +119,55 @@ def test_with_the_action_the_controllers_result_decides_and_the_joint_states_cro
     late = 400.0 + motion.times[-1] + execution.config.timeout_margin_s + 0.1
     assert "no result from the controller" in execution.check(motion.target, 0.01, late)
     assert execution.motion is None
+
+
+def test_joint_states_are_stale_only_when_two_ticks_in_a_row_see_nothing_new():
+    watch = StaleWatch()
+    assert watch.may_judge(0.02, 0.5, 10.0)  # fresh: judged now
+    assert not watch.may_judge(0.7, 0.5, 10.0)  # the node was held up: newer ones may wait
+    assert watch.may_judge(0.01, 0.5, 10.69)  # they did: fresh, judged
+    assert not watch.may_judge(0.6, 0.5, 10.69)
+    assert not watch.may_judge(0.65, 0.5, 10.7)  # one arrived between the ticks, stale again
+    assert watch.may_judge(0.7, 0.5, 10.7)  # nothing new since the tick before: stale
+    assert not StaleWatch().may_judge(float("inf"), 0.5, None)  # none yet: one tick's grace too
+    never = StaleWatch()
+    never.may_judge(float("inf"), 0.5, None)
+    assert never.may_judge(float("inf"), 0.5, None)
+
+
+def test_rclpy_runs_a_due_timer_before_the_messages_waiting_beside_it():
+    """What StaleWatch is for: after the executor was held up, its first callback is the timer,
+    with joint states queued behind it (rclpy's SingleThreadedExecutor)."""
+    import time
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=int(isolated_test_env()["ROS_DOMAIN_ID"]))
+    try:
+        node = rclpy.create_node("stale_order", context=context)
+        order = []
+        node.create_timer(0.05, lambda: order.append("timer"))
+        sub = node.create_subscription(JointState, "joints", lambda m: order.append("state"),
+                                       topics.SENSOR_QOS)
+        pub = node.create_publisher(JointState, "joints", topics.SENSOR_QOS)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        deadline = time.monotonic() + 10
+        while sub.get_publisher_count() == 0 and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        for _ in range(3):
+            pub.publish(JointState())
+        time.sleep(0.3)  # the node held up: the timer is due, the states are waiting
+        order.clear()
+        for _ in range(4):
+            executor.spin_once(timeout_sec=0.5)
+        assert order[:2] == ["timer", "state"], order
+        executor.shutdown()
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
 
 
 def test_the_sent_velocities_stop_where_the_path_turns(execution):

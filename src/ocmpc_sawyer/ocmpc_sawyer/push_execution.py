@@ -47,6 +47,29 @@ class ExecutorConfig:
     start_check: StartCheckConfig | None = field(default_factory=StartCheckConfig)
 
 
+class StaleWatch:
+    """Whether a watch tick may judge the joint states: only at the second tick in a row that finds
+    them older than `stale_s` with nothing received between. rclpy's single-threaded executor runs
+    the timers that are due before the subscriptions that are ready in the same wait, so a node
+    that was itself held up (a loaded machine, a slow callback) first sees the last message's age
+    while newer ones wait behind its timer: "stale" would be the node's own delay, not the
+    driver's. A driver that really stopped is called stale one tick later."""
+
+    def __init__(self) -> None:
+        self._stale_before = False  # the tick before found the joint states stale
+        self._seen_at: float | None = None  # the receipt time of the state that tick saw
+
+    def may_judge(self, age_s: float, stale_s: float, received_at: float | None) -> bool:
+        """`age_s` of the latest joint state, received (monotonic) at `received_at`."""
+        if age_s <= stale_s:
+            self._stale_before = False
+            return True
+        if self._stale_before and self._seen_at == received_at:
+            return True  # stale at the tick before too, and nothing arrived since
+        self._stale_before, self._seen_at = True, received_at
+        return False
+
+
 def park_pose(ik: FingerIK) -> np.ndarray:
     """The joint positions of the park pose (PARK_TIP, finger down)."""
     park = ik.solve(np.array(PARK_TIP))

@@ -51,7 +51,13 @@ from ocmpc_core.push_envelope import PushRejected
 from ocmpc_core.stamps import seconds
 
 from .joint_messages import follow_goal, joint_positions, trajectory_to_msg
-from .push_execution import ExecutorConfig, NotStarted, PushExecution, motion_velocities
+from .push_execution import (
+    ExecutorConfig,
+    NotStarted,
+    PushExecution,
+    StaleWatch,
+    motion_velocities,
+)
 from .push_path import Unreachable
 from .sawyer_kinematics import JOINT_NAMES
 from .start_check import StartCheckConfig, StartOnObject, StartUnknown
@@ -129,6 +135,7 @@ class PushExecutorNode(Node):
         subscribe_camera_stream(self, Image, topics.COLOR_IMAGE, self._on_frame)
         if check is not None:
             subscribe_camera_stream(self, Image, topics.DEPTH_IMAGE, self._on_depth)
+        self.stale_watch = StaleWatch()
         self.create_timer(0.05, self._watch)
         self.answers = {"done": 0, "not executed": 0, "rejected": 0}
         self.last_answer = ""
@@ -256,6 +263,8 @@ class PushExecutorNode(Node):
 
     def _watch(self) -> None:
         self._take_pushes_when_ready()
+        if not self.stale_watch.may_judge(self._age(), self.execution.config.stale_s, self.q_at):
+            return  # joint states may be waiting behind this timer: judged at the next tick
         outcome = self.execution.check(self.q, self._age(), time.monotonic())
         if outcome == "done":
             self.parked_at = seconds(self.get_clock().now().to_msg())
