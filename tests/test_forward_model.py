@@ -5,6 +5,7 @@ training.
 import pytest
 import torch
 
+from ocmpc_core.machine_info import cpu_name
 from ocmpc_models.analytic_model import AnalyticModel
 from ocmpc_models.crop_encoder import crop_at
 from ocmpc_models.forward_model import ForwardModel, ForwardModelConfig, ObjectStates
@@ -327,7 +328,8 @@ def test_train_cli_under_torchrun_ddp(tiny_folder, tmp_path):
     )
     assert r.returncode == 0, r.stderr[-3000:]
     assert '"world_size": 2' in out.with_suffix(".json").read_text()
-    assert "x2" in out.with_suffix(".md").read_text()
+    card = out.with_suffix(".md").read_text()
+    assert "x2" in card and cpu_name() in card  # the card names the machine it trained on
     assert ForwardModel.load(out).config.feature_dim == 8
 
 

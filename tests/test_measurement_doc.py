@@ -1,6 +1,7 @@
 """Measured numbers reach docs/ through the command that measured them: one section each."""
 
-from ocmpc_evaluation.measurement_doc import MeasurementLog, cpu_name, machine, write_section
+from ocmpc_core.machine_info import cpu_name, machine
+from ocmpc_evaluation.measurement_doc import MeasurementLog, write_section
 
 
 def test_a_section_is_replaced_in_place_and_the_rest_of_the_page_kept(tmp_path):

@@ -9,8 +9,6 @@ correction, a loss-curve plot, the weights at --out (.safetensors + .json) and a
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import sys
 import time
 from dataclasses import replace
@@ -19,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from ocmpc_core.machine_info import machine
 from ocmpc_core.push_dataset import DatasetError
 from ocmpc_core.training_log import plot_history
 from ocmpc_core.transition_data import TransitionData, is_validation_video
@@ -162,8 +161,7 @@ def main(argv: list[str] | None = None) -> int:
         work=Path(a.work) if a.work else Path("out/train") / Path(a.out).name,
         resume=a.resume,
     )
-    timing = TrainingTime.of(history)
-    wall = timing.wall_s or time.perf_counter() - t0
+    timing = TrainingTime.of(history).or_this_run(time.perf_counter() - t0)
     out = Path(a.out)
     val = [h for h in history if h["split"] == "val"][-1]
     model.save(
@@ -176,7 +174,7 @@ def main(argv: list[str] | None = None) -> int:
             "batch": a.batch,
             "lr": a.lr,
             "seed": a.seed,
-            "wall_time_s": round(wall, 1),
+            "wall_time_s": round(timing.wall_s, 1),
             "runs": timing.runs,
             "val_error_before_px": round(val["error_before_px"], 3),
             "val_error_after_px": round(val["error_after_px"], 3),
@@ -204,10 +202,7 @@ def main(argv: list[str] | None = None) -> int:
                 f"{val_data.videos} validation videos; jitters uniform in a "
                 f"{config.max_jitter_px:.0f} px disc",
                 f"- Training: {a.steps} steps, batch {a.batch}, Adam lr {a.lr}, seed {a.seed}",
-                f"- Wall time: {timing.note() if timing.wall_s else f'{wall / 60:.1f} min'} "
-                f"on {a.device} ({platform.machine()}, "
-                f"{os.cpu_count()} CPU cores, "
-                f"torch {torch.__version__}, {torch.get_num_threads()} threads)",
+                f"- Wall time: {timing.note()} on {a.device} ({machine()})",
                 f"- Held-out jittered centres: mean error {val['error_before_px']:.2f} px before, "
                 f"{val['error_after_px']:.2f} px after correction ({config.iterations} passes)",
                 f"- Curves: `{out.name}_loss.png`",
@@ -217,8 +212,8 @@ def main(argv: list[str] | None = None) -> int:
         + "\n"
     )
     print(
-        f"train_correction: wrote {out}.safetensors/.json/.md in {wall:.0f} s; held-out jitter "
-        "error "
+        f"train_correction: wrote {out}.safetensors/.json/.md in {timing.wall_s:.0f} s; "
+        "held-out jitter error "
         f"{val['error_before_px']:.2f} -> {val['error_after_px']:.2f} px"
     )
     return 0

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from ocmpc_core.machine_info import machine
 from ocmpc_core.push_dataset import DatasetError
 from ocmpc_core.training_log import plot_history
 from ocmpc_core.transition_data import VAL_EVERY_NTH_VIDEO, TransitionData, is_validation_video
@@ -144,15 +145,13 @@ def write_model_card(
     train_data: TransitionData,
     val_data: TransitionData,
     a: argparse.Namespace,
-    wall_s: float,
     device: str,
     world: int,
-    timing: TrainingTime | None = None,
+    timing: TrainingTime,
 ) -> None:
     """`<out>.md`: how these weights were made (the evaluation section is added by eval_forward
     --card).
     """
-    import platform
     import shutil
 
     val = [h for h in history if h["split"] == "val"][-1]
@@ -206,10 +205,7 @@ def write_model_card(
            if a.decay_from is not None else "") + f", seed {a.seed}"
         + (" — the dynamics and the action embedding only, on features encoded once "
            "(cosine-decayed lr)" if a.dynamics_only else ""),
-        f"- Wall time: {timing.note() if timing and timing.wall_s else f'{wall_s / 60:.1f} min'}"
-        f" on {device} x{world} ({platform.machine()}, "
-        f"{os.cpu_count()} CPU cores, "
-        f"torch {torch.__version__}, {torch.get_num_threads()} threads)",
+        f"- Wall time: {timing.note()} on {device} x{world} ({machine()})",
         "- Final validation: "
         + (
             f"designated-pixel location RMSE {np.sqrt(val['location_px2']):.2f} px (1 step), "
@@ -376,8 +372,7 @@ def main(argv: list[str] | None = None) -> int:
     except (DatasetError, WeightsError) as exc:
         print(f"train_forward: {exc}", file=sys.stderr)
         return 2
-    timing = TrainingTime.of(history)
-    wall = timing.wall_s or time.perf_counter() - t0  # (no history rows: this run's time)
+    timing = TrainingTime.of(history).or_this_run(time.perf_counter() - t0)
     if rank == 0:
         val = [h for h in history if h["split"] == "val"][-1]
         model.save(
@@ -395,17 +390,16 @@ def main(argv: list[str] | None = None) -> int:
                 "seed": a.seed,
                 "device": device,
                 "world_size": world,
-                "wall_time_s": round(wall, 1),
+                "wall_time_s": round(timing.wall_s, 1),
                 "runs": timing.runs,
                 "peak_rss_gb": timing.peak_rss_gb,
                 "final_val": {k: round(v, 5) for k, v in val.items() if k not in BOOKKEEPING},
             },
         )
         plot_history(history, work / "loss.png", LOSS_PANELS)
-        write_model_card(out, model, history, train_data, val_data, a, wall, device, world,
-                         timing)
+        write_model_card(out, model, history, train_data, val_data, a, device, world, timing)
         print(
-            f"train_forward: wrote {out}.safetensors/.json/.md in {wall:.0f} s; val loss "
+            f"train_forward: wrote {out}.safetensors/.json/.md in {timing.wall_s:.0f} s; val loss "
             f"{val['total']:.4f}, "
             f"location RMSE {np.sqrt(val['location_px2']):.2f} px; curve {work / 'loss.png'}"
         )
