@@ -164,6 +164,9 @@ def test_training_loss_falls_and_resume_continues(tiny_data, tmp_path):
     assert walls == sorted(walls) and two.wall_s > one.wall_s > 0
     assert [h["run"] for h in history if h["step"] <= 100] == [1] * 4 and two.peak_rss_gb > 0.1
     assert "2 runs, resumed from checkpoints" in two.note()
+    assert two.or_this_run(1.0) == two  # a timed history keeps its own time
+    untimed = TrainingTime.of([]).or_this_run(90.0)  # none: this run's time and peak memory
+    assert untimed.wall_s == 90.0 and untimed.peak_rss_gb > 0.1 and "1.5 min" in untimed.note()
 
 
 def test_a_whole_frame_feature_reads_a_map_of_its_size_and_a_crop_feature_any_size():

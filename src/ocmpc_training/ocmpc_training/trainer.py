@@ -101,9 +101,9 @@ class TrainingTime:
         return f"{self.wall_s / 60:.1f} min{runs}, peak memory {self.peak_rss_gb:.1f} GB"
 
     def or_this_run(self, run_s: float) -> "TrainingTime":
-        """Itself, or this run's own time where the history holds no timed rows (a run with
-        nothing left to train, a history from before the rows were timed)."""
-        return self if self.wall_s else TrainingTime(run_s, self.runs, self.peak_rss_gb)
+        """Itself, or this run's own time and peak memory where the history holds no timed rows
+        (a run with nothing left to train, a history from before the rows were timed)."""
+        return self if self.wall_s else TrainingTime(run_s, self.runs, peak_rss_gb())
 
 
 def constant_then_cosine(decay_from: float) -> Callable[[torch.optim.Optimizer, int], object]:
