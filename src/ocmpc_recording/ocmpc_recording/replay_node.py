@@ -16,11 +16,9 @@ import time
 import rclpy
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from ocmpc_core.topics import resolved
+
 from .episode_bag import BagError, bag_messages, bag_topics, message_class
-
-
-def _full(name: str) -> str:
-    return name if name.startswith("/") else f"/{name}"  # a bag has full names
 
 
 def replay(bag: str, exclude: set[str], rate: float, wait_s: float,
@@ -28,7 +26,7 @@ def replay(bag: str, exclude: set[str], rate: float, wait_s: float,
     """`await_topics`: before the first message, wait (up to `await_s`) until each of these
     topics' publishers has matched a subscription, instead of sleeping `wait_s` and hoping
     discovery was done (a loaded machine can take longer)."""
-    exclude = {_full(n) for n in exclude}
+    exclude = {resolved(n) for n in exclude}  # a bag has full names
     topics = [t for t in bag_topics(bag) if t.topic not in exclude]
     rclpy.init()
     node = rclpy.create_node("replay")
@@ -41,7 +39,7 @@ def replay(bag: str, exclude: set[str], rate: float, wait_s: float,
                 durability=DurabilityPolicy.TRANSIENT_LOCAL if t.latched
                 else DurabilityPolicy.VOLATILE)
             pubs[t.topic] = node.create_publisher(message_class(t.msgtype), t.topic, qos)
-        waited = [_full(t) for t in await_topics]
+        waited = [resolved(t) for t in await_topics]
         if missing := [t for t in waited if t not in pubs]:
             raise BagError(f"--await names topics the replay does not publish: {missing}")
         deadline = time.monotonic() + await_s
