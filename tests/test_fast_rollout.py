@@ -83,14 +83,16 @@ def test_rollout_cost_equals_the_forward_models_rollout(cell, horizon_cost):
 @pytest.mark.slow
 def test_compiled_rollout_matches_eager_for_each_model_and_batch_size():
     """One process, two models: each compiled rollout uses its own weights (not the first one's
-    baked in), and a new batch size does not break it."""
+    baked in), and a new batch size neither breaks it nor compiles again."""
+    from torch._dynamo.utils import counters
+
     costs = {}
     for seed in (0, 1):
         torch.manual_seed(seed)
         model = ForwardModel(ForwardModelConfig()).eval()
         rollout = RolloutCost(model.dynamics, torch.eye(3), 100.0)
         compiled = CompiledOrEager(rollout, compile=True)
-        for samples in (200, 37):
+        for samples in (200, 37, 2):  # 2: the fewest rows a plan rolls out (`rolled_out`)
             g = torch.Generator().manual_seed(samples)
             args = (torch.rand(samples, 5, 2, 2, generator=g) * 128,
                     torch.rand(1, 2, 2, generator=g) * 128, torch.randn(1, 2, 32, generator=g),
@@ -100,6 +102,9 @@ def test_compiled_rollout_matches_eager_for_each_model_and_batch_size():
                 got, want = compiled(*args), rollout(*args)
             assert ((got - want).abs() / want.abs()).max() < COST_REL_TOL, (seed, samples)
             costs[seed, samples] = want
+            if samples == 200:
+                graphs = counters["stats"]["unique_graphs"]
+        assert counters["stats"]["unique_graphs"] == graphs, "a batch size compiled a new graph"
         assert compiled.is_compiled, "torch.compile fell back to eager on this machine"
     assert not torch.allclose(costs[0, 200], costs[1, 200])
 
@@ -146,15 +151,63 @@ def test_fast_and_eager_paths_plan_the_same_pushes_and_encode_once_per_observati
         assert abs(rec_f.cost - rec_e.cost) <= COST_REL_TOL * abs(rec_e.cost)
 
 
+def test_rows_to_roll_out_are_the_unblocked_ones_and_never_fewer_than_two():
+    from ocmpc_planner.mpc import rolled_out
+
+    def rows(blocked: list[bool]) -> list[int]:
+        return rolled_out(torch.tensor(blocked)).tolist()
+
+    assert rows([False, True, False, True]) == [0, 2]
+    assert rows([True, True, False, True]) == [0, 2]  # padded with a blocked one
+    assert rows([True, True, True]) == [0, 1]
+    assert rows([False, False]) == [0, 1]
+    assert rows([True]) == [0] and rows([False]) == [0]
+
+
+@pytest.mark.parametrize("rollout", ["fast", "eager"])
+def test_sequences_starting_on_an_object_cost_inf_and_are_not_rolled_out(cell, rollout):
+    """The executor cannot lower the finger onto an object: such sequences do nothing, so they
+    score inf without a rollout; every other one scores what rolling out the whole batch gives."""
+    from ocmpc_planner.table_plane import starts_on_objects
+
+    model = ForwardModel.load("models/forward_in")
+    rgb, centres, goal_rgb, goal_px = _scene_and_goal(cell, seed=6)
+    mpc = ObjectCentricMPC(model, cell.camera, cell.config.envelope, None,
+                           MPCConfig(rollout=rollout), seed=1)
+    mpc.start(rgb, centres, goal_rgb, goal_px)
+    batches = []
+    # what scores a batch: (pushes, state...) on the fast path, (state, pushes) on the other
+    owner, name, at = ((mpc.fast_cost, "eager", 0) if rollout == "fast"
+                       else (mpc.model, "predict", 1))
+    score = getattr(owner, name)
+    setattr(owner, name, lambda *a: batches.append(len(a[at])) or score(*a))
+    record = mpc.plan()[2]
+    state = mpc._current_state()[0]
+    mask = state.mask.float()
+    assert len(batches) == len(record.history)
+    for it, batch in zip(record.history, batches):
+        pushes = torch.from_numpy(it["samples"]).float()
+        blocked = starts_on_objects(mpc._current_state()[1], mpc.pushes_to_pixels(pushes))
+        assert 0 < blocked.sum() < len(blocked), "the test needs blocked and free samples"
+        assert batch == max(2, int((~blocked).sum()))
+        costs = torch.from_numpy(it["costs"]).float()
+        assert torch.isinf(costs[blocked]).all()
+        with torch.no_grad():
+            whole = mpc.fast(pushes, state.b, state.f, mask, mpc.goal.b, mpc.goal.f)
+        free = ~blocked
+        assert ((costs[free] - whole[free]).abs() / whole[free]).max() < COST_REL_TOL
+
+
 def test_the_compile_covers_one_object_only_where_a_goal_can_have_one():
     """A config that names object 1 (a keep-out object, a goal object) cannot plan a one-object
     goal (`start` refuses it), so its one-object graphs are not compiled (half the compile)."""
     from ocmpc_planner.mpc import objects_of
 
-    assert objects_of(MPCConfig()) == (1, 2)
-    assert objects_of(MPCConfig(keep_out=(0,), goal_objects=(0,))) == (1, 2)
-    assert objects_of(MPCConfig(keep_out=(1,), goal_objects=(1,))) == (2,)
-    assert objects_of(MPCConfig(goal_objects=(0, 2))) == (2,)
+    several = fast_rollout.SEVERAL_OBJECTS
+    assert objects_of(MPCConfig()) == (1, several)
+    assert objects_of(MPCConfig(keep_out=(0,), goal_objects=(0,))) == (1, several)
+    assert objects_of(MPCConfig(keep_out=(1,), goal_objects=(1,))) == (several,)
+    assert objects_of(MPCConfig(goal_objects=(0, 2))) == (several,)
 
 
 @pytest.mark.slow
@@ -162,9 +215,9 @@ def test_the_compile_covers_one_object_only_where_a_goal_can_have_one():
                          ids=["all_goals", "keep_out_and_a_tool"])
 def test_compiling_before_serving_leaves_nothing_to_compile_in_the_first_plans(cell, roles):
     """The planner node compiles at start (compile_rollout); its first plan, and the first wider
-    search, must not wait for the compiler (each new graph there is seconds on this CPU) — also
-    with a keep-out object and a tool, whose plans pass the rollout more arguments (another
-    graph)."""
+    search, must not wait for the compiler (each new graph there is seconds on this CPU), with
+    two objects or four — also with a keep-out object and a tool, whose plans pass the rollout
+    more arguments (another graph)."""
     from torch._dynamo.utils import counters
 
     from ocmpc_planner.mpc import compile_rollout
@@ -173,17 +226,20 @@ def test_compiling_before_serving_leaves_nothing_to_compile_in_the_first_plans(c
     config = MPCConfig(compile=True, feature_weight=37.0, stall_steps=1, **roles)
     assert "compiled in" in compile_rollout(model, config)
     graphs = counters["stats"]["unique_graphs"]
-    states = cell.reset(seed=4, n_objects=2)
-    goal = cell.poses()
-    goal[:, 1] += 0.05
-    goal_px = cell.camera.project(np.column_stack([goal[:, :2], [o.height for o in cell.objects]]))
-    mpc = ObjectCentricMPC(model, cell.camera, cell.config.envelope, None, config, seed=0)
-    mpc.start(cell.render().rgb, np.array([s.pixel for s in states]), cell.goal_image(goal),
-              goal_px)
-    for _ in range(3):  # the same observation: the second and third plans stall and widen
-        mpc.plan()
-    assert mpc.widened
-    assert counters["stats"]["unique_graphs"] == graphs, "a plan compiled a new graph"
+    for n_objects in (2, 4):  # every count above one: one graph
+        states = cell.reset(seed=4, n_objects=n_objects)
+        goal = cell.poses()
+        goal[:, 1] += 0.05
+        goal_px = cell.camera.project(np.column_stack([goal[:, :2],
+                                                       [o.height for o in cell.objects]]))
+        mpc = ObjectCentricMPC(model, cell.camera, cell.config.envelope, None, config, seed=0)
+        mpc.start(cell.render().rgb, np.array([s.pixel for s in states]), cell.goal_image(goal),
+                  goal_px)
+        for _ in range(3):  # the same observation: the second and third plans stall and widen
+            mpc.plan()
+        assert mpc.widened
+        assert counters["stats"]["unique_graphs"] == graphs, \
+            f"a plan with {n_objects} objects compiled a new graph"
 
 
 def _scene_and_goal(cell, seed: int):

@@ -240,6 +240,15 @@ def behind_cost(b: torch.Tensor, goal_b: torch.Tensor, goal_weight: torch.Tensor
     return (goal_weight[:, :, None] * tool_weight[:, None, :] * gap).sum((1, 2))
 
 
+def inductor_options(fn) -> dict:
+    """The compiler's options for `fn`: on the CPU, inductor's wrapper (the code that calls the
+    ~35 kernels of a rollout) in C++ rather than Python, 7-10 % off a two-object rollout here at
+    no cost in compile time (docs/speed.md). One owner: `warm_up`'s compile and the planner's
+    must match, or the planner's first compiled call would compile again."""
+    tensors = [*fn.buffers(), *fn.parameters()] if isinstance(fn, nn.Module) else []
+    return {"cpp_wrapper": True} if tensors and tensors[0].device.type == "cpu" else {}
+
+
 class CompiledOrEager:
     """`fn` through `torch.compile(dynamic=True)` when asked and possible, else `fn` itself; a
     compiler failure at the first call is logged once and the eager function is used from then
@@ -259,7 +268,8 @@ class CompiledOrEager:
     def _wrap(self) -> None:
         self._wanted = False
         try:
-            self.compiled = torch.compile(self.eager, dynamic=True)
+            self.compiled = torch.compile(self.eager, dynamic=True,
+                                          options=inductor_options(self.eager))
         except Exception as exc:  # noqa: BLE001 - any compiler trouble means: run eager
             _log.warning("torch.compile unavailable (%s); planning runs eager", exc)
 
@@ -284,19 +294,26 @@ class CompiledOrEager:
         return self.eager(*args)
 
 
+# The object count a graph for several objects is compiled with: it serves every count from 2 up.
+# Not 2: the compiler gives input sizes of equal value one symbol, so the object count shared the
+# centres' coordinate size (2, which the code fixes) and the graph was for two objects alone; the
+# first plan with three or more compiled again, seconds in the middle of an episode.
+SEVERAL_OBJECTS = 3
+
+
 def warm_up(
     net: InteractionNetwork,
     feature_dim: int,
     searches: list[tuple[int, int]],
     horizon_cost: str = "all_steps",
-    objects: tuple[int, ...] = (1, 2),
+    objects: tuple[int, ...] = (1, SEVERAL_OBJECTS),
     device: torch.device | str = "cpu",
     trace_centres: bool = False,
     goal_terms: int = 0,
 ) -> bool:
     """Compile the rollout ahead of the first plan for each (samples, horizon) of `searches` and
     each object count of `objects` (one object and several are two code paths; a graph compiled
-    with two serves any number above one), so no plan waits for the compiler. The
+    with SEVERAL_OBJECTS serves any number above one), so no plan waits for the compiler. The
     compiled code is reused by every later `CompiledOrEager(RolloutCost(...))` in this process.
     `goal_terms`: how many of RolloutCost's optional goal arguments the plans pass (0; 1:
     goal_weight; 3: and the tool term's), each a graph of its own. Returns whether it compiled

@@ -27,7 +27,7 @@ from ocmpc_perception.tracker import ObjectTracker, TrackerConfig
 
 from .background_compile import BackgroundCompile, run_compile_child
 from .cem import CEMConfig, CEMResult, CrossEntropyPlanner
-from .fast_rollout import CompiledOrEager, RolloutCost, behind_cost, warm_up
+from .fast_rollout import SEVERAL_OBJECTS, CompiledOrEager, RolloutCost, behind_cost, warm_up
 from .table_plane import TablePlane, object_extents_px, occupancy, starts_on_objects
 from .tracked_state import TrackedState
 
@@ -202,47 +202,47 @@ class ObjectCentricMPC(TrackedState):
         tool = (None if weight is None or not self.config.tool_weight
                 else self.config.tool_weight * (1 - weight))
 
-        def cost(pushes_m: torch.Tensor) -> torch.Tensor:
+        def score(pushes_m: torch.Tensor) -> torch.Tensor:
+            """(S,) the goal cost of the sequences' rollouts, inf for those that pass a keep-out
+            object."""
             if fast:
-                pushes_m = pushes_m.to(self.device)
                 goals = (goal.b, goal.f, *(() if weight is None else (weight,)),
                          *(() if tool is None else (tool, radius)))
                 out = self.fast_cost(pushes_m, state.b, state.f, mask, *goals)
                 c, trace = out if keep else (out, None)
-                first = self.fast.to_pixels(pushes_m[:, :1])
-                blocked = starts_on_objects(occupied, first).to(self.device)
-                if keep:
-                    blocked = blocked | self._touches_keep_out(pushes_m, trace[:, :, keep])
-                return torch.where(blocked, torch.full_like(c, float("inf")), c).cpu()
-            pushes_px = self.pushes_to_pixels(pushes_m)
-
-            def distance(s: ObjectStates) -> torch.Tensor:
-                if weight is not None:
-                    per_object = ((s.b - goal.b) ** 2).sum(2) + lam * ((s.f - goal.f) ** 2).sum(2)
-                    behind = 0 if tool is None else behind_cost(s.b, goal.b, weight, tool, radius)
-                    return (weight * per_object).sum(1) + behind
-                return ((s.b - goal.b) ** 2).sum((1, 2)) + lam * ((s.f - goal.f) ** 2).sum((1, 2))
-
-            def rollout_cost(states: list[ObjectStates]) -> torch.Tensor:
-                return (
-                    sum(distance(s) for s in states)
-                    if self.config.horizon_cost == "all_steps"
-                    else distance(states[-1])
-                )
-
-            if batched:
-                rollouts = [self.model.predict(state.expand(len(pushes_m)), pushes_px)]
             else:
-                rollouts = [self.model.predict(state, pushes_px[i : i + 1])
-                            for i in range(len(pushes_m))]
-            c = torch.cat([rollout_cost(states) for states in rollouts])
-            # the executor cannot lower the finger onto an object: such first pushes do nothing
-            blocked = starts_on_objects(occupied, pushes_px).to(self.device)
-            if keep:  # the centres before each push: now, then after each predicted push
+                px = self.pushes_to_pixels(pushes_m)
+                rollouts = ([self.model.predict(state.expand(len(px)), px)] if batched else
+                            [self.model.predict(state, px[i : i + 1]) for i in range(len(px))])
+                c = torch.cat([rollout_cost(states) for states in rollouts])
+                # the centres before each push: now, then after each predicted push
                 trace = torch.cat([torch.stack([state.b.expand(len(r[0].b), -1, -1)]
                                                + [s.b for s in r[:-1]], 1) for r in rollouts])
-                blocked = blocked | self._touches_keep_out(pushes_m, trace[:, :, keep])
-            return torch.where(blocked, torch.full_like(c, float("inf")), c).cpu()
+            if keep:
+                c = torch.where(self._touches_keep_out(pushes_m, trace[:, :, keep]),
+                                torch.full_like(c, float("inf")), c)
+            return c.cpu()
+
+        def distance(s: ObjectStates) -> torch.Tensor:
+            if weight is not None:
+                per_object = ((s.b - goal.b) ** 2).sum(2) + lam * ((s.f - goal.f) ** 2).sum(2)
+                behind = 0 if tool is None else behind_cost(s.b, goal.b, weight, tool, radius)
+                return (weight * per_object).sum(1) + behind
+            return ((s.b - goal.b) ** 2).sum((1, 2)) + lam * ((s.f - goal.f) ** 2).sum((1, 2))
+
+        def rollout_cost(states: list[ObjectStates]) -> torch.Tensor:
+            return (sum(distance(s) for s in states) if self.config.horizon_cost == "all_steps"
+                    else distance(states[-1]))
+
+        def cost(pushes_m: torch.Tensor) -> torch.Tensor:
+            # the executor cannot lower the finger onto an object: a sequence whose first push
+            # starts on one does nothing, so it is not rolled out (a third of the samples)
+            pushes_m = pushes_m.to(self.device)
+            blocked = starts_on_objects(occupied, self.pushes_to_pixels(pushes_m[:, :1]))
+            rows = rolled_out(blocked)
+            c = torch.full(blocked.shape, float("inf"))
+            c[rows] = torch.where(blocked[rows], float("inf"), score(pushes_m[rows]))
+            return c
 
         mean = (
             self.cem.warm_start(self.last)
@@ -266,7 +266,7 @@ class ObjectCentricMPC(TrackedState):
                 self.keep_out().check(push[0], push[1])
             except PushRejected as e:
                 raise RuntimeError(f"the best push breaks the keep-out: {e}") from None
-        push_px = self.pushes_to_pixels(torch.from_numpy(push).float())[None]
+        push_px = self.pushes_to_pixels(torch.from_numpy(push))[None]
         if fast:
             predicted, _ = self.fast.dynamics(state.b, state.f, mask, push_px)
         else:
@@ -359,6 +359,16 @@ class ObjectCentricMPC(TrackedState):
         return self.fast_cost.last_path if self.config.rollout == "fast" else "reference"
 
 
+def rolled_out(blocked: torch.Tensor) -> torch.Tensor:
+    """The rows of a CEM batch to roll out: those not `blocked` (S,), and blocked ones up to two
+    where fewer are left (a batch of one or none is a shape of its own, which a compiled rollout
+    would compile again for in the middle of a plan)."""
+    rows = torch.nonzero(~blocked).squeeze(1)
+    if len(rows) >= 2 or len(blocked) < 2:
+        return rows if len(rows) else torch.arange(len(blocked))
+    return torch.sort(torch.cat([rows, torch.nonzero(blocked).squeeze(1)])[:2]).values
+
+
 def cut_at_keep_out(centres_m: np.ndarray, radius_m: float):
     """A CEM `repair`: (S, H, 2, 2) sampled pushes (metres) with their strokes cut where they
     would come within `radius_m` of a keep-out centre (K, 2), so a push aimed at a keep-out
@@ -390,7 +400,7 @@ def objects_of(config: MPCConfig) -> tuple[int, ...]:
     and several, or only several where the config names an object beyond the first (`start`
     refuses a goal with fewer objects than that)."""
     named = (*config.keep_out, *config.goal_objects)
-    return (2,) if named and max(named) >= 1 else (1, 2)
+    return (SEVERAL_OBJECTS,) if named and max(named) >= 1 else (1, SEVERAL_OBJECTS)
 
 
 def warm_up_options(config: MPCConfig) -> dict:

@@ -9,6 +9,7 @@ an object (grown by the finger's clearance): a push may not start there, the exe
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import cv2
 import numpy as np
@@ -37,10 +38,14 @@ class TablePlane:
             np.column_stack([xy, np.full(len(xy), self.table_z + self.centre_height_m)])
         )
 
+    @cached_property
+    def _homography_t(self) -> torch.Tensor:
+        """Computed once: a plan projects its samples through it every CEM iteration."""
+        return torch.from_numpy(self.camera.plane_homography(self.table_z).T.copy()).float()
+
     def homography(self, device: torch.device | str = "cpu") -> torch.Tensor:
         """The table plane's homography, transposed for `table_to_pixels`."""
-        h = self.camera.plane_homography(self.table_z)
-        return torch.from_numpy(h.T.copy()).float().to(device)
+        return self._homography_t.to(device)
 
     def pushes_to_pixels(
         self, pushes_m: torch.Tensor, device: torch.device | str = "cpu"
