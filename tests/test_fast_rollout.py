@@ -168,7 +168,8 @@ def test_rows_to_roll_out_are_the_unblocked_ones_and_never_fewer_than_two():
 def test_sequences_starting_on_an_object_cost_inf_and_are_not_rolled_out(cell, rollout):
     """The executor cannot lower the finger onto an object: such sequences do nothing, so they
     score inf without a rollout; every other one scores what rolling out the whole batch gives."""
-    from ocmpc_planner.table_plane import starts_on_objects
+    from ocmpc_core.image_tensor import rgb_to_tensor
+    from ocmpc_planner.table_plane import occupancy, starts_on_objects
 
     model = ForwardModel.load("models/forward_in")
     rgb, centres, goal_rgb, goal_px = _scene_and_goal(cell, seed=6)
@@ -182,12 +183,14 @@ def test_sequences_starting_on_an_object_cost_inf_and_are_not_rolled_out(cell, r
     score = getattr(owner, name)
     setattr(owner, name, lambda *a: batches.append(len(a[at])) or score(*a))
     record = mpc.plan()[2]
-    state = mpc._current_state()[0]
+    state = mpc.model.encode(rgb_to_tensor(rgb), torch.from_numpy(centres).float()[None],
+                             torch.ones(1, len(centres), dtype=torch.bool))
+    occupied = occupancy(rgb, mpc.config.segmentation, mpc.config.finger_clearance_px)
     mask = state.mask.float()
     assert len(batches) == len(record.history)
     for it, batch in zip(record.history, batches):
         pushes = torch.from_numpy(it["samples"]).float()
-        blocked = starts_on_objects(mpc._current_state()[1], mpc.pushes_to_pixels(pushes))
+        blocked = starts_on_objects(occupied, mpc.pushes_to_pixels(pushes))
         assert 0 < blocked.sum() < len(blocked), "the test needs blocked and free samples"
         assert batch == max(2, int((~blocked).sum()))
         costs = torch.from_numpy(it["costs"]).float()

@@ -217,7 +217,8 @@ class ObjectCentricMPC(TrackedState):
                 c = torch.cat([rollout_cost(states) for states in rollouts])
                 # the centres before each push: now, then after each predicted push
                 trace = torch.cat([torch.stack([state.b.expand(len(r[0].b), -1, -1)]
-                                               + [s.b for s in r[:-1]], 1) for r in rollouts])
+                                               + [s.b for s in r[:-1]], 1)
+                                   for r in rollouts]) if keep else None
             if keep:
                 c = torch.where(self._touches_keep_out(pushes_m, trace[:, :, keep]),
                                 torch.full_like(c, float("inf")), c)
@@ -363,10 +364,11 @@ def rolled_out(blocked: torch.Tensor) -> torch.Tensor:
     """The rows of a CEM batch to roll out: those not `blocked` (S,), and blocked ones up to two
     where fewer are left (a batch of one or none is a shape of its own, which a compiled rollout
     would compile again for in the middle of a plan)."""
+    least = min(2, len(blocked))
     rows = torch.nonzero(~blocked).squeeze(1)
-    if len(rows) >= 2 or len(blocked) < 2:
-        return rows if len(rows) else torch.arange(len(blocked))
-    return torch.sort(torch.cat([rows, torch.nonzero(blocked).squeeze(1)])[:2]).values
+    if len(rows) >= least:
+        return rows
+    return torch.sort(torch.cat([rows, torch.nonzero(blocked).squeeze(1)])[:least]).values
 
 
 def cut_at_keep_out(centres_m: np.ndarray, radius_m: float):
