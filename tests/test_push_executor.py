@@ -284,7 +284,12 @@ def test_executor_faults_each_end_in_a_clear_status_and_nothing_else_moves(tmp_p
     import os
     import signal
 
-    topic = ["-p", "workspace_x_max:=1.8", "-p", "controller_interface:=topic"]
+    # stale_s 1 s, not the default 0.5: twice in ~12 fresh-clone suites on this 2-core machine,
+    # this test's last push (after the bridge's SIGCONT) was answered "joint states stale for
+    # 0.6 s"; not reproduced alone or three at a time beside two busy loops (45 runs). The
+    # frozen bridge stays frozen until the executor answers, whatever the limit.
+    topic = ["-p", "workspace_x_max:=1.8", "-p", "controller_interface:=topic",
+             "-p", "stale_s:=1.0"]
     with executor_graph(tmp_path, [], topic) as (g, probe, push, obj):
         sent = lambda: len(probe.history.get(topics.JOINT_TRAJECTORY, []))  # noqa: E731
         status, _ = push(obj, obj + [0.03, 0.0])  # the finger would land on the cylinder
@@ -311,9 +316,25 @@ def test_executor_faults_each_end_in_a_clear_status_and_nothing_else_moves(tmp_p
         assert sent() == 1, "the executor sent something after giving up"
         moved = _object_xy(probe)
         assert np.abs(moved - obj).max() < 1e-3, (obj, moved)
+        sent_at = probe.node.get_clock().now().nanoseconds * 1e-9
         status, _ = push(obj - [0.07, 0.0], obj - [0.02, 0.0])  # still serving
-        assert status.level == DiagnosticStatus.OK and status.message == "done", status
+        assert status.level == DiagnosticStatus.OK and status.message == "done", \
+            (status, _longest_joint_state_gap(probe, sent_at))
         assert g.procs["push_executor"].poll() is None
+
+
+def _longest_joint_state_gap(probe, since_s: float) -> str:
+    """The longest gap between the stamps of the joint states the probe received since `since_s`
+    (a failure's clue: a long one says the bridge stopped publishing; none, that the executor
+    itself was held up)."""
+    stamps = np.array([t for m in probe.history.get(topics.JOINT_STATES, [])
+                       if (t := m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec) >= since_s])
+    if len(stamps) < 2:
+        return f"{len(stamps)} joint state(s) received since {since_s:.3f}"
+    i = int(np.argmax(np.diff(stamps)))
+    return (f"longest gap between joint-state stamps since {since_s:.3f}: "
+            f"{stamps[i + 1] - stamps[i]:.3f} s, ending at {stamps[i + 1]:.3f} "
+            f"({len(stamps)} states, the last at {stamps[-1]:.3f})")
 
 
 @pytest.mark.graph
