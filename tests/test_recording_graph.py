@@ -125,6 +125,35 @@ def _digest(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
+def test_a_recorder_told_to_await_estimates_subscribes_to_pushes_after_recording_one(tmp_path):
+    """`pushes_after`: the recorder's push subscription, which a planner waits for
+    (push_subscribers), appears only once an estimate is in the bag, so the bag's first push
+    follows an estimate; a push before it is not recorded."""
+    bag = tmp_path / "bag"
+    with ProcessGraph(tmp_path / "logs", isolated_test_env()) as g:
+        g.start("episode_recorder", "ocmpc_recording", "episode_recorder", ros_args=[
+            "-p", f"out:={bag}", "-p", f"pushes_after:={topics.TRACKED_OBJECTS}"])
+        probe = Probe(g.domain_id)
+        try:
+            pushes = probe.node.create_publisher(PoseArray, topics.PUSH, topics.RELIABLE_QOS)
+            tracked = probe.node.create_publisher(PoseArray, topics.TRACKED_OBJECTS,
+                                                  topics.RELIABLE_QOS)
+            probe.spin_until(lambda: tracked.get_subscription_count() >= 1, 60,
+                             "the recorder's estimate subscription:\n" + g.log("episode_recorder"))
+            probe.spin(1.0)  # its discovery ran twice meanwhile: it saw the push publisher
+            assert pushes.get_subscription_count() == 0, "subscribed to pushes before an estimate"
+            pushes.publish(PoseArray())
+            tracked.publish(PoseArray())
+            probe.spin_until(lambda: pushes.get_subscription_count() >= 1, 30,
+                             "the recorder's push subscription:\n" + g.log("episode_recorder"))
+            pushes.publish(PoseArray())
+            probe.spin(1.0)
+        finally:
+            probe.close()
+    counts = {t.lstrip("/"): n for t, n in _mcap_counts(bag).items()}
+    assert counts.get(topics.TRACKED_OBJECTS) == 1 and counts.get(topics.PUSH) == 1, counts
+
+
 def test_random_pushes_are_recorded_and_a_killed_recorder_loses_only_its_video(tmp_path):
     out = tmp_path / "recorded"
     env = isolated_test_env()

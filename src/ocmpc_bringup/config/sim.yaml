@@ -256,6 +256,8 @@
     topics: ['']
     # how often new topics are looked for (s)
     discovery_period_s: 0.5
+    # subscribe to the pushes only once a message on this topic is recorded ('': at once)
+    pushes_after: ''
 
 /**/push_recorder:
   ros__parameters:

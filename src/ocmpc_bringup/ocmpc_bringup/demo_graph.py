@@ -115,11 +115,15 @@ saved goal (`goal_image capture`) published instead of the goal publisher's rend
 `params_file`: loaded by every node before its parameters here (default: the shipped
 config/sim.yaml; "" for none). `live_view`: the live view's parameters (None: no live view) — the
 cell in Foxglove over WebSocket."""
+    from ocmpc_core import topics  # here, not above: topics holds QoS profiles (rclpy); this
+    # module stays importable without it
+
     scene = {"seed": seed, "n_objects": n_objects, **(camera or {})}
     executor = NodeSpec("push_executor", "ocmpc_sawyer", "push_executor", when=("robot", "sawyer"))
     arm = [] if robot == "finger" else [executor]  # a substitution: the launch file decides
     bag = [] if record in (None, False, "", "false") else [NodeSpec(
-        "episode_recorder", "ocmpc_recording", "episode_recorder", {"out": record},
+        "episode_recorder", "ocmpc_recording", "episode_recorder",
+        {"out": record, "pushes_after": topics.TRACKED_OBJECTS},  # the bag starts with an estimate
         when=("record", "true"))]
     live = [] if live_view is None else [NodeSpec(
         "live_view", "ocmpc_bringup", "live_view", dict(live_view), when=("live", "true"))]

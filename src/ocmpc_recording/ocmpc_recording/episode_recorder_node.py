@@ -8,6 +8,12 @@ published right after a node starts is lost to discovery; any other topic is dis
 (serialized bytes, never decoded), reliable (best effort for best-effort publishers), transient
 local where its publisher is latched, and written with its receive time. The bag is closed
 (metadata.yaml written) when the node shuts down.
+
+With `pushes_after` set (the demo sets the tracked estimates), the push topic is subscribed only
+once a message on that topic has been recorded: a planner waits for this subscription
+(`push_subscribers`), so its first push follows an estimate in the bag (a replay starts from the
+scene before it). Subscribed with the rest, this recorder's push subscription had matched while its
+estimate subscription had not yet: one bag in ~10 started after the first push.
 """
 
 from __future__ import annotations
@@ -30,14 +36,21 @@ class EpisodeRecorderNode(Node):
         self.declare_parameter("topics", [""])
         self.declare_parameter("discovery_period_s", 0.5,
                                float_range("how often new topics are looked for (s)", 0.05, 60))
+        self.declare_parameter("pushes_after", "")
         out = str(self.get_parameter("out").value)
         # full names (the graph's are relative: this node's namespace is the graph's)
         self.only = {self.resolve_topic_name(t) for t in self.get_parameter("topics").value if t}
+        after = str(self.get_parameter("pushes_after").value)
+        self.pushes_after = self.resolve_topic_name(after) if after else None
+        self.push_topic = self.resolve_topic_name(topics.PUSH)
+        if self.pushes_after and self.only and self.pushes_after not in self.only:
+            raise ValueError(f"pushes_after {self.pushes_after} is not among the recorded topics "
+                             f"{sorted(self.only)}: the pushes would never be recorded")
         self.bag = EpisodeBagWriter(out)  # BagError (a ValueError) if it exists: exit 2
         self.subs: dict[str, object] = {}
         for name, (msgtype, latched) in topics.GRAPH_TOPICS.items():
             topic = self.resolve_topic_name(name)
-            if not self.only or topic in self.only:
+            if (not self.only or topic in self.only) and not self._push_deferred(topic):
                 self._subscribe(topic, msgtype, latched, best_effort=False)
         self.create_timer(float(self.get_parameter("discovery_period_s").value), self._discover)
         NodeDiagnostics(self)
@@ -47,7 +60,8 @@ class EpisodeRecorderNode(Node):
 
     def _discover(self) -> None:
         for topic, types in self.get_topic_names_and_types():
-            if topic in self.subs or topic in SKIPPED or (self.only and topic not in self.only):
+            if topic in self.subs or topic in SKIPPED or (self.only and topic not in self.only) \
+                    or self._push_deferred(topic):
                 continue
             msgtype = types[0]
             pubs = self.get_publishers_info_by_topic(topic)
@@ -77,8 +91,18 @@ class EpisodeRecorderNode(Node):
         self.subs[topic] = self.create_subscription(
             cls, topic, lambda raw, t=topic: self._write(t, raw), qos, raw=True)
 
+    def _push_deferred(self, topic: str) -> bool:
+        """Whether `topic` is the push topic and waits for a message on `pushes_after`."""
+        return topic == self.push_topic and self.pushes_after is not None \
+            and self.bag.counts.get(self.pushes_after, 0) == 0
+
     def _write(self, topic: str, raw: bytes) -> None:
         self.bag.write(topic, self.get_clock().now().nanoseconds, raw)
+        if topic == self.pushes_after and self.push_topic not in self.subs \
+                and (not self.only or self.push_topic in self.only):
+            self.get_logger().info(f"{topic} recorded: subscribing to {self.push_topic}")
+            msgtype, latched = topics.GRAPH_TOPICS[topics.PUSH]
+            self._subscribe(self.push_topic, msgtype, latched, best_effort=False)
 
     def destroy_node(self) -> None:
         self.bag.close()
