@@ -123,6 +123,26 @@ def test_a_compiler_failure_falls_back_to_eager_with_one_warning(monkeypatch, ca
     assert sum("no C++ compiler found" in r.getMessage() for r in caplog.records) == 1
 
 
+def test_compiled_code_that_disagrees_with_eager_is_dropped_with_one_warning(monkeypatch,
+                                                                             caplog):
+    """Compiled code is checked against eager at each graph's first call (a compile cache read
+    under another instruction set gave NaN costs): wrong code is dropped, eager answers."""
+    def wrong_compile(fn, **kwargs):
+        return lambda x: fn(x) + 1
+
+    monkeypatch.setattr(fast_rollout.torch, "compile", wrong_compile)
+    wrapped = CompiledOrEager(lambda x: 2 * x, compile=True)
+    with caplog.at_level(logging.WARNING):
+        assert wrapped(torch.ones(3)).tolist() == [2.0] * 3
+        assert wrapped(torch.ones(3)).tolist() == [2.0] * 3 and wrapped.last_path == "eager"
+    assert not wrapped.is_compiled
+    assert sum("disagrees with eager" in r.getMessage() for r in caplog.records) == 1
+
+    monkeypatch.setattr(fast_rollout.torch, "compile", lambda fn, **kwargs: fn)  # right code
+    checked = CompiledOrEager(lambda x: 2 * x, compile=True)
+    assert checked(torch.ones(3)).tolist() == [2.0] * 3 and checked.last_path == "compiled"
+
+
 def test_fast_and_eager_paths_plan_the_same_pushes_and_encode_once_per_observation(cell):
     model = ForwardModel.load("models/forward_in")
     states = cell.reset(seed=2, n_objects=2)

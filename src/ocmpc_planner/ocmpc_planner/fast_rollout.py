@@ -251,14 +251,15 @@ def inductor_options(fn) -> dict:
 
 class CompiledOrEager:
     """`fn` through `torch.compile(dynamic=True)` when asked and possible, else `fn` itself; a
-    compiler failure at the first call is logged once and the eager function is used from then
-    on (the same results, slower). With a `gate` (BackgroundCompile), the compiled function is
+    compiler failure, or compiled code whose first output for a graph differs from `fn`'s, is
+    logged once and the eager function is used from then on (the same results, slower). With a `gate` (BackgroundCompile), the compiled function is
     called only once the gate's compile has succeeded, so no call waits for the compiler.
     `last_path` says which one ran the last call: "compiled" or "eager"."""
 
     def __init__(self, fn, compile: bool, gate: BackgroundCompile | None = None) -> None:
         self.eager, self.compiled, self.gate = fn, None, gate
         self.last_path = "eager"
+        self._checked: set[tuple] = set()  # the graphs whose first call matched eager
         self._wanted = compile
         if compile and gate is None:
             self._wrap()
@@ -283,15 +284,41 @@ class CompiledOrEager:
         if self.compiled is not None and (self.gate is None or self.gate.use_compiled):
             try:
                 out = self.compiled(*args)
-                self.last_path = "compiled"
-                return out
             except Exception as exc:  # noqa: BLE001
                 _log.warning(
                     "torch.compile failed (%s: %s); planning runs eager", type(exc).__name__, exc
                 )
                 self.compiled = None
+            else:
+                if self._agrees_with_eager(args, out):
+                    self.last_path = "compiled"
+                    return out
         self.last_path = "eager"
         return self.eager(*args)
+
+    def _agrees_with_eager(self, args: tuple, out) -> bool:
+        """At the first call of each graph (inputs of a new 0/1-size pattern, what the compiler
+        specialises on), the compiled output is compared with the eager one; if they differ the
+        compiled code is dropped with one warning. Seen: a compile cache filled under AVX-512 and
+        read with `ATEN_CPU_CAPABILITY=avx2` gave NaN costs (docs/platforms.md)."""
+        key = tuple(tuple(n == 1 for n in a.shape) if isinstance(a, torch.Tensor) else None
+                    for a in args)
+        if key in self._checked:
+            return True
+        want = self.eager(*args)
+        got, want = (out, want) if isinstance(out, tuple) else ((out,), (want,))
+        if all(torch.allclose(g, w, rtol=1e-4, atol=1e-4, equal_nan=True)
+               for g, w in zip(got, want)):
+            self._checked.add(key)
+            return True
+        error = max(float((g - w).abs().max()) for g, w in zip(got, want))
+        _log.warning(
+            "the compiled rollout disagrees with eager (largest difference %.3g): its compiled "
+            "code is not this function's, e.g. a compile cache (TORCHINDUCTOR_CACHE_DIR, else "
+            "/tmp/torchinductor_$USER) filled on another CPU or instruction set; planning runs "
+            "eager (remove that cache to compile afresh)", error)
+        self.compiled = None
+        return False
 
 
 # The object count a graph for several objects is compiled with: it serves every count from 2 up.
