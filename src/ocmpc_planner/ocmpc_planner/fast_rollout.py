@@ -252,8 +252,9 @@ def inductor_options(fn) -> dict:
 class CompiledOrEager:
     """`fn` through `torch.compile(dynamic=True)` when asked and possible, else `fn` itself; a
     compiler failure, or compiled code whose first output for a graph differs from `fn`'s, is
-    logged once and the eager function is used from then on (the same results, slower). With a `gate` (BackgroundCompile), the compiled function is
-    called only once the gate's compile has succeeded, so no call waits for the compiler.
+    logged once and the eager function is used from then on (the same results, slower). With a
+    `gate` (BackgroundCompile), the compiled function is called only once the gate's compile has
+    succeeded, so no call waits for the compiler.
     `last_path` says which one ran the last call: "compiled" or "eager"."""
 
     def __init__(self, fn, compile: bool, gate: BackgroundCompile | None = None) -> None:
