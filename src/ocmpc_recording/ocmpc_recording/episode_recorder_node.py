@@ -12,8 +12,9 @@ local where its publisher is latched, and written with its receive time. The bag
 With `pushes_after` set (the demo sets the tracked estimates), the push topic is subscribed only
 once a message on that topic has been recorded: a planner waits for this subscription
 (`push_subscribers`), so its first push follows an estimate in the bag (a replay starts from the
-scene before it). Subscribed with the rest, this recorder's push subscription could match before its
-estimate subscription did: a demo bag under a loaded test suite began 21 ms after the first push.
+scene before it). Subscribed with the rest, this recorder's push subscription could match before
+its estimate subscription did: a demo bag under a loaded test suite began 21 ms after the first
+push.
 """
 
 from __future__ import annotations
