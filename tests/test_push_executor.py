@@ -125,10 +125,12 @@ def test_joint_states_are_stale_only_when_two_ticks_in_a_row_see_nothing_new():
     watch = StaleWatch()
     assert watch.may_judge(0.02, 0.5, 10.0)  # fresh: judged now
     assert not watch.may_judge(0.7, 0.5, 10.0)  # the node was held up: newer ones may wait
+    assert not watch.stale  # what diagnostics report: not stale yet either
     assert watch.may_judge(0.01, 0.5, 10.69)  # they did: fresh, judged
     assert not watch.may_judge(0.6, 0.5, 10.69)
     assert not watch.may_judge(0.65, 0.5, 10.7)  # one arrived between the ticks, stale again
-    assert watch.may_judge(0.7, 0.5, 10.7)  # nothing new since the tick before: stale
+    assert watch.may_judge(0.7, 0.5, 10.7) and watch.stale  # nothing new since: stale
+    assert watch.may_judge(0.01, 0.5, 10.75) and not watch.stale  # fresh again
     assert not StaleWatch().may_judge(float("inf"), 0.5, None)  # none yet: one tick's grace too
     never = StaleWatch()
     never.may_judge(float("inf"), 0.5, None)

@@ -58,13 +58,15 @@ class StaleWatch:
     def __init__(self) -> None:
         self._stale_before = False  # the tick before found the joint states stale
         self._seen_at: float | None = None  # the receipt time of the state that tick saw
+        self.stale = False  # the last tick judged them stale (what diagnostics report)
 
     def may_judge(self, age_s: float, stale_s: float, received_at: float | None) -> bool:
         """`age_s` of the latest joint state, received (monotonic) at `received_at`."""
         if age_s <= stale_s:
-            self._stale_before = False
+            self._stale_before = self.stale = False
             return True
         if self._stale_before and self._seen_at == received_at:
+            self.stale = True
             return True  # stale at the tick before too, and nothing arrived since
         self._stale_before, self._seen_at = True, received_at
         return False

@@ -155,7 +155,7 @@ class PushExecutorNode(Node):
         if self.interface == "action" and not self.follow.server_is_ready():
             waiting = f"waiting for the controller's {self.action_name} action"
             return DiagnosticStatus.WARN, waiting, values
-        if age > stale:
+        if age > stale and self.stale_watch.stale:  # as the watch judged it, not this timer
             return DiagnosticStatus.WARN, f"joint states {age:.1f} s old (stalled?)", values
         return DiagnosticStatus.OK, "executing a push" if self.push else "ready", values
 
