@@ -172,7 +172,7 @@ def test_fast_and_eager_paths_plan_the_same_pushes_and_encode_once_per_observati
 
 
 def test_rows_to_roll_out_are_the_unblocked_ones_and_never_fewer_than_two():
-    from ocmpc_planner.mpc import rolled_out
+    from ocmpc_planner.table_plane import rolled_out
 
     def rows(blocked: list[bool]) -> list[int]:
         return rolled_out(torch.tensor(blocked)).tolist()

@@ -28,7 +28,7 @@ from ocmpc_perception.tracker import ObjectTracker, TrackerConfig
 from .background_compile import BackgroundCompile, run_compile_child
 from .cem import CEMConfig, CEMResult, CrossEntropyPlanner
 from .fast_rollout import SEVERAL_OBJECTS, CompiledOrEager, RolloutCost, behind_cost, warm_up
-from .table_plane import TablePlane, object_extents_px, occupancy, starts_on_objects
+from .table_plane import TablePlane, object_extents_px, occupancy, rolled_out, starts_on_objects
 from .tracked_state import TrackedState
 
 
@@ -358,17 +358,6 @@ class ObjectCentricMPC(TrackedState):
         """Which rollout scored the last plan: "compiled", "eager" (the fast rollout uncompiled)
         or "reference" (`ForwardModel.predict`)."""
         return self.fast_cost.last_path if self.config.rollout == "fast" else "reference"
-
-
-def rolled_out(blocked: torch.Tensor) -> torch.Tensor:
-    """The rows of a CEM batch to roll out: those not `blocked` (S,), and blocked ones up to two
-    where fewer are left (a batch of one or none is a shape of its own, which a compiled rollout
-    would compile again for in the middle of a plan)."""
-    least = min(2, len(blocked))
-    rows = torch.nonzero(~blocked).squeeze(1)
-    if len(rows) >= least:
-        return rows
-    return torch.sort(torch.cat([rows, torch.nonzero(blocked).squeeze(1)])[:least]).values
 
 
 def cut_at_keep_out(centres_m: np.ndarray, radius_m: float):

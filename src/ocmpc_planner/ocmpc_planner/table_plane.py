@@ -4,6 +4,7 @@ finger may not be lowered.
 Object centres live in pixels (the models' space) and are lifted to a plane `centre_height_m` above
 the table; pushes are strokes on the table plane (z = table_z). `occupancy` marks pixels covered by
 an object (grown by the finger's clearance): a push may not start there, the executor refuses it.
+`starts_on_objects` finds the sampled sequences that would, `rolled_out` the rest of a batch.
 """
 
 from __future__ import annotations
@@ -119,3 +120,14 @@ def starts_on_objects(occupied: torch.Tensor, pushes_px: torch.Tensor) -> torch.
     u = pushes_px[:, 0, 0, 0].round().long().clamp(0, occupied.shape[1] - 1).cpu()
     v = pushes_px[:, 0, 0, 1].round().long().clamp(0, occupied.shape[0] - 1).cpu()
     return occupied[v, u]
+
+
+def rolled_out(blocked: torch.Tensor) -> torch.Tensor:
+    """The rows of a CEM batch to roll out: those not `blocked` (S,), and blocked ones up to two
+    where fewer are left (a batch of one or none is a shape of its own, which a compiled rollout
+    would compile again for in the middle of a plan)."""
+    least = min(2, len(blocked))
+    rows = torch.nonzero(~blocked).squeeze(1)
+    if len(rows) >= least:
+        return rows
+    return torch.sort(torch.cat([rows, torch.nonzero(blocked).squeeze(1)])[:least]).values
