@@ -19,7 +19,7 @@ from ocmpc_core.push_envelope import PushEnvelope
 
 from .cem import CEMResult, CrossEntropyPlanner
 from .mpc import MPCConfig
-from .table_plane import TablePlane, occupancy, rolled_out, starts_on_objects
+from .table_plane import TablePlane, cost_unless_blocked, occupancy, starts_on_objects
 
 
 class FrameController:
@@ -54,13 +54,8 @@ class FrameCEMController(FrameController):
         occupied = self.occupied()
 
         def cost(pushes_m: torch.Tensor) -> torch.Tensor:
-            # a sequence whose first push starts on an object does nothing: inf, not rolled out
             pushes_px = self.plane.pushes_to_pixels(pushes_m, self.device)
-            blocked = starts_on_objects(occupied, pushes_px)
-            rows = rolled_out(blocked)
-            c = torch.full(blocked.shape, float("inf"))
-            c[rows] = torch.where(blocked[rows], float("inf"), cost_px(pushes_px[rows]).cpu())
-            return c
+            return cost_unless_blocked(starts_on_objects(occupied, pushes_px), cost_px, pushes_px)
 
         mean = (self.cem.warm_start(self.last)
                 if (self.last is not None and self.config.warm_start) else None)

@@ -28,7 +28,13 @@ from ocmpc_perception.tracker import ObjectTracker, TrackerConfig
 from .background_compile import BackgroundCompile, run_compile_child
 from .cem import CEMConfig, CEMResult, CrossEntropyPlanner
 from .fast_rollout import SEVERAL_OBJECTS, CompiledOrEager, RolloutCost, behind_cost, warm_up
-from .table_plane import TablePlane, object_extents_px, occupancy, rolled_out, starts_on_objects
+from .table_plane import (
+    TablePlane,
+    cost_unless_blocked,
+    object_extents_px,
+    occupancy,
+    starts_on_objects,
+)
 from .tracked_state import TrackedState
 
 
@@ -222,7 +228,7 @@ class ObjectCentricMPC(TrackedState):
             if keep:
                 c = torch.where(self._touches_keep_out(pushes_m, trace[:, :, keep]),
                                 torch.full_like(c, float("inf")), c)
-            return c.cpu()
+            return c
 
         def distance(s: ObjectStates) -> torch.Tensor:
             if weight is not None:
@@ -240,10 +246,7 @@ class ObjectCentricMPC(TrackedState):
             # starts on one does nothing, so it is not rolled out (a third of the samples)
             pushes_m = pushes_m.to(self.device)
             blocked = starts_on_objects(occupied, self.pushes_to_pixels(pushes_m[:, :1]))
-            rows = rolled_out(blocked)
-            c = torch.full(blocked.shape, float("inf"))
-            c[rows] = torch.where(blocked[rows], float("inf"), score(pushes_m[rows]))
-            return c
+            return cost_unless_blocked(blocked, score, pushes_m)
 
         mean = (
             self.cem.warm_start(self.last)

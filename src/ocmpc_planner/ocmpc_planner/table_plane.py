@@ -4,11 +4,12 @@ finger may not be lowered.
 Object centres live in pixels (the models' space) and are lifted to a plane `centre_height_m` above
 the table; pushes are strokes on the table plane (z = table_z). `occupancy` marks pixels covered by
 an object (grown by the finger's clearance): a push may not start there, the executor refuses it.
-`starts_on_objects` finds the sampled sequences that would, `rolled_out` the rest of a batch.
+`starts_on_objects` finds the sampled sequences that would; `cost_unless_blocked` scores the rest.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -131,3 +132,14 @@ def rolled_out(blocked: torch.Tensor) -> torch.Tensor:
     if len(rows) >= least:
         return rows
     return torch.sort(torch.cat([rows, torch.nonzero(blocked).squeeze(1)])[:least]).values
+
+
+def cost_unless_blocked(blocked: torch.Tensor, score: Callable[[torch.Tensor], torch.Tensor],
+                        pushes: torch.Tensor) -> torch.Tensor:
+    """(S,) costs on the CPU: inf for the `blocked` sequences (their first push starts on an
+    object, so the executor would do nothing), `score` of the others, given as one batch of the
+    `rolled_out` rows of `pushes`: the blocked ones are never rolled out (a third of a plan)."""
+    rows = rolled_out(blocked)
+    costs = torch.full(blocked.shape, float("inf"))
+    costs[rows] = torch.where(blocked[rows], float("inf"), score(pushes[rows]).cpu())
+    return costs
