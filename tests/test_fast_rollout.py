@@ -83,7 +83,9 @@ def test_rollout_cost_equals_the_forward_models_rollout(cell, horizon_cost):
 @pytest.mark.slow
 def test_compiled_rollout_matches_eager_for_each_model_and_batch_size():
     """One process, two models: each compiled rollout uses its own weights (not the first one's
-    baked in), and a new batch size neither breaks it nor compiles again."""
+    baked in), and a new batch size neither breaks it nor compiles again. SEVERAL_OBJECTS objects
+    and the shipped model's shapes: the graph `warm_up` compiles for several objects, so the
+    tests after this one find it in inductor's cache."""
     from torch._dynamo.utils import counters
 
     costs = {}
@@ -94,10 +96,11 @@ def test_compiled_rollout_matches_eager_for_each_model_and_batch_size():
         compiled = CompiledOrEager(rollout, compile=True)
         for samples in (200, 37, 2):  # 2: the fewest rows a plan rolls out (`rolled_out`)
             g = torch.Generator().manual_seed(samples)
+            n = fast_rollout.SEVERAL_OBJECTS
             args = (torch.rand(samples, 5, 2, 2, generator=g) * 128,
-                    torch.rand(1, 2, 2, generator=g) * 128, torch.randn(1, 2, 32, generator=g),
-                    torch.ones(1, 2), torch.rand(1, 2, 2, generator=g) * 128,
-                    torch.randn(1, 2, 32, generator=g))
+                    torch.rand(1, n, 2, generator=g) * 128, torch.randn(1, n, 32, generator=g),
+                    torch.ones(1, n), torch.rand(1, n, 2, generator=g) * 128,
+                    torch.randn(1, n, 32, generator=g))
             with torch.no_grad():
                 got, want = compiled(*args), rollout(*args)
             assert ((got - want).abs() / want.abs()).max() < COST_REL_TOL, (seed, samples)
