@@ -100,10 +100,14 @@ def launch_description(monkeypatch, launch_file: str):
         def __init__(self, *args, **kwargs):
             self.args, self.kwargs = args, kwargs
 
+    class NotEquals(Recorded):
+        pass
+
     stubs = {
         "launch": {"LaunchDescription": Recorded},
         "launch.actions": {"DeclareLaunchArgument": Recorded},
-        "launch.conditions": {"LaunchConfigurationEquals": Recorded},
+        "launch.conditions": {"LaunchConfigurationEquals": Recorded,
+                              "LaunchConfigurationNotEquals": NotEquals},
         "launch.substitutions": {"LaunchConfiguration": LaunchConfiguration},
         "launch_ros.actions": {"Node": Recorded},
     }
@@ -132,6 +136,8 @@ def test_the_launch_file_starts_the_demo_graph(monkeypatch):
         "record": "false",
         "push_subscribers": "1",
         "live": "false",
+        "goal_image": "",
+        "namespace": "",
         "params_file": shipped_params(SIM_PARAMS),
     }
     expected = demo_graph(**{k: LaunchConfiguration(k) for k in declared
@@ -144,14 +150,29 @@ def test_the_launch_file_starts_the_demo_graph(monkeypatch):
     # every node loads the parameter file first, then its own parameters (which win)
     assert [n["parameters"] for n in nodes] == [
         [LaunchConfiguration("params_file"), s.parameters] for s in expected]
-    # push_executor only with the arm, episode_recorder only with record:=true
+    # push_executor only with the arm, episode_recorder only with record:=true; the rendered
+    # goal unless goal_image:= names a saved one, which is then published (its path an argument)
     conditions = {n["name"]: n["condition"] for n in nodes}
     assert conditions["push_executor"].args == ("robot", "sawyer")
     assert conditions["episode_recorder"].args == ("record", "true")
     assert conditions["live_view"].args == ("live", "true")
-    assert all(c is None for name, c in conditions.items()
-               if name not in ("push_executor", "episode_recorder", "live_view"))
+    assert conditions["goal_publisher"].args == ("goal_image", "")
+    assert type(conditions["goal_image"]).__name__ == "NotEquals"
+    assert conditions["goal_image"].args == ("goal_image", "")
+    saved = next(n for n in nodes if n["name"] == "goal_image")
+    assert saved["arguments"] == ["publish", LaunchConfiguration("goal_image")]
+    assert type(conditions["goal_publisher"]).__name__ == "Recorded"
+    gated = ("push_executor", "episode_recorder", "live_view", "goal_publisher", "goal_image")
+    assert all(c is None for name, c in conditions.items() if name not in gated)
+    # namespace:= puts every node in it
+    assert all(n["namespace"] == LaunchConfiguration("namespace") for n in nodes)
     assert "episode_recorder" not in [s.name for s in demo_graph()]  # off unless asked for
+    # outside launch, one goal source: the rendered goal, or the saved one
+    assert [s.name for s in demo_graph()][-1] == "goal_publisher"
+    assert [s.name for s in demo_graph(goal_image="")][-1] == "goal_publisher"
+    last = demo_graph(goal_image=Path("/goals/a.png"))[-1]
+    assert (last.name, last.arguments) == ("goal_image", ("publish", "/goals/a.png"))
+    assert "goal_publisher" not in [s.name for s in demo_graph(goal_image="/goals/a.png")]
 
 
 def test_one_camera_setting_reaches_the_bridge_and_the_goal_publisher():

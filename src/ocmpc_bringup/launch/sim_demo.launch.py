@@ -14,6 +14,9 @@ ARGUMENTS = {"seed": "0", "n_objects": "2", "goal_distance_m": "0.15", "max_step
              # record:=true (or any monitor that must see every push)
              "push_subscribers": "1",
              "live": "false",  # live:=true: the cell in Foxglove, ws://127.0.0.1:8765 (live_view)
+             # goal_image:=goal.png: a saved goal (`goal_image capture`) instead of a rendered one
+             "goal_image": "",
+             "namespace": "",  # namespace:=cell_a: every node (and graph topic) under /cell_a
              "params_file": shipped_params(SIM_PARAMS)}  # every node's parameters
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 
 
 @dataclass(frozen=True)
@@ -20,6 +21,7 @@ class NodeSpec:
     arguments: tuple[str, ...] = ()  # command-line arguments before --ros-args
     # (launch argument, value): started only when the argument has this value (ros2 launch)
     when: tuple[str, str] | None = None
+    unless: tuple[str, str] | None = None  # ... only when the argument has another value
     namespace: str = ""  # "" : the root namespace; the graph's topic names resolve in it
     # (graph name, the cell's name): the name as a string, or parts to join (launch substitutions)
     remaps: tuple[tuple[str, object], ...] = ()
@@ -137,16 +139,22 @@ cell in Foxglove over WebSocket."""
         NodeSpec(
             "planner", "ocmpc_planner", "planner", {"max_steps": max_steps, **(planner or {})}
         ),
-        NodeSpec(
-            "goal_publisher",
-            "ocmpc_sim_bridge",
-            "goal_publisher",
-            {**scene, "goal_distance_m": goal_distance_m},
-        ) if goal_image is None else NodeSpec(
-            "goal_image", "ocmpc_bringup", "goal_image", arguments=("publish", str(goal_image))
-        ),
+        *_goal_source(scene, goal_distance_m, goal_image),
     ]
     return _configured(specs, namespace, SIM_PARAMS if params_file is None else params_file)
+
+
+def _goal_source(scene: dict, goal_distance_m: object, goal_image: object) -> list[NodeSpec]:
+    """The goal publisher (a rendered goal; `goal_image` None or "") or `goal_image publish` of a
+    saved goal; for a launch substitution both, each under its launch-time condition."""
+    rendered = NodeSpec("goal_publisher", "ocmpc_sim_bridge", "goal_publisher",
+                        {**scene, "goal_distance_m": goal_distance_m}, when=("goal_image", ""))
+    if goal_image in (None, ""):
+        return [rendered]
+    saved = NodeSpec("goal_image", "ocmpc_bringup", "goal_image", unless=("goal_image", ""),
+                     arguments=("publish", str(goal_image) if isinstance(goal_image, (str, Path))
+                                else goal_image))
+    return [saved] if isinstance(goal_image, (str, Path)) else [rendered, saved]
 
 
 def _configured(specs: list[NodeSpec], namespace: object, params_file: object) -> list[NodeSpec]:

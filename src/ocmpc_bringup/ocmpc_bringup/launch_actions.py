@@ -15,7 +15,6 @@ def launch_description(arguments: dict[str, str], graph: Callable[[dict], list[N
     of `graph(values)`, where values maps each argument to its LaunchConfiguration."""
     from launch import LaunchDescription
     from launch.actions import DeclareLaunchArgument
-    from launch.conditions import LaunchConfigurationEquals
     from launch.substitutions import LaunchConfiguration
     from launch_ros.actions import Node
 
@@ -36,8 +35,20 @@ def launch_description(arguments: dict[str, str], graph: Callable[[dict], list[N
                             for ours, theirs in spec.remaps],
                 output="screen",
                 additional_env=env,
-                condition=LaunchConfigurationEquals(*spec.when) if spec.when else None,
+                condition=_condition(spec),
             )
             for spec in graph(values)
         ]
     )
+
+
+def _condition(spec: NodeSpec):
+    """The launch condition of `spec.when` (argument == value) or `spec.unless` (argument !=
+    value); None: the node always starts."""
+    from launch.conditions import LaunchConfigurationEquals, LaunchConfigurationNotEquals
+
+    if spec.when and spec.unless:
+        raise ValueError(f"{spec.name}: a node starts on `when` or `unless`, not both")
+    if spec.when:
+        return LaunchConfigurationEquals(*spec.when)
+    return LaunchConfigurationNotEquals(*spec.unless) if spec.unless else None
