@@ -101,8 +101,8 @@ def demo_graph(
     camera: dict[str, object] | None = None,
     robot: object = "sawyer",
     record: object = None,
-    goal_image: str | None = None,
-    namespace: str = "",
+    goal_image: object = None,
+    namespace: object = "",
     params_file: object = None,
     live_view: dict[str, object] | None = None,
 ) -> list[NodeSpec]:
@@ -112,7 +112,8 @@ def demo_graph(
     (default): the bridge simulates the arm and `push_executor` drives it, as on the real cell;
     "finger": the bridge's floating finger executes pushes itself (fast). `record`: a bag folder
 that episode_recorder writes every topic of the episode to (None: no recording). `goal_image`: a
-saved goal (`goal_image capture`) published instead of the goal publisher's rendered goal.
+saved goal (`goal_image capture`) published instead of the goal publisher's rendered goal (None or
+"": the rendered one).
 `namespace`: every node in it (the graph's names are relative: two namespaces, two cells).
 `params_file`: loaded by every node before its parameters here (default: the shipped
 config/sim.yaml; "" for none). `live_view`: the live view's parameters (None: no live view) — the
