@@ -280,7 +280,9 @@ def test_object_radii_are_each_blobs_extent_and_touching_objects_share_theirs():
     assert radii[0] == pytest.approx(10.0, abs=0.5) and 5.0 <= radii[1] <= 10.0
 
 
-def test_object_extents_take_the_smaller_view_and_a_missed_object_the_largest():
+def test_object_extents_take_the_smaller_view_and_a_missed_object_the_largest(caplog):
+    import logging
+
     from ocmpc_planner.table_plane import object_extents_px
 
     v, u = np.mgrid[:100, :100]
@@ -289,8 +291,14 @@ def test_object_extents_take_the_smaller_view_and_a_missed_object_the_largest():
     goal_px = np.array([[30.0, 70.0], [60.0, 20.0], [10.0, 90.0]])  # apart; 2 unseen again
     scene = disc(30, 40, 10) | disc(45, 40, 5)
     goal = disc(30, 70, 10) | disc(60, 20, 5)
-    extents = object_extents_px(scene, scene_px, goal, goal_px)
+    with caplog.at_level(logging.WARNING):
+        extents = object_extents_px(scene, scene_px, goal, goal_px)
+        seen = object_extents_px(scene, scene_px[:2], goal, goal_px[:2])
     np.testing.assert_allclose(extents, [10.0, 5.0, 10.0], atol=0.5)
+    np.testing.assert_allclose(seen, [10.0, 5.0], atol=0.5)
+    # the guess is said, once, naming the object; two objects seen say nothing
+    warnings = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
+    assert len(warnings) == 1 and "[2]" in warnings[0] and "largest found" in warnings[0], warnings
 
 
 def test_the_tool_weight_draws_the_tool_towards_its_pushing_pose(cell):

@@ -9,6 +9,7 @@ an object (grown by the finger's clearance): a push may not start there, the exe
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
@@ -19,6 +20,8 @@ import torch
 
 from ocmpc_core.camera_model import CameraModel
 from ocmpc_perception.segmentation import SegmentationConfig, object_mask
+
+_log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -108,9 +111,15 @@ def object_extents_px(scene_mask: np.ndarray, scene_px: np.ndarray, goal_mask: n
     """(N,) each object's extent (px) from two views of the same objects (the scene and the goal
     image): the smaller where both show it (objects that touch in one are split between their
     centres, which overstates the smaller one), the one that shows it, else the largest extent
-    found (an object the segmentation missed twice is taken as big as the biggest)."""
+    found (an object the segmentation missed twice is taken as big as the biggest, with a
+    warning: the tool term then plans around a guess)."""
     scene, goal = object_radii_px(scene_mask, scene_px), object_radii_px(goal_mask, goal_px)
     radii = np.where((scene > 0) & (goal > 0), np.minimum(scene, goal), np.maximum(scene, goal))
+    missed = np.flatnonzero(radii == 0)
+    if len(missed):
+        _log.warning("object(s) %s are on no segmented pixels in the scene or the goal image: "
+                     "their extent is taken as the largest found, %.1f px", missed.tolist(),
+                     radii.max(initial=0.0))
     return np.where(radii > 0, radii, radii.max(initial=0.0))
 
 
