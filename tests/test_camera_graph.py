@@ -10,7 +10,7 @@ from tf2_msgs.msg import TFMessage
 
 from ocmpc_bringup.demo_graph import demo_graph
 from ocmpc_bringup.process_graph import ProcessGraph
-from ocmpc_core import image_codec, topics
+from ocmpc_core import image_codec, qos, topics
 from ocmpc_core.camera_model import CameraModel
 from ocmpc_core.model_view import MODEL_SIZE, ModelView
 from ocmpc_core.pose_messages import add_tf_message, msg_to_poses
@@ -34,11 +34,11 @@ def _state(status) -> str:
 def _watch(probe):
     probe.watch_all(
         [
-            (PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS),
-            (PoseArray, topics.PUSH, topics.RELIABLE_QOS),
-            (PoseArray, SIM_GOAL_POSES, topics.LATCHED_QOS),
-            (DiagnosticStatus, topics.PLANNER_STATUS, topics.RELIABLE_QOS),
-            (DiagnosticStatus, topics.PERCEPTION_STATUS, topics.RELIABLE_QOS),
+            (PoseArray, topics.SIM_OBJECT_POSES, qos.RELIABLE_QOS),
+            (PoseArray, topics.PUSH, qos.RELIABLE_QOS),
+            (PoseArray, SIM_GOAL_POSES, qos.LATCHED_QOS),
+            (DiagnosticStatus, topics.PLANNER_STATUS, qos.RELIABLE_QOS),
+            (DiagnosticStatus, topics.PERCEPTION_STATUS, qos.RELIABLE_QOS),
         ]
     )
 
@@ -130,13 +130,13 @@ def test_camera_frames_of_the_wrong_size_are_answered_and_the_nodes_keep_serving
         try:
             probe.watch_all(
                 [
-                    (DiagnosticStatus, topics.PERCEPTION_STATUS, topics.RELIABLE_QOS),
-                    (PoseArray, topics.DETECTED_OBJECTS, topics.RELIABLE_QOS),
-                    (Image, topics.COLOR_IMAGE, topics.SENSOR_QOS),
-                    (Image, topics.VIEW_IMAGE, topics.SENSOR_QOS),
-                    (CameraInfo, topics.VIEW_INFO, topics.SENSOR_QOS),
-                    (CameraInfo, topics.COLOR_INFO, topics.SENSOR_QOS),
-                    (TFMessage, topics.TF_STATIC, topics.TF_STATIC_QOS),
+                    (DiagnosticStatus, topics.PERCEPTION_STATUS, qos.RELIABLE_QOS),
+                    (PoseArray, topics.DETECTED_OBJECTS, qos.RELIABLE_QOS),
+                    (Image, topics.COLOR_IMAGE, qos.SENSOR_QOS),
+                    (Image, topics.VIEW_IMAGE, qos.SENSOR_QOS),
+                    (CameraInfo, topics.VIEW_INFO, qos.SENSOR_QOS),
+                    (CameraInfo, topics.COLOR_INFO, qos.SENSOR_QOS),
+                    (TFMessage, topics.TF_STATIC, qos.TF_STATIC_QOS),
                 ]
             )
             probe.spin_until(lambda: topics.DETECTED_OBJECTS in probe.latest, 60, "detections")
@@ -160,13 +160,13 @@ def test_camera_frames_of_the_wrong_size_are_answered_and_the_nodes_keep_serving
             expected = ModelView.for_camera(camera).view_camera
             np.testing.assert_allclose(np.reshape(view_info.k, (3, 3)), expected.K, atol=1e-9)
             colour = probe.latest[topics.COLOR_IMAGE]
-            pub_depth = probe.node.create_publisher(Image, topics.DEPTH_IMAGE, topics.SENSOR_QOS)
-            pub_goal = probe.node.create_publisher(Image, topics.GOAL_IMAGE, topics.RELIABLE_QOS)
+            pub_depth = probe.node.create_publisher(Image, topics.DEPTH_IMAGE, qos.SENSOR_QOS)
+            pub_goal = probe.node.create_publisher(Image, topics.GOAL_IMAGE, qos.RELIABLE_QOS)
             small = np.full(
                 (120, 160), 650, np.uint16
             )  # 16UC1 at 160x120 against a 960x540 colour
             messages = lambda: [s.message for s in probe.history.get(topics.PERCEPTION_STATUS, [])]  # noqa: E731
-            pub_colour = probe.node.create_publisher(Image, topics.COLOR_IMAGE, topics.SENSOR_QOS)
+            pub_colour = probe.node.create_publisher(Image, topics.COLOR_IMAGE, qos.SENSOR_QOS)
             for _ in range(20):  # a colour frame and a depth frame of another size, same stamp
                 colour.header.stamp = probe.node.get_clock().now().to_msg()
                 pub_colour.publish(colour)

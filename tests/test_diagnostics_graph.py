@@ -12,7 +12,7 @@ from rcl_interfaces.srv import SetParameters
 
 from ocmpc_bringup.demo_graph import demo_graph
 from ocmpc_bringup.process_graph import ProcessGraph
-from ocmpc_core import topics
+from ocmpc_core import qos, topics
 
 from ros_probe import Probe, isolated_test_env
 
@@ -34,8 +34,8 @@ def test_every_node_reports_on_diagnostics_and_a_stalled_camera_turns_warn(tmp_p
                 entries.setdefault(status.name, []).append((time.monotonic(), status))
 
         probe.node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, store,
-                                       topics.RELIABLE_QOS)
-        probe.watch(DiagnosticStatus, topics.PLANNER_STATUS, topics.RELIABLE_QOS)
+                                       qos.RELIABLE_QOS)
+        probe.watch(DiagnosticStatus, topics.PLANNER_STATUS, qos.RELIABLE_QOS)
         logs = lambda: "\n".join(f"--- {n}\n{g.log(n)[-800:]}" for n in g.procs)  # noqa: E731
         try:
             # runtime parameters first, while the episode has barely begun

@@ -16,7 +16,7 @@ from geometry_msgs.msg import PoseArray
 from std_srvs.srv import Trigger
 
 from ocmpc_bringup.process_graph import ProcessGraph
-from ocmpc_core import topics
+from ocmpc_core import qos, topics
 from ocmpc_models.forward_model import ForwardModel
 
 from ros_probe import FAST_CAMERA, Probe, isolated_test_env
@@ -68,8 +68,8 @@ def test_a_model_that_outputs_nan_never_gets_a_push_published(tmp_path):
         try:
             probe.watch_all(
                 [
-                    (PoseArray, topics.PUSH, topics.RELIABLE_QOS),
-                    (DiagnosticStatus, topics.PLANNER_STATUS, topics.RELIABLE_QOS),
+                    (PoseArray, topics.PUSH, qos.RELIABLE_QOS),
+                    (DiagnosticStatus, topics.PLANNER_STATUS, qos.RELIABLE_QOS),
                 ]
             )
             _start_graph(g, ["-p", f"forward_model:={tmp_path / 'nan_model'}",
@@ -145,14 +145,14 @@ def test_the_episode_waits_until_every_push_subscriber_it_was_told_of_has_matche
     with ProcessGraph(tmp_path, isolated_test_env()) as g:
         probe = Probe(g.domain_id)
         try:
-            probe.watch(DiagnosticStatus, topics.PLANNER_STATUS, topics.RELIABLE_QOS)
+            probe.watch(DiagnosticStatus, topics.PLANNER_STATUS, qos.RELIABLE_QOS)
             _start_graph(g, ["-p", "max_steps:=3"])
             waiting = "waiting for the push executor: 1 of 2 subscription(s)"
             probe.spin_until(lambda: waiting in g.log("planner"), 90,
                              "the planner to wait:\n" + _logs(g))
             probe.spin(2.0)
             assert topics.PLANNER_STATUS not in probe.latest, "an episode started without it"
-            probe.watch(PoseArray, topics.PUSH, topics.RELIABLE_QOS)  # the monitor subscribes
+            probe.watch(PoseArray, topics.PUSH, qos.RELIABLE_QOS)  # the monitor subscribes
             try:
                 probe.spin_until(
                     lambda: _state(probe.latest.get(topics.PLANNER_STATUS, DiagnosticStatus())
@@ -185,9 +185,9 @@ def test_a_late_answer_to_an_earlier_push_does_not_end_the_push_in_flight(tmp_pa
     with ProcessGraph(tmp_path, isolated_test_env()) as g:
         probe = Probe(g.domain_id)
         try:
-            probe.watch(PoseArray, topics.PUSH, topics.RELIABLE_QOS)
+            probe.watch(PoseArray, topics.PUSH, qos.RELIABLE_QOS)
             answers = probe.node.create_publisher(DiagnosticStatus, topics.PUSH_STATUS,
-                                                  topics.RELIABLE_QOS)
+                                                  qos.RELIABLE_QOS)
             g.start("sim_bridge", "ocmpc_sim_bridge", "sim_bridge",
                     ros_args=SCENE + ["-p", "robot:=sawyer", "-p", "publish_rate_hz:=5.0"])
             g.start("segmentation", "ocmpc_perception", "segmentation")
@@ -284,9 +284,9 @@ def test_graph_rides_out_a_30_hz_camera_a_killed_tracker_and_a_reset_during_a_pu
         try:
             probe.watch_all(
                 [
-                    (PoseArray, topics.PUSH, topics.RELIABLE_QOS),
-                    (DiagnosticStatus, topics.PLANNER_STATUS, topics.RELIABLE_QOS),
-                    (DiagnosticStatus, topics.PUSH_STATUS, topics.RELIABLE_QOS),
+                    (PoseArray, topics.PUSH, qos.RELIABLE_QOS),
+                    (DiagnosticStatus, topics.PLANNER_STATUS, qos.RELIABLE_QOS),
+                    (DiagnosticStatus, topics.PUSH_STATUS, qos.RELIABLE_QOS),
                 ]
             )
             pushes = lambda: len(probe.history.get(topics.PUSH, []))  # noqa: E731
@@ -301,7 +301,7 @@ def test_graph_rides_out_a_30_hz_camera_a_killed_tracker_and_a_reset_during_a_pu
                     lambda m, store=store: store.append(
                         time.time() - (m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec)
                     ),
-                    topics.RELIABLE_QOS,
+                    qos.RELIABLE_QOS,
                 )
 
             def wait_pushes(n: int, what: str) -> None:

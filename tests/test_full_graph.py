@@ -10,7 +10,7 @@ from geometry_msgs.msg import PoseArray
 
 from ocmpc_bringup.demo_graph import demo_graph
 from ocmpc_bringup.process_graph import ProcessGraph
-from ocmpc_core import topics
+from ocmpc_core import qos, topics
 from ocmpc_core.pose_messages import msg_to_poses
 from ocmpc_sim_bridge.goal_publisher_node import SIM_GOAL_POSES
 
@@ -29,10 +29,10 @@ def test_closed_loop_through_the_graph(tmp_path, cell):
         try:
             probe.watch_all(
                 [
-                    (PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS),
-                    (PoseArray, topics.PUSH, topics.RELIABLE_QOS),
-                    (PoseArray, SIM_GOAL_POSES, topics.LATCHED_QOS),
-                    (DiagnosticStatus, topics.PLANNER_STATUS, topics.RELIABLE_QOS),
+                    (PoseArray, topics.SIM_OBJECT_POSES, qos.RELIABLE_QOS),
+                    (PoseArray, topics.PUSH, qos.RELIABLE_QOS),
+                    (PoseArray, SIM_GOAL_POSES, qos.LATCHED_QOS),
+                    (DiagnosticStatus, topics.PLANNER_STATUS, qos.RELIABLE_QOS),
                 ]
             )
             probe.spin_until(

@@ -15,7 +15,7 @@ from std_srvs.srv import Trigger
 
 from ocmpc_bringup.goal_file import GoalImage, load_goal, save_goal
 from ocmpc_bringup.process_graph import ProcessGraph, resolve_executable
-from ocmpc_core import topics
+from ocmpc_core import qos, topics
 from ocmpc_core.pose_messages import msg_to_poses
 
 from ros_probe import FAST_CAMERA, Probe, isolated_test_env
@@ -40,12 +40,12 @@ def test_a_captured_goal_is_reached_after_the_table_is_scrambled(tmp_path, cell)
         logs = lambda: "\n".join(f"--- {n}\n{g.log(n)[-1500:]}" for n in g.procs)  # noqa: E731
         try:
             probe.watch_all([
-                (PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS),
-                (PoseArray, topics.PUSH, topics.RELIABLE_QOS),
-                (DiagnosticStatus, topics.PERCEPTION_STATUS, topics.RELIABLE_QOS),
-                (DiagnosticStatus, topics.PLANNER_STATUS, topics.RELIABLE_QOS),
-                (Image, topics.GOAL_MATCH_IMAGE, topics.LATCHED_QOS),
-                (Image, topics.GOAL_IMAGE, topics.LATCHED_QOS),
+                (PoseArray, topics.SIM_OBJECT_POSES, qos.RELIABLE_QOS),
+                (PoseArray, topics.PUSH, qos.RELIABLE_QOS),
+                (DiagnosticStatus, topics.PERCEPTION_STATUS, qos.RELIABLE_QOS),
+                (DiagnosticStatus, topics.PLANNER_STATUS, qos.RELIABLE_QOS),
+                (Image, topics.GOAL_MATCH_IMAGE, qos.LATCHED_QOS),
+                (Image, topics.GOAL_IMAGE, qos.LATCHED_QOS),
             ])
             probe.spin_until(lambda: topics.SIM_OBJECT_POSES in probe.latest, 60, "the bridge")
 

@@ -13,7 +13,7 @@ from geometry_msgs.msg import PoseArray
 
 from ocmpc_bringup.demo_graph import demo_graph
 from ocmpc_bringup.process_graph import ProcessGraph
-from ocmpc_core import topics
+from ocmpc_core import qos, topics
 from ocmpc_core.keep_out import stroke_clearance
 from ocmpc_core.pose_messages import msg_to_poses, push_from_msg
 from ocmpc_core.stamps import seconds
@@ -34,10 +34,10 @@ def test_the_planner_keeps_every_push_clear_of_the_keep_out_object(tmp_path):
     with ProcessGraph(tmp_path, env) as g:
         g.start_all(specs)
         probe = Probe(g.domain_id)
-        probe.watch_all([(PoseArray, topics.KEEP_OUT, topics.LATCHED_QOS),
-                         (PoseArray, topics.PUSH, topics.RELIABLE_QOS),
-                         (PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS),
-                         (DiagnosticStatus, topics.PUSH_STATUS, topics.RELIABLE_QOS)])
+        probe.watch_all([(PoseArray, topics.KEEP_OUT, qos.LATCHED_QOS),
+                         (PoseArray, topics.PUSH, qos.RELIABLE_QOS),
+                         (PoseArray, topics.SIM_OBJECT_POSES, qos.RELIABLE_QOS),
+                         (DiagnosticStatus, topics.PUSH_STATUS, qos.RELIABLE_QOS)])
         logs = lambda: "\n".join(f"--- {n}\n{g.log(n)[-800:]}" for n in g.procs)  # noqa: E731
         try:
             probe.spin_until(lambda: len(probe.history.get(topics.PUSH_STATUS, [])) >= 3, 120,

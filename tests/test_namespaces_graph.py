@@ -9,7 +9,7 @@ from geometry_msgs.msg import PoseArray
 
 from ocmpc_bringup.demo_graph import demo_graph
 from ocmpc_bringup.process_graph import ProcessGraph
-from ocmpc_core import topics
+from ocmpc_core import qos, topics
 from ocmpc_core.pose_messages import msg_to_poses
 from ocmpc_sim_bridge.goal_publisher_node import SIM_GOAL_POSES
 
@@ -32,13 +32,13 @@ def test_two_namespaced_graphs_in_one_domain_each_reach_their_goal_and_hear_only
         probe = Probe(g.domain_id)
         name = topics.resolved
         for ns in CELLS:
-            probe.watch_all([(PoseArray, name(topics.PUSH, ns), topics.RELIABLE_QOS),
-                             (DiagnosticStatus, name(topics.PUSH_STATUS, ns), topics.RELIABLE_QOS),
+            probe.watch_all([(PoseArray, name(topics.PUSH, ns), qos.RELIABLE_QOS),
+                             (DiagnosticStatus, name(topics.PUSH_STATUS, ns), qos.RELIABLE_QOS),
                              (DiagnosticStatus, name(topics.PLANNER_STATUS, ns),
-                              topics.RELIABLE_QOS),
-                             (PoseArray, name(topics.SIM_OBJECT_POSES, ns), topics.RELIABLE_QOS),
-                             (PoseArray, name(SIM_GOAL_POSES, ns), topics.LATCHED_QOS)])
-        probe.watch(PoseArray, topics.PUSH, topics.RELIABLE_QOS)  # the root namespace's
+                              qos.RELIABLE_QOS),
+                             (PoseArray, name(topics.SIM_OBJECT_POSES, ns), qos.RELIABLE_QOS),
+                             (PoseArray, name(SIM_GOAL_POSES, ns), qos.LATCHED_QOS)])
+        probe.watch(PoseArray, topics.PUSH, qos.RELIABLE_QOS)  # the root namespace's
         logs = lambda: "\n".join(f"--- {n}\n{g.log(n)[-600:]}" for n in g.procs)  # noqa: E731
 
         def state(ns: str) -> str | None:

@@ -45,9 +45,9 @@ ALLOWED = {
     },
 }
 PACKAGES = tuple(ALLOWED)
-# Modules that talk to rclpy by design: nodes, action servers, the topic/QoS table, the node
-# runtime, parameter helpers.
-ROS_MODULES = re.compile(r"(_node|_server|\.topics|\.node_runtime|_parameters)$")
+# Modules that talk to rclpy by design: nodes, action servers, the QoS profiles, the node
+# runtime, parameter helpers (topic names are plain strings: `topics` is not one of them).
+ROS_MODULES = re.compile(r"(_node|_server|\.qos|\.node_runtime|_parameters)$")
 
 
 def project_modules() -> dict[str, Path]:

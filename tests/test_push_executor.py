@@ -12,7 +12,7 @@ from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory
 
 from ocmpc_bringup.process_graph import ProcessGraph
-from ocmpc_core import topics
+from ocmpc_core import qos, topics
 from ocmpc_core.pose_messages import push_to_msg
 from ocmpc_core.push_answer import FRAME_STAMP, PUSH_STAMP
 from ocmpc_core.push_envelope import PushEnvelope, PushRejected
@@ -152,8 +152,8 @@ def test_rclpy_runs_a_due_timer_before_the_messages_waiting_beside_it():
         order = []
         node.create_timer(0.05, lambda: order.append("timer"))
         sub = node.create_subscription(JointState, "joints", lambda m: order.append("state"),
-                                       topics.SENSOR_QOS)
-        pub = node.create_publisher(JointState, "joints", topics.SENSOR_QOS)
+                                       qos.SENSOR_QOS)
+        pub = node.create_publisher(JointState, "joints", qos.SENSOR_QOS)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         deadline = time.monotonic() + 10
@@ -230,12 +230,12 @@ def executor_graph(tmp_path, bridge_args: list[str], executor_args: list[str]):
                 "-p", "publish_rate_hz:=5.0", *bridge_args])
             g.start("push_executor", "ocmpc_sawyer", "push_executor",
                     ros_args=["-p", "timeout_margin_s:=2.0", *executor_args])
-            probe.watch_all([(DiagnosticStatus, topics.PUSH_STATUS, topics.RELIABLE_QOS),
-                             (DiagnosticStatus, topics.SIM_ARM_STATUS, topics.RELIABLE_QOS),
-                             (PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS),
-                             (JointTrajectory, topics.JOINT_TRAJECTORY, topics.RELIABLE_QOS),
-                             (JointState, topics.JOINT_STATES, topics.SENSOR_QOS)])
-            publisher = probe.node.create_publisher(PoseArray, topics.PUSH, topics.RELIABLE_QOS)
+            probe.watch_all([(DiagnosticStatus, topics.PUSH_STATUS, qos.RELIABLE_QOS),
+                             (DiagnosticStatus, topics.SIM_ARM_STATUS, qos.RELIABLE_QOS),
+                             (PoseArray, topics.SIM_OBJECT_POSES, qos.RELIABLE_QOS),
+                             (JointTrajectory, topics.JOINT_TRAJECTORY, qos.RELIABLE_QOS),
+                             (JointState, topics.JOINT_STATES, qos.SENSOR_QOS)])
+            publisher = probe.node.create_publisher(PoseArray, topics.PUSH, qos.RELIABLE_QOS)
             # the executor takes pushes (it subscribes once it has joint states and depth) and
             # this probe's push publisher has matched it; the probe has matched every publisher
             # it asserts on
@@ -390,7 +390,7 @@ def test_a_goal_preempted_on_the_controller_is_not_executed_and_the_next_push_is
     g, probe, push, _ = default_executor
     obj = _object_xy(probe)
     hold = probe.node.create_publisher(JointTrajectory, topics.JOINT_TRAJECTORY,
-                                       topics.RELIABLE_QOS)
+                                       qos.RELIABLE_QOS)
 
     def hold_mid_push():
         probe.spin(1.5)  # the goal runs: the arm is on its way to the start

@@ -17,7 +17,7 @@ from rclpy.serialization import deserialize_message
 
 from ocmpc_bringup.demo_graph import demo_graph, recording_graph
 from ocmpc_bringup.process_graph import ProcessGraph, resolve_executable, wait_until
-from ocmpc_core import topics
+from ocmpc_core import qos, topics
 from ocmpc_core.model_view import MODEL_SIZE, ROI_SIDE_M
 from ocmpc_core.pose_messages import msg_to_poses
 from ocmpc_core.push_dataset import complete_shards, open_shard
@@ -91,7 +91,7 @@ def test_a_demo_episode_bag_holds_the_graph_and_replays_to_the_same_tracking(tmp
             g.start_spec(specs[name])
         probe = Probe(g.domain_id)
         try:
-            probe.watch(PoseArray, topics.TRACKED_OBJECTS, topics.RELIABLE_QOS)
+            probe.watch(PoseArray, topics.TRACKED_OBJECTS, qos.RELIABLE_QOS)
             node = probe.node  # both nodes are up once they subscribe to their inputs
             probe.spin_until(lambda: node.count_subscribers(topics.COLOR_IMAGE) >= 1
                              and node.count_subscribers(topics.VIEW_IMAGE) >= 1, 60,
@@ -135,9 +135,9 @@ def test_a_recorder_told_to_await_estimates_subscribes_to_pushes_after_recording
             "-p", f"out:={bag}", "-p", f"pushes_after:={topics.TRACKED_OBJECTS}"])
         probe = Probe(g.domain_id)
         try:
-            pushes = probe.node.create_publisher(PoseArray, topics.PUSH, topics.RELIABLE_QOS)
+            pushes = probe.node.create_publisher(PoseArray, topics.PUSH, qos.RELIABLE_QOS)
             tracked = probe.node.create_publisher(PoseArray, topics.TRACKED_OBJECTS,
-                                                  topics.RELIABLE_QOS)
+                                                  qos.RELIABLE_QOS)
             probe.spin_until(lambda: tracked.get_subscription_count() >= 1, 60,
                              "the recorder's estimate subscription:\n" + g.log("episode_recorder"))
             probe.spin(1.0)  # its discovery ran twice meanwhile: it saw the push publisher
@@ -163,7 +163,7 @@ def test_random_pushes_are_recorded_and_a_killed_recorder_loses_only_its_video(t
         g.start_all(specs)
         probe = Probe(g.domain_id)
         try:
-            probe.watch(DiagnosticStatus, topics.RECORDER_STATUS, topics.RELIABLE_QOS)
+            probe.watch(DiagnosticStatus, topics.RECORDER_STATUS, qos.RELIABLE_QOS)
 
             def mid_video():
                 status = probe.latest.get(topics.RECORDER_STATUS)

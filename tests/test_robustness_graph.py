@@ -14,7 +14,7 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import Header
 
 from ocmpc_bringup.process_graph import ProcessGraph
-from ocmpc_core import image_codec, topics
+from ocmpc_core import image_codec, qos, topics
 from ocmpc_core.pose_messages import msg_to_poses, poses_to_msg
 
 from ros_probe import FAST_CAMERA, Probe, isolated_test_env
@@ -62,19 +62,19 @@ def graph(tmp_path_factory, cell):
     probe = Probe(g.domain_id)
     probe.watch_all(
         [
-            (PoseArray, topics.DETECTED_OBJECTS, topics.RELIABLE_QOS),
-            (PoseArray, topics.TRACKED_OBJECTS, topics.RELIABLE_QOS),
-            (PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS),
-            (PoseArray, topics.PUSH, topics.RELIABLE_QOS),
-            (DiagnosticStatus, topics.PERCEPTION_STATUS, topics.RELIABLE_QOS),
-            (DiagnosticStatus, topics.PLANNER_STATUS, topics.RELIABLE_QOS),
+            (PoseArray, topics.DETECTED_OBJECTS, qos.RELIABLE_QOS),
+            (PoseArray, topics.TRACKED_OBJECTS, qos.RELIABLE_QOS),
+            (PoseArray, topics.SIM_OBJECT_POSES, qos.RELIABLE_QOS),
+            (PoseArray, topics.PUSH, qos.RELIABLE_QOS),
+            (DiagnosticStatus, topics.PERCEPTION_STATUS, qos.RELIABLE_QOS),
+            (DiagnosticStatus, topics.PLANNER_STATUS, qos.RELIABLE_QOS),
         ]
     )
-    probe.color_pub = probe.node.create_publisher(Image, topics.COLOR_IMAGE, topics.RELIABLE_QOS)
-    probe.depth_pub = probe.node.create_publisher(Image, topics.DEPTH_IMAGE, topics.RELIABLE_QOS)
-    probe.goal_pub = probe.node.create_publisher(Image, topics.GOAL_IMAGE, topics.RELIABLE_QOS)
+    probe.color_pub = probe.node.create_publisher(Image, topics.COLOR_IMAGE, qos.RELIABLE_QOS)
+    probe.depth_pub = probe.node.create_publisher(Image, topics.DEPTH_IMAGE, qos.RELIABLE_QOS)
+    probe.goal_pub = probe.node.create_publisher(Image, topics.GOAL_IMAGE, qos.RELIABLE_QOS)
     probe.goal_objects_pub = probe.node.create_publisher(
-        PoseArray, topics.GOAL_OBJECTS, topics.LATCHED_QOS
+        PoseArray, topics.GOAL_OBJECTS, qos.LATCHED_QOS
     )
     cell.reset(
         seed=SEED, n_objects=3
@@ -311,7 +311,7 @@ def test_planner_refuses_a_goal_with_another_object_count(graph, cell):
     probe.goal_objects_pub.publish(poses_to_msg(xyz, None, Header(frame_id=topics.BASE_FRAME)))
     # straight to the planner's inputs (segmentation would refuse this goal itself): the goal's
     # view (the fast camera's frames are the view) and its objects
-    goal_view = probe.node.create_publisher(Image, topics.GOAL_VIEW_IMAGE, topics.LATCHED_QOS)
+    goal_view = probe.node.create_publisher(Image, topics.GOAL_VIEW_IMAGE, qos.LATCHED_QOS)
     goal_view.publish(image_codec.encode(goal_rgb, "rgb8", Header(frame_id=topics.CAMERA_FRAME)))
     status = _wait_status(probe, n, "not starting", topic=topics.PLANNER_STATUS, timeout_s=30)
     assert (

@@ -11,7 +11,7 @@ from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory
 
 from ocmpc_bringup.process_graph import ProcessGraph
-from ocmpc_core import topics
+from ocmpc_core import qos, topics
 from ocmpc_sawyer.finger_ik import FingerIK
 from ocmpc_sawyer.joint_messages import joint_positions, trajectory_to_msg
 from ocmpc_sawyer.joint_trajectory import time_path
@@ -30,10 +30,10 @@ def test_the_bridge_follows_joint_trajectories_and_refuses_one_past_a_limit(tmp_
                 ros_args=FAST_CAMERA + ["-p", "robot:=sawyer", "-p", "n_objects:=1"])
         probe = Probe(g.domain_id)
         try:
-            probe.watch_all([(JointState, topics.JOINT_STATES, topics.SENSOR_QOS),
-                             (DiagnosticStatus, topics.SIM_ARM_STATUS, topics.RELIABLE_QOS)])
+            probe.watch_all([(JointState, topics.JOINT_STATES, qos.SENSOR_QOS),
+                             (DiagnosticStatus, topics.SIM_ARM_STATUS, qos.RELIABLE_QOS)])
             publisher = probe.node.create_publisher(JointTrajectory, topics.JOINT_TRAJECTORY,
-                                                    topics.RELIABLE_QOS)
+                                                    qos.RELIABLE_QOS)
             probe.spin_until(lambda: len(probe.history.get(topics.JOINT_STATES, [])) > 5, 60,
                              "joint states:\n" + g.log("sim_bridge"))
             n0, t0 = len(probe.history[topics.JOINT_STATES]), time.monotonic()
@@ -90,8 +90,8 @@ def test_joint_states_keep_time_while_kinect_hd_frames_render(tmp_path):
                           "-p", "robot:=sawyer", "-p", "n_objects:=1"])
         probe = Probe(g.domain_id)
         try:
-            probe.watch_all([(JointState, topics.JOINT_STATES, topics.SENSOR_QOS),
-                             (CameraInfo, topics.COLOR_INFO, topics.SENSOR_QOS)])
+            probe.watch_all([(JointState, topics.JOINT_STATES, qos.SENSOR_QOS),
+                             (CameraInfo, topics.COLOR_INFO, qos.SENSOR_QOS)])
             probe.spin_until(lambda: len(probe.history.get(topics.COLOR_INFO, [])) >= 2, 60,
                              "hd frames:\n" + g.log("sim_bridge"))
             n0 = len(probe.history[topics.JOINT_STATES])

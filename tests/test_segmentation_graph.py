@@ -10,7 +10,7 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import Header
 
 from ocmpc_bringup.process_graph import ProcessGraph
-from ocmpc_core import image_codec, topics
+from ocmpc_core import image_codec, qos, topics
 from ocmpc_core.pose_messages import msg_to_poses
 
 from ros_probe import FAST_CAMERA, Probe, isolated_test_env
@@ -34,14 +34,14 @@ def graph(tmp_path_factory):
     probe = Probe(g.domain_id)
     probe.watch_all(
         [
-            (PoseArray, topics.DETECTED_OBJECTS, topics.RELIABLE_QOS),
-            (PoseArray, topics.GOAL_OBJECTS, topics.LATCHED_QOS),
-            (PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS),
-            (DiagnosticStatus, topics.PERCEPTION_STATUS, topics.RELIABLE_QOS),
-            (Image, topics.GOAL_MATCH_IMAGE, topics.LATCHED_QOS),
+            (PoseArray, topics.DETECTED_OBJECTS, qos.RELIABLE_QOS),
+            (PoseArray, topics.GOAL_OBJECTS, qos.LATCHED_QOS),
+            (PoseArray, topics.SIM_OBJECT_POSES, qos.RELIABLE_QOS),
+            (DiagnosticStatus, topics.PERCEPTION_STATUS, qos.RELIABLE_QOS),
+            (Image, topics.GOAL_MATCH_IMAGE, qos.LATCHED_QOS),
         ]
     )
-    probe.goal_pub = probe.node.create_publisher(Image, topics.GOAL_IMAGE, topics.RELIABLE_QOS)
+    probe.goal_pub = probe.node.create_publisher(Image, topics.GOAL_IMAGE, qos.RELIABLE_QOS)
     try:
         probe.spin_until(
             lambda: (

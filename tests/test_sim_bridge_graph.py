@@ -13,7 +13,7 @@ from std_srvs.srv import Trigger
 from tf2_msgs.msg import TFMessage
 
 from ocmpc_bringup.process_graph import ProcessGraph, isolated_ros_env
-from ocmpc_core import image_codec, topics
+from ocmpc_core import image_codec, qos, topics
 from ocmpc_core.camera_model import CameraModel
 from ocmpc_core.pose_messages import add_tf_message, msg_to_poses, poses_to_msg, push_to_msg
 from ocmpc_core.push_answer import PushAnswer
@@ -38,15 +38,15 @@ def graph(tmp_path_factory):
     probe = Probe(g.domain_id)
     probe.watch_all(
         [
-            (Image, topics.COLOR_IMAGE, topics.SENSOR_QOS),
-            (Image, topics.DEPTH_IMAGE, topics.SENSOR_QOS),
-            (CameraInfo, topics.COLOR_INFO, topics.SENSOR_QOS),
-            (TFMessage, topics.TF_STATIC, topics.TF_STATIC_QOS),
-            (PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS),
-            (DiagnosticStatus, topics.PUSH_STATUS, topics.RELIABLE_QOS),
+            (Image, topics.COLOR_IMAGE, qos.SENSOR_QOS),
+            (Image, topics.DEPTH_IMAGE, qos.SENSOR_QOS),
+            (CameraInfo, topics.COLOR_INFO, qos.SENSOR_QOS),
+            (TFMessage, topics.TF_STATIC, qos.TF_STATIC_QOS),
+            (PoseArray, topics.SIM_OBJECT_POSES, qos.RELIABLE_QOS),
+            (DiagnosticStatus, topics.PUSH_STATUS, qos.RELIABLE_QOS),
         ]
     )
-    probe.push_pub = probe.node.create_publisher(PoseArray, topics.PUSH, topics.RELIABLE_QOS)
+    probe.push_pub = probe.node.create_publisher(PoseArray, topics.PUSH, qos.RELIABLE_QOS)
     try:
         probe.spin_until(
             lambda: all(
@@ -186,7 +186,7 @@ def test_bad_pushes_are_answered_and_the_node_keeps_serving(graph):
 
 def test_a_push_into_a_keep_out_object_is_refused_with_its_reason(graph):
     _, probe = graph
-    zones_pub = probe.node.create_publisher(PoseArray, topics.KEEP_OUT, topics.LATCHED_QOS)
+    zones_pub = probe.node.create_publisher(PoseArray, topics.KEEP_OUT, qos.LATCHED_QOS)
     xyz, _ = msg_to_poses(probe.latest[topics.SIM_OBJECT_POSES])
     header = Header(frame_id=topics.BASE_FRAME)
     zones_pub.publish(poses_to_msg(xyz[1:2], None, header))  # object 1 must not be touched

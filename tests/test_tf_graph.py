@@ -14,7 +14,7 @@ from tf2_msgs.msg import TFMessage
 
 from ocmpc_bringup.goal_file import load_goal
 from ocmpc_bringup.process_graph import release_ros_domain, resolve_executable
-from ocmpc_core import image_codec, topics
+from ocmpc_core import image_codec, qos, topics
 from ocmpc_core.camera_model import T_LINK_OPTICAL, pose_matrix
 from ocmpc_core.pose_messages import transform_stamped
 from ocmpc_sim_bridge.push_cell import CellConfig
@@ -33,12 +33,12 @@ def _capture(tmp_path, links: list[tuple[str, str, np.ndarray]], info_frame: str
     probe = Probe(int(env["ROS_DOMAIN_ID"]))
     try:
         for parent, child, T in links:  # one broadcaster each, as separate tools would be
-            pub = probe.node.create_publisher(TFMessage, topics.TF_STATIC, topics.TF_STATIC_QOS)
+            pub = probe.node.create_publisher(TFMessage, topics.TF_STATIC, qos.TF_STATIC_QOS)
             pub.publish(TFMessage(transforms=[transform_stamped(
                 parent, child, T, probe.node.get_clock().now().to_msg())]))
         camera = CellConfig().camera_model()
-        pub_info = probe.node.create_publisher(CameraInfo, topics.COLOR_INFO, topics.SENSOR_QOS)
-        pub_rgb = probe.node.create_publisher(Image, topics.COLOR_IMAGE, topics.SENSOR_QOS)
+        pub_info = probe.node.create_publisher(CameraInfo, topics.COLOR_INFO, qos.SENSOR_QOS)
+        pub_rgb = probe.node.create_publisher(Image, topics.COLOR_IMAGE, qos.SENSOR_QOS)
         rgb = np.full((camera.height, camera.width, 3), 90, np.uint8)
 
         def frame():

@@ -7,7 +7,7 @@ from geometry_msgs.msg import PoseArray
 from std_msgs.msg import Header
 
 from ocmpc_bringup.process_graph import ProcessGraph
-from ocmpc_core import topics
+from ocmpc_core import qos, topics
 from ocmpc_core.pose_messages import msg_to_poses, push_to_msg
 from ocmpc_core.push_answer import PushAnswer
 from ocmpc_core.stamps import seconds
@@ -36,12 +36,12 @@ def test_tracked_objects_follow_pushes_with_their_identities(tmp_path):
         try:
             probe.watch_all(
                 [
-                    (PoseArray, topics.TRACKED_OBJECTS, topics.RELIABLE_QOS),
-                    (PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS),
-                    (DiagnosticStatus, topics.PUSH_STATUS, topics.RELIABLE_QOS),
+                    (PoseArray, topics.TRACKED_OBJECTS, qos.RELIABLE_QOS),
+                    (PoseArray, topics.SIM_OBJECT_POSES, qos.RELIABLE_QOS),
+                    (DiagnosticStatus, topics.PUSH_STATUS, qos.RELIABLE_QOS),
                 ]
             )
-            push_pub = probe.node.create_publisher(PoseArray, topics.PUSH, topics.RELIABLE_QOS)
+            push_pub = probe.node.create_publisher(PoseArray, topics.PUSH, qos.RELIABLE_QOS)
             probe.spin_until(
                 lambda: {topics.TRACKED_OBJECTS, topics.SIM_OBJECT_POSES} <= set(probe.latest),
                 60,

@@ -43,10 +43,10 @@ class DemoObserver:
         from geometry_msgs.msg import PoseArray
         from sensor_msgs.msg import Image
 
-        from ocmpc_core import topics
+        from ocmpc_core import qos, topics
         from ocmpc_sim_bridge.goal_publisher_node import SIM_GOAL_POSES
 
-        self.rclpy, self.topics = rclpy, topics
+        self.rclpy, self.topics, self.qos = rclpy, topics, qos
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = rclpy.create_node("demo_recorder", context=self.context)
@@ -54,17 +54,17 @@ class DemoObserver:
         self.executor.add_node(self.node)
         self.history: dict[str, list] = {}
         subs = [
-            (Image, topics.VIEW_IMAGE, topics.SENSOR_QOS),  # the models' view: small frames
-            (PoseArray, topics.TRACKED_OBJECTS, topics.RELIABLE_QOS),
-            (PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS),
-            (PoseArray, SIM_GOAL_POSES, topics.LATCHED_QOS),
-            (DiagnosticStatus, topics.PLANNER_STATUS, topics.RELIABLE_QOS),
-            (DiagnosticStatus, topics.PUSH_STATUS, topics.RELIABLE_QOS),
-            (DiagnosticStatus, topics.SIM_ARM_STATUS, topics.RELIABLE_QOS),
-            (Image, topics.GOAL_MATCH_IMAGE, topics.LATCHED_QOS),
+            (Image, topics.VIEW_IMAGE, qos.SENSOR_QOS),  # the models' view: small frames
+            (PoseArray, topics.TRACKED_OBJECTS, qos.RELIABLE_QOS),
+            (PoseArray, topics.SIM_OBJECT_POSES, qos.RELIABLE_QOS),
+            (PoseArray, SIM_GOAL_POSES, qos.LATCHED_QOS),
+            (DiagnosticStatus, topics.PLANNER_STATUS, qos.RELIABLE_QOS),
+            (DiagnosticStatus, topics.PUSH_STATUS, qos.RELIABLE_QOS),
+            (DiagnosticStatus, topics.SIM_ARM_STATUS, qos.RELIABLE_QOS),
+            (Image, topics.GOAL_MATCH_IMAGE, qos.LATCHED_QOS),
         ]
-        for msg_type, topic, qos in subs:
-            self._subscribe(msg_type, topic, qos)
+        for msg_type, topic, profile in subs:
+            self._subscribe(msg_type, topic, profile)
         self._push_type, self._joined, self._since = PoseArray, False, time.monotonic()
         # The planner's first push waits for this observer's /ocmpc/push subscription (its
         # push_subscribers), made once the tracker's estimates arrive: the tracker (a torch
@@ -80,7 +80,7 @@ class DemoObserver:
         tracking = len(self.history.get(self.topics.TRACKED_OBJECTS, [])) >= TRACKED_BEFORE_PUSHES
         if tracking and not self._joined:
             self._joined = True
-            self._subscribe(self._push_type, self.topics.PUSH, self.topics.RELIABLE_QOS)
+            self._subscribe(self._push_type, self.topics.PUSH, self.qos.RELIABLE_QOS)
         elif not self._joined and time.monotonic() - self._since > TRACKER_WAIT_WARN_S:
             self._since = float("inf")  # said once
             print(f"demo: no tracked estimates on {self.topics.TRACKED_OBJECTS} after "

@@ -11,6 +11,8 @@ import os
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+from ocmpc_core import topics
+
 
 @dataclass(frozen=True)
 class NodeSpec:
@@ -118,9 +120,6 @@ saved goal (`goal_image capture`) published instead of the goal publisher's rend
 `params_file`: loaded by every node before its parameters here (default: the shipped
 config/sim.yaml; "" for none). `live_view`: the live view's parameters (None: no live view) — the
 cell in Foxglove over WebSocket."""
-    from ocmpc_core import topics  # here, not above: topics holds QoS profiles (rclpy); this
-    # module stays importable without it
-
     scene = {"seed": seed, "n_objects": n_objects, **(camera or {})}
     executor = NodeSpec("push_executor", "ocmpc_sawyer", "push_executor", when=("robot", "sawyer"))
     arm = [] if robot == "finger" else [executor]  # a substitution: the launch file decides

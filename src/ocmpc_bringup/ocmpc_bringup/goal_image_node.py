@@ -32,7 +32,7 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
-from ocmpc_core import image_codec, topics
+from ocmpc_core import image_codec, qos, topics
 from ocmpc_core.image_codec import ImageDecodeError
 from ocmpc_core.model_view import ModelView, ModelViewError
 from ocmpc_core.node_runtime import (
@@ -58,7 +58,7 @@ class GoalCapture(Node):
         self.camera = CameraSubscription(self)
         subscribe_camera_stream(self, Image, topics.COLOR_IMAGE, self._on_frame)
         self.create_subscription(PoseArray, topics.SIM_OBJECT_POSES,
-                                 lambda m: self.truth.append(m), topics.RELIABLE_QOS)
+                                 lambda m: self.truth.append(m), qos.RELIABLE_QOS)
 
     def _on_frame(self, msg: Image) -> None:
         if self.frame is None and seconds(msg.header.stamp) >= self.started_s:
@@ -138,7 +138,7 @@ class GoalImagePublisher(Node):
         self.matched = 0  # subscriptions matched when the goal was last sent
         self.refusal: str | None = None
         self.camera = CameraSubscription(self)
-        self.pub = self.create_publisher(Image, topics.GOAL_IMAGE, topics.LATCHED_QOS)
+        self.pub = self.create_publisher(Image, topics.GOAL_IMAGE, qos.LATCHED_QOS)
         self.create_service(Trigger, topics.GOAL_IMAGE_REPUBLISH, self._on_republish)
         self.create_timer(0.1, self._check_camera)
         NodeDiagnostics(self, self._health)

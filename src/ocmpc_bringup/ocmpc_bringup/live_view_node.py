@@ -24,7 +24,7 @@ from rclpy.node import Node
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import CompressedImage, Image
 
-from ocmpc_core import image_codec, topics
+from ocmpc_core import image_codec, qos, topics
 from ocmpc_core.image_codec import ImageDecodeError
 from ocmpc_core.node_runtime import (
     NodeDiagnostics,
@@ -41,8 +41,8 @@ COMPRESSED = f"{topics.COLOR_IMAGE}/compressed"
 
 def _qos(topic: str, latched: bool):
     if topic == topics.TF_STATIC:
-        return topics.TF_STATIC_QOS
-    return topics.LATCHED_QOS if latched else topics.RELIABLE_QOS
+        return qos.TF_STATIC_QOS
+    return qos.LATCHED_QOS if latched else qos.RELIABLE_QOS
 
 
 class LiveViewNode(Node):

@@ -12,7 +12,7 @@ import numpy as np
 from geometry_msgs.msg import PoseArray
 from rclpy.node import Node
 
-from . import topics
+from . import qos, topics
 from .keep_out import KeepOut
 from .node_runtime import float_range
 from .pose_messages import msg_to_poses
@@ -78,7 +78,7 @@ class KeepOutSubscription:
     def __init__(self, node: Node) -> None:
         self.node, self.radius_m = node, declare_keep_out_radius(node)
         self.zones: KeepOut | None = None
-        node.create_subscription(PoseArray, topics.KEEP_OUT, self._on_zones, topics.LATCHED_QOS)
+        node.create_subscription(PoseArray, topics.KEEP_OUT, self._on_zones, qos.LATCHED_QOS)
 
     def _on_zones(self, msg: PoseArray) -> None:
         if msg.header.frame_id not in ("", topics.BASE_FRAME):

@@ -28,7 +28,7 @@ from sensor_msgs.msg import CameraInfo
 from std_msgs.msg import Header
 from tf2_msgs.msg import TFMessage
 
-from . import topics
+from . import qos, topics
 from .camera_model import CameraModel
 from .pose_messages import add_tf_message
 from .push_answer import PUSH_TIMEOUT_S
@@ -168,8 +168,8 @@ def subscribe_camera_stream(node: Node, msg_type, topic: str, callback):
     if topic in CAMERA_STREAMS:
         options = QoSOverridingOptions.with_default_policies()
     # a copy: rclpy writes the overrides into the profile it is given, which would carry one
-    # topic's override to every later subscription sharing topics.SENSOR_QOS
-    return node.create_subscription(msg_type, topic, callback, copy.copy(topics.SENSOR_QOS),
+    # topic's override to every later subscription sharing qos.SENSOR_QOS
+    return node.create_subscription(msg_type, topic, callback, copy.copy(qos.SENSOR_QOS),
                                     qos_overriding_options=options)
 
 
@@ -203,7 +203,7 @@ class CameraSubscription:
         self.transforms = StaticTransforms()
         self._pose: tuple[str, np.ndarray] | None = None  # (optical frame, T_base_camera) cached
         subscribe_camera_stream(node, CameraInfo, info_topic, self._on_info)
-        node.create_subscription(TFMessage, topics.TF_STATIC, self._on_tf, topics.TF_STATIC_QOS)
+        node.create_subscription(TFMessage, topics.TF_STATIC, self._on_tf, qos.TF_STATIC_QOS)
 
     def _on_info(self, msg: CameraInfo) -> None:
         self.info = msg
@@ -262,7 +262,7 @@ class NodeDiagnostics:
     def __init__(self, node: Node, report: Callable[[], Health] | None = None,
                  hardware_id: str = "", period_s: float = 0.5) -> None:
         self.node, self.report, self.hardware_id = node, report, hardware_id
-        self.pub = node.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, topics.RELIABLE_QOS)
+        self.pub = node.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos.RELIABLE_QOS)
         node.create_timer(period_s, self.publish)
 
     def publish(self) -> None:

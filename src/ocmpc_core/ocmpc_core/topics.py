@@ -1,4 +1,5 @@
-"""Topic names, frames and QoS of the ocmpc graph: the one place nodes and tests read them from.
+"""Topic names and frames of the ocmpc graph (their QoS: `qos`): the one place nodes and tests read
+them from; no rclpy here.
 
 Names are relative (`ocmpc/push`), so they resolve in each node's namespace: a graph started
 with `__ns:=/cell_a` talks on `/cell_a/ocmpc/push` and only to itself, and in the root namespace
@@ -10,13 +11,6 @@ PoseArray index = object id.
 """
 
 from __future__ import annotations
-
-from rclpy.qos import (
-    DurabilityPolicy,
-    HistoryPolicy,
-    QoSProfile,
-    ReliabilityPolicy,
-)
 
 BASE_FRAME = "base"
 CAMERA_LINK_FRAME = "camera_link"  # the camera's body (REP 103); the calibration poses it in base
@@ -106,37 +100,6 @@ GRAPH_TOPICS: dict[str, tuple[str, bool]] = {
     JOINT_TRAJECTORY: ("trajectory_msgs/msg/JointTrajectory", False),
     JOINT_STATES: ("sensor_msgs/msg/JointState", False),
 }
-
-# Camera images: reliable, keep only the last 2. Measured with qhd frames (1.5-2 MB) through the
-# demo graph on the 2-core VM: best effort (keep last 5) delivered 0.2-0.7 of 2 frames/s to each
-# subscriber (lost fragments), reliable keep-last-2 all 2; keep-last still never backs up. A
-# camera driver must publish reliable for these subscriptions to match.
-SENSOR_QOS = QoSProfile(
-    depth=2, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST
-)
-RELIABLE_QOS = QoSProfile(
-    depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST
-)
-# reliable, keep only the newest: a consumer slower than the stream takes the latest sample, never
-# a queue
-LATEST_QOS = QoSProfile(
-    depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST
-)
-LATCHED_QOS = QoSProfile(
-    depth=1,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-    history=HistoryPolicy.KEEP_LAST,
-)
-# tf2's static QoS (StaticListenerQoS): latched, and deep enough to take one sample from each of
-# many static broadcasters (calibration, camera driver, robot_state_publisher)
-TF_STATIC_QOS = QoSProfile(
-    depth=100,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-    history=HistoryPolicy.KEEP_LAST,
-)
-
 
 def resolved(name: str, namespace: str = "/") -> str:
     """The full name a relative graph name has in `namespace` (what a bag, `ros2 topic list` or

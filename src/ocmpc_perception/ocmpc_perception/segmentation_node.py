@@ -27,7 +27,7 @@ from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
-from ocmpc_core import image_codec, topics
+from ocmpc_core import image_codec, qos, topics
 from ocmpc_core.image_codec import ImageDecodeError
 from ocmpc_core.model_view import ModelView, ModelViewError
 from ocmpc_core.node_runtime import (
@@ -159,23 +159,23 @@ class SegmentationNode(Node):
         self.last_frame: tuple[np.ndarray, list[Detection | None]] | None = None
         self.match_drawn_s = -np.inf
         self.pub_detected = self.create_publisher(
-            PoseArray, topics.DETECTED_OBJECTS, topics.RELIABLE_QOS
+            PoseArray, topics.DETECTED_OBJECTS, qos.RELIABLE_QOS
         )
-        self.pub_goal = self.create_publisher(PoseArray, topics.GOAL_OBJECTS, topics.LATCHED_QOS)
-        self.pub_view = self.create_publisher(Image, topics.VIEW_IMAGE, topics.SENSOR_QOS)
-        self.pub_view_info = self.create_publisher(CameraInfo, topics.VIEW_INFO, topics.SENSOR_QOS)
+        self.pub_goal = self.create_publisher(PoseArray, topics.GOAL_OBJECTS, qos.LATCHED_QOS)
+        self.pub_view = self.create_publisher(Image, topics.VIEW_IMAGE, qos.SENSOR_QOS)
+        self.pub_view_info = self.create_publisher(CameraInfo, topics.VIEW_INFO, qos.SENSOR_QOS)
         self.pub_goal_view = self.create_publisher(
-            Image, topics.GOAL_VIEW_IMAGE, topics.LATCHED_QOS
+            Image, topics.GOAL_VIEW_IMAGE, qos.LATCHED_QOS
         )
         self.pub_match = self.create_publisher(
-            Image, topics.GOAL_MATCH_IMAGE, topics.LATCHED_QOS
+            Image, topics.GOAL_MATCH_IMAGE, qos.LATCHED_QOS
         )
         self.pub_status = self.create_publisher(
-            DiagnosticStatus, topics.PERCEPTION_STATUS, topics.RELIABLE_QOS
+            DiagnosticStatus, topics.PERCEPTION_STATUS, qos.RELIABLE_QOS
         )
         subscribe_camera_stream(self, Image, topics.COLOR_IMAGE, self._on_color)
         subscribe_camera_stream(self, Image, topics.DEPTH_IMAGE, self._on_depth)
-        self.create_subscription(Image, topics.GOAL_IMAGE, self._on_goal, topics.RELIABLE_QOS)
+        self.create_subscription(Image, topics.GOAL_IMAGE, self._on_goal, qos.RELIABLE_QOS)
         self.create_service(Trigger, topics.PERCEPTION_RESET, self._on_reset)
         self.frames_seen = StreamWatch(f"camera frames on {topics.COLOR_IMAGE}",
                                        float(p("frame_timeout_s")))

@@ -22,7 +22,7 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
-from ocmpc_core import image_codec, topics
+from ocmpc_core import image_codec, qos, topics
 from ocmpc_core.image_codec import ImageDecodeError
 from ocmpc_core.model_view import MODEL_SIZE, ModelView, ModelViewError
 from ocmpc_core.node_runtime import (
@@ -103,19 +103,19 @@ class TrackerNode(Node):
         self.window = PushWindow(push_timeout_s)
         self.held: deque[PoseArray] = deque(maxlen=5)  # detections of frames skipped in a push
         self.camera = CameraSubscription(self, topics.VIEW_INFO)
-        self.pub = self.create_publisher(PoseArray, topics.TRACKED_OBJECTS, topics.RELIABLE_QOS)
+        self.pub = self.create_publisher(PoseArray, topics.TRACKED_OBJECTS, qos.RELIABLE_QOS)
         self.pub_status = self.create_publisher(
-            DiagnosticStatus, topics.PERCEPTION_STATUS, topics.RELIABLE_QOS
+            DiagnosticStatus, topics.PERCEPTION_STATUS, qos.RELIABLE_QOS
         )
-        self.create_subscription(Image, topics.VIEW_IMAGE, self._on_image, topics.SENSOR_QOS)
+        self.create_subscription(Image, topics.VIEW_IMAGE, self._on_image, qos.SENSOR_QOS)
         self.create_subscription(
-            PoseArray, topics.DETECTED_OBJECTS, self._on_detected, topics.LATEST_QOS
-        )
-        self.create_subscription(
-            PoseArray, topics.PREDICTED_OBJECTS, self._on_prediction, topics.RELIABLE_QOS
+            PoseArray, topics.DETECTED_OBJECTS, self._on_detected, qos.LATEST_QOS
         )
         self.create_subscription(
-            DiagnosticStatus, topics.PUSH_STATUS, self._on_push_status, topics.RELIABLE_QOS
+            PoseArray, topics.PREDICTED_OBJECTS, self._on_prediction, qos.RELIABLE_QOS
+        )
+        self.create_subscription(
+            DiagnosticStatus, topics.PUSH_STATUS, self._on_push_status, qos.RELIABLE_QOS
         )
         self.create_service(Trigger, topics.TRACKER_RESET, self._on_reset)
         self.views_seen = StreamWatch(f"views on {topics.VIEW_IMAGE}", 2.0)

@@ -14,7 +14,7 @@ from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
-from ocmpc_core import topics
+from ocmpc_core import qos, topics
 from ocmpc_core.image_codec import ImageDecodeError, decode_rgb
 from ocmpc_core.model_view import ModelView, ModelViewError, to_view
 from ocmpc_core.node_runtime import (
@@ -53,22 +53,22 @@ class PlannerNode(Node):
         self.view: ModelView | None = None  # camera image -> the model's view, set at the start
         self.last_push: dict[str, float] = {}  # its timings, for the status
         self.plan_from_s = 0.0  # stamp of the frame the current plan starts from
-        qos = topics.RELIABLE_QOS
+        reliable = qos.RELIABLE_QOS
         # pushes last: writers are announced in order, a match on it implies the three before
-        self.pub_status = self.create_publisher(DiagnosticStatus, topics.PLANNER_STATUS, qos)
-        self.pub_pred = self.create_publisher(PoseArray, topics.PREDICTED_OBJECTS, qos)
-        self.pub_markers = self.create_publisher(MarkerArray, topics.PLAN_MARKERS, qos)
-        self.pub_keep_out = self.create_publisher(PoseArray, topics.KEEP_OUT, topics.LATCHED_QOS)
-        self.pub_push = self.create_publisher(PoseArray, topics.PUSH, qos)
+        self.pub_status = self.create_publisher(DiagnosticStatus, topics.PLANNER_STATUS, reliable)
+        self.pub_pred = self.create_publisher(PoseArray, topics.PREDICTED_OBJECTS, reliable)
+        self.pub_markers = self.create_publisher(MarkerArray, topics.PLAN_MARKERS, reliable)
+        self.pub_keep_out = self.create_publisher(PoseArray, topics.KEEP_OUT, qos.LATCHED_QOS)
+        self.pub_push = self.create_publisher(PoseArray, topics.PUSH, reliable)
         keep = lambda name: lambda m: setattr(self, name, m)  # noqa: E731
         store = lambda buffer: lambda m: buffer.put(m.header.stamp, m)  # noqa: E731
         for msg_type, topic, callback, topic_qos in (
-            (Image, topics.VIEW_IMAGE, store(self.frames), topics.SENSOR_QOS),
-            (Image, topics.GOAL_VIEW_IMAGE, keep("goal_image"), topics.LATCHED_QOS),
-            (PoseArray, topics.GOAL_OBJECTS, keep("goal_objects"), topics.LATCHED_QOS),
-            (PoseArray, topics.TRACKED_OBJECTS, self._on_tracked, topics.LATEST_QOS),
-            (PoseArray, topics.DETECTED_OBJECTS, store(self.detections), qos),
-            (DiagnosticStatus, topics.PUSH_STATUS, self._on_push_status, qos),
+            (Image, topics.VIEW_IMAGE, store(self.frames), qos.SENSOR_QOS),
+            (Image, topics.GOAL_VIEW_IMAGE, keep("goal_image"), qos.LATCHED_QOS),
+            (PoseArray, topics.GOAL_OBJECTS, keep("goal_objects"), qos.LATCHED_QOS),
+            (PoseArray, topics.TRACKED_OBJECTS, self._on_tracked, qos.LATEST_QOS),
+            (PoseArray, topics.DETECTED_OBJECTS, store(self.detections), reliable),
+            (DiagnosticStatus, topics.PUSH_STATUS, self._on_push_status, reliable),
         ):
             self.create_subscription(msg_type, topic, callback, topic_qos)
         self.reset_tracker = self.create_client(Trigger, topics.TRACKER_RESET)

@@ -22,7 +22,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import Image
 
-from ocmpc_core import image_codec, topics
+from ocmpc_core import image_codec, qos, topics
 from ocmpc_core.envelope_parameters import declare_push_envelope
 from ocmpc_core.image_codec import ImageDecodeError
 from ocmpc_core.model_view import ModelView, ModelViewError
@@ -70,17 +70,17 @@ class PushRecorderNode(Node):
         self.pushes_recorded = 0
         self.frames_seen = 0  # complete frames so far: > 0 tells a pusher the recorder is ready
         self.pub_status = self.create_publisher(DiagnosticStatus, topics.RECORDER_STATUS,
-                                                topics.RELIABLE_QOS)
-        self.create_subscription(Image, topics.VIEW_IMAGE, self._on_view, topics.SENSOR_QOS)
+                                                qos.RELIABLE_QOS)
+        self.create_subscription(Image, topics.VIEW_IMAGE, self._on_view, qos.SENSOR_QOS)
         self.create_subscription(PoseArray, topics.DETECTED_OBJECTS, self._on_detected,
-                                 topics.RELIABLE_QOS)
+                                 qos.RELIABLE_QOS)
         if self.record_depth:
             subscribe_camera_stream(self, Image, topics.DEPTH_IMAGE, self._on_depth)
-        self.create_subscription(PoseArray, topics.PUSH, self._on_push, topics.RELIABLE_QOS)
+        self.create_subscription(PoseArray, topics.PUSH, self._on_push, qos.RELIABLE_QOS)
         self.create_subscription(DiagnosticStatus, topics.PUSH_STATUS, self._on_status,
-                                 topics.RELIABLE_QOS)
+                                 qos.RELIABLE_QOS)
         self.create_subscription(DiagnosticStatus, topics.RANDOM_PUSHER_STATUS,
-                                 self._on_pusher, topics.RELIABLE_QOS)
+                                 self._on_pusher, qos.RELIABLE_QOS)
         self.scene: str | None = None
         self.said_at = 0.0
         self.create_timer(0.5, self._tick)

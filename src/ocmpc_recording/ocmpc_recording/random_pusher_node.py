@@ -24,7 +24,7 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
-from ocmpc_core import image_codec, topics
+from ocmpc_core import image_codec, qos, topics
 from ocmpc_core.envelope_parameters import declare_push_envelope
 from ocmpc_core.image_codec import ImageDecodeError
 from ocmpc_core.model_view import ModelView, ModelViewError
@@ -103,14 +103,14 @@ class RandomPusherNode(Node):
         # the push in flight (times: time.monotonic())
         self.counts = {"sent": 0, "done": 0, "not executed": 0, "rejected": 0, "unanswered": 0}
         self.finished = False
-        self.pub_push = self.create_publisher(PoseArray, topics.PUSH, topics.RELIABLE_QOS)
+        self.pub_push = self.create_publisher(PoseArray, topics.PUSH, qos.RELIABLE_QOS)
         self.pub_status = self.create_publisher(DiagnosticStatus, topics.RANDOM_PUSHER_STATUS,
-                                                topics.RELIABLE_QOS)
+                                                qos.RELIABLE_QOS)
         subscribe_camera_stream(self, Image, topics.DEPTH_IMAGE, self._on_depth)
         self.create_subscription(DiagnosticStatus, topics.PUSH_STATUS, self._on_status,
-                                 topics.RELIABLE_QOS)
+                                 qos.RELIABLE_QOS)
         self.create_subscription(DiagnosticStatus, topics.RECORDER_STATUS, self._on_recorder,
-                                 topics.RELIABLE_QOS)
+                                 qos.RELIABLE_QOS)
         self.create_timer(0.1, self._step)
         NodeDiagnostics(self, lambda: (DiagnosticStatus.OK, "finished" if self.finished else
                                         f"{self.counts['sent']} push(es) sent", dict(self.counts)))

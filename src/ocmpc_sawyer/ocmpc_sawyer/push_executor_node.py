@@ -35,7 +35,7 @@ from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory
 
-from ocmpc_core import image_codec, topics
+from ocmpc_core import image_codec, qos, topics
 from ocmpc_core.envelope_parameters import KeepOutSubscription, declare_push_envelope
 from ocmpc_core.image_codec import ImageDecodeError
 from ocmpc_core.node_runtime import (
@@ -122,16 +122,16 @@ class PushExecutorNode(Node):
         controller = str(p("controller")).rstrip("/")
         self.action_name = f"{controller}/follow_joint_trajectory"
         self.pub_trajectory = self.create_publisher(
-            JointTrajectory, f"{controller}/joint_trajectory", topics.RELIABLE_QOS)
+            JointTrajectory, f"{controller}/joint_trajectory", qos.RELIABLE_QOS)
         self.follow = ActionClient(self, FollowJointTrajectory, self.action_name)
         self.goal_handle = None  # the running FollowJointTrajectory goal
         self.goal_seq = 0  # which push a goal's callbacks belong to
         self.pub_status = self.create_publisher(DiagnosticStatus, topics.PUSH_STATUS,
-                                                topics.RELIABLE_QOS)
+                                                qos.RELIABLE_QOS)
         self.push_subscription = None  # created by _watch once a push could be executed
         self.needs_depth = check is not None
         self.create_subscription(JointState, topics.JOINT_STATES, self._on_joints,
-                                 topics.SENSOR_QOS)
+                                 qos.SENSOR_QOS)
         subscribe_camera_stream(self, Image, topics.COLOR_IMAGE, self._on_frame)
         if check is not None:
             subscribe_camera_stream(self, Image, topics.DEPTH_IMAGE, self._on_depth)
@@ -258,7 +258,7 @@ class PushExecutorNode(Node):
         if self.interface == "action" and not self.follow.server_is_ready():
             return
         self.push_subscription = self.create_subscription(PoseArray, topics.PUSH, self._on_push,
-                                                          topics.RELIABLE_QOS)
+                                                          qos.RELIABLE_QOS)
         self.get_logger().info(f"push executor ready: taking pushes on {topics.PUSH}")
 
     def _watch(self) -> None:

@@ -18,7 +18,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import Image
 from std_msgs.msg import Header
 
-from ocmpc_core import image_codec, topics
+from ocmpc_core import image_codec, qos, topics
 from ocmpc_core.node_runtime import NodeDiagnostics, float_range, int_range, run_node
 from ocmpc_core.pose_messages import poses_to_msg
 
@@ -70,8 +70,8 @@ class GoalPublisherNode(Node):
         self.poses = poses_to_msg(
             np.column_stack([goal[:, :2], z]), goal[:, 2], Header(frame_id=topics.BASE_FRAME)
         )
-        self.pub = self.create_publisher(Image, topics.GOAL_IMAGE, topics.LATCHED_QOS)
-        self.pub_poses = self.create_publisher(PoseArray, SIM_GOAL_POSES, topics.LATCHED_QOS)
+        self.pub = self.create_publisher(Image, topics.GOAL_IMAGE, qos.LATCHED_QOS)
+        self.pub_poses = self.create_publisher(PoseArray, SIM_GOAL_POSES, qos.LATCHED_QOS)
         self.create_timer(float(p("period_s")), self._publish)
         NodeDiagnostics(self, lambda: (DiagnosticStatus.OK, "publishing the goal image",
                                         {"objects": len(self.poses.poses)}), hardware_id="mujoco")

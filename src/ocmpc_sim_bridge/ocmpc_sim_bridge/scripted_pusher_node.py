@@ -22,7 +22,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import Image
 from std_msgs.msg import Header
 
-from ocmpc_core import image_codec, topics
+from ocmpc_core import image_codec, qos, topics
 from ocmpc_core.node_runtime import (
     CameraSubscription,
     NodeDiagnostics,
@@ -62,12 +62,12 @@ class ScriptedPusherNode(Node):
             PoseArray,
             topics.SIM_OBJECT_POSES,
             lambda m: setattr(self, "truth", m),
-            topics.RELIABLE_QOS,
+            qos.RELIABLE_QOS,
         )
         self.create_subscription(
-            DiagnosticStatus, topics.PUSH_STATUS, self._on_status, topics.RELIABLE_QOS
+            DiagnosticStatus, topics.PUSH_STATUS, self._on_status, qos.RELIABLE_QOS
         )
-        self.pub_push = self.create_publisher(PoseArray, topics.PUSH, topics.RELIABLE_QOS)
+        self.pub_push = self.create_publisher(PoseArray, topics.PUSH, qos.RELIABLE_QOS)
         self.create_timer(0.1, self._step)
         NodeDiagnostics(self)
 

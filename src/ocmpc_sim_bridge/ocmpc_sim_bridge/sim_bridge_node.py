@@ -36,7 +36,7 @@ from std_srvs.srv import Trigger
 from tf2_msgs.msg import TFMessage
 from trajectory_msgs.msg import JointTrajectory
 
-from ocmpc_core import image_codec, topics
+from ocmpc_core import image_codec, qos, topics
 from ocmpc_core.camera_model import T_LINK_OPTICAL
 from ocmpc_core.envelope_parameters import KeepOutSubscription, declare_push_envelope
 from ocmpc_core.node_runtime import (
@@ -125,30 +125,30 @@ class SimBridgeNode(Node):
         self._arm_counts: dict[str, int] = {}  # robot:=sawyer
         self._controller: SimController | None = None
 
-        self._pub_rgb = self.create_publisher(Image, topics.COLOR_IMAGE, topics.SENSOR_QOS)
-        self._pub_depth = self.create_publisher(Image, topics.DEPTH_IMAGE, topics.SENSOR_QOS)
-        self._pub_info = self.create_publisher(CameraInfo, topics.COLOR_INFO, topics.SENSOR_QOS)
+        self._pub_rgb = self.create_publisher(Image, topics.COLOR_IMAGE, qos.SENSOR_QOS)
+        self._pub_depth = self.create_publisher(Image, topics.DEPTH_IMAGE, qos.SENSOR_QOS)
+        self._pub_info = self.create_publisher(CameraInfo, topics.COLOR_INFO, qos.SENSOR_QOS)
         self._pub_depth_info = self.create_publisher(
-            CameraInfo, topics.DEPTH_INFO, topics.SENSOR_QOS
+            CameraInfo, topics.DEPTH_INFO, qos.SENSOR_QOS
         )
         self._pub_tf_static = self.create_publisher(TFMessage, topics.TF_STATIC,
-                                                    topics.TF_STATIC_QOS)
+                                                    qos.TF_STATIC_QOS)
         self._pub_truth = self.create_publisher(
-            PoseArray, topics.SIM_OBJECT_POSES, topics.RELIABLE_QOS
+            PoseArray, topics.SIM_OBJECT_POSES, qos.RELIABLE_QOS
         )
         self._pub_status = self.create_publisher(
-            DiagnosticStatus, topics.PUSH_STATUS, topics.RELIABLE_QOS
+            DiagnosticStatus, topics.PUSH_STATUS, qos.RELIABLE_QOS
         )
         if robot == "finger":  # (the arm itself is built with the scene, below)
-            self.create_subscription(PoseArray, topics.PUSH, self._on_push, topics.RELIABLE_QOS)
+            self.create_subscription(PoseArray, topics.PUSH, self._on_push, qos.RELIABLE_QOS)
         else:
             self._arm_counts = {"trajectories": 0, "rejected": 0, "link_contacts": 0}
             self._pub_joints = self.create_publisher(JointState, topics.JOINT_STATES,
-                                                     topics.SENSOR_QOS)
+                                                     qos.SENSOR_QOS)
             self._pub_arm = self.create_publisher(DiagnosticStatus, topics.SIM_ARM_STATUS,
-                                                  topics.RELIABLE_QOS)
+                                                  qos.RELIABLE_QOS)
             self.create_subscription(JointTrajectory, topics.JOINT_TRAJECTORY,
-                                     self._on_trajectory, topics.RELIABLE_QOS)
+                                     self._on_trajectory, qos.RELIABLE_QOS)
             self._controller = SimController(self, self._cell, self._world, ControllerDefaults(
                 float(p("controller_path_tolerance_rad")),
                 float(p("controller_goal_tolerance_rad")), float(p("controller_goal_time_s"))),
