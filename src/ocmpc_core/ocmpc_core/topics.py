@@ -101,6 +101,7 @@ GRAPH_TOPICS: dict[str, tuple[str, bool]] = {
     JOINT_STATES: ("sensor_msgs/msg/JointState", False),
 }
 
+
 def resolved(name: str, namespace: str = "/") -> str:
     """The full name a relative graph name has in `namespace` (what a bag, `ros2 topic list` or
     a probe in another namespace sees): resolved("ocmpc/push", "/cell_a") -> /cell_a/ocmpc/push."""
