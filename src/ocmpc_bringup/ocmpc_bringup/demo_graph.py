@@ -30,6 +30,10 @@ class NodeSpec:
     # a ROS 2 parameter file loaded before `parameters` (which win): config/sim.yaml, cell.yaml
     params_file: object = None
 
+    def __post_init__(self) -> None:
+        if self.when and self.unless:
+            raise ValueError(f"{self.name}: a node starts on `when` or `unless`, not both")
+
     def ros_args(self, overrides_file: str | None = None) -> list[str]:
         """The parameter file, parameters, remaps and namespace as `--ros-args` items:
         ['--params-file', path, ..., '-r', 'from:=to', ..., '-r', '__ns:=/ns'].
@@ -151,10 +155,10 @@ def _goal_source(scene: dict, goal_distance_m: object, goal_image: object) -> li
                         {**scene, "goal_distance_m": goal_distance_m}, when=("goal_image", ""))
     if goal_image in (None, ""):
         return [rendered]
+    path = isinstance(goal_image, (str, Path))  # else a launch substitution
     saved = NodeSpec("goal_image", "ocmpc_bringup", "goal_image", unless=("goal_image", ""),
-                     arguments=("publish", str(goal_image) if isinstance(goal_image, (str, Path))
-                                else goal_image))
-    return [saved] if isinstance(goal_image, (str, Path)) else [rendered, saved]
+                     arguments=("publish", str(goal_image) if path else goal_image))
+    return [saved] if path else [rendered, saved]
 
 
 def _configured(specs: list[NodeSpec], namespace: object, params_file: object) -> list[NodeSpec]:

@@ -47,8 +47,6 @@ def _condition(spec: NodeSpec):
     value); None: the node always starts."""
     from launch.conditions import LaunchConfigurationEquals, LaunchConfigurationNotEquals
 
-    if spec.when and spec.unless:
-        raise ValueError(f"{spec.name}: a node starts on `when` or `unless`, not both")
-    if spec.when:
+    if spec.when:  # NodeSpec refuses both
         return LaunchConfigurationEquals(*spec.when)
     return LaunchConfigurationNotEquals(*spec.unless) if spec.unless else None

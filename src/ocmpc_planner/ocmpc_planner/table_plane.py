@@ -115,12 +115,12 @@ def object_extents_px(scene_mask: np.ndarray, scene_px: np.ndarray, goal_mask: n
     warning: the tool term then plans around a guess)."""
     scene, goal = object_radii_px(scene_mask, scene_px), object_radii_px(goal_mask, goal_px)
     radii = np.where((scene > 0) & (goal > 0), np.minimum(scene, goal), np.maximum(scene, goal))
-    missed = np.flatnonzero(radii == 0)
+    missed, largest = np.flatnonzero(radii == 0), radii.max(initial=0.0)
     if len(missed):
-        _log.warning("object(s) %s are on no segmented pixels in the scene or the goal image: "
+        _log.warning("object(s) %s are on no segmented pixels in the scene nor in the goal image: "
                      "their extent is taken as the largest found, %.1f px", missed.tolist(),
-                     radii.max(initial=0.0))
-    return np.where(radii > 0, radii, radii.max(initial=0.0))
+                     largest)
+    return np.where(radii > 0, radii, largest)
 
 
 def starts_on_objects(occupied: torch.Tensor, pushes_px: torch.Tensor) -> torch.Tensor:
