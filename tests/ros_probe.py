@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
+import numpy as np
 import rclpy
 from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 # The bridge's fast mode (the models' own 128 px camera, no sensor noise) for tests whose subject
 # is not the camera; the graph's default is the Kinect V2 qhd camera with noise.
@@ -23,6 +26,39 @@ def isolated_test_env() -> dict[str, str]:
     return env
 
 
+@dataclass(frozen=True)
+class Publications:
+    """What a publisher did, told apart from what this probe missed: header stamps and the
+    publisher's sequence numbers of the messages received, in order."""
+
+    stamps: np.ndarray
+    sequence: np.ndarray
+
+    @property
+    def published(self) -> int:
+        return int(self.sequence[-1] - self.sequence[0] + 1) if len(self.sequence) else 0
+
+    @property
+    def missed(self) -> int:
+        """Published in the span but never received (the probe's loss, not the publisher's)."""
+        return self.published - len(self.sequence)
+
+    def rate_hz(self) -> float:
+        """The publisher's rate over the span, from its own stamps and sequence numbers."""
+        return (self.published - 1) / float(self.stamps[-1] - self.stamps[0])
+
+    def longest_gap_s(self) -> float:
+        """The longest time between two messages published one after the other (pairs with a
+        missed message between them say nothing of the publisher and are left out)."""
+        next_one = np.diff(self.sequence) == 1
+        return float(np.diff(self.stamps)[next_one].max(initial=0.0))
+
+    def gaps_over(self, seconds: float) -> np.ndarray:
+        next_one = np.diff(self.sequence) == 1
+        gaps = np.diff(self.stamps)[next_one]
+        return np.sort(gaps[gaps > seconds])
+
+
 class Probe:
     """Owns an rclpy context on the given domain; `spin_until` drives it until a condition
     holds.
@@ -37,6 +73,30 @@ class Probe:
         self.latest: dict[str, object] = {}
         self.history: dict[str, list] = {}
         self.subscriptions: dict[str, object] = {}
+        self.sequence: dict[str, list[int]] = {}  # watch_stream: publication sequence numbers
+
+    def watch_stream(self, msg_type, topic: str, depth: int = 2000) -> None:
+        """Watch a stream (e.g. 100 Hz joint states) with a deep history, keeping each message's
+        publication sequence number (`publications(topic)`). DDS queues what arrives while this
+        process is held up (a loaded machine, a garbage collection in a big test worker); with
+        the graph's depth-2 profile a 0.5 s hold-up of the probe dropped ~50 joint states and read
+        as a 0.5 s gap in the publisher's stamps."""
+        stream = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE,
+                            history=HistoryPolicy.KEEP_LAST)
+
+        def store(msg, info, topic=topic):
+            self.latest[topic] = msg
+            self.history.setdefault(topic, []).append(msg)
+            self.sequence.setdefault(topic, []).append(int(info["publication_sequence_number"]))
+
+        self.subscriptions[topic] = self.node.create_subscription(msg_type, topic, store, stream)
+
+    def publications(self, topic: str, start: int = 0) -> Publications:
+        """The stamps and publication sequence numbers of the stream's messages from index
+        `start` of its history."""
+        stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+                  for m in self.history.get(topic, [])[start:]]
+        return Publications(np.array(stamps), np.array(self.sequence.get(topic, [])[start:]))
 
     def watch(self, msg_type, topic: str, qos) -> None:
         def store(msg, topic=topic):

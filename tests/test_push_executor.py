@@ -233,8 +233,8 @@ def executor_graph(tmp_path, bridge_args: list[str], executor_args: list[str]):
             probe.watch_all([(DiagnosticStatus, topics.PUSH_STATUS, qos.RELIABLE_QOS),
                              (DiagnosticStatus, topics.SIM_ARM_STATUS, qos.RELIABLE_QOS),
                              (PoseArray, topics.SIM_OBJECT_POSES, qos.RELIABLE_QOS),
-                             (JointTrajectory, topics.JOINT_TRAJECTORY, qos.RELIABLE_QOS),
-                             (JointState, topics.JOINT_STATES, qos.SENSOR_QOS)])
+                             (JointTrajectory, topics.JOINT_TRAJECTORY, qos.RELIABLE_QOS)])
+            probe.watch_stream(JointState, topics.JOINT_STATES)
             publisher = probe.node.create_publisher(PoseArray, topics.PUSH, qos.RELIABLE_QOS)
             # the executor takes pushes (it subscribes once it has joint states and depth) and
             # this probe's push publisher has matched it; the probe has matched every publisher
@@ -326,17 +326,17 @@ def test_executor_faults_each_end_in_a_clear_status_and_nothing_else_moves(tmp_p
 
 
 def _longest_joint_state_gap(probe, since_s: float) -> str:
-    """The longest gap between the stamps of the joint states the probe received since `since_s`
-    (a failure's clue: a long one says the bridge stopped publishing; none, that the executor
-    itself was held up)."""
-    stamps = np.array([t for m in probe.history.get(topics.JOINT_STATES, [])
-                       if (t := m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec) >= since_s])
-    if len(stamps) < 2:
-        return f"{len(stamps)} joint state(s) received since {since_s:.3f}"
-    i = int(np.argmax(np.diff(stamps)))
-    return (f"longest gap between joint-state stamps since {since_s:.3f}: "
-            f"{stamps[i + 1] - stamps[i]:.3f} s, ending at {stamps[i + 1]:.3f} "
-            f"({len(stamps)} states, the last at {stamps[-1]:.3f})")
+    """The longest time between two joint states the bridge published one after the other since
+    `since_s` (a failure's clue: a long one says the bridge stopped publishing; none, that the
+    executor itself was held up)."""
+    states = probe.publications(topics.JOINT_STATES)
+    recent = states.stamps >= since_s
+    states = type(states)(states.stamps[recent], states.sequence[recent])
+    if len(states.stamps) < 2:
+        return f"{len(states.stamps)} joint state(s) received since {since_s:.3f}"
+    return (f"longest gap between joint states published one after the other since "
+            f"{since_s:.3f}: {states.longest_gap_s():.3f} s ({states.published} published, "
+            f"{states.missed} not received by the probe, the last at {states.stamps[-1]:.3f})")
 
 
 @pytest.mark.graph

@@ -30,15 +30,15 @@ def test_the_bridge_follows_joint_trajectories_and_refuses_one_past_a_limit(tmp_
                 ros_args=FAST_CAMERA + ["-p", "robot:=sawyer", "-p", "n_objects:=1"])
         probe = Probe(g.domain_id)
         try:
-            probe.watch_all([(JointState, topics.JOINT_STATES, qos.SENSOR_QOS),
-                             (DiagnosticStatus, topics.SIM_ARM_STATUS, qos.RELIABLE_QOS)])
+            probe.watch_stream(JointState, topics.JOINT_STATES)
+            probe.watch(DiagnosticStatus, topics.SIM_ARM_STATUS, qos.RELIABLE_QOS)
             publisher = probe.node.create_publisher(JointTrajectory, topics.JOINT_TRAJECTORY,
                                                     qos.RELIABLE_QOS)
             probe.spin_until(lambda: len(probe.history.get(topics.JOINT_STATES, [])) > 5, 60,
                              "joint states:\n" + g.log("sim_bridge"))
-            n0, t0 = len(probe.history[topics.JOINT_STATES]), time.monotonic()
+            n0 = len(probe.history[topics.JOINT_STATES])
             probe.spin(2.0)
-            rate = (len(probe.history[topics.JOINT_STATES]) - n0) / (time.monotonic() - t0)
+            rate = probe.publications(topics.JOINT_STATES, n0).rate_hz()  # the bridge's own
             assert rate >= 50, f"joint states at {rate:.0f} Hz"
             probe.spin_until(lambda: probe.node.count_subscribers(topics.JOINT_TRAJECTORY), 30,
                              "the bridge's trajectory subscription")
@@ -80,9 +80,11 @@ def test_the_bridge_follows_joint_trajectories_and_refuses_one_past_a_limit(tmp_
 def test_joint_states_keep_time_while_kinect_hd_frames_render(tmp_path):
     """hd + noise: ~0.5 s a frame here, which once stalled /joint_states past the push
     executor's 0.5 s staleness limit at every frame (most pushes of an hd demo not executed).
-    Asked: no gap reaches that limit, and at most one gap exceeds half of it in 4 s (the
-    regression stalls at every frame; under the full suite's load a single 0.38 s gap was
-    seen once, in stop 37's fresh clone)."""
+    Asked: no gap between two joint states published one after the other reaches that limit,
+    and at most one exceeds half of it in 4 s. Judged by the bridge's own publication sequence
+    numbers: a probe held up under the suite's load (its worker's garbage collection, the CPU)
+    misses states, which read as the bridge's gap when only stamps were compared ("347 joint
+    states in 4 s, longest gap 0.540 s": ~50 states this probe dropped, not a stall)."""
     env = isolated_test_env()
     with ProcessGraph(tmp_path, env) as g:
         g.start("sim_bridge", "ocmpc_sim_bridge", "sim_bridge",
@@ -90,24 +92,25 @@ def test_joint_states_keep_time_while_kinect_hd_frames_render(tmp_path):
                           "-p", "robot:=sawyer", "-p", "n_objects:=1"])
         probe = Probe(g.domain_id)
         try:
-            probe.watch_all([(JointState, topics.JOINT_STATES, qos.SENSOR_QOS),
-                             (CameraInfo, topics.COLOR_INFO, qos.SENSOR_QOS)])
+            probe.watch_stream(JointState, topics.JOINT_STATES)
+            probe.watch(CameraInfo, topics.COLOR_INFO, qos.SENSOR_QOS)
             probe.spin_until(lambda: len(probe.history.get(topics.COLOR_INFO, [])) >= 2, 60,
                              "hd frames:\n" + g.log("sim_bridge"))
             n0 = len(probe.history[topics.JOINT_STATES])
             frames0 = len(probe.history[topics.COLOR_INFO])
-            probe.spin(4.0)
+            probe.spin(2.0)
+            time.sleep(0.6)  # this probe held up, as a loaded test worker is: it misses nothing
+            probe.spin(1.4)
             frames = len(probe.history[topics.COLOR_INFO]) - frames0
-            stamps = np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
-                               for m in probe.history[topics.JOINT_STATES][n0:]])
+            states = probe.publications(topics.JOINT_STATES, n0)
             assert frames >= 4, f"{frames} hd frames in 4 s"
-            gaps = np.diff(stamps)
-            assert len(stamps) > 150 and gaps.max() < ExecutorConfig.stale_s, (
-                f"{len(stamps)} joint states in 4 s, longest gap {gaps.max():.3f} s while "
-                f"{frames} frames rendered")
-            assert (gaps > ExecutorConfig.stale_s / 2).sum() <= 1, (
-                f"gaps over {ExecutorConfig.stale_s / 2} s while {frames} frames rendered: "
-                f"{np.sort(gaps)[-5:]}")
+            said = (f"{states.published} joint states published in 4 s ({states.missed} not "
+                    f"received), longest gap {states.longest_gap_s():.3f} s while {frames} "
+                    "frames rendered")
+            assert states.published > 150 and states.missed < 20, said
+            assert states.longest_gap_s() < ExecutorConfig.stale_s, said
+            slow = states.gaps_over(ExecutorConfig.stale_s / 2)
+            assert len(slow) <= 1, f"gaps over {ExecutorConfig.stale_s / 2} s: {slow}; {said}"
         finally:
             probe.close()
         codes = g.stop_all()
