@@ -100,15 +100,31 @@ def launch_description(monkeypatch, launch_file: str):
         def __init__(self, *args, **kwargs):
             self.args, self.kwargs = args, kwargs
 
+    class Equals(Recorded):
+        pass
+
     class NotEquals(Recorded):
         pass
+
+    class IfCondition(Recorded):
+        """Jazzy's condition on a substitution: `kind` and `args` say which and of what."""
+
+        @property
+        def kind(self):
+            return type(self.args[0]).__name__
+
+        @property
+        def compared(self):
+            left, right = self.args[0].args
+            return (left.args[0], right)
 
     stubs = {
         "launch": {"LaunchDescription": Recorded},
         "launch.actions": {"DeclareLaunchArgument": Recorded},
-        "launch.conditions": {"LaunchConfigurationEquals": Recorded,
-                              "LaunchConfigurationNotEquals": NotEquals},
-        "launch.substitutions": {"LaunchConfiguration": LaunchConfiguration},
+        "launch.conditions": {"IfCondition": IfCondition},  # the deprecated ones: absent
+        "launch.substitutions": {"LaunchConfiguration": LaunchConfiguration,
+                                 "EqualsSubstitution": Equals,
+                                 "NotEqualsSubstitution": NotEquals},
         "launch_ros.actions": {"Node": Recorded},
     }
     for name, attrs in {**stubs, "launch_ros": {}}.items():
@@ -116,12 +132,16 @@ def launch_description(monkeypatch, launch_file: str):
         for k, v in attrs.items():
             setattr(module, k, v)
         monkeypatch.setitem(sys.modules, name, module)
+    monkeypatch.delenv("MUJOCO_GL", raising=False)  # a user's shell on a machine without display
     path = ROOT / "src" / "ocmpc_bringup" / "launch" / launch_file
     namespace: dict = {}
     exec(compile(path.read_text(), str(path), "exec"), namespace)
     actions = namespace["generate_launch_description"]().args[0]
-    declared = {a.args[0]: a.kwargs["default_value"] for a in actions
-                if "default_value" in a.kwargs}
+    arguments = [a for a in actions if "default_value" in a.kwargs]
+    # `ros2 launch -s` says "no description given" for an argument without one
+    undescribed = [a.args[0] for a in arguments if not a.kwargs.get("description")]
+    assert not undescribed, f"{launch_file}: arguments without a description: {undescribed}"
+    declared = {a.args[0]: a.kwargs["default_value"] for a in arguments}
     return declared, [a.kwargs for a in actions if "executable" in a.kwargs]
 
 
@@ -153,15 +173,21 @@ def test_the_launch_file_starts_the_demo_graph(monkeypatch):
     # push_executor only with the arm, episode_recorder only with record:=true; the rendered
     # goal unless goal_image:= names a saved one, which is then published (its path an argument)
     conditions = {n["name"]: n["condition"] for n in nodes}
-    assert conditions["push_executor"].args == ("robot", "sawyer")
-    assert conditions["episode_recorder"].args == ("record", "true")
-    assert conditions["live_view"].args == ("live", "true")
-    assert conditions["goal_publisher"].args == ("goal_image", "")
-    assert type(conditions["goal_image"]).__name__ == "NotEquals"
-    assert conditions["goal_image"].args == ("goal_image", "")
+    assert conditions["push_executor"].compared == ("robot", "sawyer")
+    assert conditions["episode_recorder"].compared == ("record", "true")
+    assert conditions["live_view"].compared == ("live", "true")
+    assert conditions["goal_publisher"].compared == ("goal_image", "")
+    assert conditions["goal_image"].kind == "NotEquals"
+    assert conditions["goal_image"].compared == ("goal_image", "")
     saved = next(n for n in nodes if n["name"] == "goal_image")
     assert saved["arguments"] == ["publish", LaunchConfiguration("goal_image")]
-    assert type(conditions["goal_publisher"]).__name__ == "Recorded"
+    assert conditions["goal_publisher"].kind == "Equals"
+    # a node that dies is started again, but `goal_image publish`, which exits only to refuse
+    respawned = {n["name"]: (n["respawn"], n["respawn_delay"]) for n in nodes}
+    assert respawned.pop("goal_image") == (False, 0.0)
+    assert set(respawned.values()) == {(True, 2.0)}, respawned
+    # headless: MuJoCo renders through EGL in the launched processes (no display needed)
+    assert all(n["additional_env"]["MUJOCO_GL"] == "egl" for n in nodes)
     gated = ("push_executor", "episode_recorder", "live_view", "goal_publisher", "goal_image")
     assert all(c is None for name, c in conditions.items() if name not in gated)
     # namespace:= puts every node in it
@@ -196,6 +222,13 @@ def test_the_graph_gets_the_shipped_fast_dds_profile_unless_one_is_configured():
     # a user's own Fast DDS configuration is kept
     assert dds_environment({"FASTRTPS_DEFAULT_PROFILES_FILE": "/my/profile.xml"}) == {}
     assert dds_environment({"FASTDDS_BUILTIN_TRANSPORTS": "LARGE_DATA"}) == {}
+
+
+def test_the_graph_renders_headless_unless_the_user_chose_a_gl_backend():
+    from ocmpc_bringup.demo_graph import graph_environment
+
+    assert graph_environment({"PATH": "/usr/bin"})["MUJOCO_GL"] == "egl"
+    assert "MUJOCO_GL" not in graph_environment({"MUJOCO_GL": "glfw", "DISPLAY": ":0"})
 
 
 def test_the_demo_summary_counts_what_the_executor_did():
@@ -244,6 +277,7 @@ def test_the_cell_launch_file_starts_the_cell_graph_with_the_kinect_and_controll
                         "params_file": shipped_params(CELL_PARAMS)}
     assert all(n["parameters"][0] == LaunchConfiguration("params_file") for n in nodes)
     assert [n["name"] for n in nodes] == ["segmentation", "tracker", "planner", "push_executor"]
+    assert all(n["respawn"] and n["respawn_delay"] == 2.0 for n in nodes)
     assert all(n["namespace"] == LaunchConfiguration("namespace") for n in nodes)
     kinect = LaunchConfiguration("kinect")
     seg = dict(nodes[0]["remappings"])

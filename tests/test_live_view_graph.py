@@ -14,7 +14,7 @@ import pytest
 import websockets
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.serialization import deserialize_message
-from sensor_msgs.msg import CompressedImage
+from sensor_msgs.msg import CompressedImage, Image
 from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 
@@ -108,6 +108,28 @@ async def _watch(port: int, timeout_s: float, enough: int, subscribed) -> tuple[
     return channels, got
 
 
+async def _count(port: int, topic: str, seconds: float) -> int:
+    """A second client: connects, subscribes to `topic` and counts its messages for `seconds`."""
+    count, deadline = 0, time.monotonic() + seconds
+    async with websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=[
+            "foxglove.sdk.v1", "foxglove.websocket.v1"]) as ws:
+        while time.monotonic() < deadline:
+            try:
+                frame = await asyncio.wait_for(ws.recv(), 0.5)
+            except asyncio.TimeoutError:
+                continue
+            if isinstance(frame, str):
+                message = json.loads(frame)
+                for c in message.get("channels", []) if message["op"] == "advertise" else []:
+                    if c["topic"] == topic:
+                        await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                            {"id": 1, "channelId": c["id"]}]}))
+            elif frame[0] == 0x01:
+                deserialize_message(frame[13:], Image)
+                count += 1
+    return count
+
+
 def test_a_foxglove_client_sees_camera_markers_and_diagnostics_during_an_episode(tmp_path):
     port = _free_port()
     specs = demo_graph(seed=3, n_objects=2, goal_distance_m=0.06, max_steps=6, robot="finger",
@@ -120,8 +142,14 @@ def test_a_foxglove_client_sees_camera_markers_and_diagnostics_during_an_episode
         g.start_all([s for s in specs if s is not goal])
         channels, got = asyncio.run(_watch(port, 120, enough=2, subscribed=lambda: g.start_spec(
             goal)))
+        # the first client has gone; a second one gets the latched goal image at once, and not
+        # again every time the goal publisher republishes it (every second, new stamp, same image)
+        goal_images = asyncio.run(_count(port, "/ocmpc/goal_image", 4.0))
+        view_log = g.log("live_view")
         logs = "\n".join(f"--- {n}\n{g.log(n)[-1200:]}" for n in g.procs)
     assert all(got[t] for t in WANTED), ({t: len(v) for t, v in got.items()}, logs)
+    assert goal_images == 1, (goal_images, view_log[-2000:])
+    assert "Callback failed" not in view_log, view_log[-2000:]  # the disconnect, per channel
     for topic, cls in WANTED.items():  # ROS 2 CDR with the message definition as schema
         c = channels[topic]
         assert (c["encoding"], c["schemaEncoding"]) == ("cdr", "ros2msg"), c

@@ -312,3 +312,6 @@
     image_period_s: 0.2
     # JPEG quality of the camera stream
     jpeg_quality: 80
+    # a latched topic (goal and match images, keep-out, ...) is relayed again at most this often
+    # while clients stay; a new client gets the newest at once
+    latched_period_s: 10.0

@@ -12,18 +12,18 @@ docs/real_cell.md walks through it.
 from ocmpc_bringup.demo_graph import CELL_PARAMS, cell_graph, shipped_params
 from ocmpc_bringup.launch_actions import launch_description
 
-ARGUMENTS = {
-    "namespace": "",  # "" : the root namespace
-    "kinect": "/kinect2/qhd",  # iai_kinect2's prefix: qhd registered colour + depth
-    # the Sawyer's ros2_control JointTrajectoryController: its action and topic
-    "controller": "/joint_trajectory_controller",
-    "speed_ratio": "0.1",  # share of the joint velocity limits: start slow on the real arm
-    "max_steps": "40",  # push budget per episode
-    # the calibration's and the driver's frames: the system's, also under namespace:= (tf_static:
-    # the namespace's own)
-    "tf_static": "/tf_static",
-    # every node's parameters (push envelope, table_z, frames, ...): copy and edit for your cell
-    "params_file": shipped_params(CELL_PARAMS),
+ARGUMENTS = {  # name: (default, what `ros2 launch -s` says of it)
+    "namespace": ("", "every node (and graph topic) under this namespace, e.g. cell_a"),
+    "kinect": ("/kinect2/qhd", "the Kinect V2 driver's prefix (iai_kinect2): qhd registered "
+               "colour + depth"),
+    "controller": ("/joint_trajectory_controller", "the Sawyer's ros2_control "
+                   "JointTrajectoryController: its FollowJointTrajectory action and topic"),
+    "speed_ratio": ("0.1", "share of the joint velocity limits: start slow on the real arm"),
+    "max_steps": ("40", "push budget per episode"),
+    "tf_static": ("/tf_static", "the calibration's and the driver's frames: the system's, also "
+                  "under namespace:="),
+    "params_file": (shipped_params(CELL_PARAMS), "every node's parameters (push envelope, "
+                    "table_z, frames, ...): copy and edit for your cell"),
 }
 
 

@@ -7,17 +7,23 @@ starts the same processes. Both take the node list from `ocmpc_bringup.demo_grap
 from ocmpc_bringup.demo_graph import SIM_PARAMS, demo_graph, shipped_params
 from ocmpc_bringup.launch_actions import launch_description
 
-ARGUMENTS = {"seed": "0", "n_objects": "2", "goal_distance_m": "0.15", "max_steps": "40",
-             "robot": "sawyer",  # robot:=finger: the bridge's floating finger, no push_executor
-             "record": "false",  # record:=true: every topic to the bag folder out/episode_bag
-             # the planner's first push waits for this many subscribers: the executor, + 1 with
-             # record:=true (or any monitor that must see every push)
-             "push_subscribers": "1",
-             "live": "false",  # live:=true: the cell in Foxglove, ws://127.0.0.1:8765 (live_view)
-             # goal_image:=goal.png: a saved goal (`goal_image capture`) instead of a rendered one
-             "goal_image": "",
-             "namespace": "",  # namespace:=cell_a: every node (and graph topic) under /cell_a
-             "params_file": shipped_params(SIM_PARAMS)}  # every node's parameters
+ARGUMENTS = {  # name: (default, what `ros2 launch -s` says of it)
+    "seed": ("0", "scene seed of the simulated cell (and its goal)"),
+    "n_objects": ("2", "objects on the table"),
+    "goal_distance_m": ("0.15", "how far each object's goal is from where it starts (m)"),
+    "max_steps": ("40", "push budget of the episode"),
+    "robot": ("sawyer", "sawyer: the arm behind push_executor, as on the real cell; finger: the "
+              "bridge's floating finger executes pushes itself (fast)"),
+    "record": ("false", "true: every topic to the bag folder out/episode_bag"),
+    "push_subscribers": ("1", "the planner's first push waits for this many subscribers: the "
+                         "executor, + 1 with record:=true (or any monitor that must see every "
+                         "push)"),
+    "live": ("false", "true: the cell in Foxglove, ws://127.0.0.1:8765 (live_view)"),
+    "goal_image": ("", "a saved goal (goal_image capture) to publish instead of the rendered "
+                   "one"),
+    "namespace": ("", "every node (and graph topic) under this namespace, e.g. cell_a"),
+    "params_file": (shipped_params(SIM_PARAMS), "every node's parameters (copy and edit)"),
+}
 
 
 def generate_launch_description():

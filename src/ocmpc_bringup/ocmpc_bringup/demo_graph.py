@@ -29,6 +29,9 @@ class NodeSpec:
     remaps: tuple[tuple[str, object], ...] = ()
     # a ROS 2 parameter file loaded before `parameters` (which win): config/sim.yaml, cell.yaml
     params_file: object = None
+    # a node that dies is started again this long after (launch's respawn, ProcessGraph's
+    # supervision); None: never (a command whose exit is its answer, e.g. a refused goal)
+    respawn_delay_s: float | None = 2.0
 
     def __post_init__(self) -> None:
         if self.when and self.unless:
@@ -82,6 +85,15 @@ def shipped_params(name: str) -> str:
 
     return os.path.join(get_package_share_directory("ocmpc_bringup"), "config", name)
 PROFILE_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
+
+
+def graph_environment(environ: dict[str, str] | None = None) -> dict[str, str]:
+    """What every process of the graph needs beyond the caller's environment: the DDS profile
+    (`dds_environment`) and headless MuJoCo rendering (MUJOCO_GL=egl unless set: without a
+    display GLFW fails and sim_bridge and goal_publisher died at start under `ros2 launch`)."""
+    environ = dict(os.environ if environ is None else environ)
+    return {**dds_environment(environ),
+            **({} if environ.get("MUJOCO_GL") else {"MUJOCO_GL": "egl"})}
 
 
 def dds_environment(environ: dict[str, str] | None = None) -> dict[str, str]:
@@ -157,7 +169,8 @@ def _goal_source(scene: dict, goal_distance_m: object, goal_image: object) -> li
         return [rendered]
     path = isinstance(goal_image, (str, Path))  # else a launch substitution
     saved = NodeSpec("goal_image", "ocmpc_bringup", "goal_image", unless=("goal_image", ""),
-                     arguments=("publish", str(goal_image) if path else goal_image))
+                     arguments=("publish", str(goal_image) if path else goal_image),
+                     respawn_delay_s=None)  # it exits only to refuse the goal: final
     return [saved] if path else [rendered, saved]
 
 

@@ -8,7 +8,10 @@ came off the wire (CDR, with its ROS 2 message definition as the schema), so Fox
 panels read them as ROS messages; the colour camera goes out as JPEG
 (`camera/color/image_raw/compressed`, sensor_msgs/CompressedImage) at most every
 `image_period_s`, the raw Kinect frames and depth not at all (1-2 MB each). The newest message of
-each latched topic is sent again when a client subscribes. On a real cell with an apt install,
+each latched topic is sent again when a client subscribes; while a client stays, a latched topic
+is relayed again only when it says something new (`LatchedThrottle`: the goal image republished
+with a new stamp is not, a redrawn match image at most every `latched_period_s`), so a browser on
+another machine is not sent a qhd goal image every second. On a real cell with an apt install,
 `foxglove_bridge` does the same job for every topic.
 """
 
@@ -19,6 +22,7 @@ import time
 import cv2
 import foxglove
 from diagnostic_msgs.msg import DiagnosticStatus
+from foxglove.websocket import ServerListener
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.serialization import serialize_message
@@ -35,6 +39,8 @@ from ocmpc_core.node_runtime import (
 )
 from ocmpc_recording.episode_bag import message_class, message_definition
 
+from .latched_throttle import LatchedThrottle
+
 NOT_RELAYED = (topics.COLOR_IMAGE, topics.DEPTH_IMAGE)  # Kinect-size frames: JPEG instead / none
 COMPRESSED = f"{topics.COLOR_IMAGE}/compressed"
 
@@ -43,6 +49,22 @@ def _qos(topic: str, latched: bool):
     if topic == topics.TF_STATIC:
         return qos.TF_STATIC_QOS
     return qos.LATCHED_QOS if latched else qos.RELIABLE_QOS
+
+
+class _Listener(ServerListener):
+    """The server's callbacks; the SDK's base class answers the ones the view does not use (a
+    listener without them logged an AttributeError per channel at every client disconnect)."""
+
+    def __init__(self, on_subscribe) -> None:
+        self._on_subscribe = on_subscribe
+
+    def on_subscribe(self, client, channel) -> None:
+        self._on_subscribe(channel)
+
+
+def _starts_with_header(msgtype: str) -> bool:
+    fields = message_class(msgtype).get_fields_and_field_types()
+    return next(iter(fields.values()), None) == "std_msgs/Header"
 
 
 class LiveViewNode(Node):
@@ -55,10 +77,15 @@ class LiveViewNode(Node):
         d("port", 8765, int_range("WebSocket port (0: any free one, logged)", 0, 65535))
         d("image_period_s", 0.2, float_range("at most one camera JPEG this often (s)", 0.0, 10.0))
         d("jpeg_quality", 80, int_range("JPEG quality of the camera stream", 10, 100))
+        d("latched_period_s", 10.0, float_range(
+            "a latched topic (goal and match images, keep-out, ...) is relayed again at most this "
+            "often while clients stay; a new client gets the newest at once", 0.0, 3600.0))
         p = lambda n: self.get_parameter(n).value  # noqa: E731
         self.image_period_s, self.quality = float(p("image_period_s")), int(p("jpeg_quality"))
+        latched_period_s = float(p("latched_period_s"))
         self.channels: dict[str, foxglove.Channel] = {}
         self.latched: dict[int, bytes] = {}  # channel id -> newest message of a latched topic
+        self.throttles: dict[int, LatchedThrottle] = {}  # channel id -> what to relay again
         self.sent = 0
         self.image_at = 0.0
         ns = self.get_namespace()
@@ -67,6 +94,9 @@ class LiveViewNode(Node):
             if topic in NOT_RELAYED:
                 continue
             channel = self._channel(topics.resolved(topic, ns), msgtype)
+            if latched:
+                self.throttles[channel.id()] = LatchedThrottle(latched_period_s,
+                                                               _starts_with_header(msgtype))
             self.relayed[topic] = self.create_subscription(
                 message_class(msgtype), topic,
                 lambda raw, c=channel, k=latched: self._relay(c, raw, k),
@@ -76,7 +106,8 @@ class LiveViewNode(Node):
         subscribe_camera_stream(self, Image, topics.COLOR_IMAGE, self._on_colour)
         self.server = foxglove.start_server(name=f"ocmpc{ns if ns != '/' else ''}",
                                             host=str(p("host")), port=int(p("port")),
-                                            server_listener=self)
+                                            server_listener=_Listener(self._on_subscribe))
+        self.create_timer(1.0, self._relay_held)
         self.url = f"ws://{p('host')}:{self.server.port}"
         # which relayed topics no publisher has matched yet (DDS matching): what a client cannot
         # see arrive, e.g. a planner not started or not yet discovered
@@ -97,8 +128,18 @@ class LiveViewNode(Node):
     def _relay(self, channel: foxglove.Channel, raw: bytes, latched: bool) -> None:
         if latched:
             self.latched[channel.id()] = raw
+            if self.throttles[channel.id()].offer(raw, time.monotonic()) is None:
+                return
         channel.log(raw, log_time=time.time_ns())
         self.sent += 1
+
+    def _relay_held(self) -> None:
+        now = time.monotonic()
+        for name, channel in self.channels.items():
+            throttle = self.throttles.get(channel.id())
+            if throttle is not None and (raw := throttle.due(now)) is not None:
+                channel.log(raw, log_time=time.time_ns())
+                self.sent += 1
 
     def _on_colour(self, msg: Image) -> None:
         now = time.monotonic()
@@ -116,8 +157,8 @@ class LiveViewNode(Node):
             self.image_channel.log(serialize_message(out), log_time=time.time_ns())
             self.sent += 1
 
-    # foxglove.websocket.ServerListener (called on the server's thread)
-    def on_subscribe(self, client, channel) -> None:
+    def _on_subscribe(self, channel) -> None:
+        """A client subscribed (the server's thread): the newest message of a latched topic."""
         if (raw := self.latched.get(channel.id)) is not None:
             self.channels[channel.topic].log(raw, log_time=time.time_ns())
 

@@ -21,7 +21,7 @@ import threading
 import time
 from pathlib import Path
 
-from .demo_graph import dds_environment
+from .demo_graph import graph_environment
 
 
 class ExecutableNotFound(LookupError):
@@ -105,8 +105,7 @@ def isolated_ros_env(domain_id: int | None = None) -> dict[str, str]:
     env = dict(os.environ)
     env["ROS_DOMAIN_ID"] = str(claim_ros_domain(domain_id))
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env.update(dds_environment(env))  # Kinect-size frames through shared memory in one piece
-    env.setdefault("MUJOCO_GL", "egl")
+    env.update(graph_environment(env))  # frames through shared memory, headless rendering
     env["PYTHONUNBUFFERED"] = "1"
     env.setdefault(
         "RCUTILS_LOGGING_BUFFERED_STREAM", "0"
