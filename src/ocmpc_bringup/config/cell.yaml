@@ -158,6 +158,9 @@
 
 /**/push_executor:
   ros__parameters:
+    # configure and activate at start (and so after a respawn); false: wait for a lifecycle
+    # manager
+    autostart: true
     # share of the joint velocity limits
     speed_ratio: 0.1
     # parked when every joint is this close

@@ -5,8 +5,11 @@
 domain (`ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`), and on exit sends SIGINT, then SIGTERM, then
 SIGKILL — also when this process is sent SIGTERM (a timeout, `kill`): the nodes run in sessions of
 their own, so nothing else would stop them. A domain is claimed with a lock file, so two graphs
-started on one machine (a test run beside a recording, say) never share one. No rclpy here: the
-demo, the graph tests and users' scripts share it.
+started on one machine (a test run beside a recording, say) never share one. With
+`respawn=True` it supervises the nodes started from a graph list as `ros2 launch` does with
+`respawn`: one that dies is started again `NodeSpec.respawn_delay_s` later with the same command
+line, its log continued (`restarts` counts them; `crash` kills one the way a fault does). No
+rclpy here: the demo, the graph tests and users' scripts share it.
 """
 
 from __future__ import annotations
@@ -116,13 +119,21 @@ def isolated_ros_env(domain_id: int | None = None) -> dict[str, str]:
 class ProcessGraph:
     """A set of node processes sharing one environment; a context manager that reaps them all."""
 
-    def __init__(self, log_dir: Path | str, env: dict[str, str] | None = None) -> None:
+    def __init__(self, log_dir: Path | str, env: dict[str, str] | None = None,
+                 respawn: bool = False) -> None:
         self.log_dir = Path(log_dir)
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.env = env if env is not None else isolated_ros_env()
         self.procs: dict[str, subprocess.Popen] = {}
         self._logs: dict[str, object] = {}
         self._previous_sigterm = None
+        self.respawn = respawn
+        self.restarts: dict[str, int] = {}
+        self._commands: dict[str, list[str]] = {}
+        self._respawn_delay: dict[str, float] = {}  # supervised nodes
+        self._lock = threading.RLock()  # procs, between the supervisor and the caller
+        self._supervising = threading.Event()
+        self._supervisor: threading.Thread | None = None
 
     @property
     def domain_id(self) -> int:
@@ -139,10 +150,15 @@ class ProcessGraph:
         cmd = [str(resolve_executable(package, executable)), *(args or [])]
         if ros_args:
             cmd += ["--ros-args", *ros_args]
-        log = open(self.log_dir / f"{name}.log", "wb")
+        with self._lock:
+            self._commands[name] = cmd
+            return self._launch(name, "wb")
+
+    def _launch(self, name: str, mode: str) -> subprocess.Popen:
+        log = open(self.log_dir / f"{name}.log", mode)
         self._logs[name] = log
         proc = subprocess.Popen(
-            cmd,
+            self._commands[name],
             env=self.env,
             stdout=log,
             stderr=subprocess.STDOUT,
@@ -151,6 +167,37 @@ class ProcessGraph:
         )
         self.procs[name] = proc
         return proc
+
+    def _supervise(self) -> None:
+        """The supervisor's thread: restart each supervised node that died, after its delay."""
+        died_at: dict[str, float] = {}
+        while not self._supervising.wait(0.1):
+            with self._lock:
+                for name, delay in self._respawn_delay.items():
+                    proc = self.procs.get(name)
+                    if proc is None or proc.poll() is None:
+                        continue
+                    now = time.monotonic()
+                    died_at.setdefault(name, now)
+                    if now - died_at[name] < delay:
+                        continue
+                    del died_at[name]
+                    self._logs[name].close()
+                    self.restarts[name] = self.restarts.get(name, 0) + 1
+                    with open(self.log_dir / f"{name}.log", "ab") as log:
+                        log.write(f"--- [process_graph] {name} exited with {proc.returncode}; "
+                                  f"respawn {self.restarts[name]} after {delay:.1f} s\n"
+                                  .encode())
+                    self._launch(name, "ab")
+
+    def crash(self, name: str) -> int:
+        """SIGKILL `name` as a fault would (under `respawn` it is started again); its code."""
+        proc = self.procs[name]
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        return proc.wait()
 
     def start_spec(self, spec, name: str | None = None) -> subprocess.Popen:
         """Start one node of a graph list (`demo_graph.NodeSpec`: name, package, executable,
@@ -162,8 +209,16 @@ class ProcessGraph:
         if spec.params_file and spec.parameters:
             overrides = self.log_dir / f"{name}.params.yaml"
             overrides.write_text(spec.overrides_yaml())
-        return self.start(name, spec.package, spec.executable, args=list(spec.arguments),
+        proc = self.start(name, spec.package, spec.executable, args=list(spec.arguments),
                           ros_args=spec.ros_args(overrides) or None)
+        if self.respawn and spec.respawn_delay_s is not None:
+            with self._lock:
+                self._respawn_delay[name] = float(spec.respawn_delay_s)
+            if self._supervisor is None:
+                self._supervisor = threading.Thread(target=self._supervise, daemon=True,
+                                                    name="process_graph_supervisor")
+                self._supervisor.start()
+        return proc
 
     def start_all(self, specs) -> None:
         """`start_spec` every node of a graph list."""
@@ -186,9 +241,11 @@ class ProcessGraph:
 
     def stop(self, name: str, grace_s: float = 5.0) -> int:
         """SIGINT (the node's clean shutdown path), then SIGTERM, then SIGKILL; returns the exit
-        code.
+        code. A supervised node stopped so stays stopped.
         """
-        proc = self.procs[name]
+        with self._lock:
+            self._respawn_delay.pop(name, None)
+            proc = self.procs[name]
         for sig, wait_s in (
             (signal.SIGINT, grace_s),
             (signal.SIGTERM, 2.0),
@@ -212,7 +269,9 @@ class ProcessGraph:
         """SIGKILL `name` (a crash, as far as the rest of the graph can tell) and forget it; its
         exit code.
         """
-        proc = self.procs.pop(name)
+        with self._lock:
+            self._respawn_delay.pop(name, None)
+            proc = self.procs.pop(name)
         try:
             os.killpg(proc.pid, signal.SIGKILL)
         except ProcessLookupError:
@@ -222,6 +281,9 @@ class ProcessGraph:
         return code
 
     def stop_all(self) -> dict[str, int]:
+        self._supervising.set()
+        if self._supervisor is not None:
+            self._supervisor.join()
         return {name: self.stop(name) for name in list(self.procs)}
 
     def __enter__(self) -> "ProcessGraph":

@@ -17,6 +17,15 @@ message), the arm did not arrive in time, joint states went stale: nothing furth
 `ERROR rejected: …` (envelope, busy, no fresh joint state or depth frame: nothing was sent). It
 subscribes to /ocmpc/push only once it has joint states (and a depth frame with its camera, for the
 start check, and the controller's action server): a push that reaches it can be executed.
+
+A managed (lifecycle) node: only an **active** executor moves the arm. Unconfigured it takes no
+pushes; inactive it answers each one `WARN not executed: executor inactive` and sends nothing;
+deactivating it mid-push cancels the controller's goal (the arm stops where it is) and answers the
+push `not executed: executor deactivated mid-push`; cleanup stops taking pushes. `autostart`
+(default true) configures and activates it at start, and so again after a respawn; with
+`autostart:=false` a lifecycle manager or `ros2 lifecycle set /push_executor configure` then
+`activate` does. It listens to joint states, frames and keep-out zones in every state (the latest
+of each is what a push needs once it is active).
 """
 
 from __future__ import annotations
@@ -30,7 +39,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseArray
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.action import ActionClient
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory
@@ -66,10 +75,16 @@ from .start_check import StartCheckConfig, StartOnObject, StartUnknown
 CONTROLLER = topics.JOINT_TRAJECTORY.rsplit("/", 1)[0]
 
 
-class PushExecutorNode(Node):
+INACTIVE = "executor inactive"
+
+
+class PushExecutorNode(LifecycleNode):
     def __init__(self) -> None:
         super().__init__("push_executor")
         d, c = self.declare_parameter, ExecutorConfig()
+        d("autostart", True, ParameterDescriptor(
+            description="configure and activate at start (and so after a respawn); false: wait "
+                        "for a lifecycle manager", read_only=True))
         d("speed_ratio", c.speed_ratio, float_range("share of the joint velocity limits", 0.05, 1))
         d("arrival_tolerance_rad", c.arrival_tolerance_rad,
           float_range("parked when every joint is this close", 1e-4, 0.2))
@@ -136,6 +151,7 @@ class PushExecutorNode(Node):
         if check is not None:
             subscribe_camera_stream(self, Image, topics.DEPTH_IMAGE, self._on_depth)
         self.stale_watch = StaleWatch()
+        self.configured = self.active = False  # the lifecycle state, as the callbacks set it
         self.create_timer(0.05, self._watch)
         self.answers = {"done": 0, "not executed": 0, "rejected": 0}
         self.last_answer = ""
@@ -145,11 +161,64 @@ class PushExecutorNode(Node):
             if self.interface == "action" else [])
         self.get_logger().info(f"push executor started: {config}; takes pushes once it has "
                                f"{', '.join(needs)}")
+        if p("autostart"):
+            self.trigger_configure()
+            self.trigger_activate()
+
+    # ---- lifecycle ----------------------------------------------------------------------------
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.configured = True  # pushes are taken (answered) once they could be executed
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.active = True
+        self.get_logger().info("push executor active: pushes move the arm")
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.active = False
+        self._stop_push("executor deactivated mid-push")
+        self.get_logger().info(f"push executor inactive: pushes are answered '{INACTIVE}'")
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.configured = False
+        if self.push_subscription is not None:
+            self.destroy_subscription(self.push_subscription)
+            self.push_subscription = None
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.active = False
+        self._stop_push("executor shut down mid-push")
+        return TransitionCallbackReturn.SUCCESS
+
+    def _stop_push(self, reason: str) -> None:
+        """Stop the running push where the arm is and answer it `not executed: reason`."""
+        if self.push is None:
+            return
+        if self.goal_handle is not None:  # the controller holds the arm on a cancel
+            self.goal_handle.cancel_goal_async()
+            self.goal_handle = None
+        elif self.interface == "topic" and self.q is not None:  # replace it with "stay here"
+            header = Header(frame_id=topics.BASE_FRAME)
+            self.pub_trajectory.publish(trajectory_to_msg(
+                list(JOINT_NAMES), np.array([0.2]), self.q[None], header))
+        self.execution.abandon()
+        self.goal_seq += 1  # whatever that goal still answers is not this push's
+        self.get_logger().warning(f"push not executed: {reason}")
+        self._answer(self.push, DiagnosticStatus.WARN, f"not executed: {reason}")
+        self.push = self.parked_at = None
 
     def _health(self):
         age, stale = self._age(), self.execution.config.stale_s
         values = {"joint_state_age_s": min(age, 1e9), "executing": self.push is not None,
                   **self.answers, "last_answer": self.last_answer}
+        if not self.configured:
+            return DiagnosticStatus.WARN, "unconfigured (lifecycle): takes no pushes", values
+        if not self.active:
+            return DiagnosticStatus.WARN, f"inactive (lifecycle): pushes answered '{INACTIVE}'", \
+                values
         if self.q is None:
             return DiagnosticStatus.WARN, f"waiting for {topics.JOINT_STATES}", values
         if self.interface == "action" and not self.follow.server_is_ready():
@@ -157,6 +226,9 @@ class PushExecutorNode(Node):
             return DiagnosticStatus.WARN, waiting, values
         if age > stale and self.stale_watch.stale:  # as the watch judged it, not this timer
             return DiagnosticStatus.WARN, f"joint states {age:.1f} s old (stalled?)", values
+        if self.push_subscription is None:
+            return DiagnosticStatus.WARN, f"not taking pushes yet: waiting for " \
+                f"{', '.join(self._missing())}", values
         return DiagnosticStatus.OK, "executing a push" if self.push else "ready", values
 
     def _age(self) -> float:
@@ -187,6 +259,10 @@ class PushExecutorNode(Node):
             raise NotStarted(f"depth frame unreadable: {exc}") from exc
 
     def _on_push(self, msg: PoseArray) -> None:
+        if not self.active:
+            self.get_logger().warning(f"push not executed: {INACTIVE}")
+            self._answer(msg, DiagnosticStatus.WARN, f"not executed: {INACTIVE}")
+            return
         now, q_start = time.monotonic(), self.q
         try:
             start, end = push_from_msg(msg, topics.BASE_FRAME)
@@ -247,15 +323,22 @@ class PushExecutorNode(Node):
         self._answer(self.push, DiagnosticStatus.WARN, f"not executed: {outcome}")
         self.push = None
 
+    def _missing(self) -> list[str]:
+        """What a push would need and is not here yet."""
+        missing = [] if self.q is not None else ["joint states"]
+        if self.needs_depth and self.depth is None:
+            missing.append("a depth frame")
+        elif self.needs_depth and not self.depth_camera.ready:
+            missing += self.depth_camera.missing()
+        if self.interface == "action" and not self.follow.server_is_ready():
+            missing.append(f"the controller's {self.action_name} action")
+        return missing
+
     def _take_pushes_when_ready(self) -> None:
         """Subscribe to /ocmpc/push once a push could be executed (joint states, and the depth
         frame the start check needs): the planner starts no episode before its pushes reach an
         executor (push_subscribers), so none is refused for a driver still being discovered."""
-        if self.push_subscription is not None or self.q is None:
-            return
-        if self.needs_depth and (self.depth is None or not self.depth_camera.ready):
-            return
-        if self.interface == "action" and not self.follow.server_is_ready():
+        if self.push_subscription is not None or not self.configured or self._missing():
             return
         self.push_subscription = self.create_subscription(PoseArray, topics.PUSH, self._on_push,
                                                           qos.RELIABLE_QOS)
