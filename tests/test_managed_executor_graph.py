@@ -1,7 +1,8 @@
 """push_executor as a managed (lifecycle) node, over DDS with the simulated arm: unconfigured it
 takes no pushes, inactive it answers each one and moves nothing, deactivated mid-push it stops the
 arm and answers, active it pushes; killed, it is respawned (ProcessGraph's supervision, as
-launch's respawn), activates itself (autostart) and serves the next push."""
+launch's respawn) and, configured and activated again, serves the next push; while a second node
+publishes on the push topic it rejects every push, naming it, and serves again once it left."""
 
 import numpy as np
 import pytest
@@ -121,6 +122,26 @@ def test_only_an_active_executor_moves_the_arm_and_a_respawned_one_serves_again(
             _transition(probe, Transition.TRANSITION_ACTIVATE)
             probe.spin_until(lambda: _health(probe).startswith("ready"), 60,
                              "the respawned executor ready")
+            # a second node publishing on the push topic (a stray script): every push rejected,
+            # naming it, nothing moves; served again once it has left
+            stray = Probe(g.domain_id, "stray_script")
+            try:
+                stray.node.create_publisher(PoseArray, topics.PUSH, qos.RELIABLE_QOS)
+                probe.spin_until(lambda: probe.node.count_publishers(topics.PUSH) >= 2, 30,
+                                 "the stray publisher")
+                probe.spin(1.0)  # the executor's own view of the graph
+                q0 = _q(probe)
+                status = push(away, away + [0.04, 0.0])
+                assert (status.level, status.message) == (
+                    DiagnosticStatus.ERROR, "rejected: 2 nodes publish on /ocmpc/push: "
+                    "/stray_script, /test_probe (one planner at a time)"), status
+                probe.spin(1.0)
+                assert np.abs(_q(probe) - q0).max() < 1e-3, "the arm moved beside a stray"
+            finally:
+                stray.close()
+            probe.spin_until(lambda: probe.node.count_publishers(topics.PUSH) == 1, 30,
+                             "the stray publisher leaving")
+            probe.spin(1.0)
             status = push(away, away + [0.04, 0.0])
             assert (status.level, status.message) == (DiagnosticStatus.OK, "done"), (
                 status, g.log("push_executor")[-3000:])

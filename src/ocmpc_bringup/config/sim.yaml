@@ -106,6 +106,9 @@
     # configure and activate at start (and so after a respawn); false: wait for a lifecycle
     # manager
     autostart: true
+    # the full name of the one node that may publish pushes (e.g. /planner); while another
+    # does, pushes are rejected; '': whichever one node publishes
+    planner: ''
     # share of the joint velocity limits
     speed_ratio: 0.3
     # parked when every joint is this close

@@ -26,6 +26,11 @@ push `not executed: executor deactivated mid-push`; cleanup stops taking pushes.
 `autostart:=false` a lifecycle manager or `ros2 lifecycle set /push_executor configure` then
 `activate` does. It listens to joint states, frames and keep-out zones in every state (the latest
 of each is what a push needs once it is active).
+
+One planner at a time: while another node than `planner` (its full name; "": whichever one node
+publishes) publishes on /ocmpc/push, as DDS reports the topic's publishers, every push is answered
+`ERROR rejected: /other_node also publishes on /ocmpc/push` and nothing moves, until it leaves. A
+guard against mistakes (a second planner, a stray script), not against attackers: that is SROS2's.
 """
 
 from __future__ import annotations
@@ -103,6 +108,10 @@ class PushExecutorNode(LifecycleNode):
         d("controller_interface", "action", ParameterDescriptor(
             description="action: FollowJointTrajectory (the controller's result decides); topic: "
                         "the controller's JointTrajectory topic (joint states decide)"))
+        d("planner", "", ParameterDescriptor(
+            description="the full name of the one node that may publish pushes (e.g. /planner); "
+                        "while another does, pushes are rejected; '': whichever one node "
+                        "publishes", read_only=True))
         d("table_z", 0.0, float_range("table top height in base (m)", -1.0, 2.0))
         s = StartCheckConfig()
         d("start_check", True, ParameterDescriptor(
@@ -126,6 +135,8 @@ class PushExecutorNode(LifecycleNode):
             raise ValueError(f"parameter 'controller_interface' must be action or topic, got "
                              f"'{self.interface}'")
         self.depth_max_age_s = float(p("depth_max_age_s"))
+        self.planner = str(p("planner"))
+        self.push_topic = topics.resolved(topics.PUSH, self.get_namespace())
         self.depth: Image | None = None  # the latest depth frame (decoded only for a push)
         self.depth_at = 0.0
         self.depth_camera = CameraSubscription(self, topics.DEPTH_INFO)
@@ -265,6 +276,7 @@ class PushExecutorNode(LifecycleNode):
             return
         now, q_start = time.monotonic(), self.q
         try:
+            self._one_planner()
             start, end = push_from_msg(msg, topics.BASE_FRAME)
             self.keep_out.check(start, end)
             motion = self.execution.start(start, end, q_start, self._age(), now,
@@ -322,6 +334,19 @@ class PushExecutorNode(LifecycleNode):
         self.get_logger().error(f"push not executed: {outcome}")
         self._answer(self.push, DiagnosticStatus.WARN, f"not executed: {outcome}")
         self.push = None
+
+    def _one_planner(self) -> None:
+        """PushRejected while a node other than the planner publishes pushes (DDS's view)."""
+        names = sorted({f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                        for i in self.get_publishers_info_by_topic(self.push_topic)})
+        if not self.planner:
+            if len(names) > 1:
+                raise PushRejected(f"{len(names)} nodes publish on {self.push_topic}: "
+                                   f"{', '.join(names)} (one planner at a time)")
+            return
+        if others := [n for n in names if n != self.planner]:
+            verb = "publishes" if len(others) == 1 else "publish"
+            raise PushRejected(f"{', '.join(others)} also {verb} on {self.push_topic}")
 
     def _missing(self) -> list[str]:
         """What a push would need and is not here yet."""
