@@ -96,3 +96,30 @@ def test_a_missing_answer_expires_the_push_once_the_timeout_passed():
     assert not pending.in_flight and not pending.expired(200.0)
     with pytest.raises(ValueError, match="push_timeout_s must be positive"):
         PendingPush(timeout_s=0.0)
+
+
+def test_a_pusher_names_every_other_node_that_publishes_pushes():
+    from types import SimpleNamespace
+
+    from ocmpc_core.node_runtime import other_push_publisher, push_publishers
+
+    class Node:  # what rclpy's Node answers, for a planner in /cell_a beside a stray script
+        def __init__(self, publishers):
+            self.publishers, self.asked = publishers, []
+
+        def get_namespace(self):
+            return "/cell_a"
+
+        def get_name(self):
+            return "planner"
+
+        def get_publishers_info_by_topic(self, topic):
+            self.asked.append(topic)
+            return [SimpleNamespace(node_namespace=ns, node_name=n) for ns, n in self.publishers]
+
+    alone = Node([("/cell_a", "planner"), ("/cell_a", "planner")])  # two publishers, one node
+    assert other_push_publisher(alone) is None and alone.asked == ["/cell_a/ocmpc/push"]
+    beside = Node([("/cell_a", "planner"), ("/", "stray_script")])
+    assert push_publishers(beside) == ["/cell_a/planner", "/stray_script"]
+    assert other_push_publisher(beside).startswith(
+        "not pushing: /stray_script also publishes on /cell_a/ocmpc/push")

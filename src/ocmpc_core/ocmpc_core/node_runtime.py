@@ -148,6 +148,25 @@ def missing_push_subscribers(publisher, wanted: int) -> str | None:
             f"{topics.PUSH} matched (parameter push_subscribers)")
 
 
+def push_publishers(node: Node) -> list[str]:
+    """The full names of the nodes that publish on the push topic, as DDS reports them (rclpy's
+    message info names no publisher, so a push cannot say who sent it)."""
+    topic = topics.resolved(topics.PUSH, node.get_namespace())
+    return sorted({f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                   for i in node.get_publishers_info_by_topic(topic)})
+
+
+def other_push_publisher(node: Node) -> str | None:
+    """Why a pusher must not start: another node publishes pushes too (one planner at a time);
+    None when none does."""
+    me = f"{node.get_namespace().rstrip('/')}/{node.get_name()}"
+    if others := [n for n in push_publishers(node) if n != me]:
+        return (f"not pushing: {', '.join(others)} also publish{'es' if len(others) == 1 else ''}"
+                f" on {topics.resolved(topics.PUSH, node.get_namespace())} (one planner at a "
+                "time: stop it first)")
+    return None
+
+
 def declare_push_timeout(node: Node, on_timeout: str) -> float:
     """`push_timeout_s`: how long a node waits for a push's /ocmpc/push/status before it does
     `on_timeout` (its own decision); one default and range for every node that waits."""

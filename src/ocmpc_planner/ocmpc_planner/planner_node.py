@@ -21,6 +21,7 @@ from ocmpc_core.node_runtime import (
     CameraSubscription,
     NodeDiagnostics,
     missing_push_subscribers,
+    other_push_publisher,
     run_node,
 )
 from ocmpc_core.pose_messages import msg_to_poses, push_to_msg
@@ -120,6 +121,9 @@ class PlannerNode(Node):
             return
         if waiting := missing_push_subscribers(self.pub_push, self.settings.push_subscribers):
             self.get_logger().info(waiting, throttle_duration_sec=10.0)  # no executor yet
+            return
+        if beside := other_push_publisher(self):  # a second planner, a stray script
+            self.get_logger().error(beside, throttle_duration_sec=10.0)
             return
         try:
             camera, size = self.camera.model(), self.model.config.image_size

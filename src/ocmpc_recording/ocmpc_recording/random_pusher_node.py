@@ -36,6 +36,7 @@ from ocmpc_core.node_runtime import (
     float_range,
     int_range,
     missing_push_subscribers,
+    other_push_publisher,
     run_node,
     subscribe_camera_stream,
 )
@@ -196,6 +197,9 @@ class RandomPusherNode(Node):
             return
         if waiting := missing_push_subscribers(self.pub_push, self.push_subscribers):
             self._say(DiagnosticStatus.WARN, waiting)
+            return
+        if beside := other_push_publisher(self):  # the planner still running, a second pusher
+            self._say(DiagnosticStatus.ERROR, beside)
             return
         if self.depth is None or not at_or_after(self._depth_s(), self.after_s) \
                 or not self.camera.ready:

@@ -56,6 +56,7 @@ from ocmpc_core.node_runtime import (
     CameraSubscription,
     NodeDiagnostics,
     float_range,
+    push_publishers,
     run_node,
     subscribe_camera_stream,
 )
@@ -337,8 +338,7 @@ class PushExecutorNode(LifecycleNode):
 
     def _one_planner(self) -> None:
         """PushRejected while a node other than the planner publishes pushes (DDS's view)."""
-        names = sorted({f"{i.node_namespace.rstrip('/')}/{i.node_name}"
-                        for i in self.get_publishers_info_by_topic(self.push_topic)})
+        names = push_publishers(self)
         if not self.planner:
             if len(names) > 1:
                 raise PushRejected(f"{len(names)} nodes publish on {self.push_topic}: "
