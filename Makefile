@@ -21,7 +21,7 @@ WS := source $(INSTALL)/setup.bash
 export MUJOCO_GL := egl
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: all bootstrap build lint test test-fast demo train-recorded bench bench-report bench-flow bench-recorded bench-arm bench-camera bench-demo bench-cell bench-perception bench-cem bench-ik bench-ray bench-indirect bench-ceiling bench-models train train-paper clean
+.PHONY: all bootstrap build lint test test-fast demo soak train-recorded bench bench-report bench-flow bench-recorded bench-arm bench-camera bench-demo bench-cell bench-perception bench-cem bench-ik bench-ray bench-indirect bench-ceiling bench-models train train-paper clean
 all: test
 
 bootstrap: $(VENV)/.installed
@@ -318,6 +318,12 @@ bench-ik: build
 
 bench-cem: build
 	$(WS) && scripts/ros2run ocmpc_evaluation bench_cem --doc docs/speed.md
+
+# the simulated cell left alone (docs/soak.md): episodes and recording with the arm, a fault every
+# 2 min, respawned nodes; SOAK_MINUTES=120 for hours. Report: out/soak/soak.json, soak.png
+SOAK_MINUTES ?= 5
+soak: build
+	$(WS) && scripts/ros2run ocmpc_evaluation soak --minutes $(SOAK_MINUTES) --out out/soak
 
 # benchmark episodes as Ray tasks against local worker processes (docs/cluster.md; RAY=HOST:PORT
 # measures a running cluster instead of a new local instance)

@@ -32,6 +32,7 @@ setup(
             'imp_plan_probe = ocmpc_evaluation.imp_plan_probe:main',
             'bench_ik = ocmpc_evaluation.bench_ik:main',
             'bench_ray = ocmpc_evaluation.bench_ray:main',
+            'soak = ocmpc_evaluation.soak:main',
         ],
     },
 )

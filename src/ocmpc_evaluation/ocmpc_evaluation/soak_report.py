@@ -1,0 +1,84 @@
+"""What a soak run measured, reduced to its figures (no rclpy: tested on its own): every push and
+its answers, each process's resident memory over time, frame -> push latency, and the faults with
+how long until the cell pushed again."""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class PushLedger:
+    """Every push seen on the push topic (by header stamp) and every answer naming one."""
+
+    sent: dict[float, float] = field(default_factory=dict)  # push stamp -> when seen (monotonic)
+    answers: dict[float, list[str]] = field(default_factory=dict)  # push stamp -> outcomes
+
+    def push(self, stamp_s: float, at_s: float) -> None:
+        self.sent.setdefault(round(stamp_s, 6), at_s)
+
+    def answer(self, stamp_s: float, outcome: str) -> None:
+        self.answers.setdefault(round(stamp_s, 6), []).append(outcome)
+
+    def counts(self, now_s: float, in_flight_s: float,
+               faults_at_s: list[float] = ()) -> dict[str, int]:
+        """sent, answered (once or more), lost (no answer after `in_flight_s` though no fault
+        came while it was in flight), cut_by_fault (no answer, and a fault came then: a killed
+        executor answers nothing), duplicated (answered more than once), and the first answers
+        by outcome."""
+        answered = [s for s in self.sent if s in self.answers]
+        unanswered = [at for s, at in self.sent.items()
+                      if s not in self.answers and now_s - at > in_flight_s]
+        cut = [at for at in unanswered if any(at <= f <= at + in_flight_s for f in faults_at_s)]
+        outcomes = Counter(self.answers[s][0] for s in answered)
+        return {"sent": len(self.sent), "answered": len(answered),
+                "lost": len(unanswered) - len(cut), "cut_by_fault": len(cut),
+                "duplicated": sum(len(self.answers[s]) > 1 for s in answered),
+                "unknown_answers": sum(s not in self.sent for s in self.answers),
+                **{f"answered_{k.replace(' ', '_')}": v for k, v in outcomes.items()}}
+
+
+def memory_slope_mb_per_h(times_s: np.ndarray, rss_mb: np.ndarray, skip_s: float) -> float | None:
+    """Least-squares slope of resident memory after the first `skip_s` (warm-up: imports, the
+    compile, caches); None with fewer than 3 samples or under a minute of them."""
+    t, m = np.asarray(times_s, float), np.asarray(rss_mb, float)
+    keep = t >= t[0] + skip_s if len(t) else t.astype(bool)
+    t, m = t[keep], m[keep]
+    if len(t) < 3 or t[-1] - t[0] < 60.0:
+        return None
+    return float(np.polyfit(t / 3600.0, m, 1)[0])
+
+
+def latency_windows(times_s: np.ndarray, latency_ms: np.ndarray, window_s: float,
+                    start_s: float) -> list[dict]:
+    """p50 / p99 of frame -> push latency per window of `window_s` from `start_s`."""
+    t, v = np.asarray(times_s, float), np.asarray(latency_ms, float)
+    out = []
+    if not len(t):
+        return out
+    for k in range(int((t.max() - start_s) // window_s) + 1):
+        lo = start_s + k * window_s
+        w = v[(t >= lo) & (t < lo + window_s)]
+        if len(w):
+            out.append({"from_min": round(k * window_s / 60.0, 1), "pushes": int(len(w)),
+                        "p50_ms": float(np.percentile(w, 50)),
+                        "p99_ms": float(np.percentile(w, 99))})
+    return out
+
+
+def recovery_s(fault_at_s: float, done_at_s: list[float]) -> float | None:
+    """Seconds from a fault to the first push answered done after it (None: none came)."""
+    after = [t for t in done_at_s if t > fault_at_s]
+    return min(after) - fault_at_s if after else None
+
+
+def summary_line(counts: dict[str, int], faults: int, recovered: int,
+                 worst_slope: float | None) -> str:
+    """The report's last line, for scripts."""
+    slope = "n/a" if worst_slope is None else f"{worst_slope:.1f}"
+    return (f"soak: {counts['sent']} pushes, lost {counts['lost']}, duplicated "
+            f"{counts['duplicated']}, faults {faults}, recovered {recovered}, worst memory slope "
+            f"{slope} MB/h")
