@@ -221,6 +221,17 @@ def test_without_an_answer_the_timeout_observes_frames_after_the_push():
     assert episode.push_answered(answer(106.0, 100.0), 106.0) is Verdict.IGNORED
 
 
+def test_a_push_given_up_when_its_executor_left_observes_frames_after_it_at_once():
+    episode = PushEpisode(ScriptedController([0.3, 0.2]), EpisodeConfig(push_timeout_s=30.0))
+    episode.start(IMG, PX[:1], IMG, PX[:1])
+    assert not episode.give_up_push()  # nothing in flight
+    episode.plan(now_s=100.0)
+    episode.push_sent(100.0, now_s=100.0)
+    assert episode.give_up_push() and episode.phase == OBSERVING  # 1 s later, not 30
+    assert not episode.wants(99.0) and episode.wants(100.0)
+    assert not episode.give_up_push() and not episode.timed_out(200.0)  # only once
+
+
 def test_events_out_of_order_are_refused():
     episode = PushEpisode(ScriptedController([0.3]))
     with pytest.raises(RuntimeError, match="plan"):

@@ -36,6 +36,7 @@ from ocmpc_bringup.process_graph import ProcessGraph, isolated_ros_env
 from .soak_report import (
     PushLedger,
     latency_windows,
+    memory_growth_mb,
     memory_slope_mb_per_h,
     recovery_s,
     summary_line,
@@ -52,6 +53,7 @@ class Monitor:
 
     def __init__(self, domain_id: int) -> None:
         import rclpy
+        import rclpy.signals
         from diagnostic_msgs.msg import DiagnosticStatus
         from geometry_msgs.msg import PoseArray
 
@@ -61,7 +63,9 @@ class Monitor:
 
         self.rclpy, self.topics = rclpy, topics
         self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
+        # Ctrl-C is the soak's to handle (a report of what ran), not rclpy's
+        rclpy.init(context=self.context, domain_id=domain_id,
+                   signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
         self.node = rclpy.create_node("soak_monitor", context=self.context)
         self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
@@ -154,17 +158,19 @@ def _proc_sample(pid: int) -> tuple[float, float] | None:
 class Soak:
     def __init__(self, out: Path, minutes: float, seed: int, fault_every_s: float,
                  record_pushes: int, episode_timeout_s: float, max_steps: int,
-                 camera: dict) -> None:
+                 camera: dict, quiet_end_s: float = RECOVERY_LIMIT_S) -> None:
+        """`quiet_end_s`: no fault this close to the end, so each one can be seen recovered."""
         self.out, self.seconds = out, 60.0 * minutes
         self.rng = random.Random(seed)
         self.seed, self.fault_every_s, self.record_pushes = seed, fault_every_s, record_pushes
         self.episode_timeout_s, self.max_steps, self.camera = episode_timeout_s, max_steps, camera
+        self.quiet_end_s = quiet_end_s
         self.memory: dict[str, list[tuple[float, float, int]]] = {}  # name -> (t, MB, pid)
         self.cpu: dict[str, dict[int, float]] = {}  # name -> pid -> CPU seconds (per process)
         self.faults: list[dict] = []
         self.episodes: list[dict] = []
         self.recordings: list[dict] = []
-        self.events: list[str] = []
+        self.interrupted = False
 
     # ---- the run ------------------------------------------------------------------------------
     def run(self) -> dict:
@@ -185,11 +191,15 @@ class Soak:
             try:
                 self._sample()
                 cycle = 0
-                while self._left() > 0:
-                    self._episode(cycle)
-                    if self._left() > 0:
-                        self._recording(cycle)
-                    cycle += 1
+                try:
+                    while self._left() > 0:
+                        self._episode(cycle)
+                        if self._left() > 0:
+                            self._recording(cycle)
+                        cycle += 1
+                except KeyboardInterrupt:
+                    self.interrupted = True
+                    print("soak: interrupted; reporting what ran", flush=True)
                 self.mon.spin(5.0)  # the last answers
                 self._sample()
                 return self._report()
@@ -211,7 +221,7 @@ class Soak:
             if now - last_sample >= 10.0:
                 self._sample()
                 last_sample = now
-            if now >= self.next_fault:
+            if now >= self.next_fault and self._left() > self.quiet_end_s:
                 self._fault()
                 self.next_fault = now + self.fault_every_s
         return False
@@ -293,6 +303,7 @@ class Soak:
         counts = self.mon.ledger.counts(time.monotonic(), 60.0,
                                         [f["_at"] for f in self.faults if "skipped" not in f])
         skip = min(600.0, wall / 3)
+        growth = {}  # the most one process of the node grew after the warm-up
         slopes = {}  # each long-lived node's worst slope over one process (a respawn restarts it)
         for name, samples in self.memory.items():
             if name not in LONG_LIVED:
@@ -301,6 +312,8 @@ class Soak:
             per_process = [memory_slope_mb_per_h(t[pids == pid], m[pids == pid], skip)
                            for pid in np.unique(pids)]
             slopes[name] = max((s for s in per_process if s is not None), default=None)
+            growth[name] = max(memory_growth_mb(t[pids == pid], m[pids == pid], skip)
+                               for pid in np.unique(pids))
         for f in self.faults:
             f["recovered_after_s"] = None if "skipped" in f else recovery_s(
                 f.pop("_at"), self.mon.done_at)
@@ -313,10 +326,11 @@ class Soak:
         worst = max((s for s in slopes.values() if s is not None), default=None)
         report = {
             "minutes": round(wall / 60.0, 1), "seed": self.seed, "camera": self.camera,
+            "interrupted": self.interrupted, "fault_every_s": self.fault_every_s,
             "pushes": counts, "episodes": self.episodes, "recordings": self.recordings,
             "recorded_pushes": recorded,
             "executed_pushes": counts.get("answered_done", 0),
-            "memory_slope_mb_per_h": slopes, "memory_skip_s": skip,
+            "memory_slope_mb_per_h": slopes, "memory_growth_mb": growth, "memory_skip_s": skip,
             "memory_mb": {n: [round(v, 1) for v in np.array(s)[:, 1]]
                           for n, s in self.memory.items()},
             "memory_t_s": {n: [round(v, 1) for v in np.array(s)[:, 0]]

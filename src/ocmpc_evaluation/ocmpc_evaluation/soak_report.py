@@ -52,6 +52,13 @@ def memory_slope_mb_per_h(times_s: np.ndarray, rss_mb: np.ndarray, skip_s: float
     return float(np.polyfit(t / 3600.0, m, 1)[0])
 
 
+def memory_growth_mb(times_s: np.ndarray, rss_mb: np.ndarray, skip_s: float) -> float:
+    """Resident memory at the last sample minus the first after `skip_s` (0: too few)."""
+    t, m = np.asarray(times_s, float), np.asarray(rss_mb, float)
+    after = m[t >= t[0] + skip_s] if len(t) else m
+    return float(after[-1] - after[0]) if len(after) >= 2 else 0.0
+
+
 def latency_windows(times_s: np.ndarray, latency_ms: np.ndarray, window_s: float,
                     start_s: float) -> list[dict]:
     """p50 / p99 of frame -> push latency per window of `window_s` from `start_s`."""

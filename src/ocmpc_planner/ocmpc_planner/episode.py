@@ -229,6 +229,13 @@ class PushEpisode:
         """No answer within the timeout: observe any frame taken after the push was sent."""
         if self.phase != EXECUTING or not self.pending.expired(now_s):
             return False
+        return self.give_up_push()
+
+    def give_up_push(self) -> bool:
+        """No answer will come (the executor left with the push in flight): observe any frame
+        taken after the push was sent, as on a timeout; False when no push is in flight."""
+        if self.phase != EXECUTING:
+            return False
         self.phase, self.observe_after_s = OBSERVING, self.pending.sent_s
         return True
 
