@@ -36,11 +36,13 @@ def test_parameters_become_ros_args():
         "associate:=false",
         "-p",
         "forward_model:=x",
+        "--enclave", "/ocmpc/n",  # its SROS2 enclave: ignored until ROS_SECURITY_ENABLE=true
     ]
-    assert NodeSpec("n", "p", "e").ros_args() == []
+    assert NodeSpec("n", "p", "e").ros_args() == ["--enclave", "/ocmpc/n"]
     assert NodeSpec("n", "p", "e", {"correction_model": ""}).ros_args() == [
         "-p",
         "correction_model:=''",
+        "--enclave", "/ocmpc/n",
     ]
 
 
@@ -51,11 +53,12 @@ def test_beside_a_parameter_file_a_nodes_own_values_travel_in_a_file_loaded_afte
     with pytest.raises(ValueError, match="planner: parameters beside a parameter file"):
         spec.ros_args()
     assert spec.ros_args("/logs/planner.params.yaml") == [
-        "--params-file", "/cfg/sim.yaml", "--params-file", "/logs/planner.params.yaml"]
+        "--params-file", "/cfg/sim.yaml", "--params-file", "/logs/planner.params.yaml",
+        "--enclave", "/ocmpc/planner"]
     assert yaml.safe_load(spec.overrides_yaml()) == {
         "/**/planner": {"ros__parameters": {"max_steps": 7, "compile": False}}}
     assert NodeSpec("tracker", "p", "e", params_file="/cfg/sim.yaml").ros_args() == [
-        "--params-file", "/cfg/sim.yaml"]
+        "--params-file", "/cfg/sim.yaml", "--enclave", "/ocmpc/tracker"]
 
 
 def test_the_graph_has_the_five_nodes_with_one_scene():
@@ -188,6 +191,8 @@ def test_the_launch_file_starts_the_demo_graph(monkeypatch):
     assert set(respawned.values()) == {(True, 2.0)}, respawned
     # headless: MuJoCo renders through EGL in the launched processes (no display needed)
     assert all(n["additional_env"]["MUJOCO_GL"] == "egl" for n in nodes)
+    # each in its SROS2 enclave (config/sros2_policy.xml), used once security is enabled
+    assert all(n["ros_arguments"] == ["--enclave", f"/ocmpc/{n['name']}"] for n in nodes)
     gated = ("push_executor", "episode_recorder", "live_view", "goal_publisher", "goal_image")
     assert all(c is None for name, c in conditions.items() if name not in gated)
     # namespace:= puts every node in it
@@ -289,7 +294,8 @@ def test_the_cell_launch_file_starts_the_cell_graph_with_the_kinect_and_controll
     # the same list without launch: what ProcessGraph passes on the command line
     args = {s.name: s.ros_args(f"/tmp/{s.name}.params.yaml")
             for s in cell_graph(namespace="/cell_a")}
-    assert args["segmentation"][-2:] == ["-r", "__ns:=/cell_a"]
+    assert args["segmentation"][-4:] == ["-r", "__ns:=/cell_a", "--enclave",
+                                         "/ocmpc/segmentation"]
     # the shipped file first, then the node's own values in a file of their own (which wins)
     assert args["segmentation"][:4] == ["--params-file", shipped_params(CELL_PARAMS),
                                         "--params-file", "/tmp/segmentation.params.yaml"]

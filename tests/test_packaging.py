@@ -249,10 +249,11 @@ def test_pure_modules_import_without_rclpy():
 
 def test_the_planner_node_stays_plumbing():
     """The episode logic lives in ocmpc_planner.episode; the node only converts and publishes
-    (and logs: the background compile, the first push's latency, the wait for its executor, its
-    /diagnostics entry and its runtime CEM parameters; 150 lines before those)."""
+    (and logs: the background compile, the first push's latency, the wait for its executor and
+    the hold while it is away, its /diagnostics entry and its runtime CEM parameters; 150 lines
+    before those)."""
     node = MODULES["ocmpc_planner.planner_node"]
-    assert len(node.read_text().splitlines()) <= 195
+    assert len(node.read_text().splitlines()) <= 215
     imported = {m for m, _ in imports_of("ocmpc_planner.planner_node", node)}
     assert "ocmpc_planner.episode" in imported
 

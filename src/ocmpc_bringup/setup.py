@@ -28,6 +28,7 @@ setup(
             'params_dump = ocmpc_bringup.params_dump_node:main',
             'live_view = ocmpc_bringup.live_view_node:main',
             'record_pushes = ocmpc_bringup.record_pushes:main',
+            'security_policy = ocmpc_bringup.security_policy:main',
         ],
     },
 )

@@ -13,6 +13,8 @@ from pathlib import Path
 
 from ocmpc_core import topics
 
+from .security_policy import enclave
+
 
 @dataclass(frozen=True)
 class NodeSpec:
@@ -37,9 +39,14 @@ class NodeSpec:
         if self.when and self.unless:
             raise ValueError(f"{self.name}: a node starts on `when` or `unless`, not both")
 
+    @property
+    def enclave(self) -> str:
+        """Its SROS2 enclave (`security_policy`), used while ROS_SECURITY_ENABLE=true."""
+        return enclave(self.name)
+
     def ros_args(self, overrides_file: str | None = None) -> list[str]:
-        """The parameter file, parameters, remaps and namespace as `--ros-args` items:
-        ['--params-file', path, ..., '-r', 'from:=to', ..., '-r', '__ns:=/ns'].
+        """The parameter file, parameters, remaps, namespace and enclave as `--ros-args` items:
+        ['--params-file', path, ..., '-r', 'from:=to', ..., '-r', '__ns:=/ns', '--enclave', e].
 
         Without a parameter file the parameters are '-p name:=value' items. With one, they must
         travel in `overrides_file` (`overrides_yaml()`, loaded after it): rcl applies a file's
@@ -55,7 +62,8 @@ class NodeSpec:
             items += [i for k, v in self.parameters.items()
                       for i in ("-p", f"{k}:={_ros_value(v)}")]
         items += [i for a, b in self.remaps for i in ("-r", f"{a}:={_joined(b)}")]
-        return items + (["-r", f"__ns:={self.namespace}"] if self.namespace else [])
+        items += ["-r", f"__ns:={self.namespace}"] if self.namespace else []
+        return items + ["--enclave", self.enclave]
 
     def overrides_yaml(self) -> str:
         """This node's own parameters as a parameter file section (`/**/<name>`, the pattern the

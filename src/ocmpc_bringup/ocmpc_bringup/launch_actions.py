@@ -1,6 +1,6 @@
 """One way from a node list (`demo_graph.NodeSpec`s) to a ROS 2 launch description, for every
 launch file of the package: each argument with its description (`ros2 launch -s`), each node with
-its parameter file, parameters, arguments, namespace, remaps, condition (Jazzy's
+its parameter file, parameters, arguments, namespace, remaps, enclave, condition (Jazzy's
 `EqualsSubstitution`, not the deprecated `LaunchConfigurationEquals`) and respawn, the graph's
 environment (the shipped Fast DDS profile, MUJOCO_GL=egl). `launch` is imported when called
 (machines without ros2 launch import this module too)."""
@@ -36,6 +36,7 @@ def launch_description(arguments: dict[str, tuple[str, str]],
                 parameters=[spec.params_file, spec.parameters] if spec.params_file
                 else [spec.parameters],
                 arguments=list(spec.arguments),
+                ros_arguments=["--enclave", spec.enclave],  # SROS2 (security_policy)
                 remappings=[(ours, list(theirs) if isinstance(theirs, (list, tuple)) else theirs)
                             for ours, theirs in spec.remaps],
                 output="screen",

@@ -60,6 +60,8 @@ RECORDER_FRAMES_KEY = "frames"  # push_recorder status value: complete frames se
 SCENE_KEY = "scene"  # random_pusher status value: table resets so far (a change ends a video)
 
 SIM_OBJECT_POSES = "sim/object_poses"  # geometry_msgs/PoseArray ground truth, evaluation only
+# geometry_msgs/PoseArray (latched): where the goal publisher put the objects of its goal image
+SIM_GOAL_POSES = "sim/goal_poses"
 SIM_RESET = "sim/reset"  # std_srvs/Trigger
 SIM_ARM_STATUS = "sim/arm/status"  # diagnostic_msgs/DiagnosticStatus: trajectories, link contacts
 # The Sawyer behind ros2_control (the community port's JointTrajectoryController on right_j0..j6)

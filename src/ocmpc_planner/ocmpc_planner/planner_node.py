@@ -32,7 +32,7 @@ from ocmpc_models.weights_file import resolve_weights
 
 from . import planner_messages as messages
 from .background_compile import exit_now_if_compiling
-from .episode import ERROR, EXECUTING, FAILED, PLANNING, PushEpisode, Report
+from .episode import ERROR, FAILED, PLANNING, PushEpisode, Report
 from .mpc import ObjectCentricMPC, compile_in_background
 from .planner_parameters import CEM_RUNTIME, apply_cem_parameter, declare_planner_parameters
 
@@ -47,7 +47,7 @@ class PlannerNode(Node):
         self.gate = compile_in_background(self.model, s.mpc, s.device, start=False)
         self.started_s, self.inputs_since_s = time.perf_counter(), None  # None: first push sent
         self.episode: PushEpisode | None = None
-        self.waiting_report: Report | None = None  # planning held until the executor is back
+        self.held = False  # planning held until the push executor is back
         # camera frames, and the detections the estimate is checked against, by stamp
         self.frames, self.detections = StampBuffer(10), StampBuffer(10)
         self.camera = CameraSubscription(self, topics.VIEW_INFO)  # frames: segmentation's views
@@ -114,15 +114,12 @@ class PlannerNode(Node):
             self._try_start()
         elif self.episode.timed_out(self._now()):
             self.get_logger().warning("no push status in time; replanning from the last estimate")
-        elif (self.episode.phase == EXECUTING and (gone := missing_push_subscribers(
-                self.pub_push, self.settings.push_subscribers)) and self.episode.give_up_push()):
-            # a killed executor answers nothing: not the push timeout's 30 s, but now
-            self.get_logger().warning(f"the push in flight is given up, its executor left "
-                                      f"({gone}); replanning once it is back")
-        elif self.waiting_report is not None and not missing_push_subscribers(
-                self.pub_push, self.settings.push_subscribers):
-            report, self.waiting_report = self.waiting_report, None
-            self._plan(report)
+        elif gone := missing_push_subscribers(self.pub_push, self.settings.push_subscribers):
+            if self.episode.give_up_push():  # a killed executor answers nothing: now, not in 30 s
+                self.get_logger().warning(f"the push in flight is given up: {gone}")
+        elif self.held:  # the executor is back
+            self.held = False
+            self._plan()
 
     def _try_start(self) -> None:
         if not self.camera.ready or None in (self.goal_image, self.goal_objects, self.tracked):
@@ -170,16 +167,14 @@ class PlannerNode(Node):
 
     def _report_and_plan(self, report: Report) -> None:
         self._report(report)
-        self._plan(report)
+        self._plan()
 
-    def _plan(self, report: Report) -> None:
+    def _plan(self) -> None:
         if self.episode.phase != PLANNING:
             return
         if waiting := missing_push_subscribers(self.pub_push, self.settings.push_subscribers):
-            # the executor left (a crash, a restart): the next push waits for it, not sent into
-            # nothing; the watchdog plans once it is back
+            self.held = True  # the executor left (a crash, a restart): planned once it is back
             self.get_logger().warning(waiting, throttle_duration_sec=10.0)
-            self.waiting_report = report
             return
         outcome = self.episode.plan(self._now())
         if isinstance(outcome, Report):  # step skipped (waits for the next estimate) or the end

@@ -26,7 +26,7 @@ from .camera_parameters import declare_camera_parameters, read_camera_parameters
 from .cell_scene import SHAPES
 from .push_cell import PushCell
 
-SIM_GOAL_POSES = "sim/goal_poses"
+SIM_GOAL_POSES = topics.SIM_GOAL_POSES  # where the goal's objects are (ground truth)
 
 
 class GoalPublisherNode(Node):
