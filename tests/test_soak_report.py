@@ -49,3 +49,17 @@ def test_latency_is_given_per_window_and_recovery_from_the_next_done_push():
     assert [x["pushes"] for x in w] == [2, 2, 1] and w[0]["p50_ms"] == 200.0
     assert recovery_s(60.0, [10.0, 75.0, 90.0]) == 15.0
     assert recovery_s(100.0, [10.0, 75.0]) is None
+
+
+def test_recorded_pushes_are_matched_to_executed_ones_by_where_they_went():
+    from ocmpc_evaluation.soak_report import recording_accounting
+
+    pushes = [(0.5, 0.0, 0.55, 0.0), (0.6, 0.1, 0.6, 0.15), (0.7, -0.1, 0.65, -0.1)]
+    episode = [(0.52, 0.02, 0.56, 0.02)]
+    rows = np.array([pushes[0], pushes[1], pushes[1], episode[0], (0.0, 0.0, 0.1, 0.1)],
+                    np.float32)  # float32 as the shards store them
+    got = recording_accounting(pushes, rows, episode)
+    assert got == {"executed": 3, "recorded": 5, "recorded_once": 1,
+                   "recorded_twice_or_more": 1, "not_recorded": 1,
+                   "recorded_from_episodes": 1, "recorded_unmatched": 1}
+    assert recording_accounting([], np.zeros((0, 4)))["not_recorded"] == 0

@@ -38,6 +38,7 @@ from .soak_report import (
     latency_windows,
     memory_growth_mb,
     memory_slope_mb_per_h,
+    recording_accounting,
     recovery_s,
     summary_line,
 )
@@ -75,7 +76,9 @@ class Monitor:
         self.planner_state: str | None = None
 
         def on_push(msg):
-            self.ledger.push(seconds(msg.header.stamp), time.monotonic())
+            start, end = msg.poses[0].position, msg.poses[-1].position
+            self.ledger.push(seconds(msg.header.stamp), time.monotonic(),
+                             (start.x, start.y, end.x, end.y))
 
         def on_answer(msg):
             a = PushAnswer.from_status(msg)
@@ -158,13 +161,14 @@ def _proc_sample(pid: int) -> tuple[float, float] | None:
 class Soak:
     def __init__(self, out: Path, minutes: float, seed: int, fault_every_s: float,
                  record_pushes: int, episode_timeout_s: float, max_steps: int,
-                 camera: dict, quiet_end_s: float = RECOVERY_LIMIT_S) -> None:
+                 camera: dict, quiet_end_s: float = RECOVERY_LIMIT_S,
+                 pushes_per_video: int = 10) -> None:
         """`quiet_end_s`: no fault this close to the end, so each one can be seen recovered."""
         self.out, self.seconds = out, 60.0 * minutes
         self.rng = random.Random(seed)
         self.seed, self.fault_every_s, self.record_pushes = seed, fault_every_s, record_pushes
         self.episode_timeout_s, self.max_steps, self.camera = episode_timeout_s, max_steps, camera
-        self.quiet_end_s = quiet_end_s
+        self.quiet_end_s, self.pushes_per_video = quiet_end_s, pushes_per_video
         self.memory: dict[str, list[tuple[float, float, int]]] = {}  # name -> (t, MB, pid)
         self.cpu: dict[str, dict[int, float]] = {}  # name -> pid -> CPU seconds (per process)
         self.faults: list[dict] = []
@@ -176,8 +180,8 @@ class Soak:
     def run(self) -> dict:
         env = isolated_ros_env()
         logs = self.out / "logs"
-        cell = recording_graph(str(self.out / "recorded"), self.record_pushes, 10, self.seed, 2,
-                               self.camera, "sawyer")
+        cell = recording_graph(str(self.out / "recorded"), self.record_pushes,
+                               self.pushes_per_video, self.seed, 2, self.camera, "sawyer")
         self.specs = {s.name: s for s in cell}
         self.t0 = time.monotonic()
         self.next_fault = self.t0 + self.fault_every_s
@@ -259,9 +263,11 @@ class Soak:
         proc = self.g.start_spec(spec)
         finished = self._wait(lambda: proc.poll() is not None, 60.0 * self.record_pushes)
         code = self.g.stop("random_pusher")
+        self.mon.spin(5.0)  # the last push's answer
         self.recordings.append({"cycle": cycle, "exit": code if finished else "time up",
                                 "pushes": len(self.mon.ledger.sent) - sent0,
-                                "minutes": round((time.monotonic() - started) / 60.0, 2)})
+                                "minutes": round((time.monotonic() - started) / 60.0, 2),
+                                "_window": (started, time.monotonic())})
 
     # ---- faults and samples -------------------------------------------------------------------
     def _fault(self) -> None:
@@ -322,14 +328,17 @@ class Soak:
         recovered = sum(f["recovered_after_s"] is not None
                         and f["recovered_after_s"] <= RECOVERY_LIMIT_S for f in measured)
         lat = np.array(self.mon.latency) if self.mon.latency else np.zeros((0, 2))
-        recorded = self._recorded()
+        executed = [xy for r in self.recordings for xy in self.mon.ledger.done_between(
+            *r.pop("_window"))]
+        everything = self.mon.ledger.done_between(self.t0, time.monotonic())
+        recorded = recording_accounting(executed, self._recorded(),
+                                        [xy for xy in everything if xy not in executed])
         worst = max((s for s in slopes.values() if s is not None), default=None)
         report = {
             "minutes": round(wall / 60.0, 1), "seed": self.seed, "camera": self.camera,
             "interrupted": self.interrupted, "fault_every_s": self.fault_every_s,
             "pushes": counts, "episodes": self.episodes, "recordings": self.recordings,
-            "recorded_pushes": recorded,
-            "executed_pushes": counts.get("answered_done", 0),
+            "recording": recorded,  # executed pushes of the recording phases vs the shards
             "memory_slope_mb_per_h": slopes, "memory_growth_mb": growth, "memory_skip_s": skip,
             "memory_mb": {n: [round(v, 1) for v in np.array(s)[:, 1]]
                           for n, s in self.memory.items()},
@@ -342,12 +351,21 @@ class Soak:
         report["summary"] = summary_line(counts, len(measured), recovered, worst)
         return report
 
-    def _recorded(self) -> int:
-        from ocmpc_core.push_dataset import complete_shards, shard_info
+    def _recorded(self) -> np.ndarray:
+        """[sx, sy, ex, ey] of every push the recorder wrote as executed, from every complete
+        shard (each one read back: a shard that cannot be is a DatasetError here)."""
+        from ocmpc_core.push_dataset import complete_shards, open_shard
 
+        rows = [np.zeros((0, 4))]
         folder = self.out / "recorded"
-        return sum(i.videos * i.steps for i in map(shard_info, complete_shards(folder).values())) \
-            if folder.exists() else 0
+        for path in (complete_shards(folder).values() if folder.exists() else ()):
+            with open_shard(path) as f:
+                actions = f["actions_m"][()]
+                executed = f["executed"][()].astype(bool) if "executed" in f \
+                    else np.ones(actions.shape[:2], bool)
+                f["images"][:, -1]  # the last frame of every video reads back
+            rows.append(actions[executed].reshape(-1, 4))
+        return np.concatenate(rows)
 
 
 def plot(report: dict, path: Path) -> None:

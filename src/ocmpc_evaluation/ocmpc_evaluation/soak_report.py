@@ -16,9 +16,17 @@ class PushLedger:
 
     sent: dict[float, float] = field(default_factory=dict)  # push stamp -> when seen (monotonic)
     answers: dict[float, list[str]] = field(default_factory=dict)  # push stamp -> outcomes
+    where: dict[float, tuple] = field(default_factory=dict)  # push stamp -> (sx, sy, ex, ey) m
 
-    def push(self, stamp_s: float, at_s: float) -> None:
+    def push(self, stamp_s: float, at_s: float, xy: tuple | None = None) -> None:
         self.sent.setdefault(round(stamp_s, 6), at_s)
+        if xy is not None:
+            self.where.setdefault(round(stamp_s, 6), tuple(xy))
+
+    def done_between(self, start_s: float, end_s: float) -> list[tuple]:
+        """Where each push sent in [start_s, end_s] (monotonic) went that was answered done."""
+        return [self.where[s] for s, at in self.sent.items() if start_s <= at <= end_s
+                and s in self.where and self.answers.get(s, [""])[0] == "done"]
 
     def answer(self, stamp_s: float, outcome: str) -> None:
         self.answers.setdefault(round(stamp_s, 6), []).append(outcome)
@@ -39,6 +47,29 @@ class PushLedger:
                 "duplicated": sum(len(self.answers[s]) > 1 for s in answered),
                 "unknown_answers": sum(s not in self.sent for s in self.answers),
                 **{f"answered_{k.replace(' ', '_')}": v for k, v in outcomes.items()}}
+
+
+def recording_accounting(executed: list[tuple], recorded: np.ndarray, others: list[tuple] = (),
+                         tol_m: float = 1e-4) -> dict[str, int]:
+    """The executed pushes of the recording phases against the pushes the recorder wrote as
+    executed (`actions_m` rows [sx, sy, ex, ey], float32 in the shards), matched by where they
+    went: recorded once, more than once, not at all; recorded rows that are `others` (the
+    episodes' pushes: the recorder keeps what any planner does) and rows that match no push."""
+    done = np.asarray(executed, float).reshape(-1, 4)
+    rows = np.asarray(recorded, float).reshape(-1, 4)
+    other = np.asarray(others, float).reshape(-1, 4)
+
+    def matches(pushes: np.ndarray) -> np.ndarray:  # (pushes, rows)
+        return np.abs(pushes[:, None, :] - rows[None, :, :]).max(axis=2) <= tol_m
+
+    mine, theirs = matches(done), matches(other)
+    per_push = mine.sum(axis=1)
+    return {"executed": len(done), "recorded": len(rows),
+            "recorded_once": int((per_push == 1).sum()),
+            "recorded_twice_or_more": int((per_push > 1).sum()),
+            "not_recorded": int((per_push == 0).sum()),
+            "recorded_from_episodes": int((~mine.any(axis=0) & theirs.any(axis=0)).sum()),
+            "recorded_unmatched": int((~mine.any(axis=0) & ~theirs.any(axis=0)).sum())}
 
 
 def memory_slope_mb_per_h(times_s: np.ndarray, rss_mb: np.ndarray, skip_s: float) -> float | None:
