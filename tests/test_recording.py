@@ -77,7 +77,31 @@ def test_unanswered_and_overlapping_pushes_discard_the_video_in_progress():
     assert rec.tick(105.0) is None
     assert "no status" in rec.tick(111.0) and rec.pending is None
     rec.push(2.0, (0.6, 0.0), (0.62, 0.0), now_s=200.0)
-    assert "before the answer" in rec.push(2.5, (0.6, 0.0), (0.62, 0.0), now_s=201.0)
+    # a push sent before the last one's answer: held; the answer's after-frame (taken after the
+    # new push was sent) shows they overlapped, and the video goes
+    assert rec.push(2.5, (0.6, 0.0), (0.62, 0.0), now_s=201.0) is None
+    rec.answered(PushAnswer(Outcome.DONE, 2.0, 3.0))
+    assert "no frame between" in rec.frame(_frame(3.0))[1] and rec.pending is None
+    rec.frame(_frame(4.0))
+    rec.push(4.5, (0.6, 0.0), (0.62, 0.0), now_s=300.0)
+    rec.push(4.6, (0.6, 0.0), (0.62, 0.0), now_s=300.1)
+    assert "before the answer" in rec.push(4.7, (0.6, 0.0), (0.62, 0.0), now_s=300.2)
+
+
+def test_the_next_push_taken_before_the_last_ones_answer_is_kept():
+    """The executor answers (after-frame 2.0), the pusher sees that frame and sends the next
+    push; a busy recorder takes the push before the answer (two topics, no order between them)
+    and the frame after both (segmentation's view comes later): both pushes recorded."""
+    rec = VideoRecorder(2, _camera(), timeout_s=10.0)
+    rec.frame(_frame(1.0))
+    rec.push(1.5, (0.6, 0.0), (0.62, 0.0), now_s=0)
+    assert rec.push(2.5, (0.7, 0.0), (0.72, 0.0), now_s=1.0) is None  # before the answer
+    rec.answered(PushAnswer(Outcome.DONE, 1.5, 2.0))
+    assert rec.frame(_frame(2.0)) == (None, None)  # push 1's after-frame, push 2's before
+    rec.answered(PushAnswer(Outcome.DONE, 2.5, 3.0))
+    video, why = rec.frame(_frame(3.0))
+    assert why is None and video is not None
+    assert np.allclose(video["actions_m"][:, 0, 0], [0.6, 0.7])
 
 
 def test_the_folder_numbers_videos_on_and_drops_a_killed_write(tmp_path):

@@ -75,7 +75,9 @@ class VideoRecorder:
     pushes: list[_Push] = field(default_factory=list)
     last: RecordedFrame | None = None
     pending: _Push | None = None
-    queued: _Push | None = None  # sent while `pending` waits for its after-frame
+    # sent while `pending` waits for its answer or after-frame: topics are not ordered with one
+    # another, so a busy recorder may take the next push before the last one's answer
+    queued: _Push | None = None
 
     def __post_init__(self) -> None:
         if self.pushes_per_video < 1:
@@ -91,8 +93,8 @@ class VideoRecorder:
         """A push was sent; returns why the video in progress was discarded, if it was."""
         reason = None
         new = _Push(stamp_s, np.asarray(start, float), np.asarray(end, float), now_s)
-        if self.pending is not None and self.pending.resume_s is not None and self.queued is None:
-            self.queued = new  # the last push's after-frame is on its way
+        if self.pending is not None and self.queued is None:
+            self.queued = new  # whether it overlapped the last one, that one's frame tells
             return None
         if self.pending is not None:
             reason = f"a new push came before the answer to the last; {self.discard()} pushes lost"
@@ -104,14 +106,15 @@ class VideoRecorder:
         return reason
 
     def answered(self, answer: PushAnswer) -> None:
-        """An executor's status: used if it answers the push held (the queued one first)."""
-        p = self.queued if self.queued is not None else self.pending
-        if p is None or answer.push_s is None or not answer.answers(p.stamp_s) \
-                or p.resume_s is not None:
-            return  # not the push we hold
+        """An executor's status: used if it answers a push held (pending or queued)."""
+        held = [p for p in (self.pending, self.queued) if p is not None and p.resume_s is None
+                and answer.push_s is not None and answer.answers(p.stamp_s)]
+        if not held:
+            return  # not a push we hold
         newest = self.last.stamp_s if self.last is not None else -np.inf
-        p.resume_s = answer.frame_s if answer.frame_s is not None else np.nextafter(newest, np.inf)
-        p.executed = answer.executed
+        held[0].resume_s = answer.frame_s if answer.frame_s is not None \
+            else np.nextafter(newest, np.inf)
+        held[0].executed = answer.executed
 
     def tick(self, now_s: float) -> str | None:
         """Why the video was discarded, if its push went unanswered for `timeout_s`."""
