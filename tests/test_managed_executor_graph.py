@@ -127,9 +127,12 @@ def test_only_an_active_executor_moves_the_arm_and_a_respawned_one_serves_again(
             stray = Probe(g.domain_id, "stray_script")
             try:
                 stray.node.create_publisher(PoseArray, topics.PUSH, qos.RELIABLE_QOS)
-                probe.spin_until(lambda: probe.node.count_publishers(topics.PUSH) >= 2, 30,
-                                 "the stray publisher")
-                probe.spin(1.0)  # the executor's own view of the graph
+                # the executor's own view of the graph (its discovery, not the probe's): its
+                # /diagnostics entry says so before any push
+                health = probe.spin_until(
+                    lambda: (h := _health(probe)).startswith("every push rejected") and h, 30,
+                    "the executor seeing the stray publisher")
+                assert "/stray_script" in health, health
                 q0 = _q(probe)
                 status = push(away, away + [0.04, 0.0])
                 assert (status.level, status.message) == (
@@ -139,9 +142,8 @@ def test_only_an_active_executor_moves_the_arm_and_a_respawned_one_serves_again(
                 assert np.abs(_q(probe) - q0).max() < 1e-3, "the arm moved beside a stray"
             finally:
                 stray.close()
-            probe.spin_until(lambda: probe.node.count_publishers(topics.PUSH) == 1, 30,
-                             "the stray publisher leaving")
-            probe.spin(1.0)
+            probe.spin_until(lambda: _health(probe) == "ready", 30,
+                             "the executor seeing the stray publisher leave")
             status = push(away, away + [0.04, 0.0])
             assert (status.level, status.message) == (DiagnosticStatus.OK, "done"), (
                 status, g.log("push_executor")[-3000:])

@@ -241,6 +241,10 @@ class PushExecutorNode(LifecycleNode):
         if self.push_subscription is None:
             return DiagnosticStatus.WARN, f"not taking pushes yet: waiting for " \
                 f"{', '.join(self._missing())}", values
+        try:
+            self._one_planner()
+        except PushRejected as exc:  # seen before any push is refused
+            return DiagnosticStatus.ERROR, f"every push rejected: {exc}", values
         return DiagnosticStatus.OK, "executing a push" if self.push else "ready", values
 
     def _age(self) -> float:
