@@ -162,13 +162,17 @@ class Soak:
     def __init__(self, out: Path, minutes: float, seed: int, fault_every_s: float,
                  record_pushes: int, episode_timeout_s: float, max_steps: int,
                  camera: dict, quiet_end_s: float = RECOVERY_LIMIT_S,
-                 pushes_per_video: int = 10) -> None:
-        """`quiet_end_s`: no fault this close to the end, so each one can be seen recovered."""
+                 pushes_per_video: int = 10, faults: list[str] | None = None) -> None:
+        """`quiet_end_s`: no fault this close to the end, so each one can be seen recovered.
+        `faults`: their order (default: every kind of FAULTS, shuffled by the seed)."""
         self.out, self.seconds = out, 60.0 * minutes
         self.rng = random.Random(seed)
         self.seed, self.fault_every_s, self.record_pushes = seed, fault_every_s, record_pushes
         self.episode_timeout_s, self.max_steps, self.camera = episode_timeout_s, max_steps, camera
         self.quiet_end_s, self.pushes_per_video = quiet_end_s, pushes_per_video
+        if unknown := set(faults or ()) - set(FAULTS):
+            raise ValueError(f"unknown faults {sorted(unknown)} (known: {', '.join(FAULTS)})")
+        self.faults_asked = faults
         self.memory: dict[str, list[tuple[float, float, int]]] = {}  # name -> (t, MB, pid)
         self.cpu: dict[str, dict[int, float]] = {}  # name -> pid -> CPU seconds (per process)
         self.faults: list[dict] = []
@@ -185,8 +189,9 @@ class Soak:
         self.specs = {s.name: s for s in cell}
         self.t0 = time.monotonic()
         self.next_fault = self.t0 + self.fault_every_s
-        self.fault_order = list(FAULTS)
-        self.rng.shuffle(self.fault_order)
+        self.fault_order = list(self.faults_asked or FAULTS)
+        if self.faults_asked is None:
+            self.rng.shuffle(self.fault_order)
         with ProcessGraph(logs, env, respawn=True) as g:
             self.g = g
             for name in LONG_LIVED:

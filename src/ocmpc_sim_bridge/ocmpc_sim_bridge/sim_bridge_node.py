@@ -93,6 +93,9 @@ class SimBridgeNode(Node):
             description="fault injection for tests: answer every push 'done' and move nothing"))
         self.declare_parameter("fault_reject_trajectories", False, ParameterDescriptor(
             description="fault injection for tests (robot:=sawyer): refuse every trajectory"))
+        # the fault switches are read at each use: settable while the bridge runs (the soak)
+        self.runtime_parameters = {n: lambda _value: None
+                                   for n in ("fault_ignore_pushes", "fault_reject_trajectories")}
         d = ControllerDefaults()
         self.declare_parameter("controller_path_tolerance_rad", d.path_rad, float_range(
             "robot:=sawyer, FollowJointTrajectory: path tolerance of a goal that gives none "
