@@ -63,3 +63,34 @@ def test_recorded_pushes_are_matched_to_executed_ones_by_where_they_went():
                    "recorded_twice_or_more": 1, "not_recorded": 1,
                    "recorded_from_episodes": 1, "recorded_unmatched": 1}
     assert recording_accounting([], np.zeros((0, 4)))["not_recorded"] == 0
+
+
+def test_a_report_reads_as_lines_for_its_page():
+    from ocmpc_evaluation.soak_report import report_lines
+
+    report = {
+        "summary": "soak: 3 pushes, lost 0, duplicated 0, faults 2, recovered 1, worst memory "
+                   "slope 1.0 MB/h", "minutes": 2.0, "seed": 0, "camera": {}, "fault_every_s": 60,
+        "commit": "abc1234", "weights": {"forward_in": "00ff"}, "command": "ros2 run x soak",
+        "pushes": {"sent": 3, "answered": 3, "lost": 0, "cut_by_fault": 0, "duplicated": 0,
+                   "answered_done": 2, "answered_not_executed": 1},
+        "episodes": [{"end": "done"}, {"end": "timeout"}], "recordings": [{}],
+        "recording": {"executed": 2, "recorded": 2, "recorded_once": 2,
+                      "recorded_twice_or_more": 0, "not_recorded": 0,
+                      "recorded_from_episodes": 0, "recorded_unmatched": 0},
+        "faults": [{"fault": "kill:planner", "recovered_after_s": 3.5},
+                   {"fault": "stall_camera", "recovered_after_s": None}],
+        "memory_slope_mb_per_h": {"planner": 1.0, "tracker": None},
+        "memory_growth_mb": {"planner": 0.5}, "latency_windows": [
+            {"from_min": 0.0, "pushes": 3, "p50_ms": 100.0, "p99_ms": 200.0}],
+        "cpu_s": {"planner": 12.0}, "restarts": {"planner": 1},
+    }
+    text = "\n".join(report_lines(report))
+    assert text.startswith(report["summary"])
+    for said in ("commit abc1234", "forward_in 00ff", "command: ros2 run x soak",
+                 "done 2, not executed 1", "episodes: 2 (done 1, timeout 1)",
+                 "recorded once 2, twice or more 0, not recorded 0",
+                 "fault kill:planner: 1x, a push done after 3.5-3.5 s",
+                 "fault stall_camera: 1x, no push within the run after 1", "planner 1.0 (0.5)",
+                 "0' 100 / 200 (3)", "restarts: planner 1"):
+        assert said in text, said

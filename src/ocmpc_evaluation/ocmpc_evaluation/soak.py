@@ -33,6 +33,7 @@ import numpy as np
 from ocmpc_bringup.demo_graph import NodeSpec, recording_graph
 from ocmpc_bringup.process_graph import ProcessGraph, isolated_ros_env
 
+from .measurement_doc import MeasurementLog
 from .soak_report import (
     PushLedger,
     latency_windows,
@@ -40,6 +41,7 @@ from .soak_report import (
     memory_slope_mb_per_h,
     recording_accounting,
     recovery_s,
+    report_lines,
     summary_line,
 )
 
@@ -354,6 +356,7 @@ class Soak:
             "faults": self.faults, "recovered": recovered, "restarts": dict(self.g.restarts),
         }
         report["summary"] = summary_line(counts, len(measured), recovered, worst)
+        report["commit"], report["weights"] = _commit(), _weights_digests()
         return report
 
     def _recorded(self) -> np.ndarray:
@@ -371,6 +374,29 @@ class Soak:
                 f["images"][:, -1]  # the last frame of every video reads back
             rows.append(actions[executed].reshape(-1, 4))
         return np.concatenate(rows)
+
+
+def _commit() -> str:
+    """The checkout the soak was started in (`make soak` runs from it), if it is one."""
+    import subprocess
+
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                              text=True, timeout=10, check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "not a git checkout"
+
+
+def _weights_digests() -> dict[str, str]:
+    """sha256 (16 hex digits) of the weights the graph's nodes load by default (sim.yaml)."""
+    import hashlib
+
+    from ocmpc_models.weights_file import resolve_weights, weights_paths
+
+    return {name: hashlib.sha256(weights_paths(resolve_weights(name, package))[0]
+                                 .read_bytes()).hexdigest()[:16]
+            for name, package in (("forward_in", "ocmpc_planner"),
+                                  ("correction", "ocmpc_perception"))}
 
 
 def plot(report: dict, path: Path) -> None:
@@ -408,7 +434,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--episode-timeout", type=float, default=600.0, help="seconds an episode")
     ap.add_argument("--max-steps", type=int, default=20, help="push budget of an episode")
     ap.add_argument("--camera", default=None, help="sim camera preset (default: Kinect V2 qhd)")
+    ap.add_argument("--doc", default=None,
+                    help="write the report's figures into this page's 'soak' section")
+    ap.add_argument("--report", default=None, metavar="SOAK_JSON",
+                    help="run nothing: the figures of this earlier report (with --doc: its page)")
     a = ap.parse_args(argv)
+    log = MeasurementLog("soak", "The simulated cell left alone, with faults", argv)
+    if a.report:
+        for line in report_lines(json.loads(Path(a.report).read_text())):
+            log.print(line)
+        log.write(a.doc)
+        return 0
     if a.minutes <= 0 or a.fault_every <= 0 or a.record_pushes < 1:
         print("soak: --minutes and --fault-every > 0, --record-pushes >= 1", file=sys.stderr)
         return 2
@@ -418,9 +454,13 @@ def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     report = Soak(out, a.minutes, a.seed, a.fault_every, a.record_pushes, a.episode_timeout,
                   a.max_steps, camera).run()
+    report["command"] = log.command
     (out / "soak.json").write_text(json.dumps(report, indent=1))
     plot(report, out / "soak.png")
     print(f"soak: wrote {out}/soak.json, soak.png")
+    if a.doc:
+        log.lines = report_lines(report)
+        log.write(a.doc)
     print(report["summary"])
     return 0
 

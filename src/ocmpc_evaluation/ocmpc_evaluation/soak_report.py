@@ -120,3 +120,50 @@ def summary_line(counts: dict[str, int], faults: int, recovered: int,
     return (f"soak: {counts['sent']} pushes, lost {counts['lost']}, duplicated "
             f"{counts['duplicated']}, faults {faults}, recovered {recovered}, worst memory slope "
             f"{slope} MB/h")
+
+
+def report_lines(report: dict) -> list[str]:
+    """What a soak report says, a line each, for its results page (`soak --doc`)."""
+    c, lines = report["pushes"], [report["summary"]]
+    cam = report.get("camera") or {}
+    cut = " (interrupted)" if report.get("interrupted") else ""
+    lines.append(f"ran {report['minutes']} min{cut}, seed {report['seed']}, camera "
+                 f"{cam.get('camera', 'kinect2_qhd')} noise "
+                 f"{cam.get('noise', 'kinect2')}, a fault every {report.get('fault_every_s')} s"
+                 f"; commit {report.get('commit', 'not recorded')}")
+    if command := report.get("command"):
+        lines.append(f"command: {command}")
+    if weights := report.get("weights"):
+        lines.append("weights (sha256): " + ", ".join(f"{k} {v}" for k, v in weights.items()))
+    answered = ", ".join(f"{k[len('answered_'):].replace('_', ' ')} {v}"
+                         for k, v in sorted(c.items()) if k.startswith("answered_"))
+    lines.append(f"pushes: sent {c['sent']}, answered {c['answered']} ({answered}), lost "
+                 f"{c['lost']}, cut by a fault {c.get('cut_by_fault', 0)}, duplicated "
+                 f"{c['duplicated']}, answers to unknown pushes {c.get('unknown_answers', 0)}")
+    ends = Counter(e["end"] for e in report["episodes"])
+    lines.append(f"episodes: {len(report['episodes'])} ("
+                 + ", ".join(f"{k} {v}" for k, v in sorted(ends.items())) + ")")
+    if r := report.get("recording"):
+        lines.append(f"recording phases: {len(report['recordings'])}; their executed pushes "
+                     f"{r['executed']}: recorded once {r['recorded_once']}, twice or more "
+                     f"{r['recorded_twice_or_more']}, not recorded {r['not_recorded']}; "
+                     f"the recorder's copies of episode pushes {r['recorded_from_episodes']}, "
+                     f"rows matching no push {r['recorded_unmatched']}")
+    faults = report["faults"]
+    for kind in sorted({f["fault"] for f in faults}):
+        mine = [f for f in faults if f["fault"] == kind]
+        took = [f["recovered_after_s"] for f in mine if f.get("recovered_after_s") is not None]
+        skipped = sum("skipped" in f for f in mine)
+        never = sum(f.get("recovered_after_s") is None and "skipped" not in f for f in mine)
+        lines.append(f"fault {kind}: {len(mine)}x" + (f", skipped {skipped}" if skipped else "")
+                     + (f", a push done after {min(took):.1f}-{max(took):.1f} s" if took else "")
+                     + (f", no push within the run after {never}" if never else ""))
+    lines.append("memory slope after the warm-up, MB/h (growth MB): " + ", ".join(
+        f"{n} {s:.1f} ({report.get('memory_growth_mb', {}).get(n, 0.0):.1f})"
+        for n, s in report["memory_slope_mb_per_h"].items() if s is not None))
+    lines.append("frame -> push p50 / p99 ms per 10 min: " + "; ".join(
+        f"{w['from_min']:.0f}' {w['p50_ms']:.0f} / {w['p99_ms']:.0f} ({w['pushes']})"
+        for w in report["latency_windows"]))
+    lines.append("CPU s: " + ", ".join(f"{n} {v:.0f}" for n, v in report["cpu_s"].items())
+                 + "; restarts: " + ", ".join(f"{n} {v}" for n, v in report["restarts"].items()))
+    return lines
