@@ -353,6 +353,8 @@ class Soak:
                            for n, s in self.memory.items()},
             "cpu_s": {n: round(sum(c.values()), 1) for n, c in self.cpu.items()},
             "latency_windows": latency_windows(lat[:, 0], lat[:, 1], 600.0, self.t0),
+            "latency_hours": latency_windows(lat[:, 0], lat[:, 1], 3600.0, self.t0),
+            "latency_ms": [[round((t - self.t0) / 60.0, 2), round(v, 1)] for t, v in lat],
             "faults": self.faults, "recovered": recovered, "restarts": dict(self.g.restarts),
         }
         report["summary"] = summary_line(counts, len(measured), recovered, worst)

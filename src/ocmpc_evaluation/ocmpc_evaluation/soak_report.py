@@ -164,6 +164,10 @@ def report_lines(report: dict) -> list[str]:
     lines.append("frame -> push p50 / p99 ms per 10 min: " + "; ".join(
         f"{w['from_min']:.0f}' {w['p50_ms']:.0f} / {w['p99_ms']:.0f} ({w['pushes']})"
         for w in report["latency_windows"]))
+    if hours := report.get("latency_hours"):
+        lines.append("frame -> push p50 / p99 ms per hour: " + "; ".join(
+            f"{w['from_min']:.0f}' {w['p50_ms']:.0f} / {w['p99_ms']:.0f} ({w['pushes']})"
+            for w in hours))
     lines.append("CPU s: " + ", ".join(f"{n} {v:.0f}" for n, v in report["cpu_s"].items())
                  + "; restarts: " + ", ".join(f"{n} {v}" for n, v in report["restarts"].items()))
     return lines
