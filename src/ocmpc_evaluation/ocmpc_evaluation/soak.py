@@ -102,6 +102,9 @@ class Monitor:
         sub(PoseArray, topics.PUSH, on_push, qos.RELIABLE_QOS)
         sub(DiagnosticStatus, topics.PUSH_STATUS, on_answer, qos.RELIABLE_QOS)
         sub(DiagnosticStatus, topics.PLANNER_STATUS, on_planner, qos.RELIABLE_QOS)
+        # who resets the table tells the recorder, as random_pusher does: a video never spans it
+        self.pub_scene = self.node.create_publisher(DiagnosticStatus, topics.RANDOM_PUSHER_STATUS,
+                                                    qos.RELIABLE_QOS)
 
     def spin(self, seconds_: float) -> None:
         end = time.monotonic() + seconds_
@@ -123,12 +126,16 @@ class Monitor:
 
     def reset_scene(self) -> int | None:
         """A new scene on the bridge; its seed (from the reply), None if it did not answer."""
+        from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
         from std_srvs.srv import Trigger
 
         reply = self.call(Trigger, f"/{self.topics.SIM_RESET}", Trigger.Request(), 30.0)
         if reply is None or not reply.success:
             return None
-        return int(reply.message.split()[1].rstrip(","))
+        seed = int(reply.message.split()[1].rstrip(","))
+        self.pub_scene.publish(DiagnosticStatus(name="soak", message="table reset", values=[
+            KeyValue(key=self.topics.SCENE_KEY, value=f"soak scene {seed}")]))
+        return seed
 
     def set_bridge_fault(self, value: bool) -> bool:
         from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue

@@ -177,7 +177,9 @@ class PushRecorderNode(Node):
         scene = next((kv.value for kv in msg.values if kv.key == topics.SCENE_KEY), None)
         if scene is None or scene == self.scene:
             return
-        lost = self.recorder.discard() if self.scene is not None and self.recorder else 0
+        # the first scene this recorder hears of too: pushes it holds from before (it was
+        # restarted mid-scene) cannot be placed against that reset
+        lost = self.recorder.discard() if self.recorder else 0
         if lost:
             self._say(DiagnosticStatus.WARN, f"the table was reset mid-video: {lost} pushes lost")
         self.scene = scene
