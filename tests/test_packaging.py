@@ -326,3 +326,12 @@ def test_a_workspace_of_src_alone_installs_the_weights_and_the_planner_finds_the
             os.killpg(proc.pid, 9)
         proc.wait()
         release_ros_domain(int(run_env["ROS_DOMAIN_ID"]))
+
+
+def test_one_licence_for_every_package_and_its_text_at_the_root():
+    licences = {parse_package(p).licenses[0] for p in (ROOT / "src").glob("*/package.xml")}
+    setups = {re.search(r"license='([^']+)'", p.read_text()).group(1)
+              for p in (ROOT / "src").glob("*/setup.py")}
+    assert licences == setups == {"Apache-2.0"}
+    text = " ".join((ROOT / "LICENSE").read_text().split())
+    assert text.startswith("Apache License Version 2.0, January 2004")
