@@ -29,6 +29,7 @@ setup(
             'live_view = ocmpc_bringup.live_view_node:main',
             'record_pushes = ocmpc_bringup.record_pushes:main',
             'security_policy = ocmpc_bringup.security_policy:main',
+            'node_reference = ocmpc_bringup.node_reference:main',
         ],
     },
 )
