@@ -241,13 +241,20 @@ def _ask(g, nodes, wait_s: float, ready: tuple[str, str] | None = None) -> list[
         if died or not wanted <= running:
             raise RuntimeError(f"not every node came up: missing {sorted(wanted - running)}, "
                                f"exited {died}")
-        executor.spin_until_future_complete(rclpy.task.Future(), timeout_sec=3.0)
-        out = []
-        for name, package, *_ in nodes:
-            facts = _facts(node, name, package)
-            facts.diagnostics = sorted(seen.get(name, ()))
-            out.append(facts)
-        return out
+        # discovery brings endpoints and their QoS after the node names: ask until two rounds
+        # agree (at most five)
+        last: list[NodeFacts] | None = None
+        for _ in range(5):
+            executor.spin_until_future_complete(rclpy.task.Future(), timeout_sec=2.0)
+            out = []
+            for name, package, *_ in nodes:
+                facts = _facts(node, name, package)
+                facts.diagnostics = sorted(seen.get(name, ()))
+                out.append(facts)
+            if out == last:
+                return out
+            last = out
+        raise RuntimeError("the nodes' endpoints kept changing for five rounds")
     finally:
         executor.shutdown()
         node.destroy_node()
