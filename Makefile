@@ -21,10 +21,13 @@ WS := source $(INSTALL)/setup.bash
 export MUJOCO_GL := egl
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: all bootstrap build lint test test-fast demo soak train-recorded bench bench-report bench-flow bench-recorded bench-arm bench-camera bench-demo bench-cell bench-perception bench-cem bench-ik bench-ray bench-indirect bench-ceiling bench-models train train-paper clean
+.PHONY: all help bootstrap build lint test test-fast demo soak train-recorded bench bench-report bench-flow bench-recorded bench-arm bench-camera bench-demo bench-cell bench-perception bench-cem bench-ik bench-ray bench-indirect bench-ceiling bench-models train train-paper clean
 all: test
 
-bootstrap: $(VENV)/.installed
+help:  ## this list: every target, one line each
+	@awk -F':[^#]*## ' '/^[a-z][a-z0-9-]*:[^=]*## /{printf "  %-17s %s\n", $$1, $$2}' $(firstword $(MAKEFILE_LIST))
+
+bootstrap: $(VENV)/.installed  ## the .venv with the pinned wheels
 $(VENV)/.installed: requirements.txt constraints.txt
 	@test -n "$(PYTHON_EXE)" || { echo "need $(PYTHON) (Python 3.11 or 3.12) on PATH or in pyenv" >&2; exit 1; }
 	@test -x $(PY) || $(PYTHON_EXE) -m venv $(VENV)
@@ -34,7 +37,7 @@ $(VENV)/.installed: requirements.txt constraints.txt
 
 # Interface packages the environment lacks (tf2_msgs from the PyPI wheels; an apt install has it)
 # are built from interfaces/ into the same install tree, with the venv as their CMake/ament prefix.
-build: $(INSTALL)/.built
+build: $(INSTALL)/.built  ## bootstrap + colcon build of the workspace (every target does it first)
 $(INSTALL)/.built: $(VENV)/.installed $(SOURCES) $(wildcard interfaces/*/* interfaces/*/*/*)
 	cd ros_ws && extra="$$(../scripts/interfaces-to-build ../$(PY) install$(SUFFIX))" && \
 	  if [ -n "$$extra" ]; then prefix="$(abspath $(VENV))"; export PATH="$$prefix/bin:$$PATH" \
@@ -44,7 +47,7 @@ $(INSTALL)/.built: $(VENV)/.installed $(SOURCES) $(wildcard interfaces/*/* inter
 	    --install-base install$(SUFFIX) --event-handlers console_stderr-
 	@touch $@
 
-lint: bootstrap
+lint: bootstrap  ## ruff over the repository
 	$(VENV)/bin/ruff check .
 
 # the whole suite, three tests at a time on two cores (graph tests wait on DDS and simulated
@@ -55,15 +58,15 @@ lint: bootstrap
 # beside two busy loops, 8 CPU-s passive): its threads sleep when idle instead
 PYTEST := OMP_WAIT_POLICY=PASSIVE $(PY) -m pytest tests -n 3 --dist loadgroup
 # --durations: the slowest tests in every run (CI's log too), where the five minutes go
-test: build lint
+test: build lint  ## lint + the whole suite, three tests at a time (what CI runs)
 	$(WS) && $(PYTEST) --durations=15
 
 # quick feedback on the pure cores: lint + every test that starts no ROS graph, trains no model
 # and compiles nothing (markers `graph`, `slow`; tests/conftest.py)
-test-fast: build lint
+test-fast: build lint  ## lint + the tests that start no graph and train or compile nothing (~30 s)
 	$(WS) && $(PYTEST) -q -m "not graph and not slow"
 
-demo: build
+demo: build  ## the simulated cell through the whole graph, one episode (out/demo)
 	$(WS) && scripts/ros2run ocmpc_bringup demo --out out/demo
 
 # The shipped models, end to end: collect -> train (IN, w/o IN, the baselines, correction, segmenter)
@@ -76,7 +79,7 @@ DATA := data/sim_l12
 TEST_DATA := data/sim_l12_test
 RUN := $(WS) && scripts/ros2run
 train: export OCMPC_MAKE_TARGET = train
-train: build
+train: build  ## every shipped model from a fresh collection, with model cards (~3 h)
 	$(RUN) ocmpc_sim_bridge collect --out $(DATA) --videos 1000 --steps 30 --objects 1,2 --seed 0
 	$(RUN) ocmpc_sim_bridge collect --out $(TEST_DATA) --videos 100 --steps 30 --objects 1,2 --seed 1
 	$(RUN) ocmpc_training train_forward --data $(DATA) --out models/forward_in_small --steps 6000 --threads 1 & pid=$$!; \
@@ -109,7 +112,7 @@ PAPER_DATA := data/sim_paper
 PAPER_TEST := data/sim_paper_test
 PAPER_TRAIN = $(RUN) ocmpc_training train_forward --data $(PAPER_DATA) --steps 14000 --decay-from 0.6 --threads 1 --resume
 train-paper: export OCMPC_MAKE_TARGET = train-paper
-train-paper: build
+train-paper: build  ## the default forward models at the paper's scale (~3 h, resumes)
 	$(RUN) ocmpc_sim_bridge collect --out $(PAPER_DATA) --videos 10000 --steps 60 --objects 1,2 --seed 100 --workers 2
 	$(RUN) ocmpc_sim_bridge collect --out $(PAPER_TEST) --videos 200 --steps 60 --objects 1,2 --seed 101 --workers 2
 	$(PAPER_TRAIN) --out models/forward_in --work out/train/paper_forward_in --rounds 1 & pid=$$!; \
@@ -129,7 +132,7 @@ REC_TEST := data/graph_arm_test
 # 1.36 / 1.33 / 1.30 / 1.36 / 1.37 px after 100 ... 500 steps
 FINETUNE := --steps 300 --lr 3e-4
 train-recorded: export OCMPC_MAKE_TARGET = train-recorded
-train-recorded: build
+train-recorded: build  ## record pushes through the graph, fine-tune, evaluate (~2 h)
 	$(RUN) ocmpc_bringup record_pushes --out $(REC_TRAIN) --videos 40 --pushes-per-video 10 --seed 100
 	$(RUN) ocmpc_bringup record_pushes --out $(REC_TEST) --videos 10 --pushes-per-video 20 --seed 200
 	$(RUN) ocmpc_training train_forward --init models/forward_in --data $(REC_TRAIN) \
@@ -157,7 +160,7 @@ define weights_pair
 	$(RUN) ocmpc_evaluation results_report --json out/bench/$(2)_fine_tuned.json --doc docs/recording.md \
 	  --section "$(3)_fine_tuned=$(4), fine-tuned weights (models/forward_in_recorded)"
 endef
-bench-recorded: build
+bench-recorded: build  ## the fine-tuned models' benchmark rows (docs/recording.md)
 	@mkdir -p out/bench
 	$(call weights_pair,QHD,qhd,closed_loop,Closed loop)
 	$(call weights_pair,QHD_ARM,qhd_arm,closed_loop_arm,The simulated Sawyer pushing)
@@ -189,7 +192,7 @@ BENCH_SUPPLEMENTS := \
   --supplement "Planning time with both cores to one episode, as the planner node has them (--workers 1 --threads 2)=out/bench/one_worker.json"
 FLOW_TITLE := The Flow baselines (make bench-flow), the main table's scenarios and seeds
 FLOW_SUPPLEMENT = $(if $(wildcard out/bench/flow.json),--supplement "$(FLOW_TITLE)=out/bench/flow.json")
-bench: build
+bench: build  ## the closed-loop benchmark, every method (docs/results.md; ~50 min)
 	@mkdir -p out/bench
 	$(HARDER_BENCH)
 	$(RUN) ocmpc_evaluation interaction_probe --episodes-json out/bench/harder.json --doc docs/interaction.md
@@ -212,12 +215,12 @@ bench: build
 	  $(BENCH_SUPPLEMENTS) $(FLOW_SUPPLEMENT)
 
 # docs/results.md again from the runs' JSON files (after editing docs/results_notes.md; no episodes)
-bench-report: build
+bench-report: build  ## docs/results.md again from the runs' JSON (no episodes)
 	$(RUN) ocmpc_evaluation results_report --json out/bench/results.json --folder docs \
 	  $(BENCH_SUPPLEMENTS) $(FLOW_SUPPLEMENT)
 
 # The benchmark through the Kinect V2 qhd camera with sensor noise (docs/results_camera.md; ~9 min here).
-bench-camera: build
+bench-camera: build  ## the benchmark through the Kinect V2 qhd camera with noise (~9 min)
 	@mkdir -p out/bench
 	$(RUN) ocmpc_evaluation benchmark --scenario $(BENCH_SCENARIOS) --method ocmpc,analytic \
 	  --camera kinect2_qhd --noise kinect2 --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) \
@@ -228,7 +231,7 @@ bench-camera: build
 # The demo through the whole graph (5 processes over DDS): seeds 0-3 at qhd + noise, seed 0 at hd, sd
 # and 640x480 (the bridge's finger, ~5 min here); then the simulated Sawyer behind push_executor at
 # qhd seeds 0-2 and hd seed 11 (~15 min); one line per run into docs/results_camera.md.
-bench-demo: build
+bench-demo: build  ## the demo through the graph at several cameras, finger and arm (~20 min)
 	$(RUN) ocmpc_evaluation graph_demos --doc docs/results_camera.md
 	$(RUN) ocmpc_evaluation graph_demos --robot sawyer --seeds 0,1,2 --sizes kinect2_hd --size-seed 11 \
 	  --doc docs/results_camera.md
@@ -244,7 +247,7 @@ ARM_EPISODES ?= 30
 # runs the episodes as Ray tasks on that cluster (RAY=local: a local instance; docs/cluster.md).
 FLOW_DEVICE ?= cpu
 FLOW_WORKERS ?= 2
-bench-flow: build
+bench-flow: build  ## the Flow and Flow-GT baselines' rows (resumable; FLOW_DEVICE=cuda where there is one)
 	@mkdir -p out/bench
 	$(RUN) ocmpc_evaluation benchmark --scenario $(BENCH_SCENARIOS) --method flow,flow_gt \
 	  --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --device $(FLOW_DEVICE) --workers $(FLOW_WORKERS) \
@@ -256,7 +259,7 @@ bench-flow: build
 # the analytic baseline, then what the blocker suffered in `around` and `obstacle` (~35 min here).
 INDIRECT_TITLE := indirect: B must move 10-15 cm and the finger may not touch it (keep-out)
 MOVED_TITLE := What the blocker suffered: around and obstacle (moved m: mover / blocker)
-bench-indirect: build
+bench-indirect: build  ## the indirect scenario and what blockers suffer (docs/interaction.md; ~35 min)
 	@mkdir -p out/bench
 	$(RUN) ocmpc_evaluation benchmark --scenario indirect --method ocmpc,no_interaction,$(SMALL_METHODS),analytic \
 	  --episodes $(BENCH_EPISODES) --seed $(BENCH_SEED) --episode-log out/bench/indirect.jsonl \
@@ -273,7 +276,7 @@ bench-indirect: build
 # ocmpc's search; no stall widening), without and with the tool term, then with cut strokes too,
 # dev seeds 500-519;
 # sections of docs/interaction.md. ~40 min here (both cores).
-bench-ceiling: build
+bench-ceiling: build  ## the simulator as the model: the planner's ceiling (~40 min)
 	$(RUN) ocmpc_evaluation sim_model_probe --episodes 20 --seed 500 --samples 200 --horizon 5 \
 	  --tool-weight 0 --json out/bench/ceiling_tool0.json --doc docs/interaction.md
 	$(RUN) ocmpc_evaluation sim_model_probe --episodes 20 --seed 500 --samples 200 --horizon 5 \
@@ -285,7 +288,7 @@ bench-ceiling: build
 # ones (issue 27), as sections of docs/results.md (kept when make bench rewrites it); resumable
 # (episode logs). ~70 min here.
 MODEL_METHODS := ocmpc,no_interaction,$(SMALL_METHODS),analytic
-bench-models: build
+bench-models: build  ## the paper-scale models beside the small ones (~70 min, resumable)
 	@mkdir -p out/bench
 	$(HARDER_BENCH) --no-progress
 	$(RUN) ocmpc_evaluation results_report --json out/bench/harder.json --doc docs/results.md \
@@ -296,7 +299,7 @@ bench-models: build
 	$(RUN) ocmpc_evaluation results_report --json out/bench/models_main.json --doc docs/results.md \
 	  --section "models_main=The main table's scenarios: the paper-scale models beside the small ones (60 pushes)"
 
-bench-arm: build
+bench-arm: build  ## the main row with the simulated Sawyer executing every push
 	@mkdir -p out/bench
 	$(RUN) ocmpc_evaluation benchmark --scenario $(BENCH_SCENARIOS) --method ocmpc --robot finger \
 	  --episodes $(ARM_EPISODES) --seed $(BENCH_SEED) --json out/bench/arm_finger.json --no-progress
@@ -307,28 +310,28 @@ bench-arm: build
 	$(RUN) ocmpc_evaluation results_report --json out/bench/arm_sawyer.json --doc docs/results_arm.md \
 	  --section "sawyer=The simulated Sawyer executing every push"
 
-bench-cell: build
+bench-cell: build  ## rendering and physics speed of the simulated cell (docs/speed.md)
 	$(WS) && scripts/ros2run ocmpc_evaluation bench_cell --doc docs/speed.md
 
-bench-perception: build
+bench-perception: build  ## segmentation and tracking speed (docs/speed.md)
 	$(WS) && scripts/ros2run ocmpc_evaluation bench_perception --doc docs/speed.md
 
-bench-ik: build
+bench-ik: build  ## inverse kinematics speed (docs/speed.md)
 	$(WS) && scripts/ros2run ocmpc_evaluation bench_ik --doc docs/speed.md
 
-bench-cem: build
+bench-cem: build  ## planning speed: eager and compiled CEM (docs/speed.md)
 	$(WS) && scripts/ros2run ocmpc_evaluation bench_cem --doc docs/speed.md
 
 # the simulated cell left alone (docs/soak.md): episodes and recording with the arm, a fault every
 # 2 min, respawned nodes; SOAK_MINUTES=120 for hours. Report: out/soak/soak.json, soak.png
 SOAK_MINUTES ?= 5
-soak: build
+soak: build  ## the cell left alone with faults, SOAK_MINUTES (default 5) minutes (docs/soak.md)
 	$(WS) && scripts/ros2run ocmpc_evaluation soak --minutes $(SOAK_MINUTES) --out out/soak
 
 # benchmark episodes as Ray tasks against local worker processes (docs/cluster.md; RAY=HOST:PORT
 # measures a running cluster instead of a new local instance)
-bench-ray: build
+bench-ray: build  ## benchmark episodes as Ray tasks (docs/cluster.md)
 	$(WS) && scripts/ros2run ocmpc_evaluation bench_ray $(if $(RAY),--address $(RAY)) --doc docs/cluster.md
 
-clean:
+clean:  ## remove build trees and out/
 	rm -rf ros_ws/build ros_ws/install ros_ws/build-py* ros_ws/install-py* ros_ws/log out
