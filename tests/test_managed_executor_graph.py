@@ -129,10 +129,10 @@ def test_only_an_active_executor_moves_the_arm_and_a_respawned_one_serves_again(
                 stray.node.create_publisher(PoseArray, topics.PUSH, qos.RELIABLE_QOS)
                 # the executor's own view of the graph (its discovery, not the probe's): its
                 # /diagnostics entry says so before any push
-                health = probe.spin_until(
-                    lambda: (h := _health(probe)).startswith("every push rejected") and h, 30,
-                    "the executor seeing the stray publisher")
-                assert "/stray_script" in health, health
+                # (by name once discovery has named it: an endpoint may come before its name)
+                probe.spin_until(lambda: _health(probe).startswith("every push rejected")
+                                 and "/stray_script" in _health(probe), 30,
+                                 "the executor seeing the stray publisher")
                 q0 = _q(probe)
                 status = push(away, away + [0.04, 0.0])
                 assert (status.level, status.message) == (

@@ -123,3 +123,9 @@ def test_a_pusher_names_every_other_node_that_publishes_pushes():
     assert push_publishers(beside) == ["/cell_a/planner", "/stray_script"]
     assert other_push_publisher(beside).startswith(
         "not pushing: /stray_script also publishes on /cell_a/ocmpc/push")
+    # an endpoint discovered before its node's name (rmw's placeholder): a node of its own, each
+    unnamed = Node([("/cell_a", "planner"), ("_NODE_NAMESPACE_UNKNOWN_", "_NODE_NAME_UNKNOWN_"),
+                    ("_NODE_NAMESPACE_UNKNOWN_", "_NODE_NAME_UNKNOWN_")])
+    assert push_publishers(unnamed) == ["/cell_a/planner", "(a node discovery has not named yet)",
+                                        "(a node discovery has not named yet)"]
+    assert "(a node discovery has not named yet)" in other_push_publisher(unnamed)

@@ -148,12 +148,19 @@ def missing_push_subscribers(publisher, wanted: int) -> str | None:
             f"{topics.PUSH} matched (parameter push_subscribers)")
 
 
+UNNAMED = "(a node discovery has not named yet)"
+
+
 def push_publishers(node: Node) -> list[str]:
     """The full names of the nodes that publish on the push topic, as DDS reports them (rclpy's
-    message info names no publisher, so a push cannot say who sent it)."""
+    message info names no publisher, so a push cannot say who sent it). An endpoint discovered
+    before its node's name (rmw reports `_NODE_NAME_UNKNOWN_` for a moment) counts as a node of
+    its own: it is not known to be the planner."""
     topic = topics.resolved(topics.PUSH, node.get_namespace())
-    return sorted({f"{i.node_namespace.rstrip('/')}/{i.node_name}"
-                   for i in node.get_publishers_info_by_topic(topic)})
+    infos = node.get_publishers_info_by_topic(topic)
+    named = {f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos
+             if i.node_name != "_NODE_NAME_UNKNOWN_"}
+    return sorted(named) + [UNNAMED] * sum(i.node_name == "_NODE_NAME_UNKNOWN_" for i in infos)
 
 
 def other_push_publisher(node: Node) -> str | None:
