@@ -116,19 +116,19 @@ def _facts(node, name: str, package: str) -> NodeFacts:
     from rcl_interfaces.srv import DescribeParameters, GetParameters, SetParameters
     from rclpy.action import graph as action_graph
 
-    from .params_dump_node import _call, node_parameters
+    from .params_dump_node import call_service, node_parameters
 
     facts = NodeFacts(name, package)
     params = node_parameters(node, f"/{name}", 20.0)
     if names := [p.name for p in params]:
-        described = _call(node, DescribeParameters, f"/{name}/describe_parameters",
+        described = call_service(node, DescribeParameters, f"/{name}/describe_parameters",
                           DescribeParameters.Request(names=names), 20.0).descriptors
-        values = _call(node, GetParameters, f"/{name}/get_parameters",
+        values = call_service(node, GetParameters, f"/{name}/get_parameters",
                        GetParameters.Request(names=names), 20.0).values
         for p, d, v in zip(params, described, values):
             # taken while it runs? Set to its own value: a node refuses what it reads at start
-            reply = _call(node, SetParameters, f"/{name}/set_parameters", SetParameters.Request(
-                parameters=[RosParameter(name=p.name, value=v)]), 20.0)
+            same = SetParameters.Request(parameters=[RosParameter(name=p.name, value=v)])
+            reply = call_service(node, SetParameters, f"/{name}/set_parameters", same, 20.0)
             facts.parameters.append(ParameterFacts(
                 p.name, ROS_TYPES.get(d.type, str(d.type)), p.value, _range(d),
                 bool(reply.results[0].successful) and not d.read_only, p.description))

@@ -20,7 +20,7 @@ from rclpy.parameter import parameter_value_to_python
 from .params_file import IMPLICIT, QOS_PREFIX, Parameter, render
 
 
-def _call(node: Node, srv_type, name: str, request, timeout_s: float):
+def call_service(node: Node, srv_type, name: str, request, timeout_s: float):
     client = node.create_client(srv_type, name)
     try:
         if not client.wait_for_service(timeout_sec=timeout_s):
@@ -41,12 +41,12 @@ def _call(node: Node, srv_type, name: str, request, timeout_s: float):
 def node_parameters(node: Node, target: str, timeout_s: float = 10.0) -> list[Parameter]:
     """`target`'s parameters (fully qualified name) with values and descriptions, in the order
     it lists them; rclpy's own and QoS overrides left out."""
-    names = [n for n in _call(node, ListParameters, f"{target}/list_parameters",
+    names = [n for n in call_service(node, ListParameters, f"{target}/list_parameters",
                               ListParameters.Request(), timeout_s).result.names
              if n not in IMPLICIT and not n.startswith(QOS_PREFIX)]
-    values = _call(node, GetParameters, f"{target}/get_parameters",
+    values = call_service(node, GetParameters, f"{target}/get_parameters",
                    GetParameters.Request(names=names), timeout_s).values
-    described = _call(node, DescribeParameters, f"{target}/describe_parameters",
+    described = call_service(node, DescribeParameters, f"{target}/describe_parameters",
                       DescribeParameters.Request(names=names), timeout_s).descriptors
     return [Parameter(n, parameter_value_to_python(v), d.description)
             for n, v, d in zip(names, values, described)]
