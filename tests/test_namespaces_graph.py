@@ -11,6 +11,7 @@ from ocmpc_bringup.demo_graph import demo_graph
 from ocmpc_bringup.process_graph import ProcessGraph
 from ocmpc_core import qos, topics
 from ocmpc_core.pose_messages import msg_to_poses
+from ocmpc_recording.episode_bag import bag_topics
 from ocmpc_sim_bridge.goal_publisher_node import SIM_GOAL_POSES
 
 from ros_probe import Probe, isolated_test_env
@@ -26,8 +27,9 @@ def test_two_namespaced_graphs_in_one_domain_each_reach_their_goal_and_hear_only
         for ns, seed in CELLS.items():
             for spec in demo_graph(seed=seed, goal_distance_m=0.05, max_steps=15, robot="finger",
                                    camera={"camera": "model", "noise": "none"},
-                                   planner={"compile": False, "push_subscribers": 2},
-                                   namespace=ns):
+                                   # the bridge, the episode recorder and this probe
+                                   planner={"compile": False, "push_subscribers": 3},
+                                   namespace=ns, record=str(tmp_path / f"bag_{ns[1:]}")):
                 g.start_spec(spec, f"{ns[1:]}_{spec.name}")
         probe = Probe(g.domain_id)
         name = topics.resolved
@@ -59,6 +61,13 @@ def test_two_namespaced_graphs_in_one_domain_each_reach_their_goal_and_hear_only
                 assert state(ns) == "done" and after.max() < 0.02, (ns, after)
                 assert answers == pushes, (ns, answers, pushes)  # its bridge, its pushes only
             assert topics.PUSH not in probe.history, "a push on the root namespace's topic"
+            # each cell's episode recorder kept its own cell's topics, not the other's
+            for ns in CELLS:
+                g.stop(f"{ns[1:]}_episode_recorder")  # closes its bag
+                recorded = {t.topic for t in bag_topics(tmp_path / f"bag_{ns[1:]}")}
+                other = next(o for o in CELLS if o != ns)
+                assert name(topics.PUSH, ns) in recorded, (ns, sorted(recorded))
+                assert not [t for t in recorded if t.startswith(other + "/")], (ns, recorded)
         except AssertionError as exc:
             raise AssertionError(f"{exc}\n{logs()}") from None
         finally:

@@ -4,7 +4,9 @@ because this machine has no ros2cli).
 
 The graph's own topics (`topics.GRAPH_TOPICS`) are subscribed from the start, so nothing
 published right after a node starts is lost to discovery; any other topic is discovered every
-`discovery_period_s`. With `topics` set, only those are recorded. Each is subscribed raw
+`discovery_period_s`, but another cell's (a topic under the namespace of other running nodes:
+a graph in `/cell_a` records neither `/cell_b`'s topics nor, in the root namespace, the cells').
+With `topics` set, only those are recorded. Each is subscribed raw
 (serialized bytes, never decoded), reliable (best effort for best-effort publishers), transient
 local where its publisher is latched, and written with its receive time. The bag is closed
 (metadata.yaml written) when the node shuts down.
@@ -60,9 +62,15 @@ class EpisodeRecorderNode(Node):
                                f" into {out}")
 
     def _discover(self) -> None:
+        # another cell's topics (under a namespace of other running nodes) are not this graph's
+        mine = self.get_namespace().rstrip("/")
+        others = {ns.rstrip("/") + "/" for _, ns in self.get_node_names_and_namespaces()
+                  if ns.rstrip("/") not in ("", mine)}
         for topic, types in self.get_topic_names_and_types():
             if topic in self.subs or topic in SKIPPED or (self.only and topic not in self.only) \
-                    or self._push_deferred(topic):
+                    or self._push_deferred(topic) \
+                    or any(topic.startswith(o) and not topic.startswith(mine + "/")
+                           for o in others):
                 continue
             msgtype = types[0]
             pubs = self.get_publishers_info_by_topic(topic)
