@@ -254,7 +254,9 @@ class Soak:
         self.mon.planner_state = None
         sent0 = len(self.mon.ledger.sent)
         specs = [NodeSpec("tracker", "ocmpc_perception", "tracker"),
-                 NodeSpec("planner", "ocmpc_planner", "planner", {"max_steps": self.max_steps}),
+                 # its pushes have three subscribers: the executor, the recorder and this monitor
+                 NodeSpec("planner", "ocmpc_planner", "planner",
+                          {"max_steps": self.max_steps, "push_subscribers": 3}),
                  NodeSpec("goal_publisher", "ocmpc_sim_bridge", "goal_publisher",
                           {"seed": scene, "n_objects": 2, "goal_distance_m": 0.1,
                            **self.camera})]
@@ -272,7 +274,8 @@ class Soak:
     def _recording(self, cycle: int) -> None:
         spec = self.specs["random_pusher"]
         spec = replace(spec, respawn_delay_s=None, parameters={
-            **spec.parameters, "pushes": self.record_pushes, "seed": self.seed + 1000 + cycle})
+            **spec.parameters, "pushes": self.record_pushes, "seed": self.seed + 1000 + cycle,
+            "push_subscribers": 3})  # the executor, the recorder and this monitor
         sent0, started = len(self.mon.ledger.sent), time.monotonic()
         proc = self.g.start_spec(spec)
         finished = self._wait(lambda: proc.poll() is not None, 60.0 * self.record_pushes)
@@ -447,8 +450,11 @@ def main(argv: list[str] | None = None) -> int:
                     help="write the report's figures into this page's 'soak' section")
     ap.add_argument("--report", default=None, metavar="SOAK_JSON",
                     help="run nothing: the figures of this earlier report (with --doc: its page)")
+    ap.add_argument("--section", default="soak", help="the page's section to write (--doc)")
+    ap.add_argument("--title", default="The simulated cell left alone, with faults",
+                    help="the section's title (--doc)")
     a = ap.parse_args(argv)
-    log = MeasurementLog("soak", "The simulated cell left alone, with faults", argv)
+    log = MeasurementLog("soak", a.title, argv, section=a.section)
     if a.report:
         for line in report_lines(json.loads(Path(a.report).read_text())):
             log.print(line)
